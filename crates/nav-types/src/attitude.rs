@@ -1,0 +1,218 @@
+//! Attitude parameterizations: Modified Rodrigues Parameters and quaternions.
+//!
+//! Convention (the dissertation's, eq 6.2): `C(σ)` is the direction cosine matrix that
+//! maps a vector's chaser-frame components to target-frame components, so a beacon at
+//! `R_i` in the target frame sits at `X_r + C(σ)ᵀ R_i` in the chaser frame.
+//!
+//! The quaternion is scalar-first, `q = [q0, q1, q2, q3]`, with the same passive
+//! meaning, and `σ = q_v / (1 + q0)`. The MRP set is singular at a 360° rotation; the
+//! shadow set `σˢ = -σ / |σ|²` describes the same attitude, and switching whenever
+//! `|σ| > 1` keeps `|σ| ≤ 1` (rotation ≤ 180°).
+
+use nalgebra::{Matrix3, Vector3};
+
+/// The cross-product matrix `[r×]` of eq 6.9: `skew(a) * b == a × b`.
+#[inline]
+pub fn skew(r: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
+}
+
+/// Modified Rodrigues Parameters `σ = ê tan(Φ/4)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mrp(pub Vector3<f64>);
+
+impl Mrp {
+    /// The identity attitude.
+    pub fn identity() -> Self {
+        Self(Vector3::zeros())
+    }
+
+    /// The MRP vector.
+    pub fn vector(&self) -> &Vector3<f64> {
+        &self.0
+    }
+
+    /// The shadow set `-σ / σᵀσ`, the same attitude by the other rotation (undefined,
+    /// returned unchanged, for the identity).
+    pub fn shadow(&self) -> Self {
+        let n2 = self.0.norm_squared();
+        if n2 > 0.0 {
+            Self(-self.0 / n2)
+        } else {
+            *self
+        }
+    }
+
+    /// The same attitude with `|σ| ≤ 1`.
+    pub fn canonical(&self) -> Self {
+        if self.0.norm_squared() > 1.0 {
+            self.shadow()
+        } else {
+            *self
+        }
+    }
+
+    /// `C(σ) = I + (8[σ×]² − 4(1 − σᵀσ)[σ×]) / (1 + σᵀσ)²`, chaser to target.
+    pub fn to_dcm(&self) -> Matrix3<f64> {
+        let s2 = self.0.norm_squared();
+        let sx = skew(&self.0);
+        let d = (1.0 + s2) * (1.0 + s2);
+        Matrix3::identity() + (sx * sx * 8.0 - sx * (4.0 * (1.0 - s2))) / d
+    }
+
+    /// The rotation angle Φ in radians, in [0, π] for a canonical set.
+    pub fn angle_rad(&self) -> f64 {
+        4.0 * libm::atan(self.0.norm())
+    }
+
+    /// Scalar-first unit quaternion of the same attitude.
+    pub fn to_quaternion(&self) -> Quaternion {
+        let s2 = self.0.norm_squared();
+        let q0 = (1.0 - s2) / (1.0 + s2);
+        let qv = self.0 * (2.0 / (1.0 + s2));
+        Quaternion::new(q0, qv)
+    }
+
+    /// The MRP set of a quaternion, choosing the canonical (|σ| ≤ 1) set.
+    pub fn from_quaternion(q: &Quaternion) -> Self {
+        // q and -q are the same attitude; q0 >= 0 gives |σ| <= 1.
+        let (q0, qv) = if q.q0 >= 0.0 {
+            (q.q0, q.qv)
+        } else {
+            (-q.q0, -q.qv)
+        };
+        Self(qv / (1.0 + q0))
+    }
+}
+
+/// A scalar-first quaternion `[q0, q_v]` with the passive convention of [`Mrp`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quaternion {
+    /// Scalar part `cos(Φ/2)`.
+    pub q0: f64,
+    /// Vector part `ê sin(Φ/2)`.
+    pub qv: Vector3<f64>,
+}
+
+impl Quaternion {
+    /// Builds a quaternion from its parts (not normalized).
+    pub fn new(q0: f64, qv: Vector3<f64>) -> Self {
+        Self { q0, qv }
+    }
+
+    /// The identity attitude.
+    pub fn identity() -> Self {
+        Self::new(1.0, Vector3::zeros())
+    }
+
+    /// The rotation of angle `angle_rad` about the unit axis `axis`.
+    pub fn from_axis_angle(axis: &Vector3<f64>, angle_rad: f64) -> Self {
+        let n = axis.norm();
+        if n == 0.0 || !n.is_finite() {
+            return Self::identity();
+        }
+        let half = 0.5 * angle_rad;
+        Self::new(libm::cos(half), axis * (libm::sin(half) / n))
+    }
+
+    /// Euclidean norm.
+    pub fn norm(&self) -> f64 {
+        libm::sqrt(self.q0 * self.q0 + self.qv.norm_squared())
+    }
+
+    /// The unit quaternion in the same direction (identity if the norm is zero or not finite).
+    pub fn normalized(&self) -> Self {
+        let n = self.norm();
+        if n > 0.0 && n.is_finite() {
+            Self::new(self.q0 / n, self.qv / n)
+        } else {
+            Self::identity()
+        }
+    }
+
+    /// The conjugate (inverse of a unit quaternion).
+    pub fn conjugate(&self) -> Self {
+        Self::new(self.q0, -self.qv)
+    }
+
+    /// Composition `self ⊗ rhs` such that `(a ⊗ b).to_dcm() == a.to_dcm() * b.to_dcm()`:
+    /// first rotate by `b`, then by `a` (successive passive rotations).
+    pub fn compose(&self, rhs: &Self) -> Self {
+        // Shuster's convention: the product order matches DCM multiplication order.
+        let q0 = self.q0 * rhs.q0 - self.qv.dot(&rhs.qv);
+        let qv = rhs.qv * self.q0 + self.qv * rhs.q0 - self.qv.cross(&rhs.qv);
+        Self::new(q0, qv)
+    }
+
+    /// The attitude matrix (passive, maps reference components to body components).
+    pub fn to_dcm(&self) -> Matrix3<f64> {
+        let q = self.normalized();
+        let (q0, v) = (q.q0, q.qv);
+        let sx = skew(&v);
+        Matrix3::identity() * (q0 * q0 - v.norm_squared()) + v * v.transpose() * 2.0 - sx * (2.0 * q0)
+    }
+
+    /// The rotation angle Φ in radians, in [0, π].
+    pub fn angle_rad(&self) -> f64 {
+        let q = self.normalized();
+        2.0 * libm::atan2(q.qv.norm(), libm::fabs(q.q0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn close(a: &Matrix3<f64>, b: &Matrix3<f64>, tol: f64) -> bool {
+        (a - b).abs().max() < tol
+    }
+
+    #[test]
+    fn skew_is_cross_product() {
+        let a = Vector3::new(1.0, -2.0, 3.0);
+        let b = Vector3::new(0.5, 4.0, -1.0);
+        assert!((skew(&a) * b - a.cross(&b)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn rotation_about_z_is_passive() {
+        // A frame rotated +90° about z sees the old x axis along its -y axis.
+        let q = Quaternion::from_axis_angle(&Vector3::z(), core::f64::consts::FRAC_PI_2);
+        let c = q.to_dcm();
+        assert!((c * Vector3::x() - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-15);
+        let s = Mrp::from_quaternion(&q);
+        assert!(close(&s.to_dcm(), &c, 1e-15));
+        assert!((s.angle_rad() - core::f64::consts::FRAC_PI_2).abs() < 1e-15);
+    }
+
+    proptest! {
+        #[test]
+        fn mrp_dcm_is_orthonormal_and_matches_quaternion(
+            x in -3.0f64..3.0, y in -3.0f64..3.0, z in -3.0f64..3.0
+        ) {
+            let s = Mrp(Vector3::new(x, y, z));
+            let c = s.to_dcm();
+            prop_assert!(close(&(c * c.transpose()), &Matrix3::identity(), 1e-12));
+            prop_assert!((c.determinant() - 1.0).abs() < 1e-12);
+            prop_assert!(close(&s.to_quaternion().to_dcm(), &c, 1e-12));
+            // The shadow set is the same attitude, and canonical() keeps |σ| <= 1.
+            prop_assert!(close(&s.shadow().to_dcm(), &c, 1e-12));
+            prop_assert!(s.canonical().0.norm() <= 1.0 + 1e-15);
+            // Round trip through the quaternion lands on the canonical set.
+            let back = Mrp::from_quaternion(&s.to_quaternion());
+            prop_assert!((back.0 - s.canonical().0).norm() < 1e-9 * (1.0 + s.0.norm()));
+        }
+
+        #[test]
+        fn quaternion_composition_matches_dcm_product(
+            a in proptest::array::uniform4(-1.0f64..1.0),
+            b in proptest::array::uniform4(-1.0f64..1.0),
+        ) {
+            let qa = Quaternion::new(a[0], Vector3::new(a[1], a[2], a[3])).normalized();
+            let qb = Quaternion::new(b[0], Vector3::new(b[1], b[2], b[3])).normalized();
+            prop_assert!(close(&qa.compose(&qb).to_dcm(), &(qa.to_dcm() * qb.to_dcm()), 1e-12));
+            prop_assert!(close(&qa.compose(&qa.conjugate()).to_dcm(), &Matrix3::identity(), 1e-12));
+        }
+    }
+}

@@ -1,0 +1,155 @@
+//! Identifiers: sensors on the chaser, beacon modulation frequencies, sensitivity levels.
+
+use serde::{Deserialize, Serialize};
+
+/// Index of a Northstar sensor on the chaser (0-based, as configured at boot).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct SensorId(pub u8);
+
+/// One of the 40 modulation frequencies a Northstar II demodulates (Appendix C).
+///
+/// Ids 0-19 are the "60 Hz optimized" column of Table XXV, ids 20-39 the "50 Hz
+/// optimized" column, both in the table's row order. The id, not the frequency, is what
+/// the serial protocol carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct FrequencyId(u8);
+
+/// Table XXV, 60 Hz optimized column then 50 Hz optimized column, in hertz.
+const MODULATION_FREQUENCIES_HZ: [u16; FrequencyId::COUNT] = [
+    2070, 3150, 3210, 4170, 3330, 4290, 3450, 4410, 3570, 4530, 3690, 4650, 3810, 4770, 3930, 4890,
+    4050, 5010, 2010, 3030, // 60 Hz optimized
+    3025, 3925, 3125, 4025, 3225, 4125, 3325, 4225, 3425, 4325, 3525, 4425, 3625, 4525, 2725, 4625,
+    3825, 4725, 2025, 2325, // 50 Hz optimized
+];
+
+impl FrequencyId {
+    /// Number of modulation frequencies the sensor knows (section IV.B: 40 unique).
+    pub const COUNT: usize = 40;
+
+    /// The id for a table index, if it names one of the 40 frequencies.
+    pub const fn new(index: u8) -> Option<Self> {
+        if (index as usize) < Self::COUNT {
+            Some(Self(index))
+        } else {
+            None
+        }
+    }
+
+    /// The id of a frequency in hertz, if it is in Table XXV.
+    pub fn from_hz(hz: u16) -> Option<Self> {
+        MODULATION_FREQUENCIES_HZ
+            .iter()
+            .position(|&f| f == hz)
+            .map(|i| Self(i as u8))
+    }
+
+    /// The table index (0..40).
+    pub const fn index(self) -> u8 {
+        self.0
+    }
+
+    /// The modulation frequency in hertz (Table XXV).
+    pub const fn hz(self) -> u16 {
+        MODULATION_FREQUENCIES_HZ[self.0 as usize]
+    }
+}
+
+/// The Northstar's attenuation setting (Table XI). Level 1 is the most sensitive and the
+/// least noisy (Tables XIII-XIV) and saturates first (section V.A.3); level 4 the least.
+///
+/// "Auto" is a mode of the sensor, not a level: the level in force is always one of
+/// these four and is what every report carries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum SensitivityLevel {
+    /// Sensitivity level 1.
+    L1,
+    /// Sensitivity level 2.
+    L2,
+    /// Sensitivity level 3.
+    L3,
+    /// Sensitivity level 4.
+    L4,
+}
+
+impl SensitivityLevel {
+    /// All four levels, in order.
+    pub const ALL: [SensitivityLevel; 4] = [Self::L1, Self::L2, Self::L3, Self::L4];
+
+    /// The level for its number 1-4.
+    pub const fn from_number(n: u8) -> Option<Self> {
+        match n {
+            1 => Some(Self::L1),
+            2 => Some(Self::L2),
+            3 => Some(Self::L3),
+            4 => Some(Self::L4),
+            _ => None,
+        }
+    }
+
+    /// The level's number 1-4, as the dissertation's tables name it.
+    pub const fn number(self) -> u8 {
+        self.index() as u8 + 1
+    }
+
+    /// Zero-based column index into the per-level tables (Tables XIII-XV, XIX-XXIV).
+    pub const fn index(self) -> usize {
+        match self {
+            Self::L1 => 0,
+            Self::L2 => 1,
+            Self::L3 => 2,
+            Self::L4 => 3,
+        }
+    }
+
+    /// The next less sensitive level (toward 4), if any.
+    pub const fn less_sensitive(self) -> Option<Self> {
+        Self::from_number(self.number() + 1)
+    }
+
+    /// The next more sensitive level (toward 1), if any.
+    pub const fn more_sensitive(self) -> Option<Self> {
+        Self::from_number(self.number().wrapping_sub(1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frequency_table_has_forty_unique_entries_in_range() {
+        for i in 0..FrequencyId::COUNT as u8 {
+            let id = FrequencyId::new(i).unwrap();
+            let hz = id.hz();
+            // Section IV.B: 40 unique frequencies in the 2-5 kHz band (5010 Hz is the top).
+            assert!((2000..=5010).contains(&hz), "{hz}");
+            assert_eq!(FrequencyId::from_hz(hz), Some(id), "duplicate {hz}");
+        }
+        assert_eq!(FrequencyId::new(40), None);
+        assert_eq!(FrequencyId::new(255), None);
+    }
+
+    #[test]
+    fn table_xii_frequencies_are_known() {
+        for hz in [2070, 3150, 3210, 4170, 3330] {
+            assert!(FrequencyId::from_hz(hz).is_some());
+        }
+        assert_eq!(FrequencyId::from_hz(1000), None);
+    }
+
+    #[test]
+    fn sensitivity_levels_round_trip_and_order() {
+        for (i, level) in SensitivityLevel::ALL.iter().enumerate() {
+            assert_eq!(level.index(), i);
+            assert_eq!(SensitivityLevel::from_number(level.number()), Some(*level));
+        }
+        assert_eq!(SensitivityLevel::from_number(0), None);
+        assert_eq!(SensitivityLevel::from_number(5), None);
+        assert_eq!(SensitivityLevel::L4.less_sensitive(), None);
+        assert_eq!(SensitivityLevel::L1.more_sensitive(), None);
+        assert_eq!(
+            SensitivityLevel::L2.less_sensitive(),
+            Some(SensitivityLevel::L3)
+        );
+    }
+}

@@ -1,0 +1,3 @@
+//! Ground tools: telemetry decoder, packet-definition export, telecommand builder, plots, model and calibration commands.
+
+fn main() {}
