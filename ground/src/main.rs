@@ -5,6 +5,7 @@
 
 use std::process::ExitCode;
 
+mod calibrate_cmd;
 mod model_cmd;
 
 /// One subcommand: its name, a one-line summary, and its entry point.
@@ -15,12 +16,20 @@ struct Subcommand {
     run: fn(&[String]) -> Result<(), String>,
 }
 
-const SUBCOMMANDS: &[Subcommand] = &[Subcommand {
-    name: "model",
-    summary: "evaluate the Northstar sensor model (forward and inverse)",
-    usage: model_cmd::USAGE,
-    run: model_cmd::run,
-}];
+const SUBCOMMANDS: &[Subcommand] = &[
+    Subcommand {
+        name: "model",
+        summary: "evaluate the Northstar sensor model (forward and inverse)",
+        usage: model_cmd::USAGE,
+        run: model_cmd::run,
+    },
+    Subcommand {
+        name: "calibrate",
+        summary: "simulate characterization data, fit and show unit calibration tables",
+        usage: calibrate_cmd::USAGE,
+        run: calibrate_cmd::run,
+    },
+];
 
 fn print_help() {
     println!("ground: decoder and tools for the Northstar relative-navigation system\n");

@@ -1,0 +1,1 @@
+//! PNG line charts for SIL reports and ground plots (std).
