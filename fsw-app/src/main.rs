@@ -1,3 +1,5 @@
-//! Host binary of the relative-navigation flight application: bench runs against serial devices and the SIL front door.
+//! Host binary of the relative-navigation flight application.
+mod link;
+mod serial;
 
 fn main() {}

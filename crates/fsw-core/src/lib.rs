@@ -1,2 +1,4 @@
-//! The relative-navigation application core: fixed-rate cyclic executive wiring driver, calibration, GLSDC, filter, health and telemetry (no_std).
+//! The relative-navigation application core (no_std).
 #![no_std]
+pub mod executive;
+pub mod hal;
