@@ -1,2 +1,35 @@
-//! Multi-sensor GLSDC pose (chapter VI) with Modified Rodrigues Parameters, covariance and near-field pose feedback.
+//! Multi-sensor GLSDC pose (chapter VI) with Modified Rodrigues Parameters, covariance and
+//! near-field pose feedback.
+//!
+//! - [`solve`]: Gaussian Least Squares Differential Correction of the target pose
+//!   `[X_r; σ]` from the lines of sight of any number of Northstar sensors on the chaser
+//!   (eqs 6.1-6.9 iterated by eq 5.39), with a tangent-plane residual, step guard, shadow-set
+//!   switching, distinct failure statuses, the covariance `(HᵀR⁻¹H)⁻¹` and post-fit residuals.
+//! - The solver is `no_std`, allocation-free, panic-free; capacity is fixed at compile time
+//!   ([`MAX_SENSORS`] x [`MAX_BEACONS`]).
+//!
+//! Frames (nav-types, eq 6.2): `C(σ)` maps chaser-frame components to target-frame
+//! components, so beacon `R_i` sits at `X_r + C(σ)ᵀ R_i` in the chaser frame; `A_d` maps
+//! chaser-frame components to the sensor's N frame (eq 6.1). Public API in metres and radians.
+//! Choices where the dissertation is ambiguous are listed in `docs/glsdc.md`.
 #![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+mod los;
+pub mod solver;
+pub mod types;
+
+pub use los::LineOfSight;
+pub use solver::{mrp_covariance_to_rotation_vector, mrp_to_rotation_vector_jacobian, solve};
+pub use types::{
+    ConfigError, Geometry, Observation, Pose, Residual, SensorMount, Solution, SolveStatus,
+    SolverConfig, Target,
+};
+
+/// Most sensors on the chaser.
+pub const MAX_SENSORS: usize = 4;
+/// Most beacons on the target (the Northstar tracks 2-5 beacons, section IV.B).
+pub const MAX_BEACONS: usize = 5;
+/// Most observations in one solve: every sensor sees every beacon.
+pub const MAX_OBS: usize = MAX_SENSORS * MAX_BEACONS;

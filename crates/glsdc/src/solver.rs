@@ -1,0 +1,490 @@
+//! The GLSDC iteration of chapter VI: measurement model eqs 6.1-6.3, partials eqs 6.5-6.9,
+//! weighted Gauss-Newton step eq 5.39, cost eq 6.4, covariance `(HᵀR⁻¹H)⁻¹` (section V.C).
+//!
+//! Residual: each line of sight contributes a 2-D tangent-plane residual
+//! `e = −(θ / sin θ) Tᵀ b̂`, with `T` the observation's orthonormal tangent basis at the
+//! measured `b̃` and `θ` the angle between `b̃` and the prediction `b̂`. This is the
+//! logarithmic map of `b̂` onto the tangent plane at `b̃`: `|e| = θ` exactly, so the cost is
+//! monotonic in the angular error up to 180° (no false minimum at the antipode, which a plain
+//! projection `Tᵀ(b̃ − b̂)` would have), and to first order `e = Tᵀ(b̃ − b̂)`, the dissertation's
+//! `e_i = b̃_i − b̂_i` (eq 6.4) without its singular radial component. The weight is the inverse
+//! of the 2x2 tangent covariance (eq 5.8 mapped to the unit sphere by the inverse model).
+
+use crate::types::{Geometry, Observation, Pose, Residual, Solution, SolveStatus, SolverConfig};
+use crate::{MAX_BEACONS, MAX_OBS};
+use heapless::Vec;
+use nalgebra::{Cholesky, Matrix2, Matrix2x3, Matrix3, Matrix6, Vector2, Vector3, Vector6};
+use nav_types::{skew, Mrp};
+
+/// Smallest beacon-to-head distance the model accepts, metres (a beacon on the head has no
+/// direction).
+const MIN_DISTANCE_M: f64 = 1e-9;
+/// Tolerance on the unit norm and orthonormality of an input line of sight.
+const UNIT_TOLERANCE: f64 = 1e-6;
+
+/// One observation reduced to what the iteration needs.
+#[derive(Clone, Copy, Debug)]
+struct Prepared {
+    beacon: usize,
+    /// Head position in the chaser frame.
+    head_m: Vector3<f64>,
+    /// `Tᵀ A_d`: chaser-frame vector to tangent coordinates.
+    m: Matrix2x3<f64>,
+    /// Measured direction in the chaser frame, `A_dᵀ b̃`.
+    b_chaser: Vector3<f64>,
+    /// `R⁻¹`, 2x2.
+    w: Matrix2<f64>,
+}
+
+/// Gauss-Newton quantities at one iterate.
+#[derive(Clone, Copy, Debug)]
+struct Linearization {
+    normal: Matrix6<f64>,
+    gradient: Vector6<f64>,
+    cost: f64,
+}
+
+/// `∂(C(σ)ᵀR)/∂σ` (eq 6.8 with the sign that matches `C(σ)` chaser → target of nav-types:
+/// to first order `C(σ)ᵀ R = R − 4 R × σ`). `B(σ) = (1 − σᵀσ) I + 2[σ×] + 2σσᵀ`.
+pub fn rotated_beacon_partial(sigma: &Mrp, ct_r: &Vector3<f64>) -> Matrix3<f64> {
+    let s = sigma.vector();
+    let s2 = s.norm_squared();
+    let d = (1.0 + s2) * (1.0 + s2);
+    skew(ct_r) * mrp_b_matrix(s) * (-4.0 / d)
+}
+
+/// `B(σ)` of the MRP kinematics `σ̇ = ¼ B(σ) ω`.
+pub fn mrp_b_matrix(s: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::identity() * (1.0 - s.norm_squared()) + skew(s) * 2.0 + s * s.transpose() * 2.0
+}
+
+/// Jacobian of the small-angle rotation vector `δθ` (target frame, `C(σ + δσ) ≈ (I − [δθ×])
+/// C(σ)`) with respect to `σ`: `δθ = 4 Bᵀ(σ) δσ / (1 + σᵀσ)²` (the inverse of `δσ = ¼ B δθ`).
+pub fn mrp_to_rotation_vector_jacobian(sigma: &Mrp) -> Matrix3<f64> {
+    let s = sigma.vector();
+    let s2 = s.norm_squared();
+    mrp_b_matrix(s).transpose() * (4.0 / ((1.0 + s2) * (1.0 + s2)))
+}
+
+/// Converts a `[X_r; σ]` covariance to `[X_r; δθ]` (see [`Solution::covariance`]).
+pub fn mrp_covariance_to_rotation_vector(sigma: &Mrp, p_mrp: &Matrix6<f64>) -> Matrix6<f64> {
+    let mut j = Matrix6::identity();
+    j.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&mrp_to_rotation_vector_jacobian(sigma));
+    j * p_mrp * j.transpose()
+}
+
+fn finite3(v: &Vector3<f64>) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+/// Checks and reduces the observations. Errors are the status to report.
+fn prepare(
+    geometry: &Geometry,
+    obs: &[Observation],
+) -> Result<Vec<Prepared, MAX_OBS>, SolveStatus> {
+    if obs.len() > MAX_OBS {
+        return Err(SolveStatus::InvalidInput);
+    }
+    let mut out: Vec<Prepared, MAX_OBS> = Vec::new();
+    let mut beacon_mask: u32 = 0;
+    for o in obs {
+        let sensor = geometry
+            .sensors
+            .get(o.sensor as usize)
+            .ok_or(SolveStatus::InvalidInput)?;
+        let beacon = o.beacon as usize;
+        if beacon >= geometry.target.beacons_m.len() {
+            return Err(SolveStatus::InvalidInput);
+        }
+        let los = &o.los;
+        let t = &los.tangent_basis;
+        let p = &los.tangent_covariance;
+        if !finite3(&los.unit_n)
+            || !t.iter().all(|x| x.is_finite())
+            || !p.iter().all(|x| x.is_finite())
+        {
+            return Err(SolveStatus::NonFinite);
+        }
+        // The tangent basis must be orthonormal and perpendicular to the direction.
+        let basis_ok = (los.unit_n.norm() - 1.0).abs() < UNIT_TOLERANCE
+            && (t.transpose() * t - Matrix2::identity()).abs().max() < UNIT_TOLERANCE
+            && (t.transpose() * los.unit_n).abs().max() < UNIT_TOLERANCE;
+        if !basis_ok {
+            return Err(SolveStatus::InvalidInput);
+        }
+        // Symmetric positive definite covariance.
+        let sym = 0.5 * (p + p.transpose());
+        let det = sym.determinant();
+        if !(sym[(0, 0)] > 0.0 && det > 0.0)
+            || (p - p.transpose()).abs().max() > 1e-9 * sym.abs().max()
+        {
+            return Err(SolveStatus::InvalidInput);
+        }
+        let w = sym.try_inverse().ok_or(SolveStatus::InvalidInput)?;
+        if !w.iter().all(|x| x.is_finite()) {
+            return Err(SolveStatus::NonFinite);
+        }
+        let a = &sensor.attitude_chaser_to_sensor;
+        let prepared = Prepared {
+            beacon,
+            head_m: sensor.head_position_chaser_m(),
+            m: t.transpose() * a,
+            b_chaser: a.transpose() * los.unit_n,
+            w,
+        };
+        if !finite3(&prepared.head_m) || !prepared.m.iter().all(|x| x.is_finite()) {
+            return Err(SolveStatus::NonFinite);
+        }
+        beacon_mask |= 1 << beacon.min(31);
+        // Capacity was checked above; push cannot fail.
+        out.push(prepared).map_err(|_| SolveStatus::InvalidInput)?;
+    }
+    // Two equations per line of sight, six unknowns; and a pose needs three non-collinear
+    // points: two beacons leave the rotation about their line unobservable.
+    if out.len() < 3 || beacon_mask.count_ones() < 3 {
+        return Err(SolveStatus::TooFewObservations);
+    }
+    Ok(out)
+}
+
+/// `C(σ)ᵀ R_i` and its σ-partial for every beacon.
+fn rotated_beacons(
+    geometry: &Geometry,
+    pose: &Pose,
+) -> ([Vector3<f64>; MAX_BEACONS], [Matrix3<f64>; MAX_BEACONS]) {
+    let ct = pose.attitude.to_dcm().transpose();
+    let mut r = [Vector3::zeros(); MAX_BEACONS];
+    let mut d = [Matrix3::zeros(); MAX_BEACONS];
+    for ((ri, di), b) in r
+        .iter_mut()
+        .zip(d.iter_mut())
+        .zip(geometry.target.beacons_m.iter())
+    {
+        *ri = ct * b;
+        *di = rotated_beacon_partial(&pose.attitude, ri);
+    }
+    (r, d)
+}
+
+/// Per-observation prediction: the residual `e` (log map, see the module doc), the tangent
+/// Jacobian `∂h/∂[X_r; σ]` (2x6), and the predicted chaser-frame direction.
+struct Predicted {
+    e: Vector2<f64>,
+    jac: nalgebra::Matrix2x6<f64>,
+    b_hat_chaser: Vector3<f64>,
+}
+
+fn predict(
+    p: &Prepared,
+    position_m: &Vector3<f64>,
+    ct_r: &Vector3<f64>,
+    d: &Matrix3<f64>,
+) -> Option<Predicted> {
+    let rel = position_m + ct_r - p.head_m; // eq 6.2 numerator, from the head
+    let r = rel.norm(); // eq 6.3
+    if !(r > MIN_DISTANCE_M) || !r.is_finite() {
+        return None;
+    }
+    let r_hat = rel / r;
+    let p_t = p.m * r_hat; // Tᵀ b̂, the projection on the tangent plane
+    let sin_t = p_t.norm();
+    let cos_t = p.b_chaser.dot(&r_hat);
+    let theta = libm::atan2(sin_t, cos_t);
+    // Log map and its exact derivative with respect to r̂ (|Tᵀb̂|² + (b̃·b̂)² = 1):
+    // e = −θ u, u = Tᵀb̂/|Tᵀb̂|, dθ = cos θ uᵀ dp − sin θ b̃ᵀ dr̂,
+    // du = (I − uuᵀ) dp / sin θ, dp = Tᵀ A_d dr̂.
+    let (e, q) = if sin_t > 1e-12 {
+        let u = p_t / sin_t;
+        let ut_m = u.transpose() * p.m;
+        let q = u * (ut_m * cos_t - p.b_chaser.transpose() * sin_t)
+            + (p.m - u * ut_m) * (theta / sin_t);
+        (-u * theta, q)
+    } else {
+        // θ = 0 (or π, where the direction of the error is undefined): first order.
+        (-p_t, p.m)
+    };
+    // eq 6.5: ∂r̂/∂X_r = (I − r̂r̂ᵀ)/r; eq 6.7: chain with eq 6.8.
+    let g = (q - (q * r_hat) * r_hat.transpose()) / r;
+    let mut jac = nalgebra::Matrix2x6::zeros();
+    jac.fixed_view_mut::<2, 3>(0, 0).copy_from(&g);
+    jac.fixed_view_mut::<2, 3>(0, 3).copy_from(&(g * d));
+    Some(Predicted {
+        e,
+        jac,
+        b_hat_chaser: r_hat,
+    })
+}
+
+fn linearize(geometry: &Geometry, prepared: &[Prepared], pose: &Pose) -> Option<Linearization> {
+    let (ct_r, d) = rotated_beacons(geometry, pose);
+    let mut normal = Matrix6::zeros();
+    let mut gradient = Vector6::zeros();
+    let mut cost = 0.0;
+    for p in prepared {
+        let pr = predict(p, &pose.position_m, ct_r.get(p.beacon)?, d.get(p.beacon)?)?;
+        let jtw = pr.jac.transpose() * p.w;
+        normal += jtw * pr.jac;
+        gradient += jtw * pr.e;
+        cost += 0.5 * pr.e.dot(&(p.w * pr.e)); // eq 6.4
+    }
+    if !cost.is_finite() || !normal.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    Some(Linearization {
+        normal,
+        gradient,
+        cost,
+    })
+}
+
+/// Jacobi-scaled Cholesky of the normal matrix: `N = S⁻¹ (L Lᵀ) S⁻¹`, `S = diag(1/√N_jj)`.
+/// Returns the factor, the scaling and the reciprocal condition estimate
+/// `(min L_jj / max L_jj)²` of the scaled matrix.
+fn factor(normal: &Matrix6<f64>) -> Option<(Cholesky<f64, nalgebra::Const<6>>, Vector6<f64>, f64)> {
+    let mut s = Vector6::zeros();
+    for j in 0..6 {
+        let njj = normal[(j, j)];
+        if !(njj > 0.0) || !njj.is_finite() {
+            return None;
+        }
+        s[j] = 1.0 / libm::sqrt(njj);
+    }
+    let scaled = Matrix6::from_fn(|i, j| normal[(i, j)] * s[i] * s[j]);
+    let chol = Cholesky::new(scaled)?;
+    let l = chol.l_dirty();
+    let mut lo = f64::INFINITY;
+    let mut hi = 0.0f64;
+    for j in 0..6 {
+        let v = l[(j, j)];
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    let rcond = if hi > 0.0 { (lo / hi) * (lo / hi) } else { 0.0 };
+    Some((chol, s, rcond))
+}
+
+fn covariance_from(chol: &Cholesky<f64, nalgebra::Const<6>>, s: &Vector6<f64>) -> Matrix6<f64> {
+    let inv = chol.inverse();
+    Matrix6::from_fn(|i, j| inv[(i, j)] * s[i] * s[j])
+}
+
+fn apply_step(pose: &Pose, dx: &Vector6<f64>, alpha: f64) -> Pose {
+    let dp = Vector3::new(dx[0], dx[1], dx[2]) * alpha;
+    let ds = Vector3::new(dx[3], dx[4], dx[5]) * alpha;
+    // Shadow-set switch: keep |σ| ≤ 1 so the MRP stays far from its 360° singularity.
+    Pose::new(
+        pose.position_m + dp,
+        Mrp(pose.attitude.vector() + ds).canonical(),
+    )
+}
+
+fn pinhole_project(u: &Vector3<f64>, h: f64) -> Option<[f64; 2]> {
+    // eq 4.1 inverted: X = H u_x / u_z, Y = H u_y / u_z; only in front of the sensor.
+    if u.z > 1e-6 {
+        Some([h * u.x / u.z, h * u.y / u.z])
+    } else {
+        None
+    }
+}
+
+fn residuals(
+    geometry: &Geometry,
+    obs: &[Observation],
+    prepared: &[Prepared],
+    pose: &Pose,
+) -> Vec<Residual, MAX_OBS> {
+    let (ct_r, d) = rotated_beacons(geometry, pose);
+    let mut out = Vec::new();
+    for (o, p) in obs.iter().zip(prepared.iter()) {
+        let (Some(c), Some(dd), Some(sensor)) = (
+            ct_r.get(p.beacon),
+            d.get(p.beacon),
+            geometry.sensors.get(o.sensor as usize),
+        ) else {
+            continue;
+        };
+        let Some(pr) = predict(p, &pose.position_m, c, dd) else {
+            continue;
+        };
+        let b_hat_n = sensor.attitude_chaser_to_sensor * pr.b_hat_chaser;
+        let raw = match (
+            pinhole_project(&o.los.unit_n, sensor.pinhole_h_raw),
+            pinhole_project(&b_hat_n, sensor.pinhole_h_raw),
+        ) {
+            (Some(m), Some(h)) => Some([m[0] - h[0], m[1] - h[1]]),
+            _ => None,
+        };
+        let _ = out.push(Residual {
+            sensor: o.sensor,
+            beacon: o.beacon,
+            tangent_rad: pr.e,
+            raw,
+            normalized_sq: pr.e.dot(&(p.w * pr.e)),
+        });
+    }
+    out
+}
+
+fn failed(pose: Pose, status: SolveStatus, iterations: u8, cost: f64) -> Solution {
+    Solution {
+        pose,
+        covariance: Matrix6::zeros(),
+        covariance_mrp: Matrix6::zeros(),
+        status,
+        iterations,
+        cost,
+        rcond: 0.0,
+        residuals: Vec::new(),
+    }
+}
+
+/// Solves the pose by GLSDC (chapter VI): iterates eq 5.39 from `initial` with a step guard
+/// (MRP and position step limits, then halving until the cost eq 6.4 does not increase).
+///
+/// Never panics; every failure is a [`SolveStatus`]. On failure the pose is the last valid
+/// iterate (or `initial`) and the covariance is zero.
+pub fn solve(
+    geometry: &Geometry,
+    observations: &[Observation],
+    initial: &Pose,
+    config: &SolverConfig,
+) -> Solution {
+    let start = Pose::new(initial.position_m, initial.attitude.canonical());
+    if config.validate().is_err() {
+        return failed(start, SolveStatus::InvalidInput, 0, f64::INFINITY);
+    }
+    if !finite3(&start.position_m) || !finite3(start.attitude.vector()) {
+        return failed(start, SolveStatus::NonFinite, 0, f64::INFINITY);
+    }
+    let prepared = match prepare(geometry, observations) {
+        Ok(p) => p,
+        Err(status) => return failed(start, status, 0, f64::INFINITY),
+    };
+    let Some(mut lin) = linearize(geometry, &prepared, &start) else {
+        return failed(start, SolveStatus::NonFinite, 0, f64::INFINITY);
+    };
+    let mut pose = start;
+    let mut status = SolveStatus::MaxIterations;
+    let mut iterations = 0u8;
+    while iterations < config.max_iterations {
+        iterations += 1;
+        let Some((chol, s, rcond)) = factor(&lin.normal) else {
+            return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
+        };
+        if !(rcond >= config.min_rcond) {
+            return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
+        }
+        // eq 5.39: Δx = (HᵀR⁻¹H)⁻¹ HᵀR⁻¹ Δy, solved in the scaled variables.
+        let scaled_g = lin.gradient.component_mul(&s);
+        let dx = chol.solve(&scaled_g).component_mul(&s);
+        if !dx.iter().all(|x| x.is_finite()) {
+            return failed(pose, SolveStatus::NonFinite, iterations, lin.cost);
+        }
+        let dp = Vector3::new(dx[0], dx[1], dx[2]).norm();
+        let ds = Vector3::new(dx[3], dx[4], dx[5]).norm();
+        let range = pose.position_m.norm();
+        let converged = ds <= config.tolerance && dp <= config.tolerance * range.max(1e-3);
+        // Step guard, part 1: limit the step length.
+        let mut alpha = 1.0f64;
+        if ds > config.max_mrp_step {
+            alpha = alpha.min(config.max_mrp_step / ds);
+        }
+        let max_dp = config.max_position_step_ratio * range.max(1e-2);
+        if dp > max_dp {
+            alpha = alpha.min(max_dp / dp);
+        }
+        // Step guard, part 2: halve until the cost does not increase.
+        let mut accepted = None;
+        for _ in 0..=config.max_halvings {
+            let trial = apply_step(&pose, &dx, alpha);
+            if let Some(l) = linearize(geometry, &prepared, &trial) {
+                if l.cost <= lin.cost * (1.0 + 1e-12) + f64::MIN_POSITIVE {
+                    accepted = Some((trial, l));
+                    break;
+                }
+            }
+            alpha *= 0.5;
+        }
+        match accepted {
+            Some((trial, l)) => {
+                pose = trial;
+                lin = l;
+            }
+            None if converged => {
+                status = SolveStatus::Converged;
+                break;
+            }
+            None => return failed(pose, SolveStatus::Diverged, iterations, lin.cost),
+        }
+        if !(pose.position_m.norm() <= config.max_range_m) {
+            return failed(pose, SolveStatus::Diverged, iterations, lin.cost);
+        }
+        if converged {
+            status = SolveStatus::Converged;
+            break;
+        }
+    }
+    // Covariance (HᵀR⁻¹H)⁻¹ at the final iterate (section V.C).
+    let Some((chol, s, rcond)) = factor(&lin.normal) else {
+        return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
+    };
+    if !(rcond >= config.min_rcond) {
+        return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
+    }
+    let covariance_mrp = covariance_from(&chol, &s);
+    let covariance = mrp_covariance_to_rotation_vector(&pose.attitude, &covariance_mrp);
+    let residuals = residuals(geometry, observations, &prepared, &pose);
+    Solution {
+        pose,
+        covariance,
+        covariance_mrp,
+        status,
+        iterations,
+        cost: lin.cost,
+        rcond,
+        residuals,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn beacon_partial_matches_finite_difference() {
+        let sigma = Mrp(Vector3::new(0.2, -0.3, 0.15));
+        let r = Vector3::new(0.05, -0.02, 0.1);
+        let f = |s: &Vector3<f64>| Mrp(*s).to_dcm().transpose() * r;
+        let analytic = rotated_beacon_partial(&sigma, &f(sigma.vector()));
+        let h = 1e-6;
+        for k in 0..3 {
+            let mut sp = *sigma.vector();
+            let mut sm = sp;
+            sp[k] += h;
+            sm[k] -= h;
+            let col = (f(&sp) - f(&sm)) / (2.0 * h);
+            assert!((col - analytic.column(k)).norm() < 1e-9, "column {k}");
+        }
+    }
+
+    #[test]
+    fn rotation_vector_jacobian_matches_dcm_perturbation() {
+        let sigma = Mrp(Vector3::new(-0.4, 0.1, 0.3));
+        let ds = Vector3::new(1e-7, -2e-7, 1.5e-7);
+        let c0 = sigma.to_dcm();
+        let c1 = Mrp(sigma.vector() + ds).to_dcm();
+        // C1 C0ᵀ ≈ I − [δθ×]
+        let e = c1 * c0.transpose();
+        let dtheta = Vector3::new(
+            e[(1, 2)] - e[(2, 1)],
+            e[(2, 0)] - e[(0, 2)],
+            e[(0, 1)] - e[(1, 0)],
+        ) * 0.5;
+        let predicted = mrp_to_rotation_vector_jacobian(&sigma) * ds;
+        assert!(
+            (dtheta - predicted).norm() < 1e-12,
+            "{dtheta} vs {predicted}"
+        );
+    }
+}

@@ -1,0 +1,308 @@
+//! Inputs and outputs of the solver: geometry, observations, configuration, solution.
+
+use crate::{LineOfSight, MAX_BEACONS, MAX_OBS, MAX_SENSORS};
+use heapless::Vec;
+use nalgebra::{Matrix3, Matrix6, Vector2, Vector3};
+use nav_types::Mrp;
+use serde::{Deserialize, Serialize};
+
+/// Why a geometry or configuration was rejected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigError {
+    /// A number is NaN or infinite.
+    NonFinite,
+    /// A sensor attitude matrix is not a proper rotation (orthonormal, det +1, to 1e-9).
+    NotARotation,
+    /// More sensors or beacons than the compile-time capacity.
+    Capacity,
+    /// A configuration value is outside its allowed range (named).
+    OutOfRange(&'static str),
+}
+
+/// One Northstar sensor on the chaser.
+///
+/// `position_m` is `X_d`, the origin of the sensor's N frame in chaser-frame components
+/// (eq 6.2); `attitude_chaser_to_sensor` is `A_d`, mapping chaser-frame components to N-frame
+/// components (eq 6.1); `head_offset_m` is the optical head `d_N` in the N frame (eq 5.27,
+/// `CalibrationTable::head_position_m`), so every line of sight starts at
+/// [`SensorMount::head_position_chaser_m`] `= X_d + A_dᵀ d_N`. `pinhole_h_raw` is the
+/// pin-hole constant H (Table XVI) used only to express post-fit residuals in raw units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorMount {
+    /// `X_d`, chaser frame, metres.
+    pub position_m: Vector3<f64>,
+    /// `A_d`, chaser-frame to sensor N-frame components.
+    pub attitude_chaser_to_sensor: Matrix3<f64>,
+    /// `d_N`, sensor N frame, metres.
+    pub head_offset_m: Vector3<f64>,
+    /// Pin-hole H of Table XVI, raw units per unit of tan(angle).
+    pub pinhole_h_raw: f64,
+}
+
+impl SensorMount {
+    /// A validated mount: finite numbers, `A_d` a proper rotation, `H > 0`.
+    pub fn new(
+        position_m: Vector3<f64>,
+        attitude_chaser_to_sensor: Matrix3<f64>,
+        head_offset_m: Vector3<f64>,
+        pinhole_h_raw: f64,
+    ) -> Result<Self, ConfigError> {
+        let m = Self {
+            position_m,
+            attitude_chaser_to_sensor,
+            head_offset_m,
+            pinhole_h_raw,
+        };
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// Checks the invariants of [`SensorMount::new`].
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let a = &self.attitude_chaser_to_sensor;
+        let finite = self.position_m.iter().all(|v| v.is_finite())
+            && a.iter().all(|v| v.is_finite())
+            && self.head_offset_m.iter().all(|v| v.is_finite())
+            && self.pinhole_h_raw.is_finite();
+        if !finite {
+            return Err(ConfigError::NonFinite);
+        }
+        if (a * a.transpose() - Matrix3::identity()).abs().max() > 1e-9
+            || (a.determinant() - 1.0).abs() > 1e-9
+        {
+            return Err(ConfigError::NotARotation);
+        }
+        if self.pinhole_h_raw <= 0.0 {
+            return Err(ConfigError::OutOfRange("pinhole_h_raw"));
+        }
+        Ok(())
+    }
+
+    /// Chaser-frame position of the optical head, `X_d + A_dᵀ d_N` (eq 5.27 moved to the
+    /// chaser frame): where the measured lines of sight start.
+    pub fn head_position_chaser_m(&self) -> Vector3<f64> {
+        self.position_m + self.attitude_chaser_to_sensor.transpose() * self.head_offset_m
+    }
+}
+
+/// The target's beacons `R_i` in the target frame, metres (eqs 6.10-6.14 for the case study).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Target {
+    /// Beacon positions; the index is the beacon index used by [`Observation::beacon`].
+    pub beacons_m: Vec<Vector3<f64>, MAX_BEACONS>,
+}
+
+impl Target {
+    /// A validated target (finite positions, at most [`MAX_BEACONS`]).
+    pub fn new(beacons_m: &[Vector3<f64>]) -> Result<Self, ConfigError> {
+        let mut v = Vec::new();
+        for b in beacons_m {
+            if !b.iter().all(|x| x.is_finite()) {
+                return Err(ConfigError::NonFinite);
+            }
+            v.push(*b).map_err(|_| ConfigError::Capacity)?;
+        }
+        Ok(Self { beacons_m: v })
+    }
+}
+
+/// Everything known and fixed: the sensors on the chaser and the beacons on the target.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Geometry {
+    /// Sensors; the index is [`Observation::sensor`].
+    pub sensors: Vec<SensorMount, MAX_SENSORS>,
+    /// The target's beacons.
+    pub target: Target,
+}
+
+impl Geometry {
+    /// A validated geometry.
+    pub fn new(sensors: &[SensorMount], target: Target) -> Result<Self, ConfigError> {
+        let mut v = Vec::new();
+        for s in sensors {
+            s.validate()?;
+            v.push(*s).map_err(|_| ConfigError::Capacity)?;
+        }
+        Ok(Self { sensors: v, target })
+    }
+}
+
+/// One measured line of sight: sensor `sensor` saw beacon `beacon` along `los`
+/// (N-frame unit vector from the head, with its tangent-plane covariance).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// Index into [`Geometry::sensors`].
+    pub sensor: u8,
+    /// Index into [`Target::beacons_m`].
+    pub beacon: u8,
+    /// The calibrated line of sight (the output of `northstar_model::inverse`).
+    pub los: LineOfSight,
+}
+
+/// Target pose relative to the chaser: `X_r` (chaser frame, metres) and `σ` with
+/// `C(σ)` chaser → target (eqs 6.2-6.3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    /// `X_r`, target-frame origin in chaser-frame components, metres.
+    pub position_m: Vector3<f64>,
+    /// `σ`, chaser → target.
+    pub attitude: Mrp,
+}
+
+impl Pose {
+    /// Builds a pose.
+    pub fn new(position_m: Vector3<f64>, attitude: Mrp) -> Self {
+        Self {
+            position_m,
+            attitude,
+        }
+    }
+
+    /// Chaser-frame position of beacon `r_target_m` (target frame): `X_r + C(σ)ᵀ R_i` (eq 6.2).
+    pub fn beacon_in_chaser_m(&self, r_target_m: &Vector3<f64>) -> Vector3<f64> {
+        self.position_m + self.attitude.to_dcm().transpose() * r_target_m
+    }
+}
+
+/// Solver tuning. Plain data; check with [`SolverConfig::validate`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverConfig {
+    /// Iteration limit of eq 5.39.
+    pub max_iterations: u8,
+    /// Convergence: stop when `|Δσ| ≤ tol` and `|ΔX_r| ≤ tol · max(|X_r|, 1 mm)`.
+    pub tolerance: f64,
+    /// Step guard: the largest MRP change accepted in one iteration (the whole step is scaled).
+    pub max_mrp_step: f64,
+    /// Step guard: the largest position change in one iteration, as a multiple of
+    /// `max(|X_r|, 1 cm)`.
+    pub max_position_step_ratio: f64,
+    /// Step guard: halvings of a step that does not lower the cost before giving up.
+    pub max_halvings: u8,
+    /// Divergence: an iterate farther than this from the chaser, metres.
+    pub max_range_m: f64,
+    /// Ill-conditioning: smallest accepted reciprocal condition estimate of the
+    /// Jacobi-scaled normal matrix `HᵀR⁻¹H` (see `docs/glsdc.md`).
+    pub min_rcond: f64,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        Self {
+            max_iterations: 50,
+            tolerance: 1e-10,
+            max_mrp_step: 0.5,
+            max_position_step_ratio: 10.0,
+            max_halvings: 20,
+            max_range_m: 100.0,
+            min_rcond: 1e-13,
+        }
+    }
+}
+
+impl SolverConfig {
+    /// Checks every field is finite and in range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let f = [
+            self.tolerance,
+            self.max_mrp_step,
+            self.max_position_step_ratio,
+            self.max_range_m,
+            self.min_rcond,
+        ];
+        if !f.iter().all(|v| v.is_finite()) {
+            return Err(ConfigError::NonFinite);
+        }
+        if self.max_iterations == 0 {
+            return Err(ConfigError::OutOfRange("max_iterations"));
+        }
+        if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return Err(ConfigError::OutOfRange("tolerance"));
+        }
+        if self.max_mrp_step <= 0.0 {
+            return Err(ConfigError::OutOfRange("max_mrp_step"));
+        }
+        if self.max_position_step_ratio <= 0.0 {
+            return Err(ConfigError::OutOfRange("max_position_step_ratio"));
+        }
+        if self.max_range_m <= 0.0 {
+            return Err(ConfigError::OutOfRange("max_range_m"));
+        }
+        if !(self.min_rcond > 0.0 && self.min_rcond < 1.0) {
+            return Err(ConfigError::OutOfRange("min_rcond"));
+        }
+        Ok(())
+    }
+}
+
+/// How a solve ended. Only [`SolveStatus::Converged`] (and, with care,
+/// [`SolveStatus::MaxIterations`]) carry a usable pose and covariance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolveStatus {
+    /// The step met the tolerance.
+    Converged,
+    /// The iteration limit was reached first; pose and covariance are the last iterate's.
+    MaxIterations,
+    /// The iterate left the valid domain (beyond `max_range_m`, a beacon on a sensor head)
+    /// or no fraction of the Gauss-Newton step lowered the cost.
+    Diverged,
+    /// The normal matrix `HᵀR⁻¹H` is singular or nearly so (degenerate geometry, e.g.
+    /// collinear beacons): the pose is not observable.
+    IllConditioned,
+    /// Fewer than three observations or fewer than three distinct beacons.
+    TooFewObservations,
+    /// A non-finite number in the inputs or during the iteration.
+    NonFinite,
+    /// Bad input: an observation references a missing sensor or beacon, a covariance is
+    /// not positive definite, a line of sight is not a unit vector, more than
+    /// [`MAX_OBS`] observations, or an invalid configuration.
+    InvalidInput,
+}
+
+impl SolveStatus {
+    /// True when the pose and covariance may be used by the filter.
+    pub fn is_usable(&self) -> bool {
+        matches!(self, SolveStatus::Converged)
+    }
+}
+
+/// Post-fit residual of one observation, for the health monitor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Residual {
+    /// Sensor index.
+    pub sensor: u8,
+    /// Beacon index.
+    pub beacon: u8,
+    /// Measured minus predicted direction in the observation's tangent basis, radians.
+    pub tangent_rad: Vector2<f64>,
+    /// The same residual in raw Northstar X, Y units through the pin-hole model
+    /// (eq 4.1 with H of Table XVI): `H·(b̃x/b̃z − b̂x/b̂z, b̃y/b̃z − b̂y/b̂z)`;
+    /// `None` when either direction is not in front of the sensor.
+    pub raw: Option<[f64; 2]>,
+    /// Squared Mahalanobis norm `eᵀ R⁻¹ e` (chi-square with 2 dof for a correct model).
+    pub normalized_sq: f64,
+}
+
+/// The result of [`crate::solve`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Solution {
+    /// The final iterate (σ canonical, `|σ| ≤ 1`).
+    pub pose: Pose,
+    /// 6x6 covariance `(HᵀR⁻¹H)⁻¹` of the error `[X̂_r − X_r (m); δθ (rad)]`, where `δθ` is
+    /// the small-angle rotation vector in target-frame components with
+    /// `C(σ̂) ≈ (I − [δθ×]) C_true`. Equivalently, the covariance of the MEKF error state
+    /// `[X_r − X̂_r; δθ']` with `C_true ≈ (I − [δθ'×]) C(σ̂)` (both signs flip together).
+    /// Zero when the status has no covariance (not invertible).
+    pub covariance: Matrix6<f64>,
+    /// The same covariance in the solved parameters `[X_r; σ]` (MRP).
+    pub covariance_mrp: Matrix6<f64>,
+    /// How the solve ended.
+    pub status: SolveStatus,
+    /// Iterations of eq 5.39 performed.
+    pub iterations: u8,
+    /// Final cost `J = ½ Σ eᵀ R⁻¹ e` (eq 6.4).
+    pub cost: f64,
+    /// Reciprocal condition estimate of the last scaled normal matrix.
+    pub rcond: f64,
+    /// Post-fit residuals, in the order of the observations.
+    pub residuals: Vec<Residual, MAX_OBS>,
+}

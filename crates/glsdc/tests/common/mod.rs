@@ -1,0 +1,187 @@
+//! Shared test fixtures: the case-study geometry (section VI.B, SPEC.md section 4), synthetic
+//! lines of sight with known noise, a tiny deterministic normal generator, error metrics.
+#![allow(dead_code)]
+
+use glsdc::{Geometry, LineOfSight, Observation, Pose, SensorMount, Target};
+use nalgebra::{Matrix2, Matrix3, Matrix3x2, Vector3, Vector6};
+use nav_types::units::inches_to_metres;
+use nav_types::Mrp;
+
+/// Pin-hole H of Table XVI, level 1.
+pub const H_LEVEL1: f64 = 17645.0;
+
+pub fn inch3(x: f64, y: f64, z: f64) -> Vector3<f64> {
+    Vector3::new(
+        inches_to_metres(x),
+        inches_to_metres(y),
+        inches_to_metres(z),
+    )
+}
+
+/// Beacons of eqs 6.10-6.14.
+pub fn case_study_beacons() -> [Vector3<f64>; 5] {
+    [
+        inch3(0.0, 0.0, -5.0),
+        inch3(-2.5, 0.0, 0.0),
+        inch3(2.5, 0.0, 0.0),
+        inch3(0.0, 2.5, 0.0),
+        inch3(0.0, -2.5, 0.0),
+    ]
+}
+
+/// Two sensors at X_d = [±5 0 0] in, A_d = I (section VI.B), heads at `head_offset_m`.
+pub fn case_study_geometry(head_offset_m: Vector3<f64>) -> Geometry {
+    let s1 = SensorMount::new(
+        inch3(5.0, 0.0, 0.0),
+        Matrix3::identity(),
+        head_offset_m,
+        H_LEVEL1,
+    )
+    .unwrap();
+    let s2 = SensorMount::new(
+        inch3(-5.0, 0.0, 0.0),
+        Matrix3::identity(),
+        head_offset_m,
+        H_LEVEL1,
+    )
+    .unwrap();
+    Geometry::new(&[s1, s2], Target::new(&case_study_beacons()).unwrap()).unwrap()
+}
+
+/// The case-study GLSDC start: [0.1 0.1 0.1] in, σ = 0.
+pub fn case_study_start() -> Pose {
+    Pose::new(inch3(0.1, 0.1, 0.1), Mrp::identity())
+}
+
+/// An orthonormal tangent basis at the unit vector `u`.
+pub fn tangent_basis(u: &Vector3<f64>) -> Matrix3x2<f64> {
+    let a = if u.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let t1 = a.cross(u).normalize();
+    let t2 = u.cross(&t1);
+    Matrix3x2::from_columns(&[t1, t2])
+}
+
+/// True N-frame direction from sensor `s`'s head to beacon `b` at pose `truth`.
+pub fn true_direction(g: &Geometry, truth: &Pose, s: usize, b: usize) -> Vector3<f64> {
+    let m = &g.sensors[s];
+    let rel = truth.beacon_in_chaser_m(&g.target.beacons_m[b]) - m.head_position_chaser_m();
+    m.attitude_chaser_to_sensor * rel.normalize()
+}
+
+/// A measured line of sight: the true direction moved by `delta` (tangent coordinates in
+/// the basis at the truth, radians) along the great circle; covariance `cov`.
+pub fn perturbed_los(u: &Vector3<f64>, delta: [f64; 2], cov: Matrix2<f64>) -> LineOfSight {
+    let t = tangent_basis(u);
+    let d = t * nalgebra::Vector2::new(delta[0], delta[1]);
+    let a = d.norm();
+    let m = if a > 0.0 {
+        *u * a.cos() + d * (a.sin() / a)
+    } else {
+        *u
+    };
+    // Carry the basis over to the measured direction (Gram-Schmidt, an O(angle) rotation).
+    let t1 = (t.column(0) - m * m.dot(&t.column(0))).normalize();
+    let t2 = m.cross(&t1);
+    LineOfSight {
+        unit_n: m,
+        tangent_basis: Matrix3x2::from_columns(&[t1, t2]),
+        tangent_covariance: cov,
+        iterations: 0,
+    }
+}
+
+/// Every sensor sees every beacon, noise from `noise` (standard normals), covariance `cov`.
+pub fn observations(
+    g: &Geometry,
+    truth: &Pose,
+    cov: Matrix2<f64>,
+    mut noise: impl FnMut() -> [f64; 2],
+) -> Vec<Observation> {
+    let l = cov.cholesky().unwrap().l();
+    let mut out = Vec::new();
+    for s in 0..g.sensors.len() {
+        for b in 0..g.target.beacons_m.len() {
+            let n = noise();
+            let d = l * nalgebra::Vector2::new(n[0], n[1]);
+            out.push(Observation {
+                sensor: s as u8,
+                beacon: b as u8,
+                los: perturbed_los(&true_direction(g, truth, s, b), [d[0], d[1]], cov),
+            });
+        }
+    }
+    out
+}
+
+/// SplitMix64 + Box-Muller: a tiny deterministic standard-normal generator.
+pub struct Normal {
+    state: u64,
+    spare: Option<f64>,
+}
+
+impl Normal {
+    pub fn new(seed: u64) -> Self {
+        Self {
+            state: seed,
+            spare: None,
+        }
+    }
+    fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    pub fn sample(&mut self) -> f64 {
+        if let Some(s) = self.spare.take() {
+            return s;
+        }
+        let (u1, u2) = (self.uniform(), self.uniform());
+        let r = (-2.0 * u1.ln()).sqrt();
+        let a = 2.0 * std::f64::consts::PI * u2;
+        self.spare = Some(r * a.sin());
+        r * a.cos()
+    }
+    pub fn pair(&mut self) -> [f64; 2] {
+        [self.sample(), self.sample()]
+    }
+}
+
+/// Estimation error `[X̂ − X; δθ]` with `C_est = exp(−[δθ×]) C_true` (the covariance's
+/// convention), exact up to 180°.
+pub fn pose_error(est: &Pose, truth: &Pose) -> Vector6<f64> {
+    let e = est.attitude.to_dcm() * truth.attitude.to_dcm().transpose();
+    // (Eᵀ − E)/2 = sin φ [k×]
+    let a = (e.transpose() - e) * 0.5;
+    let s = Vector3::new(a[(2, 1)], a[(0, 2)], a[(1, 0)]);
+    let phi = attitude_error_rad(est, truth);
+    let sn = s.norm();
+    let dtheta = if sn > 1e-300 {
+        s * (phi / sn)
+    } else {
+        Vector3::zeros()
+    };
+    let dp = est.position_m - truth.position_m;
+    Vector6::new(dp.x, dp.y, dp.z, dtheta.x, dtheta.y, dtheta.z)
+}
+
+/// Angle of the attitude error, radians.
+pub fn attitude_error_rad(est: &Pose, truth: &Pose) -> f64 {
+    let e = truth.attitude.to_dcm() * est.attitude.to_dcm().transpose();
+    let c = ((e.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
+    c.acos()
+}
+
+/// Wilson-Hilferty quantile of chi-square with `k` dof at standard-normal quantile `z`.
+pub fn chi2_quantile(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
