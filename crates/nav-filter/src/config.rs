@@ -1,0 +1,314 @@
+//! Filter configuration: plain serde data checked by [`FilterConfig::validate`].
+//!
+//! Every field carries its unit in its name. [`FilterConfig::default`] is a docking
+//! configuration (50 Hz step, LEO mean motion, small process noise, a 99.9 % gate) that the
+//! Monte Carlo tests use; missions override it from their configuration file.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A signed chaser body axis, used to say which chaser axis points along an LVLH axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SignedAxis {
+    /// Chaser +X.
+    PlusX,
+    /// Chaser −X.
+    MinusX,
+    /// Chaser +Y.
+    PlusY,
+    /// Chaser −Y.
+    MinusY,
+    /// Chaser +Z.
+    PlusZ,
+    /// Chaser −Z.
+    MinusZ,
+}
+
+impl SignedAxis {
+    /// The axis as a unit vector in chaser components.
+    pub fn unit(self) -> Vector3<f64> {
+        match self {
+            Self::PlusX => Vector3::x(),
+            Self::MinusX => -Vector3::x(),
+            Self::PlusY => Vector3::y(),
+            Self::MinusY => -Vector3::y(),
+            Self::PlusZ => Vector3::z(),
+            Self::MinusZ => -Vector3::z(),
+        }
+    }
+}
+
+/// How the chaser body axes sit in the chaser's LVLH (Hill) frame while it holds its nominal
+/// docking attitude. The orbit normal is `radial × along_track`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LvlhAxes {
+    /// Chaser axis along the radial direction (away from the Earth).
+    pub radial: SignedAxis,
+    /// Chaser axis along the orbital velocity direction.
+    pub along_track: SignedAxis,
+}
+
+impl LvlhAxes {
+    /// The chaser axes equal the Hill axes (x radial, y along-track, z orbit normal).
+    pub const IDENTITY: Self = Self {
+        radial: SignedAxis::PlusX,
+        along_track: SignedAxis::PlusY,
+    };
+
+    /// `C_LC`: maps chaser components to LVLH (Hill) components; `None` if the two axes are
+    /// not perpendicular.
+    pub fn chaser_to_lvlh(&self) -> Option<Matrix3<f64>> {
+        let r = self.radial.unit();
+        let a = self.along_track.unit();
+        if r.dot(&a) != 0.0 {
+            return None;
+        }
+        let h = r.cross(&a);
+        // Rows are the LVLH axes written in chaser components.
+        Some(Matrix3::from_rows(&[
+            r.transpose(),
+            a.transpose(),
+            h.transpose(),
+        ]))
+    }
+}
+
+/// Navigation filter configuration (plain data; check with [`FilterConfig::validate`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FilterConfig {
+    /// The application's fixed step, microseconds.
+    pub step_us: u64,
+    /// Clohessy-Wiltshire mean motion n of the chaser orbit, rad/s; 0 gives constant velocity.
+    pub mean_motion_rad_s: f64,
+    /// Chaser axes in the LVLH frame (only matters when `mean_motion_rad_s > 0`).
+    pub lvlh_axes: LvlhAxes,
+    /// Power spectral density of the white relative acceleration noise, per axis, m²/s³.
+    pub accel_psd_m2_s3: f64,
+    /// Power spectral density of the white target angular acceleration noise, per axis, rad²/s³.
+    pub angular_accel_psd_rad2_s3: f64,
+    /// Probability of the chi-square innovation gate (6 degrees of freedom), e.g. 0.999.
+    pub gate_probability: f64,
+    /// Initial 1-sigma of each velocity component at initialisation, m/s.
+    pub init_velocity_sigma_m_s: f64,
+    /// Initial 1-sigma of each target rate component at initialisation, rad/s.
+    pub init_rate_sigma_rad_s: f64,
+    /// Power spectral density of the chaser gyro white noise (angle random walk squared),
+    /// per axis, rad²/s; used only on steps that take a gyro sample.
+    pub gyro_noise_psd_rad2_s: f64,
+    /// Oldest accepted fix relative to the filter time, microseconds.
+    pub max_fix_age_us: u64,
+    /// Largest plausible chaser gyro rate magnitude, rad/s; larger samples are rejected.
+    pub max_gyro_rate_rad_s: f64,
+    /// With no accepted fix for this long the quality flag becomes `Coasting`, microseconds.
+    pub coast_after_us: u64,
+    /// `Good` quality needs every position sigma at or below this, m.
+    pub good_position_sigma_m: f64,
+    /// `Good` quality needs every velocity sigma at or below this, m/s.
+    pub good_velocity_sigma_m_s: f64,
+    /// `Good` quality needs every attitude sigma at or below this, rad.
+    pub good_attitude_sigma_rad: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            step_us: 20_000,
+            // A 400 km circular orbit: sqrt(mu / a^3) with a = 6778 km.
+            mean_motion_rad_s: 1.1e-3,
+            lvlh_axes: LvlhAxes::IDENTITY,
+            accel_psd_m2_s3: 1e-8,
+            angular_accel_psd_rad2_s3: 1e-9,
+            gate_probability: 0.999,
+            gyro_noise_psd_rad2_s: 1e-10,
+            init_velocity_sigma_m_s: 0.1,
+            init_rate_sigma_rad_s: 0.02,
+            max_fix_age_us: 250_000,
+            max_gyro_rate_rad_s: 0.5,
+            coast_after_us: 1_000_000,
+            // Section II.D: 1 cm, 1 cm/s, 1 deg at docking; `Good` asks for a third of that.
+            good_position_sigma_m: 0.01 / 3.0,
+            good_velocity_sigma_m_s: 0.01 / 3.0,
+            good_attitude_sigma_rad: (1.0f64 / 3.0).to_radians(),
+        }
+    }
+}
+
+/// Why a configuration was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigError {
+    /// `step_us` is zero or above one second.
+    Step,
+    /// The mean motion is negative, not finite, or above 0.01 rad/s (below a 10 min orbit).
+    MeanMotion,
+    /// The two LVLH axes are not perpendicular.
+    LvlhAxes,
+    /// A process noise density is negative or not finite.
+    ProcessNoise,
+    /// The gate probability is not inside (0, 1).
+    GateProbability,
+    /// An initial sigma is not positive and finite.
+    InitialSigma,
+    /// `max_fix_age_us` is zero.
+    FixAge,
+    /// The gyro limit is not positive and finite.
+    GyroLimit,
+    /// A quality threshold is not positive and finite, or `coast_after_us` is zero.
+    Quality,
+}
+
+fn positive_finite(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+fn non_negative_finite(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
+}
+
+impl FilterConfig {
+    /// The step in seconds.
+    pub fn step_s(&self) -> f64 {
+        self.step_us as f64 * 1e-6
+    }
+
+    /// Checks every field; the filter is only built from a configuration that passes.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.step_us == 0 || self.step_us > 1_000_000 {
+            return Err(ConfigError::Step);
+        }
+        if !non_negative_finite(self.mean_motion_rad_s) || self.mean_motion_rad_s > 0.01 {
+            return Err(ConfigError::MeanMotion);
+        }
+        if self.lvlh_axes.chaser_to_lvlh().is_none() {
+            return Err(ConfigError::LvlhAxes);
+        }
+        if !non_negative_finite(self.accel_psd_m2_s3)
+            || !non_negative_finite(self.angular_accel_psd_rad2_s3)
+            || !non_negative_finite(self.gyro_noise_psd_rad2_s)
+        {
+            return Err(ConfigError::ProcessNoise);
+        }
+        // Also refuses NaN.
+        if !(self.gate_probability > 0.0 && self.gate_probability < 1.0) {
+            return Err(ConfigError::GateProbability);
+        }
+        if !positive_finite(self.init_velocity_sigma_m_s)
+            || !positive_finite(self.init_rate_sigma_rad_s)
+        {
+            return Err(ConfigError::InitialSigma);
+        }
+        if self.max_fix_age_us == 0 {
+            return Err(ConfigError::FixAge);
+        }
+        if !positive_finite(self.max_gyro_rate_rad_s) {
+            return Err(ConfigError::GyroLimit);
+        }
+        if self.coast_after_us == 0
+            || !positive_finite(self.good_position_sigma_m)
+            || !positive_finite(self.good_velocity_sigma_m_s)
+            || !positive_finite(self.good_attitude_sigma_rad)
+        {
+            return Err(ConfigError::Quality);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid() {
+        assert_eq!(FilterConfig::default().validate(), Ok(()));
+    }
+
+    #[test]
+    fn each_bad_field_is_refused() {
+        let good = FilterConfig::default();
+        let cases: [(FilterConfig, ConfigError); 10] = [
+            (FilterConfig { step_us: 0, ..good }, ConfigError::Step),
+            (
+                FilterConfig {
+                    mean_motion_rad_s: -1e-3,
+                    ..good
+                },
+                ConfigError::MeanMotion,
+            ),
+            (
+                FilterConfig {
+                    mean_motion_rad_s: f64::NAN,
+                    ..good
+                },
+                ConfigError::MeanMotion,
+            ),
+            (
+                FilterConfig {
+                    lvlh_axes: LvlhAxes {
+                        radial: SignedAxis::PlusX,
+                        along_track: SignedAxis::MinusX,
+                    },
+                    ..good
+                },
+                ConfigError::LvlhAxes,
+            ),
+            (
+                FilterConfig {
+                    accel_psd_m2_s3: f64::INFINITY,
+                    ..good
+                },
+                ConfigError::ProcessNoise,
+            ),
+            (
+                FilterConfig {
+                    gate_probability: 1.0,
+                    ..good
+                },
+                ConfigError::GateProbability,
+            ),
+            (
+                FilterConfig {
+                    init_rate_sigma_rad_s: 0.0,
+                    ..good
+                },
+                ConfigError::InitialSigma,
+            ),
+            (
+                FilterConfig {
+                    max_fix_age_us: 0,
+                    ..good
+                },
+                ConfigError::FixAge,
+            ),
+            (
+                FilterConfig {
+                    max_gyro_rate_rad_s: f64::NAN,
+                    ..good
+                },
+                ConfigError::GyroLimit,
+            ),
+            (
+                FilterConfig {
+                    good_position_sigma_m: -1.0,
+                    ..good
+                },
+                ConfigError::Quality,
+            ),
+        ];
+        for (cfg, err) in cases {
+            assert_eq!(cfg.validate(), Err(err));
+        }
+    }
+
+    #[test]
+    fn lvlh_axes_build_a_rotation() {
+        let axes = LvlhAxes {
+            radial: SignedAxis::MinusZ,
+            along_track: SignedAxis::PlusX,
+        };
+        let c = axes.chaser_to_lvlh().unwrap();
+        assert!((c * c.transpose() - Matrix3::identity()).norm() < 1e-15);
+        assert!((c.determinant() - 1.0).abs() < 1e-15);
+        // The chaser -Z axis is the radial (LVLH x) direction.
+        assert!((c * -Vector3::z() - Vector3::x()).norm() < 1e-15);
+    }
+}

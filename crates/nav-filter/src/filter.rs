@@ -1,0 +1,636 @@
+//! The relative-state MEKF: 12 error states `[δr, δv, δθ, δω]`.
+//!
+//! See `docs/filter.md` for the frames and the derivations; in short:
+//!
+//! - `r`: position of the target origin relative to the chaser, chaser components (the GLSDC
+//!   `X_r` of eq 6.1), metres.
+//! - `v`: velocity of the target relative to the *reference frame* (inertial when n = 0, the
+//!   chaser's LVLH frame when n > 0), chaser components, m/s. With the chaser holding the
+//!   reference attitude (no gyro) this is simply `ṙ`; in general `ṙ = v − ω_cr × r`.
+//! - `q`: target attitude, scalar-first, passive chaser → target (the `C(σ)` of eq 6.2).
+//!   True attitude `C = (I − [δθ×]) Ĉ`: `δθ` is a small rotation in target axes (left error).
+//! - `ω`: angular velocity of the target relative to the reference frame, target components,
+//!   rad/s, modelled constant plus white angular acceleration. Without a gyro it equals the
+//!   rate relative to the chaser; with one, the relative rate is `ω − C ω_cr` (reported too).
+//!
+//! `ω_cr` is the chaser's rate relative to the reference frame: `gyro − n ĥ` (ĥ the orbit
+//! normal in chaser axes), or zero without a gyro sample.
+
+use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3};
+use nav_types::{skew, Mrp, Quaternion};
+
+use crate::chi2::chi_square_quantile;
+use crate::config::{ConfigError, FilterConfig};
+use crate::propagation::{
+    attitude_error_stm, attitude_process_noise, cw_process_noise, cw_stm_chaser,
+    propagate_attitude, propagate_translation, rotation_dcm,
+};
+
+/// 12x12 error-state covariance.
+pub type Matrix12 = SMatrix<f64, 12, 12>;
+type Matrix6x12 = SMatrix<f64, 6, 12>;
+type Matrix12x6 = SMatrix<f64, 12, 6>;
+type Vector6 = SVector<f64, 6>;
+type Vector12 = SVector<f64, 12>;
+
+/// One pose fix from the GLSDC solver.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseFix {
+    /// Measurement time on the filter's time base, microseconds.
+    pub time_us: u64,
+    /// Target position `X_r` in the chaser frame, metres.
+    pub position_m: Vector3<f64>,
+    /// Target attitude, passive chaser → target (unit quaternion).
+    pub attitude: Quaternion,
+    /// Covariance of `[position (m), attitude error (rad)]`, where the attitude error is the
+    /// left rotation vector `δθ` with `C_meas = (I − [δθ×]) C_true` (target axes).
+    pub covariance: Matrix6<f64>,
+}
+
+impl PoseFix {
+    /// Builds a fix from an MRP attitude whose covariance is on additive MRP errors `δσ`
+    /// (as a Gauss-Newton solver on `[X_r, σ]` produces it): the attitude block is mapped to
+    /// the rotation vector with `δθ = 4 Bᵀ(σ) δσ / (1 + σᵀσ)²`, the inverse of the MRP
+    /// kinematics `σ̇ = B(σ) ω / 4`, `B = (1 − σᵀσ) I + 2[σ×] + 2σσᵀ`.
+    pub fn from_mrp(
+        time_us: u64,
+        position_m: Vector3<f64>,
+        attitude: Mrp,
+        covariance_mrp: Matrix6<f64>,
+    ) -> Self {
+        let j = mrp_to_rotation_jacobian(&attitude);
+        let mut big = Matrix6::identity();
+        big.fixed_view_mut::<3, 3>(3, 3).copy_from(&j);
+        Self {
+            time_us,
+            position_m,
+            attitude: attitude.to_quaternion(),
+            covariance: big * covariance_mrp * big.transpose(),
+        }
+    }
+}
+
+/// `∂δθ/∂δσ` at `σ`: `4 Bᵀ(σ) / (1 + σᵀσ)²` (see [`PoseFix::from_mrp`]).
+pub fn mrp_to_rotation_jacobian(sigma: &Mrp) -> Matrix3<f64> {
+    let s = sigma.vector();
+    let s2 = s.norm_squared();
+    let b = Matrix3::identity() * (1.0 - s2) + skew(s) * 2.0 + s * s.transpose() * 2.0;
+    b.transpose() * (4.0 / ((1.0 + s2) * (1.0 + s2)))
+}
+
+/// The rotation vector `φ` (angle times axis, angle in [0, π]) of a quaternion.
+pub fn rotation_vector(q: &Quaternion) -> Vector3<f64> {
+    let q = q.normalized();
+    let (q0, v) = if q.q0 >= 0.0 {
+        (q.q0, q.qv)
+    } else {
+        (-q.q0, -q.qv)
+    };
+    let s = v.norm();
+    if s < 1e-12 {
+        // 2 atan2(s, q0) / s → 2 / q0.
+        v * (2.0 / q0)
+    } else {
+        v * (2.0 * libm::atan2(s, q0) / s)
+    }
+}
+
+/// The quaternion of the rotation vector `φ`, so that its DCM is `exp(−[φ×])`.
+pub fn quaternion_from_rotation_vector(phi: &Vector3<f64>) -> Quaternion {
+    Quaternion::from_axis_angle(phi, phi.norm())
+}
+
+/// Why a pose fix was rejected. Every rejection is counted in [`FilterCounters`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rejection {
+    /// A position, attitude or covariance element is NaN or infinite.
+    NonFinite,
+    /// The attitude quaternion norm is further than 1e-3 from one.
+    BadQuaternion,
+    /// The covariance is not symmetric or not positive definite.
+    BadCovariance,
+    /// The fix is time-stamped after the filter time.
+    FromFuture,
+    /// The fix is older than `max_fix_age_us`.
+    Stale,
+    /// The fix is not newer than the last accepted fix.
+    OutOfOrder,
+    /// The normalized innovation squared exceeded the chi-square gate.
+    Gated {
+        /// The NIS of the rejected fix.
+        nis: f64,
+    },
+    /// The innovation covariance or the updated state was numerically unusable.
+    Numerical,
+}
+
+/// What happened to one pose fix.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum UpdateOutcome {
+    /// The filter was (re)initialised from this fix.
+    Initialised,
+    /// The fix was fused.
+    Accepted {
+        /// Normalized innovation squared (χ² with 6 dof when consistent).
+        nis: f64,
+    },
+    /// The fix was refused; the state is unchanged.
+    Rejected(Rejection),
+}
+
+/// What happened to one propagation step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PropagateStatus {
+    /// Propagated (or, before initialisation, only the clock advanced).
+    Ok,
+    /// The gyro sample was non-finite or above `max_gyro_rate_rad_s`; the step assumed the
+    /// chaser holds the reference attitude.
+    GyroRejected,
+    /// The propagated state became non-finite; the filter reset itself to `Uninitialised`.
+    NumericalReset,
+}
+
+/// Filter quality flag (the health monitor owns the mission mode; this is the filter's view).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quality {
+    /// No fix accepted since start or reset: no state.
+    Uninitialised,
+    /// Tracking, but some sigma is above its `good_*` threshold.
+    Converging,
+    /// Tracking with position, velocity and attitude sigmas below their thresholds.
+    Good,
+    /// No fix accepted for longer than `coast_after_us`: pure propagation.
+    Coasting,
+}
+
+/// Cumulative counters (saturating), kept across [`NavFilter::reset`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FilterCounters {
+    /// Fixes fused.
+    pub accepted: u32,
+    /// Fixes used to initialise the filter.
+    pub initialisations: u32,
+    /// Fixes rejected as non-finite, bad quaternion or bad covariance.
+    pub rejected_invalid: u32,
+    /// Fixes rejected for their time stamp (future, stale, out of order).
+    pub rejected_time: u32,
+    /// Fixes rejected by the chi-square gate.
+    pub rejected_gate: u32,
+    /// Fixes rejected for a numerical failure.
+    pub rejected_numerical: u32,
+    /// Rejections since the last accepted fix.
+    pub consecutive_rejections: u32,
+    /// Gyro samples rejected.
+    pub gyro_rejected: u32,
+    /// Resets requested through [`NavFilter::reset`].
+    pub resets: u32,
+    /// Resets forced by a non-finite propagated state.
+    pub numerical_resets: u32,
+}
+
+impl FilterCounters {
+    /// All rejected fixes.
+    pub fn rejected_total(&self) -> u32 {
+        self.rejected_invalid
+            .saturating_add(self.rejected_time)
+            .saturating_add(self.rejected_gate)
+            .saturating_add(self.rejected_numerical)
+    }
+}
+
+/// The filter output of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilterOutput {
+    /// Filter time, microseconds.
+    pub time_us: u64,
+    /// Quality flag.
+    pub quality: Quality,
+    /// Target position in the chaser frame, m (zero when uninitialised).
+    pub position_m: Vector3<f64>,
+    /// Target velocity relative to the reference frame, chaser components, m/s.
+    pub velocity_m_s: Vector3<f64>,
+    /// Target attitude, passive chaser → target.
+    pub attitude: Quaternion,
+    /// Target angular rate relative to the reference frame, target components, rad/s.
+    pub rate_rad_s: Vector3<f64>,
+    /// Target angular rate relative to the chaser, target components, rad/s.
+    pub rate_wrt_chaser_rad_s: Vector3<f64>,
+    /// Error-state covariance diagonal `[δr (m²), δv (m²/s²), δθ (rad²), δω (rad²/s²)]`.
+    pub covariance_diagonal: [f64; 12],
+    /// Time since the last accepted fix's time stamp, microseconds (`None` before any).
+    pub time_since_fix_us: Option<u64>,
+    /// NIS of the last fix that reached the gate (accepted or gated).
+    pub last_nis: Option<f64>,
+    /// Counters.
+    pub counters: FilterCounters,
+}
+
+/// Estimated state and covariance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Estimate {
+    r: Vector3<f64>,
+    v: Vector3<f64>,
+    q: Quaternion,
+    w: Vector3<f64>,
+    p: Matrix12,
+}
+
+impl Estimate {
+    fn is_finite(&self) -> bool {
+        self.r.iter().all(|x| x.is_finite())
+            && self.v.iter().all(|x| x.is_finite())
+            && self.q.q0.is_finite()
+            && self.q.qv.iter().all(|x| x.is_finite())
+            && self.w.iter().all(|x| x.is_finite())
+            && self.p.iter().all(|x| x.is_finite())
+            && (0..12).all(|i| self.p[(i, i)] > 0.0)
+    }
+}
+
+/// Keeps a covariance exactly symmetric.
+fn symmetrize(p: &mut Matrix12) {
+    *p = (*p + p.transpose()) * 0.5;
+}
+
+/// The navigation filter (fixed size, no allocation).
+#[derive(Clone, Debug)]
+pub struct NavFilter {
+    cfg: FilterConfig,
+    step_s: f64,
+    gate_nis: f64,
+    /// One-step CW transition and noise in chaser axes (constant: n and the step are fixed).
+    phi_translation: Matrix6<f64>,
+    q_translation: Matrix6<f64>,
+    /// Reference-frame rate in chaser axes: `n ĥ` (zero for n = 0).
+    reference_rate_rad_s: Vector3<f64>,
+    time_us: u64,
+    estimate: Option<Estimate>,
+    last_fix_time_us: Option<u64>,
+    last_nis: Option<f64>,
+    /// Chaser rate relative to the reference frame used in the last step.
+    chaser_rate_rad_s: Vector3<f64>,
+    counters: FilterCounters,
+}
+
+impl NavFilter {
+    /// Builds a filter from a validated configuration, its clock starting at `start_time_us`.
+    pub fn new(cfg: FilterConfig, start_time_us: u64) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let c_lc = cfg
+            .lvlh_axes
+            .chaser_to_lvlh()
+            .ok_or(ConfigError::LvlhAxes)?;
+        let gate_nis =
+            chi_square_quantile(cfg.gate_probability, 6).ok_or(ConfigError::GateProbability)?;
+        let step_s = cfg.step_s();
+        let n = cfg.mean_motion_rad_s;
+        // The LVLH frame turns at +n about the orbit normal (row 3 of C_LC in chaser axes).
+        let normal_c = c_lc.transpose() * Vector3::z();
+        Ok(Self {
+            cfg,
+            step_s,
+            gate_nis,
+            phi_translation: cw_stm_chaser(n, step_s, &c_lc),
+            q_translation: cw_process_noise(n, step_s, cfg.accel_psd_m2_s3, &c_lc),
+            reference_rate_rad_s: normal_c * n,
+            time_us: start_time_us,
+            estimate: None,
+            last_fix_time_us: None,
+            last_nis: None,
+            chaser_rate_rad_s: Vector3::zeros(),
+            counters: FilterCounters::default(),
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &FilterConfig {
+        &self.cfg
+    }
+
+    /// The chi-square gate on the NIS (6 dof at `gate_probability`).
+    pub fn gate_nis(&self) -> f64 {
+        self.gate_nis
+    }
+
+    /// Filter time, microseconds.
+    pub fn time_us(&self) -> u64 {
+        self.time_us
+    }
+
+    /// The full 12x12 error covariance, if initialised.
+    pub fn covariance(&self) -> Option<&Matrix12> {
+        self.estimate.as_ref().map(|e| &e.p)
+    }
+
+    /// Forgets the state (back to `Uninitialised`); the clock and counters are kept.
+    pub fn reset(&mut self) {
+        self.estimate = None;
+        self.last_fix_time_us = None;
+        self.last_nis = None;
+        self.counters.resets = self.counters.resets.saturating_add(1);
+        self.counters.consecutive_rejections = 0;
+    }
+
+    /// Advances one fixed step. `gyro_rad_s` is the chaser's inertial angular rate in chaser
+    /// axes, if the bus provides it.
+    pub fn propagate(&mut self, gyro_rad_s: Option<Vector3<f64>>) -> PropagateStatus {
+        let mut status = PropagateStatus::Ok;
+        let chaser_rate = match gyro_rad_s {
+            None => Vector3::zeros(),
+            Some(g)
+                if g.iter().all(|x| x.is_finite()) && g.norm() <= self.cfg.max_gyro_rate_rad_s =>
+            {
+                g - self.reference_rate_rad_s
+            }
+            Some(_) => {
+                self.counters.gyro_rejected = self.counters.gyro_rejected.saturating_add(1);
+                status = PropagateStatus::GyroRejected;
+                Vector3::zeros()
+            }
+        };
+        self.chaser_rate_rad_s = chaser_rate;
+        self.time_us = self.time_us.saturating_add(self.cfg.step_us);
+        let Some(est) = self.estimate.as_mut() else {
+            return status;
+        };
+        let dt = self.step_s;
+        let gyro_used = gyro_rad_s.is_some() && status == PropagateStatus::Ok;
+
+        // Chaser frame turn over the step: new components = ΔC · old components.
+        let dc = rotation_dcm(&(chaser_rate * dt));
+        let (r_new, v_new) =
+            propagate_translation(&self.phi_translation, &est.r, &est.v, &chaser_rate, dt);
+        let q_new = propagate_attitude(&est.q, &est.w, &chaser_rate, dt);
+
+        // Covariance, block by block: F = blkdiag(T Φ_cw, [Φθθ Φθω; 0 I]).
+        let mut t = Matrix6::zeros();
+        t.fixed_view_mut::<3, 3>(0, 0).copy_from(&dc);
+        t.fixed_view_mut::<3, 3>(3, 3).copy_from(&dc);
+        let f_tr = t * self.phi_translation;
+        let (phi_tt, phi_tw) = attitude_error_stm(&est.w, dt);
+        let mut f_att = Matrix6::identity();
+        f_att.fixed_view_mut::<3, 3>(0, 0).copy_from(&phi_tt);
+        f_att.fixed_view_mut::<3, 3>(0, 3).copy_from(&phi_tw);
+        let p_tt: Matrix6<f64> = est.p.fixed_view::<6, 6>(0, 0).into_owned();
+        let p_ta: Matrix6<f64> = est.p.fixed_view::<6, 6>(0, 6).into_owned();
+        let p_aa: Matrix6<f64> = est.p.fixed_view::<6, 6>(6, 6).into_owned();
+        let new_tt = f_tr * p_tt * f_tr.transpose() + t * self.q_translation * t.transpose();
+        let new_ta = f_tr * p_ta * f_att.transpose();
+        let new_aa = f_att * p_aa * f_att.transpose()
+            + attitude_process_noise(&est.w, dt, self.cfg.angular_accel_psd_rad2_s3);
+        let mut p = Matrix12::zeros();
+        p.fixed_view_mut::<6, 6>(0, 0).copy_from(&new_tt);
+        p.fixed_view_mut::<6, 6>(0, 6).copy_from(&new_ta);
+        p.fixed_view_mut::<6, 6>(6, 0)
+            .copy_from(&new_ta.transpose());
+        p.fixed_view_mut::<6, 6>(6, 6).copy_from(&new_aa);
+        if gyro_used && self.cfg.gyro_noise_psd_rad2_s > 0.0 {
+            // Gyro white noise ν (true rate = measured − ν) drives
+            // δṙ = −[r×]ν, δv̇ = −[v×]ν, δθ̇ = Ĉν.
+            let mut g = Matrix12x3::zeros();
+            g.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&r_new)));
+            g.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-skew(&v_new)));
+            g.fixed_view_mut::<3, 3>(6, 0).copy_from(&q_new.to_dcm());
+            p += g * g.transpose() * (self.cfg.gyro_noise_psd_rad2_s * dt);
+        }
+        symmetrize(&mut p);
+
+        let next = Estimate {
+            r: r_new,
+            v: v_new,
+            q: q_new,
+            w: est.w,
+            p,
+        };
+        if next.is_finite() {
+            *est = next;
+            status
+        } else {
+            self.estimate = None;
+            self.last_fix_time_us = None;
+            self.counters.numerical_resets = self.counters.numerical_resets.saturating_add(1);
+            PropagateStatus::NumericalReset
+        }
+    }
+
+    fn reject(&mut self, why: Rejection) -> UpdateOutcome {
+        let c = &mut self.counters;
+        let slot = match why {
+            Rejection::NonFinite | Rejection::BadQuaternion | Rejection::BadCovariance => {
+                &mut c.rejected_invalid
+            }
+            Rejection::FromFuture | Rejection::Stale | Rejection::OutOfOrder => {
+                &mut c.rejected_time
+            }
+            Rejection::Gated { .. } => &mut c.rejected_gate,
+            Rejection::Numerical => &mut c.rejected_numerical,
+        };
+        *slot = slot.saturating_add(1);
+        c.consecutive_rejections = c.consecutive_rejections.saturating_add(1);
+        UpdateOutcome::Rejected(why)
+    }
+
+    /// Checks a fix's values and time stamp; returns the normalized quaternion and the age.
+    fn check_fix(&self, fix: &PoseFix) -> Result<(Quaternion, f64), Rejection> {
+        let finite = fix.position_m.iter().all(|x| x.is_finite())
+            && fix.attitude.q0.is_finite()
+            && fix.attitude.qv.iter().all(|x| x.is_finite())
+            && fix.covariance.iter().all(|x| x.is_finite());
+        if !finite {
+            return Err(Rejection::NonFinite);
+        }
+        if libm::fabs(fix.attitude.norm() - 1.0) > 1e-3 {
+            return Err(Rejection::BadQuaternion);
+        }
+        let r = &fix.covariance;
+        let asym = (r - r.transpose()).abs().max();
+        if asym > 1e-9 * r.abs().max() || r.cholesky().is_none() {
+            return Err(Rejection::BadCovariance);
+        }
+        if fix.time_us > self.time_us {
+            return Err(Rejection::FromFuture);
+        }
+        let age_us = self.time_us - fix.time_us;
+        if age_us > self.cfg.max_fix_age_us {
+            return Err(Rejection::Stale);
+        }
+        if self.last_fix_time_us.is_some_and(|t| fix.time_us <= t) {
+            return Err(Rejection::OutOfOrder);
+        }
+        Ok((fix.attitude.normalized(), age_us as f64 * 1e-6))
+    }
+
+    /// Fuses one pose fix (or initialises from it). The state changes only on
+    /// `Initialised`/`Accepted`; every rejection is counted.
+    pub fn update(&mut self, fix: &PoseFix) -> UpdateOutcome {
+        let (q_meas, age_s) = match self.check_fix(fix) {
+            Ok(x) => x,
+            Err(why) => return self.reject(why),
+        };
+        let r_cov = (fix.covariance + fix.covariance.transpose()) * 0.5;
+        let Some(est) = self.estimate else {
+            return self.initialise(fix, q_meas, &r_cov);
+        };
+
+        // Measurement at the fix time, first order in the age τ (at most a few steps):
+        // r(t−τ) ≈ r − τ(v − ω_cr × r), C(t−τ) = exp(+[ωτ×]) C exp(−[ω_cr τ×])ᵀ.
+        let tau = age_s;
+        let wc = self.chaser_rate_rad_s;
+        let r_pred = est.r - (est.v - wc.cross(&est.r)) * tau;
+        let q_pred = quaternion_from_rotation_vector(&(-est.w * tau))
+            .compose(&est.q)
+            .compose(&quaternion_from_rotation_vector(&(-wc * tau)).conjugate());
+        let mut y = Vector6::zeros();
+        y.fixed_rows_mut::<3>(0)
+            .copy_from(&(fix.position_m - r_pred));
+        // C_meas Ĉᵀ = exp(−[δθ×]): the left error of the fix relative to the prediction.
+        y.fixed_rows_mut::<3>(3)
+            .copy_from(&rotation_vector(&q_meas.compose(&q_pred.conjugate())));
+
+        let mut h = Matrix6x12::zeros();
+        let i3 = Matrix3::identity();
+        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&i3);
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-i3 * tau));
+        h.fixed_view_mut::<3, 3>(3, 6).copy_from(&i3);
+        h.fixed_view_mut::<3, 3>(3, 9).copy_from(&(-i3 * tau));
+
+        let pht: Matrix12x6 = est.p * h.transpose();
+        let s = h * pht + r_cov;
+        let s = (s + s.transpose()) * 0.5;
+        let Some(chol) = s.cholesky() else {
+            return self.reject(Rejection::Numerical);
+        };
+        let nis = y.dot(&chol.solve(&y));
+        if !nis.is_finite() {
+            return self.reject(Rejection::Numerical);
+        }
+        self.last_nis = Some(nis);
+        if nis > self.gate_nis {
+            return self.reject(Rejection::Gated { nis });
+        }
+        // K = P Hᵀ S⁻¹, through the Cholesky factor: Kᵀ = S⁻¹ (P Hᵀ)ᵀ.
+        let k: Matrix12x6 = chol.solve(&pht.transpose()).transpose();
+        let dx: Vector12 = k * y;
+
+        // Joseph form: P = (I − KH) P (I − KH)ᵀ + K R Kᵀ.
+        let a = Matrix12::identity() - k * h;
+        let mut p = a * est.p * a.transpose() + k * r_cov * k.transpose();
+        symmetrize(&mut p);
+        let dtheta: Vector3<f64> = dx.fixed_rows::<3>(6).into_owned();
+        let next = Estimate {
+            r: est.r + dx.fixed_rows::<3>(0),
+            v: est.v + dx.fixed_rows::<3>(3),
+            q: quaternion_from_rotation_vector(&dtheta)
+                .compose(&est.q)
+                .normalized(),
+            w: est.w + dx.fixed_rows::<3>(9),
+            p,
+        };
+        if !next.is_finite() {
+            return self.reject(Rejection::Numerical);
+        }
+        self.estimate = Some(next);
+        self.last_fix_time_us = Some(fix.time_us);
+        self.counters.accepted = self.counters.accepted.saturating_add(1);
+        self.counters.consecutive_rejections = 0;
+        UpdateOutcome::Accepted { nis }
+    }
+
+    fn initialise(&mut self, fix: &PoseFix, q: Quaternion, r_cov: &Matrix6<f64>) -> UpdateOutcome {
+        // Velocity and rate are unobservable from one fix: zero mean, configured sigma.
+        let mut p = Matrix12::zeros();
+        p.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&r_cov.fixed_view::<3, 3>(0, 0));
+        p.fixed_view_mut::<3, 3>(0, 6)
+            .copy_from(&r_cov.fixed_view::<3, 3>(0, 3));
+        p.fixed_view_mut::<3, 3>(6, 0)
+            .copy_from(&r_cov.fixed_view::<3, 3>(3, 0));
+        p.fixed_view_mut::<3, 3>(6, 6)
+            .copy_from(&r_cov.fixed_view::<3, 3>(3, 3));
+        let sv = self.cfg.init_velocity_sigma_m_s;
+        let sw = self.cfg.init_rate_sigma_rad_s;
+        for i in 0..3 {
+            p[(3 + i, 3 + i)] = sv * sv;
+            p[(9 + i, 9 + i)] = sw * sw;
+        }
+        let est = Estimate {
+            r: fix.position_m,
+            v: Vector3::zeros(),
+            q,
+            w: Vector3::zeros(),
+            p,
+        };
+        if !est.is_finite() {
+            return self.reject(Rejection::Numerical);
+        }
+        self.estimate = Some(est);
+        self.last_fix_time_us = Some(fix.time_us);
+        self.last_nis = None;
+        self.counters.initialisations = self.counters.initialisations.saturating_add(1);
+        self.counters.consecutive_rejections = 0;
+        UpdateOutcome::Initialised
+    }
+
+    /// The quality flag now.
+    pub fn quality(&self) -> Quality {
+        let Some(est) = &self.estimate else {
+            return Quality::Uninitialised;
+        };
+        let since = self
+            .last_fix_time_us
+            .map_or(u64::MAX, |t| self.time_us.saturating_sub(t));
+        if since > self.cfg.coast_after_us {
+            return Quality::Coasting;
+        }
+        let below =
+            |start: usize, limit: f64| (start..start + 3).all(|i| est.p[(i, i)] <= limit * limit);
+        if below(0, self.cfg.good_position_sigma_m)
+            && below(3, self.cfg.good_velocity_sigma_m_s)
+            && below(6, self.cfg.good_attitude_sigma_rad)
+        {
+            Quality::Good
+        } else {
+            Quality::Converging
+        }
+    }
+
+    /// The output of the current step.
+    pub fn output(&self) -> FilterOutput {
+        let (position_m, velocity_m_s, attitude, rate_rad_s, rate_wrt_chaser_rad_s, diag) =
+            match &self.estimate {
+                Some(e) => {
+                    let mut d = [0.0; 12];
+                    for (i, x) in d.iter_mut().enumerate() {
+                        *x = e.p[(i, i)];
+                    }
+                    let rel = e.w - e.q.to_dcm() * self.chaser_rate_rad_s;
+                    (e.r, e.v, e.q, e.w, rel, d)
+                }
+                None => (
+                    Vector3::zeros(),
+                    Vector3::zeros(),
+                    Quaternion::identity(),
+                    Vector3::zeros(),
+                    Vector3::zeros(),
+                    [0.0; 12],
+                ),
+            };
+        FilterOutput {
+            time_us: self.time_us,
+            quality: self.quality(),
+            position_m,
+            velocity_m_s,
+            attitude,
+            rate_rad_s,
+            rate_wrt_chaser_rad_s,
+            covariance_diagonal: diag,
+            time_since_fix_us: self
+                .last_fix_time_us
+                .map(|t| self.time_us.saturating_sub(t)),
+            last_nis: self.last_nis,
+            counters: self.counters,
+        }
+    }
+}
+
+type Matrix12x3 = SMatrix<f64, 12, 3>;
