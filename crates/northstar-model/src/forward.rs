@@ -1,0 +1,312 @@
+//! The Northstar II detailed forward model (eqs 5.10-5.18) and its simplified far-field form
+//! (eqs 5.27-5.36) that the inverse solves.
+//!
+//! Detailed model, per cell `i` (eq 5.15, with eq 5.16 for `r_i`):
+//! `I_i = P0_i (P_T(theta_i) n_i.r_i + o) / r_i^2`, `theta_i = acos(n_i.r_i)` in degrees
+//! (King, eq 3.13-3.14), `P0_i = P0 * led(gamma_i)` (eq 3.38, `gamma_i` the angle between the
+//! LED axis and the LED-to-cell direction), and `I_i = 0` when `n_i.r_i <= 0` (eq 3.9: the
+//! cell sees nothing, so the `o` term goes too). Then `I*_i = g_i I_i` (eq 5.14 linearised),
+//! `b = L I*` (eq 5.13), `X = b1/b3`, `Y = b2/b3`, `I = b3` (eqs 5.10-5.12), scaled to raw
+//! units by eqs B.2-B.4. Lengths are inches inside the model.
+
+use crate::calibration::CalibrationTable;
+use crate::optics::{king_polynomial, led_relative_power};
+use crate::{LedEmitter, RawXyi};
+use nalgebra::{Matrix3, Vector3};
+use nav_types::units::metres_to_inches;
+
+/// Raw X and Y units per unit of the model's X, Y (eqs B.2-B.3).
+pub const XY_RAW_PER_MODEL: f64 = 32768.0;
+/// Raw intensity per unit of `I_model * I_scale` (eq B.4).
+pub const I_RAW_PER_MODEL: f64 = 65536.0;
+/// Closest a beacon may come to a cell centre, inches (well inside the sensor housing; the
+/// model is meaningless there and `1/r^2` would overflow).
+pub const MIN_RANGE_IN: f64 = 0.05;
+
+/// Why the forward model could not produce an output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModelError {
+    /// A position, direction, power or axis was NaN or infinite.
+    NonFinite,
+    /// The beacon is closer than [`MIN_RANGE_IN`] to a cell.
+    TooClose,
+    /// The LED power is negative or its axis has zero length.
+    InvalidEmitter,
+    /// No cell is illuminated (beacon behind the sensor, or out of the LED's beam), so the
+    /// sensor reports nothing: `b3 <= 0` (eq 5.12).
+    NoSignal,
+}
+
+impl core::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NonFinite => write!(f, "non-finite input"),
+            Self::TooClose => write!(f, "beacon too close to the sensor"),
+            Self::InvalidEmitter => write!(f, "invalid LED power or axis"),
+            Self::NoSignal => write!(f, "no cell illuminated"),
+        }
+    }
+}
+
+/// The map `L` of eq 5.13 / 5.31 applied to the four amplified cell signals `I*`.
+pub(crate) fn apply_l(table: &CalibrationTable, i_star: &[f64; 4]) -> Vector3<f64> {
+    let e = &table.epsilon;
+    let s = &table.s_i;
+    Vector3::new(
+        -i_star[0] + e[0] * i_star[1] + i_star[2] + e[1] * i_star[3],
+        e[2] * i_star[0] - i_star[1] + e[3] * i_star[2] + i_star[3],
+        s[0] * i_star[0] + s[1] * i_star[1] + s[2] * i_star[2] + s[3] * i_star[3],
+    )
+}
+
+/// `b^NS` (eq 5.13) to raw X, Y, I (eqs 5.10-5.12 with B.2-B.4).
+fn to_raw(table: &CalibrationTable, b: &Vector3<f64>) -> Result<RawXyi, ModelError> {
+    if !(b.z > 0.0) {
+        return Err(ModelError::NoSignal);
+    }
+    let raw = RawXyi {
+        x: XY_RAW_PER_MODEL * b.x / b.z,
+        y: XY_RAW_PER_MODEL * b.y / b.z,
+        i: b.z * table.i_scale * I_RAW_PER_MODEL,
+    };
+    if raw.x.is_finite() && raw.y.is_finite() && raw.i.is_finite() {
+        Ok(raw)
+    } else {
+        Err(ModelError::NoSignal)
+    }
+}
+
+/// Incidence angle in degrees from the cosine `n.r` (eq 3.14), clamped against rounding.
+#[inline]
+pub(crate) fn incidence_deg(cos_incidence: f64) -> f64 {
+    libm::acos(cos_incidence.clamp(-1.0, 1.0)).to_degrees()
+}
+
+/// Detailed forward model, eqs 5.10-5.18: a beacon at `beacon_n_in` (inches, N frame) with
+/// emitter `led` to raw X, Y, I (before quantisation and saturation).
+pub fn forward_in(
+    table: &CalibrationTable,
+    beacon_n_in: &Vector3<f64>,
+    led: &LedEmitter,
+) -> Result<RawXyi, ModelError> {
+    if !beacon_n_in.iter().all(|v| v.is_finite())
+        || !led.power.is_finite()
+        || !led.axis_n.iter().all(|v| v.is_finite())
+    {
+        return Err(ModelError::NonFinite);
+    }
+    let axis_len = led.axis_n.norm();
+    if !(led.power >= 0.0) || !(axis_len > 0.0) || !axis_len.is_finite() {
+        return Err(ModelError::InvalidEmitter);
+    }
+    let axis = led.axis_n / axis_len;
+    let normals = table.cell_normals();
+    let mut i_star = [0.0; 4];
+    for (cell, out) in i_star.iter_mut().enumerate() {
+        let r_vec = beacon_n_in - table.cell_position_vec_in(cell); // eq 5.16
+        let r = r_vec.norm();
+        if !(r >= MIN_RANGE_IN) {
+            return Err(if r.is_finite() {
+                ModelError::TooClose
+            } else {
+                ModelError::NonFinite
+            });
+        }
+        let r_hat = r_vec / r;
+        let cos_inc = normals[cell].dot(&r_hat);
+        if cos_inc <= 0.0 {
+            continue; // eq 3.9: a cell facing away contributes nothing, o included
+        }
+        let p_t = king_polynomial(&table.beta, incidence_deg(cos_inc)); // eqs 3.13-3.14
+                                                                        // eq 3.38: gamma between the LED axis and the LED-to-cell direction (-r_hat).
+        let gamma_deg = incidence_deg(-axis.dot(&r_hat));
+        let p0_i = led.power * led_relative_power(gamma_deg);
+        let signal = p0_i * (p_t * cos_inc + table.o) / (r * r); // eq 5.15
+        *out = table.g[cell] * signal; // eq 5.14, linear term
+    }
+    to_raw(table, &apply_l(table, &i_star))
+}
+
+/// [`forward_in`] with the beacon position in metres (N frame). The LED power keeps its
+/// model units (see [`LedEmitter`]).
+pub fn forward_m(
+    table: &CalibrationTable,
+    beacon_n_m: &Vector3<f64>,
+    led: &LedEmitter,
+) -> Result<RawXyi, ModelError> {
+    forward_in(table, &beacon_n_m.map(metres_to_inches), led)
+}
+
+/// The simplified (far-field, eqs 5.27-5.29) model linearised around a direction: the
+/// matrices `T = L G F S^T` (eq 5.34) and `B = L G o` (eq 5.33) with the King factors `F`
+/// (eq 3.29) and the set of lit cells (eq 3.9) frozen at that direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimplifiedModel {
+    /// `T = L G F S^T`, eq 5.34.
+    pub t: Matrix3<f64>,
+    /// `B = L G o`, eq 5.33 (lit cells only).
+    pub b: Vector3<f64>,
+}
+
+impl SimplifiedModel {
+    /// Freezes `F` and the lit-cell mask at the unit direction `unit_n` (from `d_N`).
+    pub fn at(table: &CalibrationTable, unit_n: &Vector3<f64>) -> Self {
+        Self::at_with_normals(table, &table.cell_normals(), unit_n)
+    }
+
+    /// [`Self::at`] with the cell normals (eq 5.18) already evaluated.
+    pub fn at_with_normals(
+        table: &CalibrationTable,
+        normals: &[Vector3<f64>; 4],
+        unit_n: &Vector3<f64>,
+    ) -> Self {
+        let mut t = Matrix3::zeros();
+        let mut b = Vector3::zeros();
+        for (cell, n) in normals.iter().enumerate() {
+            let cos_inc = n.dot(unit_n);
+            if !(cos_inc > 0.0) {
+                continue; // eq 3.9
+            }
+            let f = king_polynomial(&table.beta, incidence_deg(cos_inc));
+            let mut unit = [0.0; 4];
+            unit[cell] = table.g[cell];
+            let l_col = apply_l(table, &unit); // column `cell` of L G
+            t += l_col * (n.transpose() * f);
+            b += l_col * table.o;
+        }
+        Self { t, b }
+    }
+
+    /// `b^NS` up to the common factor `P0/r^2` (eq 5.30).
+    #[inline]
+    pub fn b_ns(&self, unit_n: &Vector3<f64>) -> Vector3<f64> {
+        self.t * unit_n + self.b
+    }
+}
+
+/// Simplified far-field model of eqs 5.27-5.36: raw X, Y for a direction from `d_N`
+/// (normalised here; any non-zero finite vector is accepted).
+pub fn simplified_xy(
+    table: &CalibrationTable,
+    unit_n: &Vector3<f64>,
+) -> Result<[f64; 2], ModelError> {
+    if !unit_n.iter().all(|v| v.is_finite()) {
+        return Err(ModelError::NonFinite);
+    }
+    let len = unit_n.norm();
+    if !(len > 0.0) || !len.is_finite() {
+        return Err(ModelError::NonFinite);
+    }
+    let u = unit_n / len;
+    let b = SimplifiedModel::at(table, &u).b_ns(&u);
+    let raw = to_raw(table, &b)?;
+    Ok([raw.x, raw.y])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nav_types::SensitivityLevel;
+
+    fn boresight(table: &CalibrationTable, range_in: f64) -> RawXyi {
+        let b = table.head_position_in() + Vector3::new(0.0, 0.0, range_in);
+        forward_in(table, &b, &LedEmitter::facing_sensor(1.0)).unwrap()
+    }
+
+    #[test]
+    fn boresight_intensity_follows_inverse_square_in_fig_35_37_range() {
+        let t = CalibrationTable::appendix_b(SensitivityLevel::L1);
+        let (i5, i10, i30) = (
+            boresight(&t, 5.0).i,
+            boresight(&t, 10.0).i,
+            boresight(&t, 30.0).i,
+        );
+        // Figs 35/37: intensities of roughly 500-25,000 over the CTA's 5-30 in.
+        assert!(i30 > 500.0 && i30 < 1500.0, "{i30}");
+        assert!(i5 > 15_000.0 && i5 < 40_000.0, "{i5}");
+        // Eq 5.1: I ~ k0 / r^2 (to within the near-field and LED-profile effects).
+        assert!((i10 / i30 / 9.0 - 1.0).abs() < 0.03, "{}", i10 / i30);
+        assert!((i5 / i10 / 4.0 - 1.0).abs() < 0.03, "{}", i5 / i10);
+    }
+
+    #[test]
+    fn cells_facing_away_contribute_nothing() {
+        let t = CalibrationTable::appendix_b(SensitivityLevel::L1);
+        // Behind the board: no cell is lit.
+        let led = LedEmitter::facing_sensor(1.0);
+        assert_eq!(
+            forward_in(&t, &Vector3::new(0.6, 0.07, -10.0), &led),
+            Err(ModelError::NoSignal)
+        );
+        // Far toward +X, 70 deg off boresight: cell 1 (facing -X) is dark, so X jumps
+        // up compared with 55 deg where all four are lit (eq 3.9).
+        let d = t.head_position_in();
+        let dir = |deg: f64| {
+            let a = deg.to_radians();
+            Vector3::new(libm::sin(a), 0.0, libm::cos(a))
+        };
+        let led_to = |u: &Vector3<f64>| LedEmitter {
+            power: 1.0,
+            axis_n: -u,
+        };
+        let x55 = forward_in(&t, &(d + dir(55.0) * 1e4), &led_to(&dir(55.0)))
+            .unwrap()
+            .x;
+        let x70 = forward_in(&t, &(d + dir(70.0) * 1e4), &led_to(&dir(70.0)))
+            .unwrap()
+            .x;
+        assert!(x70 > 1.5 * x55, "{x55} {x70}");
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let t = CalibrationTable::appendix_b(SensitivityLevel::L1);
+        let led = LedEmitter::facing_sensor(1.0);
+        assert_eq!(
+            forward_in(&t, &Vector3::new(f64::NAN, 0.0, 1.0), &led),
+            Err(ModelError::NonFinite)
+        );
+        assert_eq!(
+            forward_in(&t, &t.cell_position_vec_in(0), &led),
+            Err(ModelError::TooClose)
+        );
+        let dark = LedEmitter {
+            power: -1.0,
+            axis_n: Vector3::z(),
+        };
+        assert_eq!(
+            forward_in(&t, &Vector3::new(0.0, 0.0, 10.0), &dark),
+            Err(ModelError::InvalidEmitter)
+        );
+        assert_eq!(
+            simplified_xy(&t, &Vector3::zeros()),
+            Err(ModelError::NonFinite)
+        );
+    }
+
+    #[test]
+    fn metres_and_inches_agree() {
+        let t = CalibrationTable::appendix_b(SensitivityLevel::L2);
+        let b_in = Vector3::new(3.0, -2.0, 12.0);
+        let led = LedEmitter::facing_sensor(1.0);
+        let a = forward_in(&t, &b_in, &led).unwrap();
+        let b = forward_m(&t, &(b_in * 0.0254), &led).unwrap();
+        assert!((a.x - b.x).abs() < 1e-9 && (a.y - b.y).abs() < 1e-9);
+        assert!((a.i / b.i - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn far_field_detailed_model_tends_to_simplified_model() {
+        for level in SensitivityLevel::ALL {
+            let t = CalibrationTable::appendix_b(level);
+            let u = Vector3::new(0.3, -0.2, 0.9).normalize();
+            let led = LedEmitter {
+                power: 1.0,
+                axis_n: -u,
+            };
+            let far = forward_in(&t, &(t.head_position_in() + u * 1e5), &led).unwrap();
+            let s = simplified_xy(&t, &u).unwrap();
+            assert!((far.x - s[0]).abs() < 0.1 && (far.y - s[1]).abs() < 0.1);
+        }
+    }
+}
