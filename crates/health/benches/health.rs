@@ -1,0 +1,79 @@
+//! One health step for 2 sensors x 5 beacons (target <= 2 us, issue 5).
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use health::{
+    CycleInput, DriverEvents, FilterStatus, FixOutcome, GlsdcStatus, HealthConfig, HealthMonitor,
+    Residual, SensorCycle,
+};
+use nav_types::{BeaconMeasurement, FrequencyId, SensitivityLevel, SensorId};
+use std::hint::black_box;
+
+fn measurements(sensor: u8, k: u64) -> [BeaconMeasurement; 5] {
+    core::array::from_fn(|j| BeaconMeasurement {
+        sensor: SensorId(sensor),
+        frequency: FrequencyId::new(j as u8).unwrap(),
+        // Vary the reports so the stuck test sees live data.
+        x_raw: (j as i16) * 1000 + (k % 7) as i16,
+        y_raw: -(j as i16) * 900 + (k % 5) as i16,
+        intensity_raw: 5000 + (k % 11) as u16,
+        sensitivity: SensitivityLevel::L1,
+        arrival_us: k * 200_000,
+    })
+}
+
+fn residuals(k: u64) -> [Residual; 5] {
+    core::array::from_fn(|j| Residual {
+        frequency: FrequencyId::new(j as u8).unwrap(),
+        dx_raw: ((k as f64 + j as f64) * 0.7).sin() * 9.0,
+        dy_raw: ((k as f64 - j as f64) * 1.3).cos() * 9.0,
+        sigma_x_raw: 9.35,
+        sigma_y_raw: 9.35,
+    })
+}
+
+fn bench(c: &mut Criterion) {
+    let mut monitor = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let mut k: u64 = 0;
+    c.bench_function("health_step_2x5", |b| {
+        b.iter(|| {
+            k += 1;
+            let m0 = measurements(0, k);
+            let m1 = measurements(1, k);
+            let r0 = residuals(k);
+            let r1 = residuals(k + 3);
+            let sensors = [
+                SensorCycle {
+                    sensor: SensorId(0),
+                    events: DriverEvents::default(),
+                    report_received: true,
+                    measurements: &m0,
+                    residuals: &r0,
+                    applied_correction_raw: [0.0; 2],
+                },
+                SensorCycle {
+                    sensor: SensorId(1),
+                    events: DriverEvents::default(),
+                    report_received: true,
+                    measurements: &m1,
+                    residuals: &r1,
+                    applied_correction_raw: [0.0; 2],
+                },
+            ];
+            let input = CycleInput {
+                now_us: k * 200_000,
+                sensors: &sensors,
+                glsdc: GlsdcStatus::Converged,
+                filter: FilterStatus {
+                    fix: FixOutcome::Accepted,
+                    nis: 5.0,
+                    state_finite: true,
+                },
+                command: None,
+            };
+            black_box(monitor.step(black_box(&input)))
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

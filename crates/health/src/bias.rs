@@ -1,0 +1,442 @@
+//! Power-cycle (whole-field) shift detection and bias estimation, section V.A.2, eq 5.9.
+//!
+//! After every restart a Northstar's X and Y outputs move by a common offset over its whole
+//! field of view (sigma 46.5 and 50.3 raw, `SIGMA_XBIAS_RAW`/`SIGMA_YBIAS_RAW`). Every
+//! beacon of that sensor therefore carries the same (b_x, b_y). This module, per sensor:
+//!
+//! - forms the inverse-variance weighted mean of the GLSDC post-fit residuals of the
+//!   sensor's beacons, per axis, and the measurement `z = applied_correction + mean / g`
+//!   of the absolute bias (`g` = `residual_gain`, the fraction of a shift that survives
+//!   in the post-fit residuals rather than being absorbed by the pose; 1 when the other
+//!   sensors pin the pose). Measuring `applied + residual` means the estimator keeps its
+//!   estimate when a correction makes the residuals zero-mean again;
+//! - runs a scalar Kalman filter per axis on `z` for a random-walk bias (prior eq 5.9 after
+//!   a restart, `drift_raw_per_sqrt_s` process noise);
+//! - runs a two-sided CUSUM per axis on the normalised innovation
+//!   `(z - b_hat) / sqrt(P + R)` to detect a shift that the driver did not report;
+//! - reports the state: `Calibrated` (no shift believed), `Estimating` (inflate the X/Y
+//!   covariance by R_bias of eq 5.9, no correction yet) and `Converged` (subtract the
+//!   estimate; inflate by its own variance).
+//!
+//! With one sensor in view the shift is indistinguishable from a small pose change (the
+//! pose absorbs it and the residuals stay zero-mean), so the estimator neither updates nor
+//! tests: it relies on restart events and R_bias and reports
+//! [`BiasObservability::Unobservable`].
+//!
+//! Choices where the seed is silent (see `docs/health.md`): a detection is treated like an
+//! undetected restart (prior reset to eq 5.9, since the dissertation ties the shift to power
+//! cycles); the sensor is treated as freshly started at boot (`arm_at_boot`).
+
+use crate::config::{check_positive, check_range, ConfigError};
+use crate::input::Residual;
+use crate::model_link::power_cycle_bias_covariance_raw;
+use nalgebra::{Matrix2, Matrix3};
+use serde::{Deserialize, Serialize};
+
+/// Tuning of the power-cycle detector and bias estimator.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BiasConfig {
+    /// CUSUM reference value k, in sigmas of the normalised innovation (half the smallest
+    /// shift worth detecting quickly). Default 0.75.
+    pub cusum_k: f64,
+    /// CUSUM decision threshold h, in sigmas. Default 8 (mean time between false alarms
+    /// over the four one-sided tests about 2e5 cycles by Siegmund's approximation).
+    pub cusum_h: f64,
+    /// Fraction of a shift that survives in the post-fit residuals, (0, 1]. Default 1.
+    pub residual_gain: f64,
+    /// The estimate counts as converged when both axis sigmas are at most this. Default 10.
+    pub converged_sigma_raw: f64,
+    /// And at least this many residual updates were made since arming. Default 3.
+    pub min_updates: u16,
+    /// Random-walk drift of the bias, raw units per sqrt(second). Default 0.2.
+    pub drift_raw_per_sqrt_s: f64,
+    /// Residuals of this sensor needed for an update. Default 2.
+    pub min_residuals: u8,
+    /// Residuals of the OTHER sensors needed for the shift to be observable. Default 3.
+    pub min_other_beacons: u8,
+    /// Treat boot as a restart (the startup offset of section V.A.2 is unknown). Default true.
+    pub arm_at_boot: bool,
+}
+
+impl Default for BiasConfig {
+    fn default() -> Self {
+        Self {
+            cusum_k: 0.75,
+            cusum_h: 8.0,
+            residual_gain: 1.0,
+            converged_sigma_raw: 10.0,
+            min_updates: 3,
+            drift_raw_per_sqrt_s: 0.2,
+            min_residuals: 2,
+            min_other_beacons: 3,
+            arm_at_boot: true,
+        }
+    }
+}
+
+impl BiasConfig {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_range(self.cusum_k, 0.0, 10.0, "bias.cusum_k")?;
+        check_positive(self.cusum_h, 100.0, "bias.cusum_h")?;
+        check_positive(self.residual_gain, 1.0, "bias.residual_gain")?;
+        check_positive(self.converged_sigma_raw, 1.0e4, "bias.converged_sigma_raw")?;
+        check_range(
+            self.drift_raw_per_sqrt_s,
+            0.0,
+            1.0e3,
+            "bias.drift_raw_per_sqrt_s",
+        )?;
+        if self.min_residuals == 0 {
+            return Err(ConfigError::OutOfRange("bias.min_residuals"));
+        }
+        if self.min_other_beacons == 0 {
+            return Err(ConfigError::OutOfRange("bias.min_other_beacons"));
+        }
+        Ok(())
+    }
+}
+
+/// What the estimator believes about the sensor's power-cycle offset.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BiasState {
+    /// No shift since calibration is believed: no correction, no inflation.
+    Calibrated,
+    /// A restart or shift happened and the offset is not yet known: inflate by R_bias.
+    Estimating,
+    /// The offset is estimated: subtract it, inflate by its variance.
+    Converged,
+}
+
+impl BiasState {
+    /// Telemetry code.
+    pub const fn code(self) -> u8 {
+        match self {
+            Self::Calibrated => 0,
+            Self::Estimating => 1,
+            Self::Converged => 2,
+        }
+    }
+}
+
+/// Whether the whole-field shift can be told apart from a pose change this cycle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BiasObservability {
+    /// Other sensors pin the pose: residuals show the shift.
+    Observable,
+    /// Only this sensor sees the target (or GLSDC gave no residuals): shift unobservable.
+    Unobservable,
+}
+
+/// What armed the estimator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BiasTrigger {
+    /// Power-on.
+    Boot,
+    /// The driver reported a restart.
+    Restart,
+    /// The residual CUSUM fired.
+    Detected,
+}
+
+/// The per-sensor bias outputs the app acts on.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BiasReport {
+    /// Estimator state.
+    pub state: BiasState,
+    /// Observability this cycle.
+    pub observability: BiasObservability,
+    /// Subtract from the sensor's raw X, Y before calibration (zero unless Converged).
+    pub correction_raw: [f64; 2],
+    /// Add to the X/Y variances of every beacon of the sensor (eq 5.9 diagonal while
+    /// Estimating, the estimate variance when Converged, zero when Calibrated), raw^2.
+    pub inflation_raw2: [f64; 2],
+    /// Current estimate of the absolute offset, raw units.
+    pub estimate_raw: [f64; 2],
+    /// Its standard deviation, raw units.
+    pub estimate_sigma_raw: [f64; 2],
+    /// Largest CUSUM statistic over the four sides, in sigmas (telemetry).
+    pub cusum_max: f64,
+}
+
+impl BiasReport {
+    /// The 2x2 X/Y covariance inflation, raw^2.
+    pub fn xy_inflation(&self) -> Matrix2<f64> {
+        Matrix2::new(self.inflation_raw2[0], 0.0, 0.0, self.inflation_raw2[1])
+    }
+
+    /// The 3x3 X/Y/I inflation for a beacon of intensity `i_raw`: eq 5.9 in full while
+    /// Estimating (the intensity term `(k_sigma_b I)^2` included).
+    pub fn xyi_inflation(&self, i_raw: f64) -> Matrix3<f64> {
+        match self.state {
+            BiasState::Estimating => power_cycle_bias_covariance_raw(i_raw),
+            _ => Matrix3::new(
+                self.inflation_raw2[0],
+                0.0,
+                0.0,
+                0.0,
+                self.inflation_raw2[1],
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ),
+        }
+    }
+}
+
+/// The inputs of one estimator step.
+#[derive(Clone, Copy, Debug)]
+pub struct BiasStepInput<'a> {
+    /// App time, seconds.
+    pub now_s: f64,
+    /// The driver reported a restart this cycle.
+    pub restart: bool,
+    /// This sensor's post-fit residuals (empty when GLSDC did not converge).
+    pub residuals: &'a [Residual],
+    /// The correction the app subtracted this cycle.
+    pub applied_correction_raw: [f64; 2],
+    /// Other sensors pin the pose (decided by the caller from beacon counts).
+    pub others_pin_pose: bool,
+}
+
+/// What happened in one estimator step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BiasStep {
+    /// The outputs.
+    pub report: BiasReport,
+    /// Armed this cycle, and by what.
+    pub armed: Option<BiasTrigger>,
+    /// Turned Converged this cycle.
+    pub converged_now: bool,
+    /// A non-finite residual, sigma or applied correction was discarded.
+    pub non_finite: bool,
+    /// A residual with a non-positive sigma was discarded.
+    pub rejected: bool,
+}
+
+/// Weighted mean of one axis: (mean, variance of the mean). Pure.
+fn weighted_mean(sum_w: f64, sum_wr: f64) -> Option<(f64, f64)> {
+    if sum_w > 0.0 && sum_w.is_finite() && sum_wr.is_finite() {
+        Some((sum_wr / sum_w, 1.0 / sum_w))
+    } else {
+        None
+    }
+}
+
+/// One side-pair CUSUM update (Page's test), returns the new (pos, neg). Pure.
+pub fn cusum_update(pos: f64, neg: f64, nu: f64, k: f64) -> (f64, f64) {
+    (libm::fmax(0.0, pos + nu - k), libm::fmax(0.0, neg - nu - k))
+}
+
+/// Scalar Kalman update of a constant: returns (estimate, variance, normalised innovation).
+/// Pure.
+pub fn scalar_update(x: f64, p: f64, z: f64, r: f64) -> (f64, f64, f64) {
+    let s = p + r;
+    let k = p / s;
+    (x + k * (z - x), (1.0 - k) * p, (z - x) / libm::sqrt(s))
+}
+
+/// Per-sensor power-cycle shift detector and bias estimator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PowerCycleDetector {
+    cfg: BiasConfig,
+    state: BiasState,
+    estimate: [f64; 2],
+    variance: [f64; 2],
+    cusum_pos: [f64; 2],
+    cusum_neg: [f64; 2],
+    updates: u16,
+    last_s: Option<f64>,
+    observability: BiasObservability,
+}
+
+/// eq 5.9 X/Y variances.
+fn r_bias_xy() -> [f64; 2] {
+    let r = power_cycle_bias_covariance_raw(0.0);
+    [r[(0, 0)], r[(1, 1)]]
+}
+
+impl PowerCycleDetector {
+    /// A detector; armed at boot if the configuration says so.
+    pub fn new(cfg: BiasConfig) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let mut d = Self {
+            cfg,
+            state: BiasState::Calibrated,
+            estimate: [0.0; 2],
+            variance: [0.0; 2],
+            cusum_pos: [0.0; 2],
+            cusum_neg: [0.0; 2],
+            updates: 0,
+            last_s: None,
+            observability: BiasObservability::Unobservable,
+        };
+        if cfg.arm_at_boot {
+            d.arm();
+        }
+        Ok(d)
+    }
+
+    /// The configuration in force.
+    pub fn config(&self) -> &BiasConfig {
+        &self.cfg
+    }
+
+    /// Current state.
+    pub fn state(&self) -> BiasState {
+        self.state
+    }
+
+    /// Resets the offset belief to the eq 5.9 prior: a new startup offset, independent of
+    /// the old one.
+    fn arm(&mut self) {
+        self.state = BiasState::Estimating;
+        self.estimate = [0.0; 2];
+        self.variance = r_bias_xy();
+        self.cusum_pos = [0.0; 2];
+        self.cusum_neg = [0.0; 2];
+        self.updates = 0;
+    }
+
+    /// The report for the current belief.
+    pub fn report(&self) -> BiasReport {
+        let (correction_raw, inflation_raw2) = match self.state {
+            BiasState::Calibrated => ([0.0; 2], [0.0; 2]),
+            BiasState::Estimating => ([0.0; 2], r_bias_xy()),
+            BiasState::Converged => (self.estimate, self.variance),
+        };
+        let mut cusum_max = 0.0;
+        for v in self.cusum_pos.iter().chain(self.cusum_neg.iter()) {
+            cusum_max = libm::fmax(cusum_max, *v);
+        }
+        BiasReport {
+            state: self.state,
+            observability: self.observability,
+            correction_raw,
+            inflation_raw2,
+            estimate_raw: self.estimate,
+            estimate_sigma_raw: [libm::sqrt(self.variance[0]), libm::sqrt(self.variance[1])],
+            cusum_max,
+        }
+    }
+
+    /// One cycle: restart arming, drift, residual update, CUSUM test, convergence.
+    pub fn step(&mut self, input: &BiasStepInput<'_>) -> BiasStep {
+        let mut armed = None;
+        let mut converged_now = false;
+        let mut non_finite = false;
+        let mut rejected = false;
+
+        if input.restart {
+            self.arm();
+            armed = Some(BiasTrigger::Restart);
+        }
+
+        // Random-walk drift since the last step (time going backwards adds nothing).
+        if input.now_s.is_finite() {
+            if let Some(last) = self.last_s {
+                let dt = libm::fmax(0.0, input.now_s - last);
+                let q = self.cfg.drift_raw_per_sqrt_s * self.cfg.drift_raw_per_sqrt_s * dt;
+                if self.state != BiasState::Calibrated {
+                    self.variance[0] += q;
+                    self.variance[1] += q;
+                }
+            }
+            self.last_s = Some(input.now_s);
+        } else {
+            non_finite = true;
+        }
+
+        // Inverse-variance weighted mean residual per axis.
+        let mut sw = [0.0; 2];
+        let mut swr = [0.0; 2];
+        let mut count: u16 = 0;
+        for r in input.residuals {
+            let vals = [r.dx_raw, r.dy_raw, r.sigma_x_raw, r.sigma_y_raw];
+            if vals.iter().any(|v| !v.is_finite()) {
+                non_finite = true;
+                continue;
+            }
+            if r.sigma_x_raw <= 0.0 || r.sigma_y_raw <= 0.0 {
+                rejected = true;
+                continue;
+            }
+            let wx = 1.0 / (r.sigma_x_raw * r.sigma_x_raw);
+            let wy = 1.0 / (r.sigma_y_raw * r.sigma_y_raw);
+            sw[0] += wx;
+            sw[1] += wy;
+            swr[0] += wx * r.dx_raw;
+            swr[1] += wy * r.dy_raw;
+            count = count.saturating_add(1);
+        }
+        let applied = input.applied_correction_raw;
+        if !applied[0].is_finite() || !applied[1].is_finite() {
+            non_finite = true;
+        }
+
+        let enough = count >= u16::from(self.cfg.min_residuals);
+        self.observability = if input.others_pin_pose && enough {
+            BiasObservability::Observable
+        } else {
+            BiasObservability::Unobservable
+        };
+
+        let means = (weighted_mean(sw[0], swr[0]), weighted_mean(sw[1], swr[1]));
+        if let (BiasObservability::Observable, Some(mx), Some(my), true, true) = (
+            self.observability,
+            means.0,
+            means.1,
+            applied[0].is_finite(),
+            applied[1].is_finite(),
+        ) {
+            let g = self.cfg.residual_gain;
+            let z = [applied[0] + mx.0 / g, applied[1] + my.0 / g];
+            let r = [mx.1 / (g * g), my.1 / (g * g)];
+
+            if self.state != BiasState::Estimating {
+                // Test the innovation against the current belief before updating it.
+                let mut alarm = false;
+                for a in 0..2 {
+                    let nu = (z[a] - self.estimate[a]) / libm::sqrt(self.variance[a] + r[a]);
+                    let (p, n) =
+                        cusum_update(self.cusum_pos[a], self.cusum_neg[a], nu, self.cfg.cusum_k);
+                    self.cusum_pos[a] = p;
+                    self.cusum_neg[a] = n;
+                    alarm |= p > self.cfg.cusum_h || n > self.cfg.cusum_h;
+                }
+                if alarm {
+                    self.arm();
+                    armed = Some(BiasTrigger::Detected);
+                }
+            }
+
+            if self.state != BiasState::Calibrated {
+                for a in 0..2 {
+                    let (x, p, _) = scalar_update(self.estimate[a], self.variance[a], z[a], r[a]);
+                    self.estimate[a] = x;
+                    self.variance[a] = p;
+                }
+                self.updates = self.updates.saturating_add(1);
+            }
+
+            let c = self.cfg.converged_sigma_raw * self.cfg.converged_sigma_raw;
+            if self.state == BiasState::Estimating
+                && self.updates >= self.cfg.min_updates
+                && self.variance[0] <= c
+                && self.variance[1] <= c
+            {
+                self.state = BiasState::Converged;
+                converged_now = true;
+            }
+        }
+
+        BiasStep {
+            report: self.report(),
+            armed,
+            converged_now,
+            non_finite,
+            rejected,
+        }
+    }
+}

@@ -1,0 +1,167 @@
+//! The plain per-cycle input the app (fsw-core) maps its driver, GLSDC and filter outputs to.
+//!
+//! Everything is borrowed from the app's own buffers: the health step allocates nothing.
+//! Order inside one app cycle: drivers -> bias correction -> model inverse -> GLSDC ->
+//! filter -> health step. The health outputs (corrections, inflations, commands, mode
+//! actions) apply from the next cycle on.
+
+use nav_types::{BeaconMeasurement, FrequencyId, SensorId};
+use serde::{Deserialize, Serialize};
+
+/// Driver fault counter totals since boot (monotonic; a decrease is treated as a driver
+/// reset and re-based, never as a huge jump).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FaultCounters {
+    /// Frames with a bad checksum.
+    pub checksum_errors: u32,
+    /// Frames with bad framing / length / unknown type.
+    pub framing_errors: u32,
+    /// Expected reports that did not arrive.
+    pub missed_reports: u32,
+    /// Anything else the driver counts as a fault.
+    pub other_errors: u32,
+}
+
+impl FaultCounters {
+    /// Sum of all counters (wrapping, as the counters themselves wrap).
+    pub const fn total(&self) -> u32 {
+        self.checksum_errors
+            .wrapping_add(self.framing_errors)
+            .wrapping_add(self.missed_reports)
+            .wrapping_add(self.other_errors)
+    }
+}
+
+/// What the driver state machine reported for one sensor this cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DriverEvents {
+    /// The driver saw the sensor restart (power cycle, boot banner, configuration lost).
+    pub restart_detected: bool,
+    /// The driver declares the sensor silent.
+    pub silent: bool,
+    /// The driver declares the sensor recovered from silence.
+    pub recovered: bool,
+    /// Fault counter totals.
+    pub faults: FaultCounters,
+}
+
+/// Post-fit GLSDC residual of one beacon in raw Northstar units (measured minus
+/// predicted, after the bias correction was subtracted), with the predicted standard
+/// deviations of the measurement noise (eq 5.8 diagonal, without R_bias).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Residual {
+    /// Which beacon.
+    pub frequency: FrequencyId,
+    /// X residual, raw units.
+    pub dx_raw: f64,
+    /// Y residual, raw units.
+    pub dy_raw: f64,
+    /// Predicted X standard deviation, raw units.
+    pub sigma_x_raw: f64,
+    /// Predicted Y standard deviation, raw units.
+    pub sigma_y_raw: f64,
+}
+
+/// One sensor's share of the cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorCycle<'a> {
+    /// Which sensor.
+    pub sensor: SensorId,
+    /// Driver events and counters.
+    pub events: DriverEvents,
+    /// True if a new report arrived this cycle (even one with no beacon in view).
+    pub report_received: bool,
+    /// The beacons of that report (raw X, Y, I and the level in force).
+    pub measurements: &'a [BeaconMeasurement],
+    /// GLSDC post-fit residuals of this sensor's beacons (empty if GLSDC did not run or
+    /// failed).
+    pub residuals: &'a [Residual],
+    /// The bias correction the app actually subtracted from this sensor's raw X, Y this
+    /// cycle (raw units). The estimator measures `applied + residual`, so it never
+    /// forgets a correction once the residuals turn zero-mean.
+    pub applied_correction_raw: [f64; 2],
+}
+
+/// Outcome of the GLSDC pose solve this cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GlsdcStatus {
+    /// No new sensor data: GLSDC did not run (not a failure).
+    #[default]
+    NotRun,
+    /// A pose was found.
+    Converged,
+    /// Fewer than three beacons in view over all sensors.
+    TooFewBeacons,
+    /// The iteration hit its limit.
+    NotConverged,
+    /// The iteration diverged or the normal matrix was singular.
+    Diverged,
+    /// Non-finite numbers inside the solve.
+    NonFinite,
+}
+
+impl GlsdcStatus {
+    /// True for every failure kind.
+    pub const fn is_failure(self) -> bool {
+        !matches!(self, Self::NotRun | Self::Converged)
+    }
+}
+
+/// What the filter did with this cycle's fix.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FixOutcome {
+    /// No fix was offered.
+    #[default]
+    NoFix,
+    /// The filter was (re)initialised from the fix (first fix after a reset).
+    Initialised,
+    /// The fix passed the chi-square gate and was applied.
+    Accepted,
+    /// The gate rejected the fix.
+    Rejected,
+}
+
+/// Filter status after this cycle's update.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FilterStatus {
+    /// What happened to the fix.
+    pub fix: FixOutcome,
+    /// Normalised innovation squared of the fix (NaN-free expected; checked).
+    pub nis: f64,
+    /// False if the filter found a non-finite value in its own state or covariance.
+    pub state_finite: bool,
+}
+
+impl Default for FilterStatus {
+    fn default() -> Self {
+        Self {
+            fix: FixOutcome::NoFix,
+            nis: 0.0,
+            state_finite: true,
+        }
+    }
+}
+
+/// Commands for the mode machine (from telecommand).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ModeCommand {
+    /// Back to Init: filter reset, counters cleared.
+    Reset,
+    /// Go to a mode (Acquire, Track, Coast, Lost; Fault is not commandable).
+    SetMode(crate::mode::Mode),
+}
+
+/// Everything the health step sees in one app cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CycleInput<'a> {
+    /// App monotonic time, microseconds.
+    pub now_us: u64,
+    /// Per-sensor data; sensors missing from the slice simply had nothing this cycle.
+    pub sensors: &'a [SensorCycle<'a>],
+    /// GLSDC outcome.
+    pub glsdc: GlsdcStatus,
+    /// Filter outcome.
+    pub filter: FilterStatus,
+    /// A mode command, if one arrived.
+    pub command: Option<ModeCommand>,
+}

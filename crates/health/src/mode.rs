@@ -1,0 +1,286 @@
+//! The navigation mode state machine. The table of states, transitions and triggers is in
+//! `docs/health.md`; every transition has its own test below.
+//!
+//! A "fix attempt" is a cycle in which GLSDC ran: it succeeds when GLSDC converged and the
+//! filter initialised from it or accepted it through its chi-square gate; it fails when
+//! GLSDC failed (too few beacons, no convergence, divergence, non-finite) or the gate
+//! rejected the fix. Cycles without new sensor data are not attempts.
+
+use crate::config::{check_positive, ConfigError};
+use crate::flags::CommandRejection;
+use crate::input::ModeCommand;
+use serde::{Deserialize, Serialize};
+
+/// Navigation mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// Boot: waiting for the first sensor report.
+    Init,
+    /// Filter reset; GLSDC runs cold (no warm start) until K consecutive good fixes.
+    Acquire,
+    /// Fixes arrive and pass the gate.
+    Track,
+    /// No good fix recently: the filter propagates with growing covariance.
+    Coast,
+    /// Coasted too long: the state is not trusted; waiting for a cold GLSDC fix.
+    Lost,
+    /// Non-finite filter state or every sensor failed.
+    Fault,
+}
+
+impl Mode {
+    /// Telemetry code.
+    pub const fn code(self) -> u8 {
+        match self {
+            Self::Init => 0,
+            Self::Acquire => 1,
+            Self::Track => 2,
+            Self::Coast => 3,
+            Self::Lost => 4,
+            Self::Fault => 5,
+        }
+    }
+}
+
+/// Tuning of the mode machine.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModeConfig {
+    /// Consecutive good fixes for Acquire -> Track (K). Default 3.
+    pub fixes_to_track: u8,
+    /// Consecutive good fixes for Coast -> Track. Default 1.
+    pub fixes_to_resume: u8,
+    /// Consecutive failed attempts for Track -> Coast. Default 2.
+    pub misses_to_coast: u8,
+    /// No good fix for this long also means Track -> Coast. Default 1 s (5 sensor periods).
+    pub coast_after_s: f64,
+    /// No good fix for this long means Coast -> Lost. Default 20 s (a 10 s dropout coasts).
+    pub lost_after_s: f64,
+    /// Fault causes must be clear this long for Fault -> Acquire. Default 2 s.
+    pub fault_recovery_s: f64,
+}
+
+impl Default for ModeConfig {
+    fn default() -> Self {
+        Self {
+            fixes_to_track: 3,
+            fixes_to_resume: 1,
+            misses_to_coast: 2,
+            coast_after_s: 1.0,
+            lost_after_s: 20.0,
+            fault_recovery_s: 2.0,
+        }
+    }
+}
+
+impl ModeConfig {
+    /// Checks ranges and that Lost comes after Coast.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.fixes_to_track == 0 {
+            return Err(ConfigError::OutOfRange("mode.fixes_to_track"));
+        }
+        if self.fixes_to_resume == 0 {
+            return Err(ConfigError::OutOfRange("mode.fixes_to_resume"));
+        }
+        if self.misses_to_coast == 0 {
+            return Err(ConfigError::OutOfRange("mode.misses_to_coast"));
+        }
+        check_positive(self.coast_after_s, 3600.0, "mode.coast_after_s")?;
+        check_positive(self.lost_after_s, 86_400.0, "mode.lost_after_s")?;
+        if self.lost_after_s <= self.coast_after_s {
+            return Err(ConfigError::OutOfRange("mode.lost_after_s"));
+        }
+        check_positive(self.fault_recovery_s, 3600.0, "mode.fault_recovery_s")?;
+        Ok(())
+    }
+}
+
+/// The fix attempt of this cycle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FixAttempt {
+    /// GLSDC did not run.
+    None,
+    /// Converged and initialised or accepted by the filter.
+    Good,
+    /// GLSDC failed or the gate rejected the fix.
+    Failed,
+}
+
+/// The distilled inputs of one mode step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModeInputs {
+    /// App time, seconds.
+    pub now_s: f64,
+    /// This cycle's fix attempt.
+    pub fix: FixAttempt,
+    /// At least one configured sensor has reported and is neither silent, stuck nor faulty.
+    pub any_sensor_healthy: bool,
+    /// Every configured sensor is silent, stuck or faulty.
+    pub all_sensors_failed: bool,
+    /// The filter reported a non-finite state or NIS.
+    pub filter_non_finite: bool,
+    /// A command.
+    pub command: Option<ModeCommand>,
+}
+
+/// What the app does with the mode this cycle (applies to the next cycle).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ModeOutput {
+    /// Mode after this step.
+    pub mode: Mode,
+    /// Mode before this step.
+    pub previous: Mode,
+    /// Reset the filter now; it initialises from the next GLSDC fix.
+    pub reset_filter: bool,
+    /// Warm-start GLSDC (and near-field feedback) from the filter prediction.
+    pub use_warm_start: bool,
+    /// Feed GLSDC fixes to the filter.
+    pub feed_filter: bool,
+    /// The filter output may be used by the bus (Track, or Coast flagged degraded).
+    pub output_valid: bool,
+    /// A command was rejected this step.
+    pub command_rejected: Option<CommandRejection>,
+}
+
+/// The mode state machine.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModeMachine {
+    cfg: ModeConfig,
+    mode: Mode,
+    good_streak: u8,
+    miss_streak: u8,
+    last_good_s: Option<f64>,
+    filter_initialised: bool,
+    fault_clear_since_s: Option<f64>,
+}
+
+impl ModeMachine {
+    /// A machine in Init.
+    pub fn new(cfg: ModeConfig) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        Ok(Self {
+            cfg,
+            mode: Mode::Init,
+            good_streak: 0,
+            miss_streak: 0,
+            last_good_s: None,
+            filter_initialised: false,
+            fault_clear_since_s: None,
+        })
+    }
+
+    /// Current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Enters `to`; returns whether the filter must be reset.
+    fn enter(&mut self, to: Mode) -> bool {
+        self.good_streak = 0;
+        self.miss_streak = 0;
+        self.fault_clear_since_s = None;
+        self.mode = to;
+        let reset = matches!(to, Mode::Init | Mode::Acquire);
+        if reset {
+            self.filter_initialised = false;
+        }
+        reset
+    }
+
+    /// One step.
+    pub fn step(&mut self, inp: &ModeInputs) -> ModeOutput {
+        let previous = self.mode;
+        let mut reset = false;
+        let mut rejected = None;
+
+        // Fix bookkeeping (before the transition logic, so a good fix counts this cycle).
+        match inp.fix {
+            FixAttempt::Good => {
+                self.good_streak = self.good_streak.saturating_add(1);
+                self.miss_streak = 0;
+                self.last_good_s = Some(inp.now_s);
+                if matches!(self.mode, Mode::Acquire | Mode::Track | Mode::Coast) {
+                    self.filter_initialised = true;
+                }
+            }
+            FixAttempt::Failed => {
+                self.good_streak = 0;
+                self.miss_streak = self.miss_streak.saturating_add(1);
+            }
+            FixAttempt::None => {}
+        }
+        let since_good = self.last_good_s.map(|t| inp.now_s - t);
+
+        let fault_cause = inp.filter_non_finite || inp.all_sensors_failed;
+
+        if let Some(cmd) = inp.command {
+            match cmd {
+                ModeCommand::Reset => reset |= self.enter(Mode::Init),
+                ModeCommand::SetMode(Mode::Fault) => {
+                    rejected = Some(CommandRejection::NotCommandable)
+                }
+                ModeCommand::SetMode(m @ (Mode::Track | Mode::Coast)) => {
+                    if self.filter_initialised && self.mode != Mode::Fault {
+                        self.enter(m);
+                    } else {
+                        rejected = Some(CommandRejection::FilterNotInitialised);
+                    }
+                }
+                ModeCommand::SetMode(m) => reset |= self.enter(m),
+            }
+        } else if fault_cause && self.mode != Mode::Fault {
+            self.enter(Mode::Fault);
+        } else {
+            match self.mode {
+                Mode::Init => {
+                    if inp.any_sensor_healthy {
+                        reset |= self.enter(Mode::Acquire);
+                    }
+                }
+                Mode::Acquire => {
+                    if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_track {
+                        self.enter(Mode::Track);
+                    }
+                }
+                Mode::Track => {
+                    let timed_out = since_good.is_none_or(|d| d >= self.cfg.coast_after_s);
+                    if self.miss_streak >= self.cfg.misses_to_coast || timed_out {
+                        self.enter(Mode::Coast);
+                    }
+                }
+                Mode::Coast => {
+                    if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_resume {
+                        self.enter(Mode::Track);
+                    } else if since_good.is_none_or(|d| d >= self.cfg.lost_after_s) {
+                        self.enter(Mode::Lost);
+                    }
+                }
+                Mode::Lost => {
+                    // Re-acquisition from GLSDC alone: the first converged cold fix.
+                    if inp.fix == FixAttempt::Good {
+                        reset |= self.enter(Mode::Acquire);
+                    }
+                }
+                Mode::Fault => {
+                    if fault_cause {
+                        self.fault_clear_since_s = None;
+                    } else {
+                        let since = *self.fault_clear_since_s.get_or_insert(inp.now_s);
+                        if inp.now_s - since >= self.cfg.fault_recovery_s {
+                            reset |= self.enter(Mode::Acquire);
+                        }
+                    }
+                }
+            }
+        }
+
+        ModeOutput {
+            mode: self.mode,
+            previous,
+            reset_filter: reset,
+            use_warm_start: matches!(self.mode, Mode::Track | Mode::Coast),
+            feed_filter: matches!(self.mode, Mode::Acquire | Mode::Track | Mode::Coast),
+            output_valid: matches!(self.mode, Mode::Track | Mode::Coast),
+            command_rejected: rejected,
+        }
+    }
+}
