@@ -1,0 +1,139 @@
+//! The `u8`/`u16` codes carried in telemetry fields, so payloads stay fixed-layout (no
+//! enums with data on the wire). The flight app maps its own state machines onto these.
+
+/// Declares a `#[repr(u8/u16)]` code enum with `code()` and `from_code()`.
+macro_rules! codes {
+    ($(#[doc = $doc:literal])* $name:ident : $repr:ty { $($(#[doc = $vdoc:literal])* $var:ident = $val:literal,)* }) => {
+        $(#[doc = $doc])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        #[repr($repr)]
+        pub enum $name {
+            $($(#[doc = $vdoc])* $var = $val,)*
+        }
+
+        impl $name {
+            /// Every code, in numeric order.
+            pub const ALL: &'static [$name] = &[$($name::$var),*];
+
+            /// The wire code.
+            pub const fn code(self) -> $repr {
+                self as $repr
+            }
+
+            /// The variant for a wire code, if it is one.
+            pub const fn from_code(code: $repr) -> Option<Self> {
+                match code {
+                    $($val => Some($name::$var),)*
+                    _ => None,
+                }
+            }
+
+            /// The variant's name.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $($name::$var => stringify!($var),)*
+                }
+            }
+        }
+    };
+}
+
+codes! {
+    /// Application / navigation mode (`NavSolution::mode`, `Housekeeping::mode`, `SetMode`).
+    Mode: u8 {
+        /// Sensors powered, no navigation output.
+        Standby = 0,
+        /// Searching for beacons, solving GLSDC from scratch.
+        Acquire = 1,
+        /// Filter running on GLSDC fixes.
+        Track = 2,
+        /// Close approach: near-field feedback active (section V.D).
+        Proximity = 3,
+        /// Fault: outputs flagged invalid until commanded out.
+        Safe = 4,
+    }
+}
+
+codes! {
+    /// Quality of a navigation solution (`NavSolution::quality`).
+    Quality: u8 {
+        /// No valid solution.
+        Invalid = 0,
+        /// Propagated without recent fixes.
+        Coasting = 1,
+        /// Fixes fused, covariance above the docking requirement.
+        Degraded = 2,
+        /// Within the 1 cm / 1 cm/s / 1 deg requirement (section II.D) at 3 sigma.
+        Nominal = 3,
+    }
+}
+
+codes! {
+    /// Sensor state (`SensorHealth::state`).
+    SensorState: u8 {
+        /// Not configured yet.
+        Off = 0,
+        /// Being configured.
+        Configuring = 1,
+        /// Delivering frames.
+        Running = 2,
+        /// No frames within the timeout.
+        Silent = 3,
+        /// A power cycle was detected; bias being re-estimated (section V.A.2).
+        Restarted = 4,
+        /// Excluded from the solution.
+        Failed = 5,
+    }
+}
+
+codes! {
+    /// Event codes (`Event::code`); `arg` meaning per code.
+    EventCode: u16 {
+        /// Mode change: arg[0] old mode, arg[1] new mode.
+        ModeChange = 1,
+        /// Sensor fault: arg[0] sensor, arg[1] sensor state code.
+        SensorFault = 2,
+        /// Power cycle detected: arg[0] sensor, arg[1] restart count.
+        PowerCycle = 3,
+        /// GLSDC did not converge: arg[0] iterations, arg[1] measurements.
+        GlsdcDiverged = 4,
+        /// Filter reset: arg[0] 0 commanded, 1 automatic.
+        FilterReset = 5,
+        /// Calibration table applied: arg[0] table CRC-32, arg[1] length.
+        CalibrationApplied = 6,
+        /// Calibration upload failed: arg[0] NackReason code.
+        CalibrationRejected = 7,
+        /// Cycle overrun: arg[0] cycle time us, arg[1] cycle count.
+        Overrun = 8,
+    }
+}
+
+codes! {
+    /// Event severity (`Event::severity`).
+    Severity: u8 {
+        /// Informational.
+        Info = 0,
+        /// Something degraded.
+        Warning = 1,
+        /// A fault.
+        Error = 2,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codes_round_trip_and_reject_unknown() {
+        for m in Mode::ALL {
+            assert_eq!(Mode::from_code(m.code()), Some(*m));
+        }
+        for e in EventCode::ALL {
+            assert_eq!(EventCode::from_code(e.code()), Some(*e));
+        }
+        assert_eq!(Mode::from_code(5), None);
+        assert_eq!(EventCode::from_code(0), None);
+        assert_eq!(Quality::Nominal.name(), "Nominal");
+    }
+}
