@@ -1,2 +1,29 @@
-//! Software-in-the-loop harness: scenarios, truth, emulated sensors over the real protocol, Monte Carlo and reports (std).
-#![no_std]
+//! Software-in-the-loop harness: scenarios, truth, emulated sensors over the real protocol,
+//! Monte Carlo and reports (std).
+//!
+//! - [`scenario`]: the TOML scenario schema and its validation;
+//! - [`truth`]: trajectories (case study, Clohessy-Wiltshire, waypoints), target attitude
+//!   motion, and the beacons each sensor sees in its N frame (eqs 6.1-6.3);
+//! - [`run`]: the deterministic run loop and the seams to the flight software, the
+//!   emulated sensors and the telemetry decoder;
+//! - [`observe`]: the decoded telemetry the report is computed from;
+//! - [`report`] and [`stats`]: error statistics, NEES/NIS chi-square verdicts, CRB ratio,
+//!   faults and the section II.D requirement.
+//!
+//! See `docs/sil.md`.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod observe;
+pub mod report;
+pub mod run;
+pub mod scenario;
+pub mod stats;
+pub mod truth;
+
+pub use report::RunReport;
+pub use run::{
+    run_scenario_with, EmulatedSensor, FlightSetup, FlightUnderTest, Framing, RunOutput,
+    SensorFault, SensorSetup, SilBackend, SilError, SimSerialPort, TelemetryDecoder,
+};
+pub use scenario::{Scenario, ScenarioError};

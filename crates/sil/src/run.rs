@@ -1,0 +1,444 @@
+//! The SIL run loop: simulated clock, truth, emulated sensors over in-memory serial links,
+//! the flight software under test, telemetry bytes out.
+//!
+//! The loop is free of wall-clock time and of randomness other than the run's seeded
+//! ChaCha stream, so one `(scenario, seed, framing)` gives byte-identical telemetry. The
+//! hot loop allocates nothing once its buffers have grown (beacon lists and serial queues
+//! are reused; telemetry is appended to one pre-reserved buffer) and does no file I/O:
+//! decoding and the report come after the last tick.
+//!
+//! The parts that belong to other crates are behind three small traits so the loop can be
+//! tested with trivial implementations: [`FlightUnderTest`] (fsw-core),
+//! [`EmulatedSensor`] (northstar-emulator) and [`TelemetryDecoder`] (telemetry's ground
+//! decoder), bundled by a [`SilBackend`].
+
+use crate::observe::Observation;
+use crate::report::{build_report, RunReport};
+use crate::scenario::{
+    beacon_position_m, sensor_position_m, AppRates, Division, FaultConfig, NoiseModelName,
+    Scenario, ScenarioError, SensitivitySetting,
+};
+use crate::stats::box_muller;
+use crate::truth::{BeaconInView, InitialOffsets, Truth, TruthState};
+use nav_types::FrequencyId;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::fmt;
+
+/// Telemetry framing (crates/telemetry).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Framing {
+    /// CCSDS Space Packets.
+    Ccsds,
+    /// MAVLink v2.
+    Mavlink,
+}
+
+impl std::str::FromStr for Framing {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "ccsds" => Ok(Self::Ccsds),
+            "mavlink" => Ok(Self::Mavlink),
+            other => Err(format!("unknown framing `{other}` (ccsds or mavlink)")),
+        }
+    }
+}
+
+/// Errors of a run.
+#[derive(Debug)]
+pub enum SilError {
+    /// The scenario is invalid.
+    Scenario(ScenarioError),
+    /// The flight software or an emulator could not be set up.
+    Setup(String),
+    /// Writing outputs failed.
+    Io(std::io::Error),
+}
+
+impl fmt::Display for SilError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SilError::Scenario(e) => write!(f, "{e}"),
+            SilError::Setup(e) => write!(f, "SIL setup: {e}"),
+            SilError::Io(e) => write!(f, "SIL output: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for SilError {}
+
+impl From<ScenarioError> for SilError {
+    fn from(e: ScenarioError) -> Self {
+        SilError::Scenario(e)
+    }
+}
+
+impl From<std::io::Error> for SilError {
+    fn from(e: std::io::Error) -> Self {
+        SilError::Io(e)
+    }
+}
+
+/// An in-memory, full-duplex serial link between one emulated sensor and the app, with
+/// the app's reads limited to what the baud rate delivers per tick (10 bits per byte).
+#[derive(Clone, Debug)]
+pub struct SimSerialPort {
+    to_app: VecDeque<u8>,
+    to_sensor: VecDeque<u8>,
+    bytes_per_tick: f64,
+    budget: f64,
+}
+
+impl SimSerialPort {
+    /// A link at `baud` stepped every `step_us`.
+    pub fn new(baud: u32, step_us: u64) -> Self {
+        let bytes_per_tick = baud as f64 / 10.0 * step_us as f64 * 1e-6;
+        Self {
+            to_app: VecDeque::with_capacity(4096),
+            to_sensor: VecDeque::with_capacity(1024),
+            bytes_per_tick,
+            budget: bytes_per_tick,
+        }
+    }
+
+    /// App side: reads what has arrived (within this tick's baud budget).
+    pub fn read(&mut self, buf: &mut [u8]) -> usize {
+        let n = buf
+            .len()
+            .min(self.to_app.len())
+            .min(self.budget.max(0.0) as usize);
+        for (dst, src) in buf.iter_mut().zip(self.to_app.drain(..n)) {
+            *dst = src;
+        }
+        self.budget -= n as f64;
+        n
+    }
+
+    /// App side: bytes waiting (including those beyond this tick's budget).
+    pub fn pending_to_app(&self) -> usize {
+        self.to_app.len()
+    }
+
+    /// App side: writes to the sensor (commands).
+    pub fn write(&mut self, bytes: &[u8]) -> usize {
+        self.to_sensor.extend(bytes.iter().copied());
+        bytes.len()
+    }
+
+    /// Sensor side: sends bytes to the app.
+    pub fn sensor_write(&mut self, bytes: &[u8]) {
+        self.to_app.extend(bytes.iter().copied());
+    }
+
+    /// Sensor side: takes the app's commands.
+    pub fn sensor_read(&mut self, buf: &mut [u8]) -> usize {
+        let n = buf.len().min(self.to_sensor.len());
+        for (dst, src) in buf.iter_mut().zip(self.to_sensor.drain(..n)) {
+            *dst = src;
+        }
+        n
+    }
+
+    fn end_tick(&mut self) {
+        // Unused budget does not accumulate beyond one tick (the UART FIFO is the queue).
+        self.budget = self.bytes_per_tick;
+    }
+}
+
+/// What the flight software needs to know about one sensor (its configuration table).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SensorSetup {
+    /// Sensor id.
+    pub id: u8,
+    /// `X_d`, chaser frame, m.
+    pub position_m: [f64; 3],
+    /// `A_d` as MRP.
+    pub attitude_mrp: [f64; 3],
+    /// Sensitivity.
+    pub sensitivity: SensitivitySetting,
+    /// Frequencies demodulated.
+    pub frequencies: Vec<FrequencyId>,
+    /// Time or frequency division.
+    pub division: Division,
+    /// Baud.
+    pub baud: u32,
+    /// Samples per measurement.
+    pub samples_n: u32,
+    /// Noise model (emulator side).
+    pub noise: NoiseModelName,
+    /// Frequency-division noise inflation (emulator side).
+    pub frequency_division_inflation: f64,
+}
+
+/// What the flight software is configured with (the app's configuration, not the truth).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlightSetup {
+    /// Rates.
+    pub rates: AppRates,
+    /// Sensors.
+    pub sensors: Vec<SensorSetup>,
+    /// Beacons: frequency and `R_i` (target frame, m).
+    pub beacons: Vec<(FrequencyId, [f64; 3])>,
+}
+
+impl FlightSetup {
+    /// The app configuration a scenario implies.
+    pub fn from_scenario(s: &Scenario) -> Result<Self, ScenarioError> {
+        let mut sensors = Vec::with_capacity(s.sensors.len());
+        for (i, c) in s.sensors.iter().enumerate() {
+            let sensitivity = s.sensitivity(i).ok_or_else(|| ScenarioError {
+                path: format!("sensors[{i}].sensitivity"),
+                reason: "invalid".into(),
+            })?;
+            let frequencies = c
+                .frequency_ids
+                .iter()
+                .map(|f| {
+                    FrequencyId::new(*f).ok_or_else(|| ScenarioError {
+                        path: format!("sensors[{i}].frequency_ids"),
+                        reason: format!("{f} is not 0-39"),
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            sensors.push(SensorSetup {
+                id: c.id,
+                position_m: sensor_position_m(c),
+                attitude_mrp: c.attitude_mrp,
+                sensitivity,
+                frequencies,
+                division: c.division,
+                baud: c.baud,
+                samples_n: c.samples_n,
+                noise: s.noise.model,
+                frequency_division_inflation: s.noise.frequency_division_inflation,
+            });
+        }
+        let beacons = s
+            .beacons
+            .iter()
+            .filter_map(|b| FrequencyId::new(b.frequency_id).map(|f| (f, beacon_position_m(b))))
+            .collect();
+        Ok(Self {
+            rates: s.app,
+            sensors,
+            beacons,
+        })
+    }
+}
+
+/// A fault edge delivered to an emulated sensor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SensorFault {
+    /// Power removed.
+    PowerOff,
+    /// Power restored: the emulator draws a new field shift (eq 5.9).
+    PowerOn,
+    /// Packet loss probability from now on.
+    PacketLoss(f64),
+    /// Packet corruption probability from now on.
+    PacketCorruption(f64),
+    /// Silent on/off.
+    Silent(bool),
+    /// Stuck on/off.
+    Stuck(bool),
+}
+
+/// The flight software under test (the lead implements this for fsw-core).
+pub trait FlightUnderTest {
+    /// One base tick at `now_us`: drain and write the sensor ports (index order of
+    /// [`FlightSetup::sensors`]) and append any framed telemetry packets to `telemetry`.
+    fn step(&mut self, now_us: u64, ports: &mut [SimSerialPort], telemetry: &mut Vec<u8>);
+}
+
+/// An emulated sensor (northstar-emulator behind an adapter).
+pub trait EmulatedSensor {
+    /// One base tick: the beacons in view now (N frame), the link to write reports to and
+    /// read commands from.
+    fn step(&mut self, now_us: u64, beacons: &[BeaconInView], port: &mut SimSerialPort);
+    /// A fault edge.
+    fn inject(&mut self, now_us: u64, fault: SensorFault);
+}
+
+/// The ground side: framed telemetry bytes to observations.
+pub trait TelemetryDecoder {
+    /// Decodes a whole telemetry stream.
+    fn decode(&mut self, bytes: &[u8], out: &mut Vec<Observation>);
+}
+
+/// Builds the three parts of a run.
+pub trait SilBackend: Sync {
+    /// The flight software.
+    type Flight: FlightUnderTest;
+    /// The emulated sensor.
+    type Sensor: EmulatedSensor;
+    /// The decoder.
+    type Decoder: TelemetryDecoder;
+    /// The flight software for a setup and framing.
+    fn flight(&self, setup: &FlightSetup, framing: Framing) -> Result<Self::Flight, SilError>;
+    /// One emulated sensor with its own seed.
+    fn sensor(&self, setup: &SensorSetup, seed: u64) -> Result<Self::Sensor, SilError>;
+    /// The telemetry decoder for a framing.
+    fn decoder(&self, framing: Framing) -> Self::Decoder;
+}
+
+/// Everything a run produced.
+#[derive(Clone, Debug)]
+pub struct RunOutput {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed.
+    pub seed: u64,
+    /// Framing.
+    pub framing: Framing,
+    /// Raw telemetry bytes as the app emitted them.
+    pub telemetry: Vec<u8>,
+    /// Decoded telemetry.
+    pub observations: Vec<Observation>,
+    /// Truth at the navigation rate.
+    pub truth: Vec<TruthState>,
+    /// Report.
+    pub report: RunReport,
+}
+
+/// The per-run randomness: one ChaCha8 stream from the seed gives each sensor's seed and
+/// the dispersion draws, in a fixed order.
+pub fn run_randomness(s: &Scenario, seed: u64) -> (Vec<u64>, InitialOffsets) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let sensor_seeds = s.sensors.iter().map(|_| rng.next_u64()).collect();
+    let mut z = [0.0; 12];
+    for pair in z.chunks_mut(2) {
+        let u1 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+        let (a, b) = box_muller(1.0 - u1, u2);
+        pair[0] = a;
+        pair[1] = b;
+    }
+    (
+        sensor_seeds,
+        InitialOffsets::from_normals(&s.dispersion, &z),
+    )
+}
+
+/// Fault edges for the emulators, sorted by time: `(t_us, sensor index, fault)`.
+pub fn fault_schedule(s: &Scenario) -> Vec<(u64, usize, SensorFault)> {
+    let to_us = |t: f64| (t * 1e6).round() as u64;
+    let mut out = Vec::new();
+    for f in &s.faults {
+        for (i, c) in s.sensors.iter().enumerate() {
+            if !f.applies_to(c.id) {
+                continue;
+            }
+            let (on, off) = match f {
+                FaultConfig::PowerCycle { .. } => {
+                    (SensorFault::PowerOff, Some(SensorFault::PowerOn))
+                }
+                FaultConfig::PacketLoss { rate, .. } => (
+                    SensorFault::PacketLoss(*rate),
+                    Some(SensorFault::PacketLoss(0.0)),
+                ),
+                FaultConfig::PacketCorruption { rate, .. } => (
+                    SensorFault::PacketCorruption(*rate),
+                    Some(SensorFault::PacketCorruption(0.0)),
+                ),
+                FaultConfig::Silent { .. } => {
+                    (SensorFault::Silent(true), Some(SensorFault::Silent(false)))
+                }
+                FaultConfig::Stuck { .. } => {
+                    (SensorFault::Stuck(true), Some(SensorFault::Stuck(false)))
+                }
+                // Light faults act on the truth, not the emulator.
+                FaultConfig::BeaconDropout { .. } | FaultConfig::Saturation { .. } => continue,
+            };
+            out.push((to_us(f.start_s()), i, on));
+            if let Some(off) = off {
+                let end = f.end_s();
+                if end.is_finite() {
+                    out.push((to_us(end), i, off));
+                }
+            }
+        }
+    }
+    // Stable: equal times keep file order.
+    out.sort_by_key(|e| e.0);
+    out
+}
+
+/// Runs one scenario with one seed.
+pub fn run_scenario_with<B: SilBackend>(
+    backend: &B,
+    scenario: &Scenario,
+    seed: u64,
+    framing: Framing,
+) -> Result<RunOutput, SilError> {
+    scenario.validate()?;
+    let setup = FlightSetup::from_scenario(scenario)?;
+    let (sensor_seeds, offsets) = run_randomness(scenario, seed);
+    let truth = Truth::new(scenario, &offsets)?;
+    let mut flight = backend.flight(&setup, framing)?;
+    let mut sensors = setup
+        .sensors
+        .iter()
+        .zip(&sensor_seeds)
+        .map(|(s, seed)| backend.sensor(s, *seed))
+        .collect::<Result<Vec<_>, _>>()?;
+    let step_us = scenario.step_us();
+    let mut ports: Vec<SimSerialPort> = setup
+        .sensors
+        .iter()
+        .map(|s| SimSerialPort::new(s.baud, step_us))
+        .collect();
+    let schedule = fault_schedule(scenario);
+    let steps = scenario.step_count();
+    let nav_every = (scenario.app.base_rate_hz / scenario.app.nav_rate_hz)
+        .round()
+        .max(1.0) as u64;
+
+    let mut telemetry = Vec::with_capacity((steps as usize / nav_every as usize + 16) * 512);
+    let mut truth_samples = Vec::with_capacity(steps as usize / nav_every as usize + 2);
+    let mut view: Vec<BeaconInView> = Vec::with_capacity(8);
+    let mut next_fault = 0usize;
+
+    for k in 0..steps {
+        let now_us = k * step_us;
+        let state = truth.state(now_us as f64 * 1e-6);
+        if k % nav_every == 0 {
+            truth_samples.push(state);
+        }
+        while let Some(&(t, i, f)) = schedule.get(next_fault) {
+            if t > now_us {
+                break;
+            }
+            if let Some(s) = sensors.get_mut(i) {
+                s.inject(now_us, f);
+            }
+            next_fault += 1;
+        }
+        for (i, (sensor, port)) in sensors.iter_mut().zip(ports.iter_mut()).enumerate() {
+            truth.beacons_in_view(i, &state, &mut view);
+            sensor.step(now_us, &view, port);
+        }
+        flight.step(now_us, &mut ports, &mut telemetry);
+        for p in &mut ports {
+            p.end_tick();
+        }
+    }
+
+    let mut observations = Vec::new();
+    backend
+        .decoder(framing)
+        .decode(&telemetry, &mut observations);
+    let report = build_report(scenario, seed, &truth, &observations);
+    Ok(RunOutput {
+        scenario: scenario.name.clone(),
+        seed,
+        framing,
+        telemetry,
+        observations,
+        truth: truth_samples,
+        report,
+    })
+}

@@ -1,0 +1,1212 @@
+//! Scenario files: plain serde data (TOML) with a validating constructor.
+//!
+//! A scenario says what the target looks like (beacons: position, LED, frequency), what
+//! the chaser carries (sensors: position, attitude, sensitivity, frequencies, time or
+//! frequency division), how the two move (trajectory, target attitude motion), how noisy
+//! the sensors are (SPEC.md section 3: Table XIV literally or the case study's 0.3 deg),
+//! what goes wrong (faults), how long, at which app rates, and with which seed.
+//!
+//! Units are in the field names. Lengths are metres (`_m`) except where the dissertation's
+//! inches are the natural input (`position_in`, `start_in`, `recede_rate_in_per_s`: the case
+//! study of section VI.B is stated in inches); either may be given, never both.
+//!
+//! [`Scenario::from_toml_str`] parses and validates; every error names the field
+//! (`sensors[1].frequency_ids[2]`) and the reason. Unknown fields are rejected so a typo
+//! never silently falls back to a default.
+
+use nav_types::units::inches_to_metres;
+use nav_types::{FrequencyId, SensitivityLevel};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::Path;
+
+/// Baud rates the Northstar II accepts (section IV.C, Appendix C: 1200-115200).
+pub const ALLOWED_BAUD: [u32; 8] = [1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200];
+/// Samples per beacon measurement, N (section IV.C: 500-10000).
+pub const SAMPLES_N_RANGE: (u32, u32) = (500, 10_000);
+/// Beacons one sensor can track at once (section IV.B, Table XII: 2-5).
+pub const BEACONS_PER_SENSOR: (usize, usize) = (2, 5);
+/// Most sensors a scenario may put on the chaser.
+pub const MAX_SENSORS: usize = 8;
+
+/// A validation or parse error: where and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioError {
+    /// Field path, e.g. `sensors[0].sensitivity`, or `<file>` for a syntax error.
+    pub path: String,
+    /// Human-readable reason.
+    pub reason: String,
+}
+
+impl ScenarioError {
+    fn new(path: impl Into<String>, reason: impl Into<String>) -> Self {
+        Self {
+            path: path.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "scenario field `{}`: {}", self.path, self.reason)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// A whole scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used for the output directory.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated time, seconds.
+    pub duration_s: f64,
+    /// Base seed of the run (a campaign uses `seed + run index`).
+    #[serde(default)]
+    pub seed: u64,
+    /// Application rates.
+    pub app: AppRates,
+    /// Sensor noise model.
+    pub noise: NoiseConfig,
+    /// Beacons on the target.
+    pub beacons: Vec<BeaconConfig>,
+    /// Sensors on the chaser.
+    pub sensors: Vec<SensorConfig>,
+    /// Relative translational motion of the target.
+    pub trajectory: TrajectoryConfig,
+    /// Target attitude motion relative to the chaser frame.
+    #[serde(default)]
+    pub target_attitude: AttitudeMotionConfig,
+    /// Faults injected during the run.
+    #[serde(default)]
+    pub faults: Vec<FaultConfig>,
+    /// Monte Carlo dispersion of the initial conditions (zero: every run starts alike).
+    #[serde(default)]
+    pub dispersion: Dispersion,
+    /// Report settings.
+    #[serde(default)]
+    pub report: ReportConfig,
+}
+
+/// Rates of the application under test (issue 7: base tick, navigation, housekeeping).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AppRates {
+    /// Base tick, Hz (also the SIL's simulation step).
+    pub base_rate_hz: f64,
+    /// Navigation group, Hz; must divide the base rate.
+    pub nav_rate_hz: f64,
+    /// Housekeeping group, Hz; must divide the base rate.
+    pub housekeeping_rate_hz: f64,
+}
+
+/// Which X/Y noise level (SPEC.md section 3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NoiseModelName {
+    /// Table XIV / eq 5.8 literally (about 0.03 deg at intensity 5000).
+    TableXiv,
+    /// Scaled so intensity 5000 gives 0.3 deg, as section VI.B states.
+    #[serde(rename = "case-study-0.3deg")]
+    CaseStudy0p3Deg,
+}
+
+/// The noise block.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseConfig {
+    /// Noise level.
+    pub model: NoiseModelName,
+    /// Standard-deviation inflation for frequency-division operation (section V.C gives
+    /// no model; SPEC.md section 3: model it as an inflation). 1 = none.
+    #[serde(default = "default_fd_inflation")]
+    pub frequency_division_inflation: f64,
+}
+
+fn default_fd_inflation() -> f64 {
+    2.0
+}
+
+/// One beacon on the target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeaconConfig {
+    /// Modulation frequency id 0-39 (Appendix C, Table XXV).
+    pub frequency_id: u8,
+    /// Position in the target frame, inches (section VI.B uses inches).
+    #[serde(default)]
+    pub position_in: Option<[f64; 3]>,
+    /// Position in the target frame, metres.
+    #[serde(default)]
+    pub position_m: Option<[f64; 3]>,
+    /// LED emission axis in the target frame (normalized on use).
+    #[serde(default = "default_led_axis")]
+    pub led_axis: [f64; 3],
+    /// Fixed LED power, model units (northstar-model `LedEmitter::power`: on axis and on
+    /// boresight `I_model = P0 / r_in^2`).
+    #[serde(default)]
+    pub led_power: Option<f64>,
+    /// Instead of a fixed power, the target servoes the LED so the on-axis raw intensity
+    /// stays at this value (section VI.B: "a constant intensity reading for each beacon of
+    /// 5000 ... would require a feedback loop between the chaser and target").
+    #[serde(default)]
+    pub led_hold_intensity_raw: Option<f64>,
+}
+
+fn default_led_axis() -> [f64; 3] {
+    // The target faces the chaser along its -Z (the chaser sees it along +Z).
+    [0.0, 0.0, -1.0]
+}
+
+/// Sensitivity as written in the file: `"auto"` or 1-4.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SensitivityInput {
+    /// A level number.
+    Level(i64),
+    /// A word (only `"auto"` is valid).
+    Word(String),
+}
+
+/// Validated sensitivity setting (Table XI).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SensitivitySetting {
+    /// The sensor chooses.
+    Auto,
+    /// A fixed level.
+    Fixed(SensitivityLevel),
+}
+
+/// Time or frequency division (section V.C).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Division {
+    /// One beacon lit at a time.
+    Time,
+    /// All beacons at once, noisier (see [`NoiseConfig::frequency_division_inflation`]).
+    Frequency,
+}
+
+/// One sensor on the chaser.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Sensor id (index used by the app and in telemetry).
+    pub id: u8,
+    /// Position X_d in the chaser frame, inches.
+    #[serde(default)]
+    pub position_in: Option<[f64; 3]>,
+    /// Position X_d in the chaser frame, metres.
+    #[serde(default)]
+    pub position_m: Option<[f64; 3]>,
+    /// A_d as an MRP (chaser to sensor N frame, eq 6.1); identity by default.
+    #[serde(default)]
+    pub attitude_mrp: [f64; 3],
+    /// `"auto"` or 1-4.
+    pub sensitivity: SensitivityInput,
+    /// Beacon frequencies this sensor demodulates (2-5, Table XII).
+    pub frequency_ids: Vec<u8>,
+    /// Time or frequency division.
+    #[serde(default = "default_division")]
+    pub division: Division,
+    /// Half angle of the usable field of view, degrees: beacons further off boresight are
+    /// not seen (the pyramid's cells stop sharing light near 60 deg, Figs 8-11).
+    #[serde(default = "default_fov")]
+    pub fov_half_angle_deg: f64,
+    /// Serial baud rate.
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+    /// Samples per measurement N (section IV.C).
+    #[serde(default = "default_samples")]
+    pub samples_n: u32,
+}
+
+fn default_division() -> Division {
+    Division::Time
+}
+fn default_fov() -> f64 {
+    60.0
+}
+fn default_baud() -> u32 {
+    115_200
+}
+fn default_samples() -> u32 {
+    4500
+}
+
+/// Relative translational motion: the target's origin `X_r` in the chaser frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum TrajectoryConfig {
+    /// Section VI.B: hold at the start, then recede along the line of sight at a rate.
+    CaseStudy {
+        /// Start, inches.
+        #[serde(default)]
+        start_in: Option<[f64; 3]>,
+        /// Start, metres.
+        #[serde(default)]
+        start_m: Option<[f64; 3]>,
+        /// Hold time, s.
+        hold_s: f64,
+        /// Recession rate, inches per second (0.5 in section VI.B).
+        recede_rate_in_per_s: f64,
+        /// Recession time, s; the target then holds again to the end.
+        recede_s: f64,
+    },
+    /// Clohessy-Wiltshire relative motion in the chaser's Hill frame (x radial, y along
+    /// track, z orbit normal), the chaser attitude fixed in that frame.
+    ClohessyWiltshire {
+        /// Orbital mean motion n, rad/s.
+        mean_motion_rad_s: f64,
+        /// Initial relative position, Hill frame, m.
+        initial_position_m: [f64; 3],
+        /// Initial relative velocity, Hill frame, m/s (or give `arrive_*`).
+        #[serde(default)]
+        initial_velocity_m_s: Option<[f64; 3]>,
+        /// Position to reach at `arrive_s`, Hill frame, m: the initial velocity is solved
+        /// from the CW state transition (a targeted free-drift approach).
+        #[serde(default)]
+        arrive_position_m: Option<[f64; 3]>,
+        /// Arrival time, s.
+        #[serde(default)]
+        arrive_s: Option<f64>,
+        /// Hill to chaser rotation as an MRP (identity by default).
+        #[serde(default)]
+        hill_to_chaser_mrp: [f64; 3],
+    },
+    /// Smooth (Catmull-Rom) interpolation through timed points, holding at the ends.
+    Waypoints {
+        /// The points.
+        points: Vec<Waypoint>,
+    },
+}
+
+/// One timed point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Waypoint {
+    /// Time, s.
+    pub t_s: f64,
+    /// Position, metres.
+    #[serde(default)]
+    pub position_m: Option<[f64; 3]>,
+    /// Position, inches.
+    #[serde(default)]
+    pub position_in: Option<[f64; 3]>,
+}
+
+/// Target attitude `C(σ)` (chaser to target, eq 6.2) over time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum AttitudeMotionConfig {
+    /// Constant attitude.
+    Fixed {
+        /// MRP.
+        #[serde(default)]
+        mrp: [f64; 3],
+    },
+    /// Constant angular velocity of the target relative to the chaser, target frame.
+    ConstantRate {
+        /// Initial MRP.
+        #[serde(default)]
+        initial_mrp: [f64; 3],
+        /// Rate, deg/s, target frame.
+        rate_deg_s: [f64; 3],
+    },
+    /// Torque-free rigid body (Euler's equations), the chaser frame taken as inertial.
+    Tumbling {
+        /// Initial MRP.
+        #[serde(default)]
+        initial_mrp: [f64; 3],
+        /// Initial body rate, deg/s.
+        initial_rate_deg_s: [f64; 3],
+        /// Principal moments of inertia, kg m^2.
+        inertia_kg_m2: [f64; 3],
+    },
+}
+
+impl Default for AttitudeMotionConfig {
+    fn default() -> Self {
+        Self::Fixed { mrp: [0.0; 3] }
+    }
+}
+
+/// A fault. Times are simulation seconds; `duration_s` absent means "to the end".
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum FaultConfig {
+    /// Sensor power cycle: off for `off_s`, then back with a new field-of-view shift drawn
+    /// from eq 5.9 (section V.A.2).
+    PowerCycle {
+        /// Sensor id.
+        sensor: u8,
+        /// When power is removed, s.
+        at_s: f64,
+        /// How long it stays off, s.
+        #[serde(default = "default_off_s")]
+        off_s: f64,
+    },
+    /// Beacons not seen (blocked, LED failed).
+    BeaconDropout {
+        /// Beacon frequency id (absent: all beacons).
+        #[serde(default)]
+        frequency_id: Option<u8>,
+        /// Sensor id (absent: every sensor).
+        #[serde(default)]
+        sensor: Option<u8>,
+        /// Start, s.
+        start_s: f64,
+        /// Duration, s.
+        #[serde(default)]
+        duration_s: Option<f64>,
+    },
+    /// Whole serial packets lost at a rate.
+    PacketLoss {
+        /// Sensor id (absent: every sensor).
+        #[serde(default)]
+        sensor: Option<u8>,
+        /// Probability per packet, 0-1.
+        rate: f64,
+        /// Start, s.
+        #[serde(default)]
+        start_s: f64,
+        /// Duration, s.
+        #[serde(default)]
+        duration_s: Option<f64>,
+    },
+    /// Serial packets with corrupted bytes at a rate.
+    PacketCorruption {
+        /// Sensor id (absent: every sensor).
+        #[serde(default)]
+        sensor: Option<u8>,
+        /// Probability per packet, 0-1.
+        rate: f64,
+        /// Start, s.
+        #[serde(default)]
+        start_s: f64,
+        /// Duration, s.
+        #[serde(default)]
+        duration_s: Option<f64>,
+    },
+    /// The sensor sends nothing.
+    Silent {
+        /// Sensor id.
+        sensor: u8,
+        /// Start, s.
+        start_s: f64,
+        /// Duration, s.
+        #[serde(default)]
+        duration_s: Option<f64>,
+    },
+    /// The sensor repeats its last report.
+    Stuck {
+        /// Sensor id.
+        sensor: u8,
+        /// Start, s.
+        start_s: f64,
+        /// Duration, s.
+        #[serde(default)]
+        duration_s: Option<f64>,
+    },
+    /// LED power multiplied (drives the sensor into saturation, section V.A.3).
+    Saturation {
+        /// Sensor id (absent: every sensor).
+        #[serde(default)]
+        sensor: Option<u8>,
+        /// Start, s.
+        start_s: f64,
+        /// Duration, s.
+        #[serde(default)]
+        duration_s: Option<f64>,
+        /// Power multiplier (> 1 to saturate).
+        power_scale: f64,
+    },
+}
+
+fn default_off_s() -> f64 {
+    1.0
+}
+
+impl FaultConfig {
+    /// Start time, s.
+    pub fn start_s(&self) -> f64 {
+        match self {
+            FaultConfig::PowerCycle { at_s, .. } => *at_s,
+            FaultConfig::BeaconDropout { start_s, .. }
+            | FaultConfig::PacketLoss { start_s, .. }
+            | FaultConfig::PacketCorruption { start_s, .. }
+            | FaultConfig::Silent { start_s, .. }
+            | FaultConfig::Stuck { start_s, .. }
+            | FaultConfig::Saturation { start_s, .. } => *start_s,
+        }
+    }
+
+    /// End time, s (`f64::INFINITY` for "to the end").
+    pub fn end_s(&self) -> f64 {
+        match self {
+            FaultConfig::PowerCycle { at_s, off_s, .. } => at_s + off_s,
+            FaultConfig::BeaconDropout {
+                start_s,
+                duration_s,
+                ..
+            }
+            | FaultConfig::PacketLoss {
+                start_s,
+                duration_s,
+                ..
+            }
+            | FaultConfig::PacketCorruption {
+                start_s,
+                duration_s,
+                ..
+            }
+            | FaultConfig::Silent {
+                start_s,
+                duration_s,
+                ..
+            }
+            | FaultConfig::Stuck {
+                start_s,
+                duration_s,
+                ..
+            }
+            | FaultConfig::Saturation {
+                start_s,
+                duration_s,
+                ..
+            } => duration_s.map_or(f64::INFINITY, |d| start_s + d),
+        }
+    }
+
+    /// Whether the fault applies to a sensor.
+    pub fn applies_to(&self, sensor_id: u8) -> bool {
+        match self {
+            FaultConfig::PowerCycle { sensor, .. }
+            | FaultConfig::Silent { sensor, .. }
+            | FaultConfig::Stuck { sensor, .. } => *sensor == sensor_id,
+            FaultConfig::BeaconDropout { sensor, .. }
+            | FaultConfig::PacketLoss { sensor, .. }
+            | FaultConfig::PacketCorruption { sensor, .. }
+            | FaultConfig::Saturation { sensor, .. } => sensor.is_none_or(|s| s == sensor_id),
+        }
+    }
+
+    /// Short kind name (kebab case, as in the file).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            FaultConfig::PowerCycle { .. } => "power-cycle",
+            FaultConfig::BeaconDropout { .. } => "beacon-dropout",
+            FaultConfig::PacketLoss { .. } => "packet-loss",
+            FaultConfig::PacketCorruption { .. } => "packet-corruption",
+            FaultConfig::Silent { .. } => "silent",
+            FaultConfig::Stuck { .. } => "stuck",
+            FaultConfig::Saturation { .. } => "saturation",
+        }
+    }
+
+    fn sensor_field(&self) -> Option<u8> {
+        match self {
+            FaultConfig::PowerCycle { sensor, .. }
+            | FaultConfig::Silent { sensor, .. }
+            | FaultConfig::Stuck { sensor, .. } => Some(*sensor),
+            FaultConfig::BeaconDropout { sensor, .. }
+            | FaultConfig::PacketLoss { sensor, .. }
+            | FaultConfig::PacketCorruption { sensor, .. }
+            | FaultConfig::Saturation { sensor, .. } => *sensor,
+        }
+    }
+}
+
+/// Gaussian dispersion of the initial conditions between Monte Carlo runs (1 sigma).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Dispersion {
+    /// Initial position, m, per axis.
+    #[serde(default)]
+    pub initial_position_sigma_m: f64,
+    /// Initial velocity, m/s, per axis.
+    #[serde(default)]
+    pub initial_velocity_sigma_m_s: f64,
+    /// Initial attitude, deg, per axis (small rotation).
+    #[serde(default)]
+    pub attitude_sigma_deg: f64,
+    /// Initial rate, deg/s, per axis.
+    #[serde(default)]
+    pub rate_sigma_deg_s: f64,
+}
+
+/// Report settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportConfig {
+    /// Range band edges, m, strictly increasing (statistics per band).
+    #[serde(default = "default_bands")]
+    pub range_bands_m: Vec<f64>,
+    /// The requirement of section II.D is judged only at ranges up to this, m (docking:
+    /// the last metre). Absent: the whole run.
+    #[serde(default)]
+    pub requirement_max_range_m: Option<f64>,
+    /// Samples before this time are left out of statistics (filter convergence), s.
+    #[serde(default)]
+    pub settle_s: f64,
+    /// Window of the "initial transient" plots (Figs 72-73), s.
+    #[serde(default = "default_transient")]
+    pub initial_transient_s: f64,
+    /// Requirement: position error, m (section II.D: 1 cm).
+    #[serde(default = "default_req_pos")]
+    pub position_requirement_m: f64,
+    /// Requirement: velocity error, m/s (1 cm/s).
+    #[serde(default = "default_req_vel")]
+    pub velocity_requirement_m_s: f64,
+    /// Requirement: attitude error, deg (1 deg).
+    #[serde(default = "default_req_att")]
+    pub attitude_requirement_deg: f64,
+}
+
+fn default_bands() -> Vec<f64> {
+    vec![0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0]
+}
+fn default_transient() -> f64 {
+    60.0
+}
+fn default_req_pos() -> f64 {
+    0.01
+}
+fn default_req_vel() -> f64 {
+    0.01
+}
+fn default_req_att() -> f64 {
+    1.0
+}
+
+impl Default for ReportConfig {
+    fn default() -> Self {
+        Self {
+            range_bands_m: default_bands(),
+            requirement_max_range_m: None,
+            settle_s: 0.0,
+            initial_transient_s: default_transient(),
+            position_requirement_m: default_req_pos(),
+            velocity_requirement_m_s: default_req_vel(),
+            attitude_requirement_deg: default_req_att(),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Parsing and validation
+// ---------------------------------------------------------------------------------------
+
+impl Scenario {
+    /// Parses TOML text and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text)
+            .map_err(|e| ScenarioError::new("<toml>", e.to_string().trim_end().to_string()))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads, parses and validates a file.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError::new(path.display().to_string(), e.to_string()))?;
+        Self::from_toml_str(&text).map_err(|mut e| {
+            if e.path == "<toml>" {
+                e.path = path.display().to_string();
+            }
+            e
+        })
+    }
+
+    /// Checks every field; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        if self.name.trim().is_empty() {
+            return Err(ScenarioError::new("name", "must not be empty"));
+        }
+        if !self
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(ScenarioError::new(
+                "name",
+                "only ASCII letters, digits, '-' and '_' (it names the output directory)",
+            ));
+        }
+        positive("duration_s", self.duration_s)?;
+        if self.duration_s > 1.0e6 {
+            return Err(ScenarioError::new("duration_s", "longer than 1e6 s"));
+        }
+        self.validate_rates()?;
+        positive_finite_at_least(
+            "noise.frequency_division_inflation",
+            self.noise.frequency_division_inflation,
+            1.0,
+        )?;
+        self.validate_beacons()?;
+        self.validate_sensors()?;
+        self.validate_trajectory()?;
+        validate_attitude(&self.target_attitude)?;
+        self.validate_faults()?;
+        validate_dispersion(&self.dispersion)?;
+        validate_report(&self.report)?;
+        Ok(())
+    }
+
+    fn validate_rates(&self) -> Result<(), ScenarioError> {
+        let a = &self.app;
+        positive("app.base_rate_hz", a.base_rate_hz)?;
+        if a.base_rate_hz > 10_000.0 {
+            return Err(ScenarioError::new("app.base_rate_hz", "above 10 kHz"));
+        }
+        for (name, r) in [
+            ("app.nav_rate_hz", a.nav_rate_hz),
+            ("app.housekeeping_rate_hz", a.housekeeping_rate_hz),
+        ] {
+            positive(name, r)?;
+            if r > a.base_rate_hz {
+                return Err(ScenarioError::new(name, "faster than app.base_rate_hz"));
+            }
+            let ratio = a.base_rate_hz / r;
+            if (ratio - ratio.round()).abs() > 1e-9 * ratio {
+                return Err(ScenarioError::new(
+                    name,
+                    format!(
+                        "must divide app.base_rate_hz ({} / {r} = {ratio})",
+                        a.base_rate_hz
+                    ),
+                ));
+            }
+        }
+        let step_us = 1.0e6 / a.base_rate_hz;
+        if (step_us - step_us.round()).abs() > 1e-6 {
+            return Err(ScenarioError::new(
+                "app.base_rate_hz",
+                format!("the base tick must be a whole number of microseconds ({step_us})"),
+            ));
+        }
+        Ok(())
+    }
+
+    fn validate_beacons(&self) -> Result<(), ScenarioError> {
+        if self.beacons.is_empty() {
+            return Err(ScenarioError::new("beacons", "at least one beacon"));
+        }
+        for (i, b) in self.beacons.iter().enumerate() {
+            let p = format!("beacons[{i}]");
+            if FrequencyId::new(b.frequency_id).is_none() {
+                return Err(ScenarioError::new(
+                    format!("{p}.frequency_id"),
+                    format!(
+                        "{} is not one of the 40 ids 0-39 (Table XXV)",
+                        b.frequency_id
+                    ),
+                ));
+            }
+            if let Some(j) = self.beacons[..i]
+                .iter()
+                .position(|o| o.frequency_id == b.frequency_id)
+            {
+                return Err(ScenarioError::new(
+                    format!("{p}.frequency_id"),
+                    format!("{} already used by beacons[{j}]", b.frequency_id),
+                ));
+            }
+            one_position(&p, b.position_in, b.position_m, "position")?;
+            nonzero_vector(&format!("{p}.led_axis"), b.led_axis)?;
+            match (b.led_power, b.led_hold_intensity_raw) {
+                (Some(_), Some(_)) => {
+                    return Err(ScenarioError::new(
+                        format!("{p}.led_power"),
+                        "give led_power or led_hold_intensity_raw, not both",
+                    ))
+                }
+                (None, None) => {
+                    return Err(ScenarioError::new(
+                        format!("{p}.led_power"),
+                        "missing: give led_power or led_hold_intensity_raw",
+                    ))
+                }
+                (Some(w), None) => positive(&format!("{p}.led_power"), w)?,
+                (None, Some(i)) => {
+                    positive(&format!("{p}.led_hold_intensity_raw"), i)?;
+                    if i > 65_535.0 {
+                        return Err(ScenarioError::new(
+                            format!("{p}.led_hold_intensity_raw"),
+                            "above the u16 intensity range",
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_sensors(&self) -> Result<(), ScenarioError> {
+        if self.sensors.is_empty() || self.sensors.len() > MAX_SENSORS {
+            return Err(ScenarioError::new(
+                "sensors",
+                format!("between 1 and {MAX_SENSORS} sensors"),
+            ));
+        }
+        for (i, s) in self.sensors.iter().enumerate() {
+            let p = format!("sensors[{i}]");
+            if let Some(j) = self.sensors[..i].iter().position(|o| o.id == s.id) {
+                return Err(ScenarioError::new(
+                    format!("{p}.id"),
+                    format!("{} already used by sensors[{j}]", s.id),
+                ));
+            }
+            one_position(&p, s.position_in, s.position_m, "position")?;
+            finite_vector(&format!("{p}.attitude_mrp"), s.attitude_mrp)?;
+            sensitivity_setting(&s.sensitivity)
+                .map_err(|r| ScenarioError::new(format!("{p}.sensitivity"), r))?;
+            let n = s.frequency_ids.len();
+            if n < BEACONS_PER_SENSOR.0 || n > BEACONS_PER_SENSOR.1 {
+                return Err(ScenarioError::new(
+                    format!("{p}.frequency_ids"),
+                    format!(
+                        "{n} given; a Northstar tracks {}-{} beacons (Table XII)",
+                        BEACONS_PER_SENSOR.0, BEACONS_PER_SENSOR.1
+                    ),
+                ));
+            }
+            for (k, f) in s.frequency_ids.iter().enumerate() {
+                let fp = format!("{p}.frequency_ids[{k}]");
+                if !self.beacons.iter().any(|b| b.frequency_id == *f) {
+                    return Err(ScenarioError::new(
+                        fp,
+                        format!("no beacon has frequency id {f}"),
+                    ));
+                }
+                if s.frequency_ids[..k].contains(f) {
+                    return Err(ScenarioError::new(fp, format!("{f} listed twice")));
+                }
+            }
+            positive(&format!("{p}.fov_half_angle_deg"), s.fov_half_angle_deg)?;
+            if s.fov_half_angle_deg > 90.0 {
+                return Err(ScenarioError::new(
+                    format!("{p}.fov_half_angle_deg"),
+                    "above 90 deg (the sensor sees nothing behind its board)",
+                ));
+            }
+            if !ALLOWED_BAUD.contains(&s.baud) {
+                return Err(ScenarioError::new(
+                    format!("{p}.baud"),
+                    format!("{} is not one of {ALLOWED_BAUD:?}", s.baud),
+                ));
+            }
+            if s.samples_n < SAMPLES_N_RANGE.0 || s.samples_n > SAMPLES_N_RANGE.1 {
+                return Err(ScenarioError::new(
+                    format!("{p}.samples_n"),
+                    format!(
+                        "{} outside {}-{} (section IV.C)",
+                        s.samples_n, SAMPLES_N_RANGE.0, SAMPLES_N_RANGE.1
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_trajectory(&self) -> Result<(), ScenarioError> {
+        match &self.trajectory {
+            TrajectoryConfig::CaseStudy {
+                start_in,
+                start_m,
+                hold_s,
+                recede_rate_in_per_s,
+                recede_s,
+            } => {
+                let start = one_position("trajectory", *start_in, *start_m, "start")?;
+                if start.iter().all(|v| *v == 0.0) {
+                    return Err(ScenarioError::new(
+                        "trajectory.start_in",
+                        "must not be the chaser origin (it sets the recession direction)",
+                    ));
+                }
+                non_negative("trajectory.hold_s", *hold_s)?;
+                finite("trajectory.recede_rate_in_per_s", *recede_rate_in_per_s)?;
+                non_negative("trajectory.recede_s", *recede_s)?;
+            }
+            TrajectoryConfig::ClohessyWiltshire {
+                mean_motion_rad_s,
+                initial_position_m,
+                initial_velocity_m_s,
+                arrive_position_m,
+                arrive_s,
+                hill_to_chaser_mrp,
+            } => {
+                positive("trajectory.mean_motion_rad_s", *mean_motion_rad_s)?;
+                if *mean_motion_rad_s > 0.01 {
+                    return Err(ScenarioError::new(
+                        "trajectory.mean_motion_rad_s",
+                        "above 0.01 rad/s (an orbit under 10.5 minutes)",
+                    ));
+                }
+                finite_vector("trajectory.initial_position_m", *initial_position_m)?;
+                finite_vector("trajectory.hill_to_chaser_mrp", *hill_to_chaser_mrp)?;
+                match (initial_velocity_m_s, arrive_position_m, arrive_s) {
+                    (Some(v), None, None) => finite_vector("trajectory.initial_velocity_m_s", *v)?,
+                    (None, Some(r), Some(t)) => {
+                        finite_vector("trajectory.arrive_position_m", *r)?;
+                        positive("trajectory.arrive_s", *t)?;
+                        if crate::truth::cw_targeting_singular(*mean_motion_rad_s, *t) {
+                            return Err(ScenarioError::new(
+                                "trajectory.arrive_s",
+                                "n * arrive_s is too close to a singular CW transfer (a multiple of 2 pi)",
+                            ));
+                        }
+                    }
+                    _ => {
+                        return Err(ScenarioError::new(
+                            "trajectory.initial_velocity_m_s",
+                            "give either initial_velocity_m_s, or arrive_position_m with arrive_s",
+                        ))
+                    }
+                }
+            }
+            TrajectoryConfig::Waypoints { points } => {
+                if points.is_empty() {
+                    return Err(ScenarioError::new(
+                        "trajectory.points",
+                        "at least one point",
+                    ));
+                }
+                for (i, w) in points.iter().enumerate() {
+                    let p = format!("trajectory.points[{i}]");
+                    non_negative(&format!("{p}.t_s"), w.t_s)?;
+                    if i > 0 && w.t_s <= points[i - 1].t_s {
+                        return Err(ScenarioError::new(
+                            format!("{p}.t_s"),
+                            "times must increase strictly",
+                        ));
+                    }
+                    one_position(&p, w.position_in, w.position_m, "position")?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_faults(&self) -> Result<(), ScenarioError> {
+        for (i, f) in self.faults.iter().enumerate() {
+            let p = format!("faults[{i}]");
+            if let Some(s) = f.sensor_field() {
+                if !self.sensors.iter().any(|c| c.id == s) {
+                    return Err(ScenarioError::new(
+                        format!("{p}.sensor"),
+                        format!("no sensor has id {s}"),
+                    ));
+                }
+            }
+            let start = f.start_s();
+            let start_name = if matches!(f, FaultConfig::PowerCycle { .. }) {
+                "at_s"
+            } else {
+                "start_s"
+            };
+            non_negative(&format!("{p}.{start_name}"), start)?;
+            if start > self.duration_s {
+                return Err(ScenarioError::new(
+                    format!("{p}.{start_name}"),
+                    format!(
+                        "{start} is after the end of the run ({} s)",
+                        self.duration_s
+                    ),
+                ));
+            }
+            match f {
+                FaultConfig::PowerCycle { off_s, .. } => positive(&format!("{p}.off_s"), *off_s)?,
+                FaultConfig::BeaconDropout {
+                    frequency_id,
+                    duration_s,
+                    ..
+                } => {
+                    if let Some(fid) = frequency_id {
+                        if !self.beacons.iter().any(|b| b.frequency_id == *fid) {
+                            return Err(ScenarioError::new(
+                                format!("{p}.frequency_id"),
+                                format!("no beacon has frequency id {fid}"),
+                            ));
+                        }
+                    }
+                    opt_duration(&p, *duration_s)?;
+                }
+                FaultConfig::PacketLoss {
+                    rate, duration_s, ..
+                }
+                | FaultConfig::PacketCorruption {
+                    rate, duration_s, ..
+                } => {
+                    probability(&format!("{p}.rate"), *rate)?;
+                    opt_duration(&p, *duration_s)?;
+                }
+                FaultConfig::Silent { duration_s, .. } | FaultConfig::Stuck { duration_s, .. } => {
+                    opt_duration(&p, *duration_s)?
+                }
+                FaultConfig::Saturation {
+                    duration_s,
+                    power_scale,
+                    ..
+                } => {
+                    opt_duration(&p, *duration_s)?;
+                    positive(&format!("{p}.power_scale"), *power_scale)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The validated sensitivity of a sensor (validation guarantees it parses).
+    pub fn sensitivity(&self, sensor_index: usize) -> Option<SensitivitySetting> {
+        self.sensors
+            .get(sensor_index)
+            .and_then(|s| sensitivity_setting(&s.sensitivity).ok())
+    }
+
+    /// The base tick in microseconds.
+    pub fn step_us(&self) -> u64 {
+        (1.0e6 / self.app.base_rate_hz).round() as u64
+    }
+
+    /// Number of base ticks in the run (the last tick at or before `duration_s`).
+    pub fn step_count(&self) -> u64 {
+        (self.duration_s * 1.0e6 / self.step_us() as f64 + 1e-9).floor() as u64 + 1
+    }
+
+    /// The sensor baseline, m: the largest distance between two sensors (the unit of the
+    /// case study's "15 sensor baselines"); 0 for one sensor.
+    pub fn sensor_baseline_m(&self) -> f64 {
+        let mut best = 0.0f64;
+        for a in &self.sensors {
+            for b in &self.sensors {
+                let (pa, pb) = (sensor_position_m(a), sensor_position_m(b));
+                let d =
+                    ((pa[0] - pb[0]).powi(2) + (pa[1] - pb[1]).powi(2) + (pa[2] - pb[2]).powi(2))
+                        .sqrt();
+                best = best.max(d);
+            }
+        }
+        best
+    }
+}
+
+/// A sensor's X_d in metres (validated scenarios have exactly one of the two fields).
+pub fn sensor_position_m(s: &SensorConfig) -> [f64; 3] {
+    either_m(s.position_in, s.position_m)
+}
+
+/// A beacon's R_i in metres.
+pub fn beacon_position_m(b: &BeaconConfig) -> [f64; 3] {
+    either_m(b.position_in, b.position_m)
+}
+
+/// A waypoint in metres.
+pub fn waypoint_position_m(w: &Waypoint) -> [f64; 3] {
+    either_m(w.position_in, w.position_m)
+}
+
+/// Inches or metres to metres (metres win if, unvalidated, both are given).
+pub fn either_m(inches: Option<[f64; 3]>, metres: Option<[f64; 3]>) -> [f64; 3] {
+    match (metres, inches) {
+        (Some(m), _) => m,
+        (None, Some(i)) => i.map(inches_to_metres),
+        (None, None) => [0.0; 3],
+    }
+}
+
+/// Parses the sensitivity input.
+pub fn sensitivity_setting(s: &SensitivityInput) -> Result<SensitivitySetting, String> {
+    match s {
+        SensitivityInput::Word(w) if w.eq_ignore_ascii_case("auto") => Ok(SensitivitySetting::Auto),
+        SensitivityInput::Word(w) => Err(format!("\"{w}\" is not \"auto\" or a level 1-4")),
+        SensitivityInput::Level(n) => u8::try_from(*n)
+            .ok()
+            .and_then(SensitivityLevel::from_number)
+            .map(SensitivitySetting::Fixed)
+            .ok_or_else(|| format!("level {n} is not 1-4 (Table XI)")),
+    }
+}
+
+fn one_position(
+    prefix: &str,
+    inches: Option<[f64; 3]>,
+    metres: Option<[f64; 3]>,
+    stem: &str,
+) -> Result<[f64; 3], ScenarioError> {
+    match (inches, metres) {
+        (Some(_), Some(_)) => Err(ScenarioError::new(
+            format!("{prefix}.{stem}_m"),
+            format!("give {stem}_in or {stem}_m, not both"),
+        )),
+        (None, None) => Err(ScenarioError::new(
+            format!("{prefix}.{stem}_m"),
+            format!("missing: give {stem}_in or {stem}_m"),
+        )),
+        (Some(v), None) => {
+            finite_vector(&format!("{prefix}.{stem}_in"), v)?;
+            Ok(v.map(inches_to_metres))
+        }
+        (None, Some(v)) => {
+            finite_vector(&format!("{prefix}.{stem}_m"), v)?;
+            Ok(v)
+        }
+    }
+}
+
+fn validate_attitude(a: &AttitudeMotionConfig) -> Result<(), ScenarioError> {
+    match a {
+        AttitudeMotionConfig::Fixed { mrp } => finite_vector("target_attitude.mrp", *mrp),
+        AttitudeMotionConfig::ConstantRate {
+            initial_mrp,
+            rate_deg_s,
+        } => {
+            finite_vector("target_attitude.initial_mrp", *initial_mrp)?;
+            finite_vector("target_attitude.rate_deg_s", *rate_deg_s)
+        }
+        AttitudeMotionConfig::Tumbling {
+            initial_mrp,
+            initial_rate_deg_s,
+            inertia_kg_m2,
+        } => {
+            finite_vector("target_attitude.initial_mrp", *initial_mrp)?;
+            finite_vector("target_attitude.initial_rate_deg_s", *initial_rate_deg_s)?;
+            for (k, j) in inertia_kg_m2.iter().enumerate() {
+                positive(&format!("target_attitude.inertia_kg_m2[{k}]"), *j)?;
+            }
+            let [a, b, c] = *inertia_kg_m2;
+            if a + b < c || b + c < a || a + c < b {
+                return Err(ScenarioError::new(
+                    "target_attitude.inertia_kg_m2",
+                    "violates the triangle inequality (no rigid body has these moments)",
+                ));
+            }
+            Ok(())
+        }
+    }
+}
+
+fn validate_dispersion(d: &Dispersion) -> Result<(), ScenarioError> {
+    non_negative(
+        "dispersion.initial_position_sigma_m",
+        d.initial_position_sigma_m,
+    )?;
+    non_negative(
+        "dispersion.initial_velocity_sigma_m_s",
+        d.initial_velocity_sigma_m_s,
+    )?;
+    non_negative("dispersion.attitude_sigma_deg", d.attitude_sigma_deg)?;
+    non_negative("dispersion.rate_sigma_deg_s", d.rate_sigma_deg_s)
+}
+
+fn validate_report(r: &ReportConfig) -> Result<(), ScenarioError> {
+    if r.range_bands_m.len() < 2 {
+        return Err(ScenarioError::new(
+            "report.range_bands_m",
+            "at least two edges",
+        ));
+    }
+    for (i, e) in r.range_bands_m.iter().enumerate() {
+        non_negative(&format!("report.range_bands_m[{i}]"), *e)?;
+        if i > 0 && *e <= r.range_bands_m[i - 1] {
+            return Err(ScenarioError::new(
+                format!("report.range_bands_m[{i}]"),
+                "edges must increase strictly",
+            ));
+        }
+    }
+    if let Some(m) = r.requirement_max_range_m {
+        positive("report.requirement_max_range_m", m)?;
+    }
+    non_negative("report.settle_s", r.settle_s)?;
+    positive("report.initial_transient_s", r.initial_transient_s)?;
+    positive("report.position_requirement_m", r.position_requirement_m)?;
+    positive(
+        "report.velocity_requirement_m_s",
+        r.velocity_requirement_m_s,
+    )?;
+    positive(
+        "report.attitude_requirement_deg",
+        r.attitude_requirement_deg,
+    )
+}
+
+fn opt_duration(prefix: &str, d: Option<f64>) -> Result<(), ScenarioError> {
+    match d {
+        Some(d) => positive(&format!("{prefix}.duration_s"), d),
+        None => Ok(()),
+    }
+}
+
+fn finite(path: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(
+            path,
+            format!("{v} is not a finite number"),
+        ))
+    }
+}
+
+fn positive(path: &str, v: f64) -> Result<(), ScenarioError> {
+    finite(path, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(path, format!("{v} must be > 0")))
+    }
+}
+
+fn positive_finite_at_least(path: &str, v: f64, min: f64) -> Result<(), ScenarioError> {
+    finite(path, v)?;
+    if v >= min {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(path, format!("{v} must be >= {min}")))
+    }
+}
+
+fn non_negative(path: &str, v: f64) -> Result<(), ScenarioError> {
+    finite(path, v)?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(path, format!("{v} must be >= 0")))
+    }
+}
+
+fn probability(path: &str, v: f64) -> Result<(), ScenarioError> {
+    finite(path, v)?;
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(
+            path,
+            format!("{v} is not a probability in [0, 1]"),
+        ))
+    }
+}
+
+fn finite_vector(path: &str, v: [f64; 3]) -> Result<(), ScenarioError> {
+    for (k, x) in v.iter().enumerate() {
+        finite(&format!("{path}[{k}]"), *x)?;
+    }
+    Ok(())
+}
+
+fn nonzero_vector(path: &str, v: [f64; 3]) -> Result<(), ScenarioError> {
+    finite_vector(path, v)?;
+    if v.iter().map(|x| x * x).sum::<f64>() > 1e-24 {
+        Ok(())
+    } else {
+        Err(ScenarioError::new(path, "must not be the zero vector"))
+    }
+}
