@@ -140,7 +140,7 @@ pub fn chi_square_quantile(p: f64, dof: u32) -> Option<f64> {
     for _ in 0..100 {
         let f = chi_square_cdf(x, dof)? - p;
         let pdf = chi_square_pdf(x, dof);
-        if !(pdf > 0.0) {
+        if pdf.is_nan() || pdf <= 0.0 {
             break;
         }
         let mut next = x - f / pdf;
