@@ -17,8 +17,8 @@ fn stage2_full_level(c: &mut Criterion) {
     let truth = UnitCalibration::appendix_b();
     let sim = simulate(&truth, &app, 1, false);
     let points = pool_rows(&sim.rows, None).expect("simulated rows pool");
-    let (pts, sessions, _) = fit_points(&points, level, &Selection::default());
     let start = *perturbed_unit(5, 0.5).table(level);
+    let (pts, sessions, _) = fit_points(&points, &start, &Selection::default());
     let mut group = c.benchmark_group("calibration");
     group.sample_size(10);
     group.bench_function("stage2_full_cta_one_level", |b| {

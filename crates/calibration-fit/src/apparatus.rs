@@ -316,7 +316,11 @@ impl Moments {
     }
 
     fn row(&self, base: CtaRow) -> CtaRow {
-        let k = if self.n > 1.0 { 1.0 / (self.n - 1.0) } else { 0.0 };
+        let k = if self.n > 1.0 {
+            1.0 / (self.n - 1.0)
+        } else {
+            0.0
+        };
         let sd = [
             (self.m2[0] * k).sqrt(),
             (self.m2[1] * k).sqrt(),
@@ -428,6 +432,9 @@ mod tests {
             assert_eq!(r.count, 100);
         }
         let ratio = ratio_sum / sim.rows.len() as f64;
-        assert!((ratio - 1.0).abs() < 0.05, "sample/model X sigma ratio {ratio}");
+        assert!(
+            (ratio - 1.0).abs() < 0.05,
+            "sample/model X sigma ratio {ratio}"
+        );
     }
 }

@@ -60,6 +60,8 @@ pub struct LmSolution {
     pub residuals: DVector<f64>,
     /// `(J^T J)^-1`, unscaled (the covariance if the weights are the true noise).
     pub inverse_normal: DMatrix<f64>,
+    /// `J^T J` at the minimum (the information matrix if the weights are the true noise).
+    pub normal: DMatrix<f64>,
     /// Degrees of freedom `m - n`.
     pub dof: usize,
     /// Jacobian evaluations (accepted steps).
@@ -102,7 +104,10 @@ pub fn solve<P: Problem>(
     let n = problem.parameters();
     let m = problem.residuals();
     if start.len() != n {
-        return Err(format!("start has {} parameters, expected {n}", start.len()));
+        return Err(format!(
+            "start has {} parameters, expected {n}",
+            start.len()
+        ));
     }
     if m < n {
         return Err(format!("{m} residuals cannot determine {n} parameters"));
@@ -144,7 +149,11 @@ pub fn solve<P: Problem>(
         let step = chol.solve(&(-&grad));
         let trial = &p + &step;
         let ok = problem.residual(&trial, &mut trial_r).is_ok();
-        let trial_cost = if ok { trial_r.norm_squared() } else { f64::INFINITY };
+        let trial_cost = if ok {
+            trial_r.norm_squared()
+        } else {
+            f64::INFINITY
+        };
         if trial_cost.is_finite() && trial_cost < cost {
             let rel = (cost - trial_cost) / cost.max(1e-300);
             let small_step = (0..n).all(|i| {
@@ -170,22 +179,38 @@ pub fn solve<P: Problem>(
     }
     problem.jacobian(&p, &mut jac)?;
     let a = jac.tr_mul(&jac);
-    let inverse_normal = a
-        .clone()
-        .cholesky()
-        .map(|c| c.inverse())
-        .or_else(|| a.pseudo_inverse(1e-14).ok())
-        .ok_or("normal matrix is singular")?;
+    let inverse_normal = scaled_inverse(&a).ok_or("normal matrix is singular")?;
     Ok(LmSolution {
         parameters: p,
         cost,
         initial_cost,
         residuals: r,
         inverse_normal,
+        normal: a,
         dof: m - n,
         iterations,
         converged,
     })
+}
+
+/// Inverse of a symmetric positive-definite matrix after scaling it to unit diagonal
+/// (Jacobi scaling), which keeps the Cholesky factor accurate when the parameters differ
+/// by many orders of magnitude.
+pub fn scaled_inverse(a: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    let d: Vec<f64> = (0..n)
+        .map(|i| {
+            let v = a[(i, i)];
+            if v > 0.0 && v.is_finite() {
+                1.0 / v.sqrt()
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let scaled = DMatrix::from_fn(n, n, |r, c| a[(r, c)] * d[r] * d[c]);
+    let inv = scaled.cholesky()?.inverse();
+    Some(DMatrix::from_fn(n, n, |r, c| inv[(r, c)] * d[r] * d[c]))
 }
 
 #[cfg(test)]
@@ -238,8 +263,12 @@ mod tests {
             })
             .collect();
         let prob = Exp { t, y, sigma };
-        let sol = solve(&prob, DVector::from_vec(vec![1.0, -0.5, 0.0]), &LmOptions::default())
-            .unwrap();
+        let sol = solve(
+            &prob,
+            DVector::from_vec(vec![1.0, -0.5, 0.0]),
+            &LmOptions::default(),
+        )
+        .unwrap();
         assert!(sol.converged);
         let s = sol.sigmas();
         for k in 0..3 {

@@ -9,8 +9,8 @@
 //! block of eq 5.8 divided by the count). With equal noise this is eq 5.25 up to a factor.
 
 use nalgebra::{Matrix2, Vector2, Vector3};
-use nav_types::{FrequencyId, SensitivityLevel};
-use northstar_model::{noise, LedEmitter, RawXyi};
+use nav_types::FrequencyId;
+use northstar_model::{noise, CalibrationTable, LedEmitter, RawXyi};
 
 use crate::csv::MeanPoint;
 
@@ -23,6 +23,9 @@ pub struct Selection {
     pub autocal: Option<bool>,
     /// Reject points with fewer samples than this.
     pub min_count: u32,
+    /// Reject points where a cell sees the LED within this cosine of grazing incidence,
+    /// `|n_i . r_i| < margin` (default 0.05, about 3 deg), for the start table.
+    pub horizon_margin: f64,
 }
 
 impl Default for Selection {
@@ -31,6 +34,7 @@ impl Default for Selection {
             frequency: Some(crate::apparatus::F_2070),
             autocal: Some(false),
             min_count: 1,
+            horizon_margin: 0.05,
         }
     }
 }
@@ -46,6 +50,20 @@ pub struct Rejections {
     pub clipped: usize,
     /// Degenerate covariance (zero spread and no usable noise model).
     pub degenerate: usize,
+    /// A cell near grazing incidence: the forward model drops a cell that faces away
+    /// (eq 3.9), `o` included, so its output jumps by `o P0 / r^2` there and the fit's
+    /// derivatives are meaningless within a few degrees of it.
+    pub near_horizon: usize,
+}
+
+/// Whether some cell of `table` sees `led_n_in` within `margin` of grazing incidence.
+pub fn near_cell_horizon(table: &CalibrationTable, led_n_in: &Vector3<f64>, margin: f64) -> bool {
+    let normals = table.cell_normals();
+    (0..4).any(|c| {
+        let r = led_n_in - table.cell_position_vec_in(c);
+        let cos = normals[c].dot(&r) / r.norm().max(1e-12);
+        cos.abs() < margin
+    })
 }
 
 /// One observation ready for a fit.
@@ -73,13 +91,15 @@ pub struct FitPoint {
     pub whiten: Matrix2<f64>,
 }
 
-/// Selects one level's points and prepares their weights. Sessions are numbered densely in
-/// ascending id order, so results do not depend on the file's row order.
+/// Selects the points of `start.level` and prepares their weights; `start` (the fit's
+/// initial table) decides which points are near a cell's horizon. Sessions are numbered
+/// densely in ascending id order, so results do not depend on the file's row order.
 pub fn fit_points(
     all: &[MeanPoint],
-    level: SensitivityLevel,
+    start: &CalibrationTable,
     sel: &Selection,
 ) -> (Vec<FitPoint>, Vec<u32>, Rejections) {
+    let level = start.level;
     let mut rej = Rejections::default();
     let sat = noise::saturation_intensity_raw(level);
     let mut out = Vec::new();
@@ -102,6 +122,11 @@ pub fn fit_points(
             rej.clipped += 1;
             continue;
         }
+        let led_n_in = Vector3::new(p.led_n_in[0], p.led_n_in[1], p.led_n_in[2]);
+        if near_cell_horizon(start, &led_n_in, sel.horizon_margin) {
+            rej.near_horizon += 1;
+            continue;
+        }
         let n = f64::from(p.count.max(1));
         // Quantisation (1/12 raw^2 per sample) floors the variance of integer outputs.
         let q = 1.0 / 12.0;
@@ -121,7 +146,7 @@ pub fn fit_points(
             session_index: 0,
             height_in: k.height_in(),
             led_id: k.led_id,
-            led_n_in: Vector3::new(p.led_n_in[0], p.led_n_in[1], p.led_n_in[2]),
+            led_n_in,
             led: LedEmitter::facing_sensor(p.led_p0),
             xy_raw: Vector2::new(x, y),
             i_raw: i,
@@ -151,12 +176,7 @@ pub fn inverse_cholesky_2x2(c: &Matrix2<f64>) -> Option<Matrix2<f64>> {
         return None;
     }
     let l22 = d.sqrt();
-    Some(Matrix2::new(
-        1.0 / l11,
-        0.0,
-        -l21 / (l11 * l22),
-        1.0 / l22,
-    ))
+    Some(Matrix2::new(1.0 / l11, 0.0, -l21 / (l11 * l22), 1.0 / l22))
 }
 
 #[cfg(test)]

@@ -33,7 +33,14 @@ pub fn table_xvi(fit: &UnitFit) -> String {
         let _ = write!(s, " | {:^29}", format!("Sensitivity {}", r.level.number()));
     }
     s.push('\n');
-    let names = ["d1 [in]", "d2 [in]", "d3 [in]", "Yaw [deg]", "Pitch [deg]", "Roll [deg]"];
+    let names = [
+        "d1 [in]",
+        "d2 [in]",
+        "d3 [in]",
+        "Yaw [deg]",
+        "Pitch [deg]",
+        "Roll [deg]",
+    ];
     for (row, name) in names.iter().enumerate() {
         let _ = write!(s, "{name:<14}");
         for r in &fit.levels {
@@ -81,7 +88,11 @@ pub fn h_vs_height(fit: &UnitFit) -> String {
     let mut heights: Vec<f64> = fit
         .levels
         .iter()
-        .flat_map(|r| r.pinhole.iter().filter_map(|f| f.as_ref().ok().map(|f| f.height_in)))
+        .flat_map(|r| {
+            r.pinhole
+                .iter()
+                .filter_map(|f| f.as_ref().ok().map(|f| f.height_in))
+        })
         .collect();
     heights.sort_by(f64::total_cmp);
     heights.dedup();
@@ -108,9 +119,7 @@ pub fn h_vs_height(fit: &UnitFit) -> String {
 /// Table XVII layout: residual 1-sigma of the detailed model, this fit | dissertation,
 /// plus the noise floor and the reduced chi-square of this fit.
 pub fn table_xvii(fit: &UnitFit) -> String {
-    let mut s = String::from(
-        "Table XVII. Northstar model residuals (this fit | dissertation)\n",
-    );
+    let mut s = String::from("Table XVII. Northstar model residuals (this fit | dissertation)\n");
     let _ = write!(s, "{:<24}", "Parameter");
     for r in &fit.levels {
         let _ = write!(s, " | {:^19}", format!("Sensitivity {}", r.level.number()));
@@ -138,7 +147,10 @@ pub fn table_xvii(fit: &UnitFit) -> String {
     let _ = write!(s, "{:<24}", "noise floor X / Y");
     for r in &fit.levels {
         let res = &r.stage2.residuals;
-        let cell = format!("{:.2} / {:.2}", res.x_noise_floor_raw, res.y_noise_floor_raw);
+        let cell = format!(
+            "{:.2} / {:.2}",
+            res.x_noise_floor_raw, res.y_noise_floor_raw
+        );
         let _ = write!(s, " | {cell:>19}");
     }
     s.push('\n');
@@ -161,13 +173,14 @@ pub fn parameters(fit: &UnitFit, reference: &UnitCalibration, reference_name: &s
         let refp = table_parameters(reference.table(r.level));
         let _ = writeln!(
             s,
-            "Level {}: {} LM iterations, converged {}, points {} (rejected: {} saturated, {} clipped, {} not selected)",
+            "Level {}: {} LM iterations, converged {}, points {} (rejected: {} saturated, {} clipped, {} near a cell horizon, {} not selected)",
             r.level.number(),
             f.iterations,
             f.converged,
             f.residuals.points,
             r.rejections.saturated,
             r.rejections.clipped,
+            r.rejections.near_horizon,
             r.rejections.not_selected
         );
         let _ = writeln!(
@@ -194,7 +207,10 @@ pub fn parameters(fit: &UnitFit, reference: &UnitCalibration, reference_name: &s
             "I_scale", f.table.i_scale, f.i_scale_sigma, rt.i_scale
         );
         if !f.sessions.is_empty() {
-            let _ = writeln!(s, "session offsets (raw): session, dX +- s, dY +- s, I factor");
+            let _ = writeln!(
+                s,
+                "session offsets (raw): session, dX +- s, dY +- s, I factor"
+            );
             for o in &f.sessions {
                 let _ = writeln!(
                     s,
@@ -255,8 +271,19 @@ pub fn show_file(file: &UnitTableFile, bytes: usize) -> String {
         let _ = write!(s, " {:>12.5} [{:>10.3}]", t.i_scale, bt.i_scale);
     }
     s.push('\n');
-    for (c, d) in file.calibration.tables[0].cell_position_in.iter().enumerate() {
-        let _ = writeln!(s, "d_{} [in] {:7.3} {:7.3} {:7.3} (Table XXIII)", c + 1, d[0], d[1], d[2]);
+    for (c, d) in file.calibration.tables[0]
+        .cell_position_in
+        .iter()
+        .enumerate()
+    {
+        let _ = writeln!(
+            s,
+            "d_{} [in] {:7.3} {:7.3} {:7.3} (Table XXIII)",
+            c + 1,
+            d[0],
+            d[1],
+            d[2]
+        );
     }
     s
 }

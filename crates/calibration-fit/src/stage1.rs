@@ -26,10 +26,34 @@ pub const D3_FIXED_IN: f64 = 0.56;
 /// Table XVI as printed: per level `[value, +-]` for d_1, d_2 (in), yaw, pitch, roll (deg),
 /// and H at 30 in.
 pub const TABLE_XVI: [[[f64; 2]; 5]; 4] = [
-    [[0.57, 0.15], [0.17, 0.20], [0.65, 0.32], [0.13, 0.60], [0.17, 0.25]],
-    [[0.73, 0.20], [0.08, 0.23], [0.50, 0.41], [0.03, 0.60], [0.18, 0.25]],
-    [[0.79, 0.23], [0.04, 0.09], [0.47, 0.20], [-0.27, 0.50], [0.20, 0.24]],
-    [[0.83, 0.25], [0.03, 0.09], [0.43, 0.22], [-0.29, 0.47], [0.22, 0.22]],
+    [
+        [0.57, 0.15],
+        [0.17, 0.20],
+        [0.65, 0.32],
+        [0.13, 0.60],
+        [0.17, 0.25],
+    ],
+    [
+        [0.73, 0.20],
+        [0.08, 0.23],
+        [0.50, 0.41],
+        [0.03, 0.60],
+        [0.18, 0.25],
+    ],
+    [
+        [0.79, 0.23],
+        [0.04, 0.09],
+        [0.47, 0.20],
+        [-0.27, 0.50],
+        [0.20, 0.24],
+    ],
+    [
+        [0.83, 0.25],
+        [0.03, 0.09],
+        [0.43, 0.22],
+        [-0.29, 0.47],
+        [0.22, 0.22],
+    ],
 ];
 
 /// 3-2-1 Euler DCM `C_N^O = R1(roll) R2(pitch) R3(yaw)` (passive rotations).
@@ -208,7 +232,9 @@ pub struct PinholeSummary {
 
 /// Summarises per-height fits into the Table XVI layout.
 pub fn summarise(fits: &[PinholeFit]) -> Option<PinholeSummary> {
-    let top = fits.iter().max_by(|a, b| a.height_in.total_cmp(&b.height_in))?;
+    let top = fits
+        .iter()
+        .max_by(|a, b| a.height_in.total_cmp(&b.height_in))?;
     let vals = |f: &PinholeFit| {
         [
             f.params.d_in[0],
@@ -223,7 +249,10 @@ pub fn summarise(fits: &[PinholeFit]) -> Option<PinholeSummary> {
     for (q, st) in stats.iter_mut().enumerate() {
         let mean = fits.iter().map(|f| vals(f)[q]).sum::<f64>() / n;
         let var = if fits.len() > 1 {
-            fits.iter().map(|f| (vals(f)[q] - mean).powi(2)).sum::<f64>() / (n - 1.0)
+            fits.iter()
+                .map(|f| (vals(f)[q] - mean).powi(2))
+                .sum::<f64>()
+                / (n - 1.0)
         } else {
             0.0
         };

@@ -234,8 +234,13 @@ pub struct Stage2Fit {
     pub parameters: [f64; MODEL_PARAMETERS],
     /// Their 1-sigma (physical units).
     pub sigmas: [f64; MODEL_PARAMETERS],
-    /// Covariance of the 25 parameters (physical units), row-major.
+    /// Covariance of the 25 parameters (physical units).
     pub covariance: DMatrix<f64>,
+    /// Information matrix of the 25 parameters in the fit's internal units (beta_k scaled
+    /// by 60^k), with the session offsets marginalised (Schur complement) and the misfit
+    /// scale applied: the inverse of the internal covariance, computed without inverting
+    /// it (it is ill-conditioned: the King coefficients are strongly correlated).
+    pub information_internal: DMatrix<f64>,
     /// 1-sigma of I_scale (spread of the session factors over sqrt(sessions)).
     pub i_scale_sigma: f64,
     /// Session offsets (empty if not estimated).
@@ -285,7 +290,13 @@ pub fn fit_level(
         .view((0, 0), (MODEL_PARAMETERS, MODEL_PARAMETERS))
         .into_owned();
     let unit: Vec<f64> = (0..MODEL_PARAMETERS)
-        .map(|j| if (19..24).contains(&j) { 1.0 / beta_scale(j - 18) } else { 1.0 })
+        .map(|j| {
+            if (19..24).contains(&j) {
+                1.0 / beta_scale(j - 18)
+            } else {
+                1.0
+            }
+        })
         .collect();
     for r in 0..MODEL_PARAMETERS {
         for c in 0..MODEL_PARAMETERS {
@@ -293,9 +304,15 @@ pub fn fit_level(
         }
     }
     let sigmas = core::array::from_fn(|j| covariance[(j, j)].max(0.0).sqrt());
+    let information_internal = marginal_information(&sol.normal, MODEL_PARAMETERS)
+        .ok_or("offset block of the normal matrix is singular")?
+        / sol.reduced_chi2().max(1.0);
 
     // Residuals in raw units, offsets removed.
-    let offsets: Vec<Vector2<f64>> = points.iter().map(|fp| problem.offset(&sol.parameters, fp)).collect();
+    let offsets: Vec<Vector2<f64>> = points
+        .iter()
+        .map(|fp| problem.offset(&sol.parameters, fp))
+        .collect();
     let mut point_residuals_raw = Vec::with_capacity(points.len());
     let h = pinhole::h_for(start.level);
     let (mut sx, mut sy, mut sa, mut nx, mut ny) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -352,7 +369,11 @@ pub fn fit_level(
             .enumerate()
             .map(|(s, &id)| {
                 let j = MODEL_PARAMETERS + 2 * s;
-                let f = if den[s] > 0.0 { num[s] / den[s] / table.i_scale } else { 1.0 };
+                let f = if den[s] > 0.0 {
+                    num[s] / den[s] / table.i_scale
+                } else {
+                    1.0
+                };
                 SessionOffset {
                     session: id,
                     offset_raw: [sol.parameters[j], sol.parameters[j + 1]],
@@ -370,6 +391,7 @@ pub fn fit_level(
         parameters: table_parameters(&table),
         sigmas,
         covariance,
+        information_internal,
         i_scale_sigma,
         sessions,
         residuals: ResidualSummary {
@@ -402,24 +424,31 @@ pub fn remove_offsets(points: &[FitPoint], sessions: &[SessionOffset]) -> Vec<Fi
         .collect()
 }
 
+/// Information of the first `k` parameters with the others marginalised:
+/// `A_kk - A_ko A_oo^-1 A_ok`.
+fn marginal_information(a: &DMatrix<f64>, k: usize) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    let a_kk = a.view((0, 0), (k, k)).into_owned();
+    if n == k {
+        return Some(a_kk);
+    }
+    let a_ko = a.view((0, k), (k, n - k)).into_owned();
+    let a_oo = a.view((k, k), (n - k, n - k)).into_owned();
+    let chol = a_oo.cholesky()?;
+    let x = chol.solve(&a_ko.transpose());
+    Some(a_kk - a_ko * x)
+}
+
 /// Normalised estimation error squared of the 25 parameters against a truth table:
 /// `e^T C^-1 e`, chi-square with 25 degrees of freedom if the covariance is right.
-pub fn parameter_nees(fit: &Stage2Fit, truth: &CalibrationTable) -> Option<f64> {
-    let t = table_parameters(truth);
+/// Computed with the information matrix, so the strong correlations of the King
+/// coefficients do not need an inversion.
+pub fn parameter_nees(fit: &Stage2Fit, truth: &CalibrationTable) -> f64 {
+    let fitted = pack(&fit.table);
+    let t = pack(truth);
     let e = DVector::from_iterator(
         MODEL_PARAMETERS,
-        (0..MODEL_PARAMETERS).map(|j| fit.parameters[j] - t[j]),
+        (0..MODEL_PARAMETERS).map(|j| fitted[j] - t[j]),
     );
-    // Scale to unit diagonal first: the beta entries span 1e-3 .. 1e-9.
-    let d: Vec<f64> = fit.sigmas.iter().map(|s| if *s > 0.0 { 1.0 / s } else { 1.0 }).collect();
-    let mut c = fit.covariance.clone();
-    let mut es = e.clone();
-    for r in 0..MODEL_PARAMETERS {
-        es[r] *= d[r];
-        for col in 0..MODEL_PARAMETERS {
-            c[(r, col)] *= d[r] * d[col];
-        }
-    }
-    let chol = c.cholesky()?;
-    Some(es.dot(&chol.solve(&es)))
+    e.dot(&(&fit.information_internal * &e))
 }

@@ -232,11 +232,17 @@ mod tests {
             for bit in 0..8 {
                 let mut bad = good.clone();
                 bad[byte] ^= 1 << bit;
-                assert!(decode(&bad).is_err(), "flip at byte {byte} bit {bit} accepted");
+                assert!(
+                    decode(&bad).is_err(),
+                    "flip at byte {byte} bit {bit} accepted"
+                );
             }
         }
         for len in 0..n {
-            assert!(decode(&good[..len]).is_err(), "truncation to {len} accepted");
+            assert!(
+                decode(&good[..len]).is_err(),
+                "truncation to {len} accepted"
+            );
         }
         let mut long = good.clone();
         long.push(0);

@@ -91,8 +91,8 @@ pub fn fit_unit(
     let mut calibration = *start;
     let mut reports = Vec::new();
     for level in levels {
-        let (pts, sessions, rejections) = fit_points(points, level, &opts.selection);
         let start_table = start.table(level);
+        let (pts, sessions, rejections) = fit_points(points, start_table, &opts.selection);
         let fit = stage2::fit_level(start_table, &pts, &sessions, &opts.stage2)
             .map_err(|e| format!("level {}: {e}", level.number()))?;
         fit.table

@@ -1,0 +1,193 @@
+//! Acceptance (issue 9): on simulated CTA data from known parameters, the fit from a
+//! perturbed start recovers them within their estimated uncertainty, the residual is at
+//! the noise floor, and per-session power-cycle offsets are estimated and removed.
+//!
+//! For test speed these use a subsampled apparatus: every other LED along both grid axes
+//! (100 of 400) and every third height (7 of 18, keeping 5.5 and 30.5 in), high and low
+//! power as in section IV.D.2, 100 samples per LED. The full-size fit is the benchmark
+//! (`benches/fit.rs`).
+
+use calibration_fit::apparatus::{simulate, Apparatus};
+use calibration_fit::csv::{pool_rows, read_points, write_csv};
+use calibration_fit::perturbed_unit;
+use calibration_fit::points::{fit_points, Selection};
+use calibration_fit::report;
+use calibration_fit::stage2::{self, fit_level, parameter_nees, Stage2Options, MODEL_PARAMETERS};
+use calibration_fit::table_file;
+use calibration_fit::unit_fit::{fit_unit, UnitFitOptions};
+use nav_types::SensitivityLevel;
+use northstar_model::UnitCalibration;
+
+/// Chi-square with 25 dof: the 0.1 % and 99.9 % points.
+const CHI2_25_LO: f64 = 8.65;
+const CHI2_25_HI: f64 = 52.62;
+
+fn test_apparatus(levels: &[SensitivityLevel]) -> Apparatus {
+    let mut app = Apparatus::subsampled(2, 3);
+    app.levels = levels.to_vec();
+    app
+}
+
+#[test]
+fn appendix_b_recovered_from_perturbed_start_at_noise_floor() {
+    let levels = [SensitivityLevel::L1, SensitivityLevel::L3];
+    let truth = UnitCalibration::appendix_b();
+    let sim = simulate(&truth, &test_apparatus(&levels), 2011, false);
+    // Through the CSV text, as the ground tool does.
+    let mut buf = Vec::new();
+    write_csv(&mut buf, &sim.rows).unwrap();
+    let points = read_points(std::str::from_utf8(&buf).unwrap()).unwrap();
+    let start = perturbed_unit(17, 1.0);
+    let fit = fit_unit(&points, &start, &UnitFitOptions::default()).unwrap();
+
+    println!("{}", report::table_xvi(&fit));
+    println!("{}", report::h_vs_height(&fit));
+    println!("{}", report::table_xvii(&fit));
+    println!("{}", report::parameters(&fit, &truth, "truth(B)"));
+
+    for r in &fit.levels {
+        let f = &r.stage2;
+        assert!(f.converged, "level {} did not converge", r.level.number());
+        // Started far away: the perturbed start costs orders of magnitude more.
+        assert!(f.initial_cost > 100.0 * f.residuals.reduced_chi2 * f.residuals.points as f64);
+        // Every parameter within 4 sigma (25 parameters: 3 sigma would fail ~7 % of seeds).
+        let t = stage2::table_parameters(truth.table(r.level));
+        for j in 0..MODEL_PARAMETERS {
+            let z = (f.parameters[j] - t[j]) / f.sigmas[j];
+            assert!(
+                z.abs() < 4.0,
+                "level {} {}: z = {z}",
+                r.level.number(),
+                stage2::PARAMETER_NAMES[j]
+            );
+        }
+        // Jointly: NEES of the 25 parameters is chi-square(25).
+        let nees = parameter_nees(f, truth.table(r.level));
+        println!(
+            "level {}: parameter NEES {nees:.1} (chi-square, 25 dof)",
+            r.level.number()
+        );
+        assert!(
+            (CHI2_25_LO..CHI2_25_HI).contains(&nees),
+            "level {}: NEES {nees}",
+            r.level.number()
+        );
+        // Noise floor: weighted chi-square per dof within 3 sigma of 1 (plus the ~2 %
+        // inflation from weighting by 100-sample estimated variances) and the raw RMS
+        // residual equal to the RMS noise of the means.
+        let res = &f.residuals;
+        let dof = (2 * res.points) as f64;
+        assert!(
+            (res.reduced_chi2 - 1.02).abs() < 3.0 * (2.0 / dof).sqrt() + 0.02,
+            "chi2/dof {}",
+            res.reduced_chi2
+        );
+        assert!((res.x_rms_raw / res.x_noise_floor_raw - 1.0).abs() < 0.15);
+        assert!((res.y_rms_raw / res.y_noise_floor_raw - 1.0).abs() < 0.15);
+        // I_scale (eq B.4) within 3 sigma of the truth after removing the session factors.
+        let di = f.table.i_scale - truth.table(r.level).i_scale;
+        assert!(
+            di.abs() < 3.0 * f.i_scale_sigma.max(1e-4),
+            "I_scale off by {di}"
+        );
+        // Session offsets recovered: each within 4 sigma of the simulated shift.
+        for o in &f.sessions {
+            let s = sim.shifts[o.session as usize];
+            assert!((o.offset_raw[0] - s.dx_raw).abs() < 4.0 * o.sigma_raw[0]);
+            assert!((o.offset_raw[1] - s.dy_raw).abs() < 4.0 * o.sigma_raw[1]);
+        }
+        // Stage 1: pin-hole H at the top height near Table XVI's (within 2 %), and the
+        // per-height H varies (Fig 48).
+        // Stage 1: the pin-hole H at the top height is within 10 % of Table XVI's (the
+        // Appendix B model gives 3-7 % less than the real sensor's H; see the report), and
+        // H falls with height beyond the nearest heights (Fig 48: the near field bends it).
+        let p = r.pinhole_summary.unwrap();
+        let h_diss = northstar_model::pinhole::h_for(r.level);
+        assert!(
+            (p.h_top / h_diss - 1.0).abs() < 0.10,
+            "H {} vs {h_diss}",
+            p.h_top
+        );
+        let hs: Vec<f64> = r
+            .pinhole
+            .iter()
+            .map(|f| f.as_ref().unwrap().params.h)
+            .collect();
+        assert!(
+            hs.windows(2).skip(1).all(|w| w[1] < w[0]),
+            "H by height {hs:?}"
+        );
+    }
+
+    // The fitted unit writes and reads back through the table file.
+    let file = fit.table_file(42);
+    let mut bytes = [0u8; table_file::MAX_FILE_LEN];
+    let n = table_file::encode(&file, &mut bytes).unwrap();
+    let back = table_file::decode(&bytes[..n]).unwrap();
+    assert_eq!(back, file);
+    assert!(back.fits[0].fitted && !back.fits[1].fitted);
+    println!("{}", report::show_file(&back, n));
+}
+
+/// Without the session offsets the power-cycle shifts bias the table and leave a residual
+/// far above the noise floor; with them the same data fit at the floor.
+#[test]
+fn power_cycle_offsets_must_be_estimated() {
+    let level = SensitivityLevel::L4;
+    let truth = UnitCalibration::appendix_b();
+    let sim = simulate(&truth, &test_apparatus(&[level]), 7, false);
+    let points = pool_rows(&sim.rows, None).unwrap();
+    let start = truth.table(level);
+    let (pts, sessions, _) = fit_points(&points, start, &Selection::default());
+    let with = fit_level(start, &pts, &sessions, &Stage2Options::default()).unwrap();
+    let without = fit_level(
+        start,
+        &pts,
+        &sessions,
+        &Stage2Options {
+            estimate_offsets: false,
+            ..Stage2Options::default()
+        },
+    )
+    .unwrap();
+    println!(
+        "chi2/dof with offsets {:.3}, without {:.3}; X rms {:.2} vs {:.2}",
+        with.residuals.reduced_chi2,
+        without.residuals.reduced_chi2,
+        with.residuals.x_rms_raw,
+        without.residuals.x_rms_raw
+    );
+    assert!(with.residuals.reduced_chi2 < 1.2);
+    assert!(without.residuals.reduced_chi2 > 5.0);
+    for j in 0..MODEL_PARAMETERS {
+        let t = stage2::table_parameters(truth.table(level));
+        let z = (with.parameters[j] - t[j]) / with.sigmas[j];
+        assert!(z.abs() < 4.0, "{}: z = {z}", stage2::PARAMETER_NAMES[j]);
+    }
+    let nees_with = parameter_nees(&with, truth.table(level));
+    assert!(nees_with < CHI2_25_HI, "{nees_with}");
+}
+
+/// Same inputs and seed give byte-identical CSV; raw rows pool to the same means.
+#[test]
+fn simulation_is_deterministic_and_raw_pools_to_means() {
+    let mut app = Apparatus::subsampled(5, 9);
+    app.levels = vec![SensitivityLevel::L2];
+    let unit = perturbed_unit(1, 1.0);
+    let a = simulate(&unit, &app, 99, false);
+    let b = simulate(&unit, &app, 99, false);
+    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+    write_csv(&mut ta, &a.rows).unwrap();
+    write_csv(&mut tb, &b.rows).unwrap();
+    assert_eq!(ta, tb);
+    let raw = simulate(&unit, &app, 99, true);
+    assert_eq!(raw.rows.len(), a.rows.len() * 100);
+    let pooled = pool_rows(&raw.rows, None).unwrap();
+    let means = pool_rows(&a.rows, None).unwrap();
+    assert_eq!(pooled.len(), means.len());
+    for (p, m) in pooled.iter().zip(&means) {
+        for k in 0..3 {
+            assert!((p.mean_raw[k] - m.mean_raw[k]).abs() < 1e-9 * (1.0 + m.mean_raw[k].abs()));
+        }
+    }
+}
