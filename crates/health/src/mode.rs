@@ -108,8 +108,8 @@ pub enum FixAttempt {
 /// The distilled inputs of one mode step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ModeInputs {
-    /// App time, seconds.
-    pub now_s: f64,
+    /// App monotonic time, microseconds (integer, so timeouts are exact).
+    pub now_us: u64,
     /// This cycle's fix attempt.
     pub fix: FixAttempt,
     /// At least one configured sensor has reported and is neither silent, stuck nor faulty.
@@ -148,9 +148,17 @@ pub struct ModeMachine {
     mode: Mode,
     good_streak: u8,
     miss_streak: u8,
-    last_good_s: Option<f64>,
+    last_good_us: Option<u64>,
     filter_initialised: bool,
-    fault_clear_since_s: Option<f64>,
+    fault_clear_since_us: Option<u64>,
+    coast_after_us: u64,
+    lost_after_us: u64,
+    fault_recovery_us: u64,
+}
+
+/// Seconds to whole microseconds (validated, finite, positive inputs).
+fn to_us(s: f64) -> u64 {
+    libm::round(s * 1.0e6) as u64
 }
 
 impl ModeMachine {
@@ -162,9 +170,12 @@ impl ModeMachine {
             mode: Mode::Init,
             good_streak: 0,
             miss_streak: 0,
-            last_good_s: None,
+            last_good_us: None,
             filter_initialised: false,
-            fault_clear_since_s: None,
+            fault_clear_since_us: None,
+            coast_after_us: to_us(cfg.coast_after_s),
+            lost_after_us: to_us(cfg.lost_after_s),
+            fault_recovery_us: to_us(cfg.fault_recovery_s),
         })
     }
 
@@ -177,7 +188,7 @@ impl ModeMachine {
     fn enter(&mut self, to: Mode) -> bool {
         self.good_streak = 0;
         self.miss_streak = 0;
-        self.fault_clear_since_s = None;
+        self.fault_clear_since_us = None;
         self.mode = to;
         let reset = matches!(to, Mode::Init | Mode::Acquire);
         if reset {
@@ -197,7 +208,7 @@ impl ModeMachine {
             FixAttempt::Good => {
                 self.good_streak = self.good_streak.saturating_add(1);
                 self.miss_streak = 0;
-                self.last_good_s = Some(inp.now_s);
+                self.last_good_us = Some(inp.now_us);
                 if matches!(self.mode, Mode::Acquire | Mode::Track | Mode::Coast) {
                     self.filter_initialised = true;
                 }
@@ -208,7 +219,7 @@ impl ModeMachine {
             }
             FixAttempt::None => {}
         }
-        let since_good = self.last_good_s.map(|t| inp.now_s - t);
+        let since_good = self.last_good_us.map(|t| inp.now_us.saturating_sub(t));
 
         let fault_cause = inp.filter_non_finite || inp.all_sensors_failed;
 
@@ -242,7 +253,7 @@ impl ModeMachine {
                     }
                 }
                 Mode::Track => {
-                    let timed_out = since_good.is_none_or(|d| d >= self.cfg.coast_after_s);
+                    let timed_out = since_good.is_none_or(|d| d >= self.coast_after_us);
                     if self.miss_streak >= self.cfg.misses_to_coast || timed_out {
                         self.enter(Mode::Coast);
                     }
@@ -250,7 +261,7 @@ impl ModeMachine {
                 Mode::Coast => {
                     if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_resume {
                         self.enter(Mode::Track);
-                    } else if since_good.is_none_or(|d| d >= self.cfg.lost_after_s) {
+                    } else if since_good.is_none_or(|d| d >= self.lost_after_us) {
                         self.enter(Mode::Lost);
                     }
                 }
@@ -262,10 +273,10 @@ impl ModeMachine {
                 }
                 Mode::Fault => {
                     if fault_cause {
-                        self.fault_clear_since_s = None;
+                        self.fault_clear_since_us = None;
                     } else {
-                        let since = *self.fault_clear_since_s.get_or_insert(inp.now_s);
-                        if inp.now_s - since >= self.cfg.fault_recovery_s {
+                        let since = *self.fault_clear_since_us.get_or_insert(inp.now_us);
+                        if inp.now_us.saturating_sub(since) >= self.fault_recovery_us {
                             reset |= self.enter(Mode::Acquire);
                         }
                     }

@@ -95,8 +95,9 @@ impl SensitivityConfig {
     }
 }
 
-/// Saturation intensity of a level, clamped to the u16 range the sensor reports.
-fn saturation_of(level: SensitivityLevel) -> f64 {
+/// Saturation intensity of a level (section V.A.3, from the model), clamped to the u16
+/// range the sensor reports.
+pub fn saturation_limit_raw(level: SensitivityLevel) -> f64 {
     let s = saturation_intensity_raw(level);
     if s.is_finite() && s > 0.0 {
         libm::fmin(s, f64::from(u16::MAX))
@@ -212,7 +213,7 @@ impl SensitivityManager {
             }
             let i = f64::from(i_raw);
             brightest_ref_raw = Some(i * intensity_scale_factor(level));
-            self.saturated = i >= saturation_of(level);
+            self.saturated = i >= saturation_limit_raw(level);
 
             let wanted = match self.mode {
                 SensitivityMode::Fixed(target) => (target != level).then_some(target),
@@ -244,9 +245,10 @@ impl SensitivityManager {
         if self.pending.is_some() {
             return None;
         }
-        let over = i_raw >= self.cfg.high_fraction * saturation_of(level);
+        let over = i_raw >= self.cfg.high_fraction * saturation_limit_raw(level);
         let under = level.more_sensitive().filter(|more| {
-            rescale_intensity(i_raw, level, *more) < self.cfg.low_fraction * saturation_of(*more)
+            rescale_intensity(i_raw, level, *more)
+                < self.cfg.low_fraction * saturation_limit_raw(*more)
         });
         if over && level.less_sensitive().is_some() {
             self.under_count = 0;

@@ -382,7 +382,7 @@ impl HealthMonitor {
         flags.set(HealthFlags::ALL_SENSORS_FAILED, all_failed);
 
         let mode = self.mode.step(&ModeInputs {
-            now_s,
+            now_us: input.now_us,
             fix,
             any_sensor_healthy: any_healthy,
             all_sensors_failed: all_failed,

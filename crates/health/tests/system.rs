@@ -1,0 +1,399 @@
+//! The whole health step with two sensors x five beacons, as fsw-core drives it.
+#![allow(clippy::needless_range_loop)] // per-axis loops index several arrays in parallel
+
+mod common;
+
+use common::{measurements, residuals, Normal};
+use health::{
+    BiasState, CycleInput, DriverEvents, FilterStatus, FixOutcome, GlsdcStatus, HealthConfig,
+    HealthEvent, HealthFlags, HealthMonitor, HealthOutput, Mode, Residual, SensorCycle,
+    SensorFlags,
+};
+use nav_types::{FrequencyId, SensitivityLevel, SensorId};
+
+const DT_US: u64 = 200_000;
+
+/// A scripted world: per-sensor true bias, light level, which sensors see the target,
+/// restart events; the app applies the previous cycle's corrections.
+struct World {
+    rng: Normal,
+    monitor: HealthMonitor,
+    bias: [[f64; 2]; 2],
+    applied: [[f64; 2]; 2],
+    light: [f64; 2],
+    level: [SensitivityLevel; 2],
+    visible: [bool; 2],
+    restart: [bool; 2],
+    glsdc: GlsdcStatus,
+    fix: FixOutcome,
+    k: u64,
+}
+
+impl World {
+    fn new(seed: u64) -> Self {
+        Self {
+            rng: Normal::new(seed),
+            monitor: HealthMonitor::new(HealthConfig::default()).unwrap(),
+            bias: [[0.0; 2]; 2],
+            applied: [[0.0; 2]; 2],
+            light: [5000.0; 2],
+            level: [SensitivityLevel::L1; 2],
+            visible: [true; 2],
+            restart: [false; 2],
+            glsdc: GlsdcStatus::Converged,
+            fix: FixOutcome::Accepted,
+            k: 0,
+        }
+    }
+
+    fn step(&mut self) -> HealthOutput {
+        self.k += 1;
+        let m = [
+            measurements(&mut self.rng, 0, self.light[0], self.level[0]),
+            measurements(&mut self.rng, 1, self.light[1], self.level[1]),
+        ];
+        let r = [
+            residuals(&mut self.rng, self.bias[0], self.applied[0], 1.0),
+            residuals(&mut self.rng, self.bias[1], self.applied[1], 1.0),
+        ];
+        let ok = self.glsdc == GlsdcStatus::Converged;
+        let cycles: Vec<SensorCycle<'_>> = (0..2)
+            .filter(|&s| self.visible[s])
+            .map(|s| SensorCycle {
+                sensor: SensorId(s as u8),
+                events: DriverEvents {
+                    restart_detected: self.restart[s],
+                    ..DriverEvents::default()
+                },
+                report_received: true,
+                measurements: &m[s],
+                residuals: if ok { &r[s] } else { &[] },
+                applied_correction_raw: self.applied[s],
+            })
+            .collect();
+        let out = self.monitor.step(&CycleInput {
+            now_us: self.k * DT_US,
+            sensors: &cycles,
+            glsdc: self.glsdc,
+            filter: FilterStatus {
+                fix: if ok { self.fix } else { FixOutcome::NoFix },
+                nis: 4.0,
+                state_finite: true,
+            },
+            command: None,
+        });
+        for s in 0..2 {
+            let o = out.sensor(SensorId(s as u8)).unwrap();
+            self.applied[s] = o.bias.correction_raw;
+            if let Some(cmd) = o.sensitivity_command {
+                self.level[s] = cmd.level;
+            }
+        }
+        self.restart = [false; 2];
+        out
+    }
+}
+
+#[test]
+fn boot_converges_to_track_with_corrected_sensors() {
+    let mut w = World::new(1);
+    let mut last = w.step();
+    assert_eq!(last.mode.mode, Mode::Acquire);
+    assert!(last.mode.reset_filter);
+    for _ in 0..20 {
+        last = w.step();
+    }
+    assert_eq!(last.mode.mode, Mode::Track);
+    for s in 0..2 {
+        let o = last.sensor(SensorId(s)).unwrap();
+        assert_eq!(o.bias.state, BiasState::Converged);
+        assert!(o.flags.contains(SensorFlags::BIAS_CORRECTED));
+    }
+    assert!(!last
+        .flags
+        .intersects(HealthFlags::BIAS_UNKNOWN | HealthFlags::SINGLE_SENSOR));
+}
+
+#[test]
+fn power_cycle_mid_track_is_detected_and_estimated() {
+    let mut trials_outside = 0;
+    for seed in 0..50 {
+        let mut w = World::new(100 + seed);
+        for _ in 0..100 {
+            w.step();
+        }
+        // Sensor 0 power-cycles without the driver noticing: a shift from eq 5.9.
+        let shift = [46.5 * w.rng.sample(), 50.3 * w.rng.sample()];
+        w.bias[0] = shift;
+        let mut detected = None;
+        for k in 0..50 {
+            let out = w.step();
+            let ev = HealthEvent::ShiftDetected {
+                sensor: SensorId(0),
+            };
+            if out.events.contains(&ev) && detected.is_none() {
+                detected = Some(k);
+                assert!(out
+                    .sensor(SensorId(0))
+                    .unwrap()
+                    .flags
+                    .contains(SensorFlags::SHIFT_DETECTED));
+            }
+            assert!(!out.events.contains(&HealthEvent::ShiftDetected {
+                sensor: SensorId(1)
+            }));
+            assert_eq!(out.mode.mode, Mode::Track);
+        }
+        // Shifts well under the per-cycle noise may pass unnoticed: only require detection
+        // of those above 3 sigma of the 5-beacon mean (about 12.5 raw).
+        let big = shift[0].abs().max(shift[1].abs()) > 12.5;
+        if big {
+            assert!(
+                detected.unwrap() <= 5,
+                "seed {seed}: {detected:?} for {shift:?}"
+            );
+        }
+        let o = w.step();
+        let b = o.sensor(SensorId(0)).unwrap().bias;
+        if big {
+            assert_eq!(b.state, BiasState::Converged);
+        }
+        for a in 0..2 {
+            if (b.estimate_raw[a] - shift[a]).abs() > 3.0 * b.estimate_sigma_raw[a] {
+                trials_outside += 1;
+            }
+        }
+    }
+    assert!(
+        trials_outside <= 2,
+        "{trials_outside} of 100 outside 3 sigma"
+    );
+}
+
+#[test]
+fn restart_event_arms_r_bias_for_that_sensor() {
+    let mut w = World::new(2);
+    for _ in 0..30 {
+        w.step();
+    }
+    w.restart[1] = true;
+    w.bias[1] = [-70.0, 20.0];
+    let out = w.step();
+    assert!(out.events.contains(&HealthEvent::RestartArmed {
+        sensor: SensorId(1)
+    }));
+    let s1 = out.sensor(SensorId(1)).unwrap();
+    assert!(s1.flags.contains(SensorFlags::RESTARTED));
+    // The residuals of the restart cycle already update the estimate, so the state may
+    // still be Estimating with R_bias (eq 5.9) in force.
+    assert_eq!(s1.bias.state, BiasState::Estimating);
+    assert_eq!(s1.bias.inflation_raw2, [46.5 * 46.5, 50.3 * 50.3]);
+    assert!(out.flags.contains(HealthFlags::BIAS_UNKNOWN));
+    assert_eq!(
+        out.sensor(SensorId(0)).unwrap().bias.state,
+        BiasState::Converged
+    );
+    let mut converged = false;
+    for _ in 0..10 {
+        converged |= w.step().events.contains(&HealthEvent::BiasConverged {
+            sensor: SensorId(1),
+        });
+    }
+    assert!(converged);
+}
+
+#[test]
+fn single_sensor_in_view_flags_unobservable_bias() {
+    let mut w = World::new(3);
+    w.visible = [false, true];
+    let mut out = w.step();
+    for _ in 0..20 {
+        out = w.step();
+    }
+    assert!(out.flags.contains(HealthFlags::SINGLE_SENSOR));
+    let s1 = out.sensor(SensorId(1)).unwrap();
+    assert!(s1.flags.contains(SensorFlags::BIAS_UNOBSERVABLE));
+    assert_eq!(
+        s1.bias.observability,
+        health::BiasObservability::Unobservable
+    );
+    // Armed at boot and never estimable alone: R_bias stays (eq 5.9).
+    assert_eq!(s1.bias.state, BiasState::Estimating);
+    assert!(out.flags.contains(HealthFlags::BIAS_UNKNOWN));
+}
+
+#[test]
+fn non_finite_residual_is_flagged_and_never_put_out() {
+    let mut mon = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let bad = [Residual {
+        frequency: FrequencyId::new(0).unwrap(),
+        dx_raw: f64::NAN,
+        dy_raw: 1.0,
+        sigma_x_raw: 9.0,
+        sigma_y_raw: 9.0,
+    }];
+    let cycles = [SensorCycle {
+        sensor: SensorId(0),
+        events: DriverEvents::default(),
+        report_received: true,
+        measurements: &[],
+        residuals: &bad,
+        applied_correction_raw: [f64::INFINITY, 0.0],
+    }];
+    let out = mon.step(&CycleInput {
+        now_us: 0,
+        sensors: &cycles,
+        glsdc: GlsdcStatus::Converged,
+        filter: FilterStatus::default(),
+        command: None,
+    });
+    assert!(out.flags.contains(HealthFlags::NON_FINITE_INPUT));
+    assert!(out
+        .sensor(SensorId(0))
+        .unwrap()
+        .flags
+        .contains(SensorFlags::NON_FINITE));
+    assert!(out.events.iter().any(|e| e.code() == 14));
+    for s in &out.sensors {
+        let b = &s.bias;
+        for v in b
+            .correction_raw
+            .iter()
+            .chain(&b.inflation_raw2)
+            .chain(&b.estimate_raw)
+        {
+            assert!(v.is_finite());
+        }
+    }
+    // A non-finite filter is a fault.
+    let out = mon.step(&CycleInput {
+        now_us: 200_000,
+        sensors: &[],
+        glsdc: GlsdcStatus::NotRun,
+        filter: FilterStatus {
+            fix: FixOutcome::NoFix,
+            nis: f64::NAN,
+            state_finite: true,
+        },
+        command: None,
+    });
+    assert_eq!(out.mode.mode, Mode::Fault);
+}
+
+#[test]
+fn unknown_and_duplicate_sensor_ids_are_rejected() {
+    let mut mon = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let c = |id| SensorCycle {
+        sensor: SensorId(id),
+        events: DriverEvents::default(),
+        report_received: true,
+        measurements: &[],
+        residuals: &[],
+        applied_correction_raw: [0.0; 2],
+    };
+    for cycles in [vec![c(7)], vec![c(0), c(0)]] {
+        let out = mon.step(&CycleInput {
+            now_us: 0,
+            sensors: &cycles,
+            glsdc: GlsdcStatus::NotRun,
+            filter: FilterStatus::default(),
+            command: None,
+        });
+        assert!(out.flags.contains(HealthFlags::INPUT_REJECTED));
+        assert!(out.events.contains(&HealthEvent::InputRejected));
+        assert!(out.sensor(SensorId(7)).is_none());
+    }
+}
+
+#[test]
+fn glsdc_failures_coast_and_flag() {
+    let mut w = World::new(4);
+    for _ in 0..10 {
+        w.step();
+    }
+    w.glsdc = GlsdcStatus::TooFewBeacons;
+    let out = w.step();
+    assert!(out.flags.contains(HealthFlags::GLSDC_FAILED));
+    assert!(out.events.contains(&HealthEvent::GlsdcFailed));
+    let out = w.step();
+    assert_eq!(out.mode.mode, Mode::Coast);
+    assert!(out.flags.contains(HealthFlags::COASTING));
+    w.glsdc = GlsdcStatus::Converged;
+    w.fix = FixOutcome::Rejected;
+    let out = w.step();
+    assert!(out.flags.contains(HealthFlags::FIX_REJECTED));
+    assert_eq!(out.mode.mode, Mode::Coast);
+    w.fix = FixOutcome::Accepted;
+    let out = w.step();
+    assert_eq!(out.mode.mode, Mode::Track);
+    assert!(!out.mode.reset_filter);
+}
+
+#[test]
+fn saturation_is_flagged_commanded_and_power_reduced() {
+    let mut w = World::new(5);
+    w.light = [12_000.0, 5000.0];
+    let mut saturated_event = false;
+    let mut commanded = false;
+    let mut power = false;
+    for _ in 0..5 {
+        let out = w.step();
+        saturated_event |= out.events.contains(&HealthEvent::Saturated {
+            sensor: SensorId(0),
+            level: SensitivityLevel::L1,
+        });
+        commanded |= out
+            .sensor(SensorId(0))
+            .unwrap()
+            .sensitivity_command
+            .is_some();
+        if let Some(req) = out.beacon_power {
+            // The brightest beacon over both sensors is far above 5000: reduce.
+            assert!(req.power_ratio < 1.0);
+            power = true;
+        }
+    }
+    assert!(saturated_event && commanded && power);
+    assert_eq!(w.level[0], SensitivityLevel::L2);
+}
+
+#[test]
+fn all_sensors_silent_is_a_fault() {
+    let mut w = World::new(6);
+    for _ in 0..10 {
+        w.step();
+    }
+    w.visible = [false, false];
+    w.glsdc = GlsdcStatus::NotRun;
+    let mut out = w.step();
+    for _ in 0..10 {
+        out = w.step();
+    }
+    assert!(out.flags.contains(HealthFlags::ALL_SENSORS_FAILED));
+    assert_eq!(out.mode.mode, Mode::Fault);
+}
+
+#[test]
+fn same_inputs_give_identical_outputs() {
+    let mut a = World::new(9);
+    let mut b = World::new(9);
+    a.bias[0] = [30.0, -30.0];
+    b.bias[0] = [30.0, -30.0];
+    for _ in 0..200 {
+        assert_eq!(a.step(), b.step());
+    }
+}
+
+#[test]
+fn config_validation() {
+    let bad = HealthConfig {
+        sensor_count: 0,
+        ..HealthConfig::default()
+    };
+    assert!(HealthMonitor::new(bad).is_err());
+    let bad = HealthConfig {
+        sensor_count: 5,
+        ..HealthConfig::default()
+    };
+    assert!(HealthMonitor::new(bad).is_err());
+}
