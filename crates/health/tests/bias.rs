@@ -88,6 +88,10 @@ fn one_sigma_shift_is_detected_within_two_cycles_and_estimate_is_inside_3_sigma(
             assert_eq!(rep.correction_raw[a], rep.estimate_raw[a]);
         }
     }
+    eprintln!(
+        "1-sigma shift: {outside} of {} axis estimates outside 3 sigma",
+        2 * trials
+    );
     // 3-sigma: 0.27 % expected of 400 axis checks; allow 4 (1 %).
     assert!(outside <= 4, "{outside} of {} outside 3 sigma", 2 * trials);
 }
@@ -106,6 +110,7 @@ fn small_shift_is_detected_within_cusum_delay() {
         let at = r.detected_at.expect("not detected") - 100 + 1;
         worst = worst.max(at);
     }
+    eprintln!("12 raw shift: worst delay {worst} cycles, Siegmund mean {expected:.1}");
     assert!(
         (worst as f64) <= 2.5 * expected + 2.0,
         "worst delay {worst} vs expected {expected:.1}"
@@ -135,6 +140,7 @@ fn no_shift_false_alarm_rate_is_low() {
         }
         applied = step.report.correction_raw;
     }
+    eprintln!("h = 8: {alarms} false alarms in 20000 cycles");
     // Siegmund: about 2e5 cycles between alarms for the four one-sided tests.
     assert!(alarms <= 1, "{alarms} false alarms in 20000 cycles");
     // The estimate is still the bias: the corrections accumulate, not reset.
@@ -157,6 +163,7 @@ fn false_alarm_count_follows_cusum_theory_at_a_low_threshold() {
     let arl_one_side = ((2.0 * k * b).exp() - 2.0 * k * b - 1.0) / (2.0 * k * k);
     let expected = 20_000.0 * 4.0 / arl_one_side;
     let got = r.false_alarms as f64;
+    eprintln!("h = 3: {got} false alarms in 20000 cycles, Siegmund {expected:.0}");
     assert!(
         got > expected / 3.0 && got < expected * 3.0,
         "{got} alarms, Siegmund predicts {expected:.0}"

@@ -106,13 +106,16 @@ fn saturated_flag_at_the_level_saturation_intensity() {
         ..SensitivityConfig::default()
     };
     let mut mgr = SensitivityManager::new(cfg).unwrap();
-    let s = mgr.step(0.0, &measurements(&mut rng, 0, 9999.0, L1));
+    // Section V.A.3: levels 1-2 saturate before 10,000 (level-1 scale).
+    let sat = saturation_limit_raw(L1);
+    assert!(sat <= 10_000.0);
+    let s = mgr.step(0.0, &measurements(&mut rng, 0, sat - 1.0, L1));
     assert!(!s.saturated);
-    let s = mgr.step(0.2, &measurements(&mut rng, 0, 10_000.0, L1));
+    let s = mgr.step(0.2, &measurements(&mut rng, 0, sat, L1));
     assert!(s.saturated && s.saturation_onset);
     // Fixed mode never switches on its own.
     assert_eq!(s.command, None);
-    let s = mgr.step(0.4, &measurements(&mut rng, 0, 12_000.0, L1));
+    let s = mgr.step(0.4, &measurements(&mut rng, 0, sat + 2000.0, L1));
     assert!(s.saturated && !s.saturation_onset);
 }
 
