@@ -301,28 +301,54 @@ fn solve(
     for _pass in 0..opts.king_passes {
         let (pass_start, _) = direction_of(&p);
         let frozen = SimplifiedModel::at_with_normals(table, &cells.normals, &pass_start);
+        let predict = |q: &Vector2<f64>| match scheme {
+            KingScheme::Aware => predict_king_aware(table, &cells, q),
+            KingScheme::Frozen => predict_frozen(&frozen, q),
+        };
+        let cost_of = |pred: &Vector2<f64>| {
+            let dy = meas - pred;
+            (dy.transpose() * w * dy).x
+        };
+        let (mut pred, mut jac) = predict(&p).ok_or(InverseError::NoConvergence)?;
+        let mut cost = cost_of(&pred);
         let mut gn_converged = false;
         for _ in 0..opts.max_iterations {
             iterations += 1;
-            let (pred, jac) = match scheme {
-                KingScheme::Aware => predict_king_aware(table, &cells, &p),
-                KingScheme::Frozen => predict_frozen(&frozen, &p),
-            }
-            .ok_or(InverseError::NoConvergence)?;
             let jt_w = jac.transpose() * w;
             let step = (jt_w * jac)
                 .try_inverse()
                 .map(|n_inv| n_inv * (jt_w * (meas - pred)))
-                .ok_or(InverseError::NoConvergence)?;
+                .filter(|s| s.iter().all(|v| v.is_finite()))
+                .ok_or(InverseError::OutOfRange)?;
             // Trust region: never jump more than one unit of gnomonic coordinate at once.
             let len = step.norm();
             let step = if len > 1.0 { step / len } else { step };
-            let (before, _) = direction_of(&p);
-            p += step;
-            if !(p.norm() <= max_tan) {
-                return Err(InverseError::OutOfRange);
+            // Backtracking line search (eq 5.39 steps, halved until the weighted residual
+            // does not grow). Past the fold at the edge of the field of view (the
+            // "backtracking" of section V.B.2) no step helps: the search stalls there and
+            // the residual test below reports the measurement as out of range.
+            let mut accepted = None;
+            let mut scale = 1.0;
+            for _ in 0..12 {
+                let q = p + step * scale;
+                if q.norm() <= max_tan {
+                    if let Some((pr, jc)) = predict(&q) {
+                        let c = cost_of(&pr);
+                        if c <= cost {
+                            accepted = Some((q, pr, jc, c));
+                            break;
+                        }
+                    }
+                }
+                scale *= 0.5;
             }
-            let (after, _) = direction_of(&p);
+            let Some((q, pr, jc, c)) = accepted else {
+                gn_converged = true; // stalled at a minimum of the residual
+                break;
+            };
+            let (before, _) = direction_of(&p);
+            let (after, _) = direction_of(&q);
+            (p, pred, jac, cost) = (q, pr, jc, c);
             if angle_between(&before, &after) < opts.tolerance_rad {
                 gn_converged = true;
                 break;
