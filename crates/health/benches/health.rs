@@ -31,31 +31,42 @@ fn residuals(k: u64) -> [Residual; 5] {
     })
 }
 
+/// Inputs are prepared outside the timed loop (64 distinct cycles, replayed with
+/// increasing time) so only the health step is measured.
+const PREPARED: usize = 64;
+
 fn bench(c: &mut Criterion) {
     let mut monitor = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let data: Vec<_> = (0..PREPARED as u64)
+        .map(|k| {
+            (
+                measurements(0, k),
+                measurements(1, k),
+                residuals(k),
+                residuals(k + 3),
+            )
+        })
+        .collect();
     let mut k: u64 = 0;
     c.bench_function("health_step_2x5", |b| {
         b.iter(|| {
             k += 1;
-            let m0 = measurements(0, k);
-            let m1 = measurements(1, k);
-            let r0 = residuals(k);
-            let r1 = residuals(k + 3);
+            let (m0, m1, r0, r1) = &data[k as usize % PREPARED];
             let sensors = [
                 SensorCycle {
                     sensor: SensorId(0),
                     events: DriverEvents::default(),
                     report_received: true,
-                    measurements: &m0,
-                    residuals: &r0,
+                    measurements: m0,
+                    residuals: r0,
                     applied_correction_raw: [0.0; 2],
                 },
                 SensorCycle {
                     sensor: SensorId(1),
                     events: DriverEvents::default(),
                     report_received: true,
-                    measurements: &m1,
-                    residuals: &r1,
+                    measurements: m1,
+                    residuals: r1,
                     applied_correction_raw: [0.0; 2],
                 },
             ];
