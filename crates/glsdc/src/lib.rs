@@ -5,6 +5,9 @@
 //!   `[X_r; σ]` from the lines of sight of any number of Northstar sensors on the chaser
 //!   (eqs 6.1-6.9 iterated by eq 5.39), with a tangent-plane residual, step guard, shadow-set
 //!   switching, distinct failure statuses, the covariance `(HᵀR⁻¹H)⁻¹` and post-fit residuals.
+//! - [`feedback`]: near-field pose feedback (section V.D, eq 6.15): from a pose, each raw
+//!   measurement is corrected by `ΔX, ΔY = simplified model − detailed model` at the
+//!   predicted beacon position, re-inverted and solved again ([`solve_with_feedback`]).
 //! - The solver is `no_std`, allocation-free, panic-free; capacity is fixed at compile time
 //!   ([`MAX_SENSORS`] x [`MAX_BEACONS`]).
 //!
@@ -15,12 +18,18 @@
 #![no_std]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+// Guards of the form `!(x > 0.0)` are deliberate: they also reject NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-mod los;
+pub mod feedback;
 pub mod solver;
 pub mod types;
 
-pub use los::LineOfSight;
+pub use feedback::{
+    near_field_correction, solve_with_feedback, FeedbackConfig, FeedbackError, FeedbackSolution,
+    LedAxis, NearFieldCorrection, RawObservation,
+};
+pub use northstar_model::LineOfSight;
 pub use solver::{mrp_covariance_to_rotation_vector, mrp_to_rotation_vector_jacobian, solve};
 pub use types::{
     ConfigError, Geometry, Observation, Pose, Residual, SensorMount, Solution, SolveStatus,

@@ -15,12 +15,15 @@ use crate::{MAX_BEACONS, MAX_OBS};
 use heapless::Vec;
 use nalgebra::{Cholesky, Matrix2, Matrix2x3, Matrix3, Matrix6, Vector2, Vector3, Vector6};
 use nav_types::{skew, Mrp};
+use northstar_model::pinhole;
 
 /// Smallest beacon-to-head distance the model accepts, metres (a beacon on the head has no
 /// direction).
 const MIN_DISTANCE_M: f64 = 1e-9;
 /// Tolerance on the unit norm and orthonormality of an input line of sight.
 const UNIT_TOLERANCE: f64 = 1e-6;
+/// A relative step below which a cost that no longer decreases counts as converged.
+const STAGNATION_STEP: f64 = 1e-7;
 
 /// One observation reduced to what the iteration needs.
 #[derive(Clone, Copy, Debug)]
@@ -279,15 +282,6 @@ fn apply_step(pose: &Pose, dx: &Vector6<f64>, alpha: f64) -> Pose {
     )
 }
 
-fn pinhole_project(u: &Vector3<f64>, h: f64) -> Option<[f64; 2]> {
-    // eq 4.1 inverted: X = H u_x / u_z, Y = H u_y / u_z; only in front of the sensor.
-    if u.z > 1e-6 {
-        Some([h * u.x / u.z, h * u.y / u.z])
-    } else {
-        None
-    }
-}
-
 fn residuals(
     geometry: &Geometry,
     obs: &[Observation],
@@ -309,8 +303,8 @@ fn residuals(
         };
         let b_hat_n = sensor.attitude_chaser_to_sensor * pr.b_hat_chaser;
         let raw = match (
-            pinhole_project(&o.los.unit_n, sensor.pinhole_h_raw),
-            pinhole_project(&b_hat_n, sensor.pinhole_h_raw),
+            pinhole::project(&o.los.unit_n, sensor.pinhole_h_raw),
+            pinhole::project(&b_hat_n, sensor.pinhole_h_raw),
         ) {
             (Some(m), Some(h)) => Some([m[0] - h[0], m[1] - h[1]]),
             _ => None,
@@ -385,6 +379,9 @@ pub fn solve(
         let ds = Vector3::new(dx[3], dx[4], dx[5]).norm();
         let range = pose.position_m.norm();
         let converged = ds <= config.tolerance && dp <= config.tolerance * range.max(1e-3);
+        // At the floor of floating-point resolution the cost stops falling before the step
+        // meets a tight tolerance; a step this small is then accepted as converged.
+        let near = ds <= STAGNATION_STEP && dp <= STAGNATION_STEP * range.max(1e-3);
         // Step guard, part 1: limit the step length.
         let mut alpha = 1.0f64;
         if ds > config.max_mrp_step {
@@ -399,28 +396,30 @@ pub fn solve(
         for _ in 0..=config.max_halvings {
             let trial = apply_step(&pose, &dx, alpha);
             if let Some(l) = linearize(geometry, &prepared, &trial) {
-                if l.cost <= lin.cost * (1.0 + 1e-12) + f64::MIN_POSITIVE {
+                if l.cost <= lin.cost {
                     accepted = Some((trial, l));
                     break;
                 }
             }
             alpha *= 0.5;
         }
-        match accepted {
+        let stagnated = match accepted {
             Some((trial, l)) => {
+                let stalled = near && lin.cost - l.cost <= 1e-14 * lin.cost;
                 pose = trial;
                 lin = l;
+                stalled
             }
-            None if converged => {
+            None if converged || near => {
                 status = SolveStatus::Converged;
                 break;
             }
             None => return failed(pose, SolveStatus::Diverged, iterations, lin.cost),
-        }
+        };
         if !(pose.position_m.norm() <= config.max_range_m) {
             return failed(pose, SolveStatus::Diverged, iterations, lin.cost);
         }
-        if converged {
+        if converged || stagnated {
             status = SolveStatus::Converged;
             break;
         }

@@ -57,6 +57,21 @@ impl SensorMount {
         Ok(m)
     }
 
+    /// A mount whose head offset and pin-hole H come from the sensor's calibration table
+    /// (`d_N` of eq 5.27, H of Table XVI for the table's sensitivity level).
+    pub fn from_calibration(
+        position_m: Vector3<f64>,
+        attitude_chaser_to_sensor: Matrix3<f64>,
+        table: &northstar_model::CalibrationTable,
+    ) -> Result<Self, ConfigError> {
+        Self::new(
+            position_m,
+            attitude_chaser_to_sensor,
+            table.head_position_m(),
+            northstar_model::pinhole::h_for(table.level),
+        )
+    }
+
     /// Checks the invariants of [`SensorMount::new`].
     pub fn validate(&self) -> Result<(), ConfigError> {
         let a = &self.attitude_chaser_to_sensor;
@@ -189,7 +204,7 @@ impl Default for SolverConfig {
     fn default() -> Self {
         Self {
             max_iterations: 50,
-            tolerance: 1e-10,
+            tolerance: 1e-8,
             max_mrp_step: 0.5,
             max_position_step_ratio: 10.0,
             max_halvings: 20,

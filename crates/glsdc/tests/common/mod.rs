@@ -185,3 +185,28 @@ pub fn chi2_quantile(k: f64, z: f64) -> f64 {
     let a = 2.0 / (9.0 * k);
     k * (1.0 - a + z * a.sqrt()).powi(3)
 }
+
+/// Raw X, Y, I that the detailed model (eq 5.15) predicts for beacon `b` seen by sensor `s`
+/// at pose `truth`, LED axis `led` (the same conventions as the feedback).
+pub fn detailed_raw(
+    g: &Geometry,
+    table: &northstar_model::CalibrationTable,
+    truth: &Pose,
+    s: usize,
+    b: usize,
+    led: glsdc::LedAxis,
+) -> Option<northstar_model::RawXyi> {
+    let m = &g.sensors[s];
+    let b_n = m.attitude_chaser_to_sensor
+        * (truth.beacon_in_chaser_m(&g.target.beacons_m[b]) - m.position_m);
+    let from_head = b_n - table.head_position_m();
+    let axis_n = match led {
+        glsdc::LedAxis::NFrameMinusZ => -Vector3::z(),
+        glsdc::LedAxis::TowardSensor => -from_head,
+        glsdc::LedAxis::TargetFrame(a) => {
+            m.attitude_chaser_to_sensor * (truth.attitude.to_dcm().transpose() * a)
+        }
+    };
+    let led = northstar_model::LedEmitter { power: 1.0, axis_n };
+    northstar_model::forward_m(table, &b_n, &led).ok()
+}
