@@ -7,7 +7,8 @@
 //! callback, in order: complete reports and events for the app and the health monitor.
 //!
 //! Baud changes: the driver cannot touch the UART itself, so it emits
-//! [`DriverEvent::SetPortBaud`] and the app must apply it before the next poll. It does so
+//! [`DriverEvent::SetPortBaud`] and the app must apply it before the next poll (the
+//! driver writes nothing in the poll that emitted it). It does so
 //! (a) for each probe baud (the configured rate, then the 1200 baud power-on default of
 //! Table XI), and (b) after the sensor acks a `SetBaud` (the sensor acks at the old rate,
 //! then switches; the driver verifies the new rate with a firmware query).
@@ -266,6 +267,7 @@ struct Core {
     port_baud: u32,
     link_baud: Option<u32>,
     reset_codec: bool,
+    hold_tx: bool,
     last_seq: Option<u16>,
     last_report_us: u64,
     last_beacons: Vec<RawBeacon, MAX_BEACONS>,
@@ -316,6 +318,7 @@ impl<C: FrameCodec> Driver<C> {
                 port_baud,
                 link_baud: None,
                 reset_codec: false,
+                hold_tx: false,
                 last_seq: None,
                 last_report_us: 0,
                 last_beacons: Vec::new(),
@@ -416,7 +419,11 @@ impl<C: FrameCodec> Driver<C> {
             self.core.reset_codec = false;
             self.codec.reset();
         }
-        self.flush_tx(port);
+        if self.core.hold_tx {
+            self.core.hold_tx = false;
+        } else {
+            self.flush_tx(port);
+        }
     }
 
     fn flush_tx<P: embedded_io::Write>(&mut self, port: &mut P) {
@@ -509,6 +516,8 @@ impl Core {
         out(DriverOutput::Event(DriverEvent::SetPortBaud { baud }));
         self.port_baud = baud;
         self.reset_codec = true;
+        // The app applies the baud after this poll returns: send nothing until then.
+        self.hold_tx = true;
     }
 
     fn full_plan(&self) -> u16 {
