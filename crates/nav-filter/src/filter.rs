@@ -28,7 +28,6 @@ use crate::propagation::{
 
 /// 12x12 error-state covariance.
 pub type Matrix12 = SMatrix<f64, 12, 12>;
-type Matrix6x12 = SMatrix<f64, 6, 12>;
 type Matrix12x6 = SMatrix<f64, 12, 6>;
 type Vector6 = SVector<f64, 6>;
 type Vector12 = SVector<f64, 12>;
@@ -247,6 +246,50 @@ impl Estimate {
     }
 }
 
+/// `X Hᵀ` for the pose measurement matrix `H = [I, −τI, 0, 0; 0, 0, I, −τI]`.
+fn times_ht(x: &Matrix12, tau: f64) -> Matrix12x6 {
+    let mut out = Matrix12x6::zeros();
+    out.fixed_view_mut::<12, 3>(0, 0)
+        .copy_from(&(x.fixed_view::<12, 3>(0, 0) - x.fixed_view::<12, 3>(0, 3) * tau));
+    out.fixed_view_mut::<12, 3>(0, 3)
+        .copy_from(&(x.fixed_view::<12, 3>(0, 6) - x.fixed_view::<12, 3>(0, 9) * tau));
+    out
+}
+
+/// `H X` for the same `H`, `X` 12x6.
+fn h_times(x: &Matrix12x6, tau: f64) -> Matrix6<f64> {
+    let mut out = Matrix6::zeros();
+    out.fixed_view_mut::<3, 6>(0, 0)
+        .copy_from(&(x.fixed_view::<3, 6>(0, 0) - x.fixed_view::<3, 6>(3, 0) * tau));
+    out.fixed_view_mut::<3, 6>(3, 0)
+        .copy_from(&(x.fixed_view::<3, 6>(6, 0) - x.fixed_view::<3, 6>(9, 0) * tau));
+    out
+}
+
+/// `blkdiag(ΔC, ΔC) X` for a 6x6 `X`.
+fn rotate_rows(x: &Matrix6<f64>, dc: &Matrix3<f64>) -> Matrix6<f64> {
+    let mut out = Matrix6::zeros();
+    out.fixed_view_mut::<3, 6>(0, 0)
+        .copy_from(&(dc * x.fixed_view::<3, 6>(0, 0)));
+    out.fixed_view_mut::<3, 6>(3, 0)
+        .copy_from(&(dc * x.fixed_view::<3, 6>(3, 0)));
+    out
+}
+
+/// `X F_attᵀ` for `F_att = [Φθθ Φθω; 0 I]`: `[X₁ Φθθᵀ + X₂ Φθωᵀ, X₂]`.
+fn times_attitude_ft(
+    x: &Matrix6<f64>,
+    phi_tt: &Matrix3<f64>,
+    phi_tw: &Matrix3<f64>,
+) -> Matrix6<f64> {
+    let mut out = *x;
+    out.fixed_view_mut::<6, 3>(0, 0).copy_from(
+        &(x.fixed_view::<6, 3>(0, 0) * phi_tt.transpose()
+            + x.fixed_view::<6, 3>(0, 3) * phi_tw.transpose()),
+    );
+    out
+}
+
 /// Keeps a covariance exactly symmetric.
 fn symmetrize(p: &mut Matrix12) {
     *p = (*p + p.transpose()) * 0.5;
@@ -362,21 +405,22 @@ impl NavFilter {
             propagate_translation(&self.phi_translation, &est.r, &est.v, &chaser_rate, dt);
         let q_new = propagate_attitude(&est.q, &est.w, &chaser_rate, dt);
 
-        // Covariance, block by block: F = blkdiag(T Φ_cw, [Φθθ Φθω; 0 I]).
-        let mut t = Matrix6::zeros();
-        t.fixed_view_mut::<3, 3>(0, 0).copy_from(&dc);
-        t.fixed_view_mut::<3, 3>(3, 3).copy_from(&dc);
-        let f_tr = t * self.phi_translation;
+        // Covariance, block by block, F = blkdiag(T Φ_cw, [Φθθ Φθω; 0 I]) with
+        // T = blkdiag(ΔC, ΔC); the sparsity of T and of the attitude block is used explicitly.
         let (phi_tt, phi_tw) = attitude_error_stm(&est.w, dt);
-        let mut f_att = Matrix6::identity();
-        f_att.fixed_view_mut::<3, 3>(0, 0).copy_from(&phi_tt);
-        f_att.fixed_view_mut::<3, 3>(0, 3).copy_from(&phi_tw);
+        let phi = &self.phi_translation;
         let p_tt: Matrix6<f64> = est.p.fixed_view::<6, 6>(0, 0).into_owned();
         let p_ta: Matrix6<f64> = est.p.fixed_view::<6, 6>(0, 6).into_owned();
+        // Translation: T (Φ P Φᵀ + Q) Tᵀ.
+        let x = phi * p_tt * phi.transpose() + self.q_translation;
+        let new_tt = rotate_rows(&rotate_rows(&x, &dc).transpose(), &dc);
+        // Cross block: T Φ P_ta F_attᵀ.
+        let y = rotate_rows(&(phi * p_ta), &dc);
+        let new_ta = times_attitude_ft(&y, &phi_tt, &phi_tw);
+        // Attitude: F_att P_aa F_attᵀ + Q_att.
         let p_aa: Matrix6<f64> = est.p.fixed_view::<6, 6>(6, 6).into_owned();
-        let new_tt = f_tr * p_tt * f_tr.transpose() + t * self.q_translation * t.transpose();
-        let new_ta = f_tr * p_ta * f_att.transpose();
-        let new_aa = f_att * p_aa * f_att.transpose()
+        let fp = times_attitude_ft(&p_aa, &phi_tt, &phi_tw).transpose();
+        let new_aa = times_attitude_ft(&fp, &phi_tt, &phi_tw)
             + attitude_process_noise(&est.w, dt, self.cfg.angular_accel_psd_rad2_s3);
         let mut p = Matrix12::zeros();
         p.fixed_view_mut::<6, 6>(0, 0).copy_from(&new_tt);
@@ -386,12 +430,14 @@ impl NavFilter {
         p.fixed_view_mut::<6, 6>(6, 6).copy_from(&new_aa);
         if gyro_used && self.cfg.gyro_noise_psd_rad2_s > 0.0 {
             // Gyro white noise ν (true rate = measured − ν) drives
-            // δṙ = −[r×]ν, δv̇ = −[v×]ν, δθ̇ = Ĉν.
-            let mut g = Matrix12x3::zeros();
+            // δṙ = −[r×]ν, δv̇ = −[v×]ν, δθ̇ = Ĉν (the rate error is not driven).
+            let mut g = Matrix9x3::zeros();
             g.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&r_new)));
             g.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-skew(&v_new)));
             g.fixed_view_mut::<3, 3>(6, 0).copy_from(&q_new.to_dcm());
-            p += g * g.transpose() * (self.cfg.gyro_noise_psd_rad2_s * dt);
+            let gq = g * (self.cfg.gyro_noise_psd_rad2_s * dt);
+            let mut top = p.fixed_view_mut::<9, 9>(0, 0);
+            top += gq * g.transpose();
         }
         symmetrize(&mut p);
 
@@ -487,15 +533,9 @@ impl NavFilter {
         y.fixed_rows_mut::<3>(3)
             .copy_from(&rotation_vector(&q_meas.compose(&q_pred.conjugate())));
 
-        let mut h = Matrix6x12::zeros();
-        let i3 = Matrix3::identity();
-        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&i3);
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-i3 * tau));
-        h.fixed_view_mut::<3, 3>(3, 6).copy_from(&i3);
-        h.fixed_view_mut::<3, 3>(3, 9).copy_from(&(-i3 * tau));
-
-        let pht: Matrix12x6 = est.p * h.transpose();
-        let s = h * pht + r_cov;
+        // H = [I, −τI, 0, 0; 0, 0, I, −τI] (first order in τ), applied through its sparsity.
+        let pht = times_ht(&est.p, tau);
+        let s = h_times(&pht, tau) + r_cov;
         let s = (s + s.transpose()) * 0.5;
         let Some(chol) = s.cholesky() else {
             return self.reject(Rejection::Numerical);
@@ -512,9 +552,10 @@ impl NavFilter {
         let k: Matrix12x6 = chol.solve(&pht.transpose()).transpose();
         let dx: Vector12 = k * y;
 
-        // Joseph form: P = (I − KH) P (I − KH)ᵀ + K R Kᵀ.
-        let a = Matrix12::identity() - k * h;
-        let mut p = a * est.p * a.transpose() + k * r_cov * k.transpose();
+        // Joseph form P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ, evaluated as
+        // M = P − K (P Hᵀ)ᵀ = (I − KH) P, then M (I − KH)ᵀ + K R Kᵀ = M + (K R − M Hᵀ) Kᵀ.
+        let m: Matrix12 = est.p - k * pht.transpose();
+        let mut p = m + (k * r_cov - times_ht(&m, tau)) * k.transpose();
         symmetrize(&mut p);
         let dtheta: Vector3<f64> = dx.fixed_rows::<3>(6).into_owned();
         let next = Estimate {
@@ -633,4 +674,80 @@ impl NavFilter {
     }
 }
 
-type Matrix12x3 = SMatrix<f64, 12, 3>;
+type Matrix9x3 = SMatrix<f64, 9, 3>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spd12() -> Matrix12 {
+        let a = Matrix12::from_fn(|i, j| libm::sin((3 * i + 7 * j) as f64) * 0.1);
+        a * a.transpose() + Matrix12::identity() * 0.01
+    }
+
+    fn dense_h(tau: f64) -> SMatrix<f64, 6, 12> {
+        let mut h = SMatrix::<f64, 6, 12>::zeros();
+        for i in 0..3 {
+            h[(i, i)] = 1.0;
+            h[(i, 3 + i)] = -tau;
+            h[(3 + i, 6 + i)] = 1.0;
+            h[(3 + i, 9 + i)] = -tau;
+        }
+        h
+    }
+
+    #[test]
+    fn sparse_products_match_dense_h() {
+        let (p, tau) = (spd12(), 0.013);
+        let h = dense_h(tau);
+        assert!((times_ht(&p, tau) - p * h.transpose()).abs().max() < 1e-15);
+        let x = p * h.transpose();
+        assert!((h_times(&x, tau) - h * x).abs().max() < 1e-15);
+    }
+
+    #[test]
+    fn factored_joseph_matches_textbook_joseph_for_any_gain() {
+        let (p, tau) = (spd12(), 0.01);
+        let h = dense_h(tau);
+        let r = Matrix6::from_fn(|i, j| if i == j { 1e-3 } else { 1e-5 });
+        // A deliberately suboptimal gain: Joseph must still hold exactly.
+        let k = Matrix12x6::from_fn(|i, j| libm::cos((i * 5 + j) as f64) * 0.2);
+        let a = Matrix12::identity() - k * h;
+        let textbook = a * p * a.transpose() + k * r * k.transpose();
+        let pht = times_ht(&p, tau);
+        let m = p - k * pht.transpose();
+        let factored = m + (k * r - times_ht(&m, tau)) * k.transpose();
+        assert!((factored - textbook).abs().max() < 1e-14);
+    }
+
+    #[test]
+    fn block_propagation_matches_dense_f() {
+        let p = spd12();
+        let dc = rotation_dcm(&Vector3::new(0.01, -0.02, 0.005));
+        let phi = cw_stm_chaser(1.1e-3, 0.02, &Matrix3::identity());
+        let (ptt, ptw) = attitude_error_stm(&Vector3::new(0.1, 0.2, -0.3), 0.02);
+        let mut f = Matrix12::zeros();
+        let mut t = Matrix6::zeros();
+        t.fixed_view_mut::<3, 3>(0, 0).copy_from(&dc);
+        t.fixed_view_mut::<3, 3>(3, 3).copy_from(&dc);
+        f.fixed_view_mut::<6, 6>(0, 0).copy_from(&(t * phi));
+        let mut fa = Matrix6::identity();
+        fa.fixed_view_mut::<3, 3>(0, 0).copy_from(&ptt);
+        fa.fixed_view_mut::<3, 3>(0, 3).copy_from(&ptw);
+        f.fixed_view_mut::<6, 6>(6, 6).copy_from(&fa);
+        let dense = f * p * f.transpose();
+        let p_tt: Matrix6<f64> = p.fixed_view::<6, 6>(0, 0).into_owned();
+        let p_ta: Matrix6<f64> = p.fixed_view::<6, 6>(0, 6).into_owned();
+        let p_aa: Matrix6<f64> = p.fixed_view::<6, 6>(6, 6).into_owned();
+        let tt = rotate_rows(
+            &rotate_rows(&(phi * p_tt * phi.transpose()), &dc).transpose(),
+            &dc,
+        );
+        let ta = times_attitude_ft(&rotate_rows(&(phi * p_ta), &dc), &ptt, &ptw);
+        let fp = times_attitude_ft(&p_aa, &ptt, &ptw).transpose();
+        let aa = times_attitude_ft(&fp, &ptt, &ptw);
+        assert!((tt - dense.fixed_view::<6, 6>(0, 0)).abs().max() < 1e-14);
+        assert!((ta - dense.fixed_view::<6, 6>(0, 6)).abs().max() < 1e-14);
+        assert!((aa - dense.fixed_view::<6, 6>(6, 6)).abs().max() < 1e-14);
+    }
+}
