@@ -31,6 +31,8 @@ pub mod pinhole;
 pub use calibration::{CalibrationError, CalibrationTable, UnitCalibration};
 pub use forward::{forward_in, forward_m, simplified_xy, ModelError, SimplifiedModel};
 pub use inverse::{inverse, InverseError, InverseOptions, LineOfSight};
+/// The linear-algebra crate of the public API, for callers that do not depend on it.
+pub use nalgebra;
 pub use nav_types::SensitivityLevel;
 
 use nalgebra::Vector3;
