@@ -7,6 +7,8 @@
 //! - [`run`]: the deterministic run loop and the seams to the flight software, the
 //!   emulated sensors and the telemetry decoder;
 //! - [`observe`]: the decoded telemetry the report is computed from;
+//! - [`output`]: run directories (telemetry, CSV, report.json, PNG plots) and rayon
+//!   campaigns with shards;
 //! - [`report`] and [`stats`]: error statistics, NEES/NIS chi-square verdicts, CRB ratio,
 //!   faults and the section II.D requirement.
 //!
@@ -15,12 +17,14 @@
 #![warn(missing_docs)]
 
 pub mod observe;
+pub mod output;
 pub mod report;
 pub mod run;
 pub mod scenario;
 pub mod stats;
 pub mod truth;
 
+pub use output::{run_campaign, shard_seeds, write_run, CampaignReport};
 pub use report::RunReport;
 pub use run::{
     run_scenario_with, EmulatedSensor, FlightSetup, FlightUnderTest, Framing, RunOutput,

@@ -26,7 +26,8 @@ pub const RECOVERY_WINDOW_S: f64 = 60.0;
 pub struct BandStats {
     /// Lower edge, m.
     pub range_min_m: f64,
-    /// Upper edge, m.
+    /// Upper edge, m (`null` in JSON for the open-ended "overall" band).
+    #[serde(with = "crate::stats::nan_null_inf")]
     pub range_max_m: f64,
     /// Filter position error, m.
     pub position_m: ErrorStats,
@@ -48,10 +49,16 @@ pub struct Chi2Verdict {
     /// Running sums.
     pub stats: Chi2Stats,
     /// Mean.
+    #[serde(with = "crate::stats::nan_null")]
     pub mean: f64,
-    /// 95 % bounds on the mean of `count` independent samples.
-    pub mean_bounds: (f64, f64),
+    /// Lower 95 % bound on the mean of `count` independent samples.
+    #[serde(with = "crate::stats::nan_null")]
+    pub mean_lower: f64,
+    /// Upper 95 % bound on the mean.
+    #[serde(with = "crate::stats::nan_null")]
+    pub mean_upper: f64,
     /// Fraction of samples inside the per-sample 95 % interval (≈ 0.95 if consistent).
+    #[serde(with = "crate::stats::nan_null")]
     pub fraction_inside_95: f64,
     /// `consistent`, `optimistic` (covariance too small), `pessimistic`, or `no-data`.
     pub verdict: String,
@@ -63,7 +70,8 @@ impl Chi2Verdict {
             return Self {
                 stats,
                 mean: f64::NAN,
-                mean_bounds: (f64::NAN, f64::NAN),
+                mean_lower: f64::NAN,
+                mean_upper: f64::NAN,
                 fraction_inside_95: f64::NAN,
                 verdict: "no-data".into(),
             };
@@ -85,7 +93,8 @@ impl Chi2Verdict {
         Self {
             stats,
             mean,
-            mean_bounds: bounds,
+            mean_lower: bounds.0,
+            mean_upper: bounds.1,
             fraction_inside_95: frac,
             verdict: verdict.into(),
         }
@@ -109,12 +118,16 @@ pub struct NeesReport {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct CrbReport {
     /// RMS GLSDC position error / RMS sqrt(trace P_pos).
+    #[serde(with = "crate::stats::nan_null")]
     pub glsdc_position_ratio: f64,
     /// RMS GLSDC attitude error / RMS sqrt(trace P_att).
+    #[serde(with = "crate::stats::nan_null")]
     pub glsdc_attitude_ratio: f64,
     /// RMS filter position error / the same bound (< 1: the filter beats a single fix).
+    #[serde(with = "crate::stats::nan_null")]
     pub filter_position_ratio: f64,
     /// RMS filter attitude error / the same bound.
+    #[serde(with = "crate::stats::nan_null")]
     pub filter_attitude_ratio: f64,
     /// Fixes that carried a covariance.
     pub fixes_with_covariance: u64,
@@ -128,6 +141,7 @@ pub struct FirstFailure {
     /// Truth range, m.
     pub range_m: f64,
     /// Range in sensor baselines.
+    #[serde(with = "crate::stats::nan_null")]
     pub baselines: f64,
 }
 

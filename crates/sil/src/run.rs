@@ -405,7 +405,7 @@ pub fn run_scenario_with<B: SilBackend>(
     for k in 0..steps {
         let now_us = k * step_us;
         let state = truth.state(now_us as f64 * 1e-6);
-        if k % nav_every == 0 {
+        if k.is_multiple_of(nav_every) {
             truth_samples.push(state);
         }
         while let Some(&(t, i, f)) = schedule.get(next_fault) {

@@ -39,7 +39,7 @@ pub fn ln_gamma(x: f64) -> f64 {
 
 /// Regularized lower incomplete gamma `P(a, x)`, `a > 0`, `x >= 0`.
 pub fn gamma_p(a: f64, x: f64) -> f64 {
-    if !(a > 0.0) || x.is_nan() {
+    if a.is_nan() || a <= 0.0 || x.is_nan() {
         return f64::NAN;
     }
     if x <= 0.0 {
@@ -171,7 +171,7 @@ pub fn erfc(x: f64) -> f64 {
 
 /// Chi-square quantile: the `x` with `chi2_cdf(x, dof) = p`.
 pub fn chi2_quantile(p: f64, dof: f64) -> f64 {
-    if !(dof > 0.0) || !(0.0..=1.0).contains(&p) {
+    if dof.is_nan() || dof <= 0.0 || !(0.0..=1.0).contains(&p) {
         return f64::NAN;
     }
     if p == 0.0 {
@@ -204,7 +204,7 @@ pub fn chi2_quantile(p: f64, dof: f64) -> f64 {
         } else {
             f64::NAN
         };
-        if !(next > lo && next < hi) || !next.is_finite() {
+        if !(next > lo && next < hi && next.is_finite()) {
             next = if hi.is_finite() {
                 0.5 * (lo + hi)
             } else {
@@ -342,6 +342,42 @@ impl Chi2Stats {
         self.count += o.count;
         self.sum += o.sum;
         self.inside_95 += o.inside_95;
+    }
+}
+
+/// Serde helper for `f64` fields that may be NaN ("no data"): JSON has no NaN, so NaN
+/// is written as `null` and `null` read back as NaN.
+pub mod nan_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Serializes NaN as `null`.
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        // JSON has neither NaN nor infinities.
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    /// Reads `null` as NaN.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
+/// Like [`nan_null`] for a value that is `+inf` when absent (an open upper bound).
+pub mod nan_null_inf {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Serializes non-finite values as `null`.
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        super::nan_null::serialize(v, s)
+    }
+
+    /// Reads `null` as `+inf`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
     }
 }
 

@@ -656,7 +656,7 @@ impl Truth {
             let p_chaser = state.position_m + c_t * b.position_m;
             let p_n = sensor.attitude * (p_chaser - sensor.position_m);
             let r = p_n.norm();
-            if !(r > 0.0) || p_n.z <= 0.0 || p_n.z < sensor.cos_fov * r {
+            if r.is_nan() || r <= 0.0 || p_n.z <= 0.0 || p_n.z < sensor.cos_fov * r {
                 continue;
             }
             let axis_n = sensor.attitude * (c_t * b.led_axis);
