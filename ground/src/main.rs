@@ -29,6 +29,36 @@ const SUBCOMMANDS: &[Subcommand] = &[
         usage: calibrate_cmd::USAGE,
         run: calibrate_cmd::run,
     },
+    Subcommand {
+        name: "decode",
+        summary: "decode a CCSDS or MAVLink telemetry stream, with a loss summary",
+        usage: ground::cli::DECODE_USAGE,
+        run: ground::cli::decode,
+    },
+    Subcommand {
+        name: "listen",
+        summary: "decode telemetry live from UDP",
+        usage: ground::cli::LISTEN_USAGE,
+        run: ground::cli::listen,
+    },
+    Subcommand {
+        name: "export",
+        summary: "export packet definitions (ccsdspy, XTCE, MAVLink XML) from the catalog",
+        usage: ground::cli::EXPORT_USAGE,
+        run: ground::cli::export,
+    },
+    Subcommand {
+        name: "command",
+        summary: "build telecommand packets to a file or UDP",
+        usage: ground::cli::COMMAND_USAGE,
+        run: ground::cli::command,
+    },
+    Subcommand {
+        name: "plot",
+        summary: "PNG plots of navigation, GLSDC, health and housekeeping telemetry",
+        usage: ground::cli::PLOT_USAGE,
+        run: ground::cli::plot,
+    },
 ];
 
 fn print_help() {

@@ -154,7 +154,9 @@ macro_rules! commands {
                 Ok(n)
             }
 
-            fn decode_args(code: u8, args: &[u8]) -> Result<Telecommand, TcError> {
+            /// Decodes the argument block of command `code` (length checked, values not:
+            /// see [`Telecommand::validate`]).
+            pub fn from_args(code: u8, args: &[u8]) -> Result<Telecommand, TcError> {
                 match code {
                     $($code => {
                         if args.len() != $name::WIRE_LEN {
@@ -344,7 +346,7 @@ pub fn decode_tc(bytes: &[u8], expected_apid: u16) -> Result<Telecommand, TcErro
         return Err(TcError::WrongApid);
     }
     let args = &bytes[PRIMARY_HEADER_LEN + TC_SECONDARY_HEADER_LEN..bytes.len() - CRC_LEN];
-    let cmd = Telecommand::decode_args(bytes[PRIMARY_HEADER_LEN], args)?;
+    let cmd = Telecommand::from_args(bytes[PRIMARY_HEADER_LEN], args)?;
     cmd.validate()?;
     Ok(cmd)
 }

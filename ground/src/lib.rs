@@ -1,0 +1,11 @@
+//! Ground-side library of the relative-navigation system: the telemetry decoding core
+//! ([`decode`]), output formats ([`format`]), packet-definition exports ([`export`]), plots
+//! ([`plots`]) and the telemetry subcommands ([`cli`]) the `ground` binary dispatches to.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod cli;
+pub mod decode;
+pub mod export;
+pub mod format;
+pub mod plots;
