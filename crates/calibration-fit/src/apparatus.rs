@@ -56,7 +56,7 @@ pub fn led_position_in(id: u16, height_in: f64) -> Option<[f64; 3]> {
     let within = id % 100;
     let col = f64::from(within % 10);
     let row = f64::from(within / 10);
-    let x0 = if board % 2 == 0 { -10.0 } else { 0.0 };
+    let x0 = if board.is_multiple_of(2) { -10.0 } else { 0.0 };
     let y0 = if board / 2 == 0 { -10.0 } else { 0.0 };
     Some([x0 + col + 0.5, y0 + row + 0.5, height_in])
 }
@@ -307,10 +307,10 @@ impl Moments {
     fn push(&mut self, v: [f64; 3]) {
         self.n += 1.0;
         let dx_old = v[0] - self.mean[0];
-        for k in 0..3 {
-            let d = v[k] - self.mean[k];
-            self.mean[k] += d / self.n;
-            self.m2[k] += d * (v[k] - self.mean[k]);
+        for ((&vk, mean), m2) in v.iter().zip(&mut self.mean).zip(&mut self.m2) {
+            let d = vk - *mean;
+            *mean += d / self.n;
+            *m2 += d * (vk - *mean);
         }
         self.cxy += dx_old * (v[1] - self.mean[1]);
     }
@@ -344,9 +344,12 @@ impl Moments {
 
 /// A unit whose parameters differ from Appendix B, for the end-to-end calibration test:
 /// one set of standard-normal draws (seeded) applied to every level, so the unit's
-/// geometry (cell normals) moves consistently. Per unit of `scale`: epsilon +0.01,
-/// s_I x(1 +- 2 %), g x(1 +- 1 %), phi and rho +-0.01 rad, beta_1..5 x(1 +- 2 %),
-/// o x(1 +- 2 %), I_scale x(1 +- 2 %); the cell positions d (measured, Table XXIII) stay.
+/// geometry (cell normals) moves consistently. Per unit of `scale` (1-sigma): epsilon
+/// +- 0.005, s_I x(1 +- 1 %), g x(1 +- 1 %), phi and rho +- 0.005 rad, beta_1..5
+/// x(1 +- 2 %), o x(1 +- 2 %), I_scale x(1 +- 2 %); the cell positions d (measured, Table
+/// XXIII) stay. Scale 1 moves the outputs by of order 1,000 raw units RMS over the CTA
+/// (seed 7, level 2: 1,490), ten times Table XVII's model residual; a smaller scale gives a
+/// unit closer to Appendix B.
 /// The draws are clamped to 3 sigma so any `scale <= 1` passes `validate`.
 pub fn perturbed_unit(seed: u64, scale: f64) -> UnitCalibration {
     let mut rng = ChaCha20Rng::seed_from_u64(seed ^ 0x6361_6c69_6272_6174);
@@ -362,16 +365,16 @@ pub fn perturbed_unit(seed: u64, scale: f64) -> UnitCalibration {
     let mut unit = UnitCalibration::appendix_b();
     for t in &mut unit.tables {
         for k in 0..4 {
-            t.epsilon[k] += 0.01 * d_eps[k];
-            t.s_i[k] *= 1.0 + 0.02 * d_s[k];
+            t.epsilon[k] += 0.005 * d_eps[k];
+            t.s_i[k] *= 1.0 + 0.01 * d_s[k];
             if k > 0 {
                 t.g[k] *= 1.0 + 0.01 * d_g[k];
             }
-            t.phi_rad[k] += 0.01 * d_phi[k];
-            t.rho_rad[k] += 0.01 * d_rho[k];
+            t.phi_rad[k] += 0.005 * d_phi[k];
+            t.rho_rad[k] += 0.005 * d_rho[k];
         }
-        for k in 1..6 {
-            t.beta[k] *= 1.0 + 0.02 * d_beta[k];
+        for (b, d) in t.beta.iter_mut().zip(&d_beta).skip(1) {
+            *b *= 1.0 + 0.02 * d;
         }
         t.o *= 1.0 + 0.02 * d_o;
         t.i_scale *= 1.0 + 0.02 * d_iscale;

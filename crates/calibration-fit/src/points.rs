@@ -166,13 +166,13 @@ pub fn fit_points(
 /// `L^-1` for the lower Cholesky factor `L` of a 2x2 covariance, if positive definite.
 pub fn inverse_cholesky_2x2(c: &Matrix2<f64>) -> Option<Matrix2<f64>> {
     let a = c[(0, 0)];
-    if !(a > 0.0) || !a.is_finite() {
+    if a.is_nan() || a <= 0.0 || !a.is_finite() {
         return None;
     }
     let l11 = a.sqrt();
     let l21 = c[(1, 0)] / l11;
     let d = c[(1, 1)] - l21 * l21;
-    if !(d > 1e-12 * c[(1, 1)].abs()) || !d.is_finite() {
+    if d.is_nan() || d <= 1e-12 * c[(1, 1)].abs() || !d.is_finite() {
         return None;
     }
     let l22 = d.sqrt();

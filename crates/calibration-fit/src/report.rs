@@ -254,8 +254,8 @@ pub fn show_file(file: &UnitTableFile, bytes: usize) -> String {
     }
     let b = UnitCalibration::appendix_b();
     let _ = writeln!(s, "\nparam      level1         level2         level3         level4   (Appendix B in brackets)");
-    for j in 0..PARAMETER_NAMES.len() {
-        let _ = write!(s, "{:<8}", PARAMETER_NAMES[j]);
+    for (j, name) in PARAMETER_NAMES.iter().enumerate() {
+        let _ = write!(s, "{name:<8}");
         for (t, bt) in file.calibration.tables.iter().zip(&b.tables) {
             let _ = write!(
                 s,

@@ -12,7 +12,7 @@ use calibration_fit::csv::{pool_rows, read_points, write_csv};
 use calibration_fit::perturbed_unit;
 use calibration_fit::points::{fit_points, Selection};
 use calibration_fit::report;
-use calibration_fit::stage2::{self, fit_level, parameter_nees, Stage2Options, MODEL_PARAMETERS};
+use calibration_fit::stage2::{self, fit_level, parameter_nees, Stage2Options};
 use calibration_fit::table_file;
 use calibration_fit::unit_fit::{fit_unit, UnitFitOptions};
 use nav_types::SensitivityLevel;
@@ -52,8 +52,8 @@ fn appendix_b_recovered_from_perturbed_start_at_noise_floor() {
         assert!(f.initial_cost > 100.0 * f.residuals.reduced_chi2 * f.residuals.points as f64);
         // Every parameter within 4 sigma (25 parameters: 3 sigma would fail ~7 % of seeds).
         let t = stage2::table_parameters(truth.table(r.level));
-        for j in 0..MODEL_PARAMETERS {
-            let z = (f.parameters[j] - t[j]) / f.sigmas[j];
+        for (j, tj) in t.iter().enumerate() {
+            let z = (f.parameters[j] - tj) / f.sigmas[j];
             assert!(
                 z.abs() < 4.0,
                 "level {} {}: z = {z}",
@@ -159,9 +159,9 @@ fn power_cycle_offsets_must_be_estimated() {
     );
     assert!(with.residuals.reduced_chi2 < 1.2);
     assert!(without.residuals.reduced_chi2 > 5.0);
-    for j in 0..MODEL_PARAMETERS {
-        let t = stage2::table_parameters(truth.table(level));
-        let z = (with.parameters[j] - t[j]) / with.sigmas[j];
+    let t = stage2::table_parameters(truth.table(level));
+    for (j, tj) in t.iter().enumerate() {
+        let z = (with.parameters[j] - tj) / with.sigmas[j];
         assert!(z.abs() < 4.0, "{}: z = {z}", stage2::PARAMETER_NAMES[j]);
     }
     let nees_with = parameter_nees(&with, truth.table(level));
@@ -190,4 +190,50 @@ fn simulation_is_deterministic_and_raw_pools_to_means() {
             assert!((p.mean_raw[k] - m.mean_raw[k]).abs() < 1e-9 * (1.0 + m.mean_raw[k].abs()));
         }
     }
+}
+
+/// The end-to-end item's model-level part: for a unit whose parameters differ from
+/// Appendix B, the table fitted from its (simulated) CTA data, started from Appendix B,
+/// predicts its outputs far better than Appendix B does: the prediction error over the
+/// whole CTA volume (noiseless, 400 LEDs x 18 heights) drops to near the fit's noise
+/// floor. The before/after figures are printed.
+#[test]
+fn fitted_table_beats_appendix_b_for_a_perturbed_unit() {
+    use calibration_fit::apparatus::{led_position_in, CTA_HEIGHTS_IN, CTA_LEDS};
+    use northstar_model::{forward_in, LedEmitter};
+    let level = SensitivityLevel::L2;
+    let truth = perturbed_unit(7, 1.0);
+    let sim = simulate(&truth, &test_apparatus(&[level]), 5, false);
+    let points = pool_rows(&sim.rows, None).unwrap();
+    let appendix_b = UnitCalibration::appendix_b();
+    let fit = fit_unit(&points, &appendix_b, &UnitFitOptions::default()).unwrap();
+    let fitted = fit.calibration.table(level);
+    let led = LedEmitter::facing_sensor(1.0);
+    let (mut before, mut after, mut n) = (0.0, 0.0, 0.0);
+    for &h in &CTA_HEIGHTS_IN {
+        for id in 0..CTA_LEDS {
+            let p = led_position_in(id, h).unwrap();
+            let b = nalgebra::Vector3::new(p[0], p[1], p[2]);
+            let (Ok(t), Ok(a), Ok(f)) = (
+                forward_in(truth.table(level), &b, &led),
+                forward_in(appendix_b.table(level), &b, &led),
+                forward_in(fitted, &b, &led),
+            ) else {
+                continue;
+            };
+            if t.x.abs() > 30000.0 || t.y.abs() > 30000.0 {
+                continue;
+            }
+            before += (a.x - t.x).powi(2) + (a.y - t.y).powi(2);
+            after += (f.x - t.x).powi(2) + (f.y - t.y).powi(2);
+            n += 1.0;
+        }
+    }
+    let (before, after) = ((before / n).sqrt(), (after / n).sqrt());
+    let floor = fit.levels[0].stage2.residuals.x_noise_floor_raw;
+    println!(
+        "X/Y prediction error RMS over the CTA: Appendix B {before:.1} raw, fitted {after:.2} raw (noise floor of the means {floor:.2})"
+    );
+    assert!(after < before / 10.0);
+    assert!(after < floor, "{after} vs floor {floor}");
 }
