@@ -251,6 +251,9 @@ pub struct PowerCycleDetector {
     observability: BiasObservability,
 }
 
+/// Full span of a raw X or Y (i16), raw units: larger residuals or corrections are invalid.
+const RAW_RANGE: f64 = 65_536.0;
+
 /// eq 5.9 X/Y variances.
 fn r_bias_xy() -> [f64; 2] {
     let r = power_cycle_bias_covariance_raw(0.0);
@@ -358,7 +361,11 @@ impl PowerCycleDetector {
                 non_finite = true;
                 continue;
             }
-            if r.sigma_x_raw <= 0.0 || r.sigma_y_raw <= 0.0 {
+            // Raw X, Y are i16: a residual or sigma beyond the full range is not a measurement.
+            let out_of_range = [r.dx_raw, r.dy_raw, r.sigma_x_raw, r.sigma_y_raw]
+                .iter()
+                .any(|v| libm::fabs(*v) > RAW_RANGE);
+            if r.sigma_x_raw <= 0.0 || r.sigma_y_raw <= 0.0 || out_of_range {
                 rejected = true;
                 continue;
             }
@@ -371,8 +378,13 @@ impl PowerCycleDetector {
             count = count.saturating_add(1);
         }
         let applied = input.applied_correction_raw;
+        let applied_ok = applied
+            .iter()
+            .all(|v| v.is_finite() && libm::fabs(*v) <= RAW_RANGE);
         if !applied[0].is_finite() || !applied[1].is_finite() {
             non_finite = true;
+        } else if !applied_ok {
+            rejected = true;
         }
 
         let enough = count >= u16::from(self.cfg.min_residuals);
@@ -383,13 +395,9 @@ impl PowerCycleDetector {
         };
 
         let means = (weighted_mean(sw[0], swr[0]), weighted_mean(sw[1], swr[1]));
-        if let (BiasObservability::Observable, Some(mx), Some(my), true, true) = (
-            self.observability,
-            means.0,
-            means.1,
-            applied[0].is_finite(),
-            applied[1].is_finite(),
-        ) {
+        if let (BiasObservability::Observable, Some(mx), Some(my), true) =
+            (self.observability, means.0, means.1, applied_ok)
+        {
             let g = self.cfg.residual_gain;
             let z = [applied[0] + mx.0 / g, applied[1] + my.0 / g];
             let r = [mx.1 / (g * g), my.1 / (g * g)];
@@ -429,6 +437,18 @@ impl PowerCycleDetector {
                 self.state = BiasState::Converged;
                 converged_now = true;
             }
+        }
+
+        // Belt and braces: a belief that is not finite is replaced by the eq 5.9 prior.
+        let belief = [
+            self.estimate[0],
+            self.estimate[1],
+            self.variance[0],
+            self.variance[1],
+        ];
+        if belief.iter().any(|v| !v.is_finite()) {
+            self.arm();
+            non_finite = true;
         }
 
         BiasStep {

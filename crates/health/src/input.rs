@@ -126,7 +126,8 @@ pub enum FixOutcome {
 pub struct FilterStatus {
     /// What happened to the fix.
     pub fix: FixOutcome,
-    /// Normalised innovation squared of the fix (NaN-free expected; checked).
+    /// Normalised innovation squared of the fix; checked for finiteness only when a fix
+    /// was processed (`fix != NoFix`).
     pub nis: f64,
     /// False if the filter found a non-finite value in its own state or covariance.
     pub state_finite: bool,

@@ -364,7 +364,10 @@ impl HealthMonitor {
             flags |= HealthFlags::FIX_REJECTED;
             events.push(HealthEvent::FixRejected);
         }
-        let filter_non_finite = !input.filter.state_finite || !input.filter.nis.is_finite();
+        // The NIS only means something when a fix was processed.
+        let nis_used = input.filter.fix != FixOutcome::NoFix;
+        let filter_non_finite =
+            !input.filter.state_finite || (nis_used && !input.filter.nis.is_finite());
         if filter_non_finite {
             flags |= HealthFlags::NON_FINITE_INPUT;
             events.push(HealthEvent::NonFinite {

@@ -265,18 +265,23 @@ fn non_finite_residual_is_flagged_and_never_put_out() {
             assert!(v.is_finite());
         }
     }
-    // A non-finite filter is a fault.
-    let out = mon.step(&CycleInput {
-        now_us: 200_000,
+    // A NaN NIS without a fix is ignored; with a fix it is a fault.
+    let mut filter = FilterStatus {
+        fix: FixOutcome::NoFix,
+        nis: f64::NAN,
+        state_finite: true,
+    };
+    let input = |now_us, filter| CycleInput {
+        now_us,
         sensors: &[],
         glsdc: GlsdcStatus::NotRun,
-        filter: FilterStatus {
-            fix: FixOutcome::NoFix,
-            nis: f64::NAN,
-            state_finite: true,
-        },
+        filter,
         command: None,
-    });
+    };
+    let out = mon.step(&input(200_000, filter));
+    assert_ne!(out.mode.mode, Mode::Fault);
+    filter.fix = FixOutcome::Accepted;
+    let out = mon.step(&input(400_000, filter));
     assert_eq!(out.mode.mode, Mode::Fault);
 }
 
@@ -396,4 +401,120 @@ fn config_validation() {
         ..HealthConfig::default()
     };
     assert!(HealthMonitor::new(bad).is_err());
+}
+
+#[test]
+fn garbage_input_never_panics_and_never_puts_out_non_finite() {
+    let mut rng = Normal::new(77);
+    let mut mon = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let pick = |rng: &mut Normal| -> f64 {
+        match (rng.uniform() * 8.0) as u32 {
+            0 => f64::NAN,
+            1 => f64::INFINITY,
+            2 => f64::NEG_INFINITY,
+            3 => 1.0e300 * rng.sample(),
+            4 => 0.0,
+            5 => -1.0,
+            _ => 100.0 * rng.sample(),
+        }
+    };
+    let statuses = [
+        GlsdcStatus::NotRun,
+        GlsdcStatus::Converged,
+        GlsdcStatus::TooFewBeacons,
+        GlsdcStatus::NotConverged,
+        GlsdcStatus::Diverged,
+        GlsdcStatus::NonFinite,
+    ];
+    let fixes = [
+        FixOutcome::NoFix,
+        FixOutcome::Initialised,
+        FixOutcome::Accepted,
+        FixOutcome::Rejected,
+    ];
+    let modes = [
+        Mode::Init,
+        Mode::Acquire,
+        Mode::Track,
+        Mode::Coast,
+        Mode::Lost,
+        Mode::Fault,
+    ];
+    let mut now_us = 0u64;
+    for _ in 0..5000 {
+        // Time mostly forward, sometimes backward or jumping.
+        now_us = match (rng.uniform() * 10.0) as u32 {
+            0 => now_us.saturating_sub(1_000_000),
+            1 => now_us.saturating_add(1 << 40),
+            _ => now_us + 200_000,
+        };
+        let level = SensitivityLevel::ALL[(rng.uniform() * 4.0) as usize % 4];
+        let light = (rng.uniform() * 70_000.0).min(65_535.0);
+        let m0 = measurements(&mut rng, 0, light, level);
+        let res: Vec<Residual> = (0..(rng.uniform() * 7.0) as usize)
+            .map(|j| Residual {
+                frequency: FrequencyId::new(j as u8).unwrap(),
+                dx_raw: pick(&mut rng),
+                dy_raw: pick(&mut rng),
+                sigma_x_raw: pick(&mut rng),
+                sigma_y_raw: pick(&mut rng),
+            })
+            .collect();
+        let n_meas = (rng.uniform() * 6.0) as usize;
+        let cycles: Vec<SensorCycle<'_>> = (0..(rng.uniform() * 4.0) as usize)
+            .map(|_| SensorCycle {
+                sensor: SensorId((rng.uniform() * 4.0) as u8),
+                events: DriverEvents {
+                    restart_detected: rng.uniform() < 0.05,
+                    silent: rng.uniform() < 0.05,
+                    recovered: rng.uniform() < 0.05,
+                    faults: health::FaultCounters {
+                        checksum_errors: (rng.uniform() * 4.0e9) as u32,
+                        ..health::FaultCounters::default()
+                    },
+                },
+                report_received: rng.uniform() < 0.8,
+                measurements: &m0[..n_meas.min(5)],
+                residuals: &res,
+                applied_correction_raw: [pick(&mut rng), pick(&mut rng)],
+            })
+            .collect();
+        let command = if rng.uniform() < 0.03 {
+            Some(if rng.uniform() < 0.3 {
+                health::ModeCommand::Reset
+            } else {
+                health::ModeCommand::SetMode(modes[(rng.uniform() * 6.0) as usize % 6])
+            })
+        } else {
+            None
+        };
+        let out = mon.step(&CycleInput {
+            now_us,
+            sensors: &cycles,
+            glsdc: statuses[(rng.uniform() * 6.0) as usize % 6],
+            filter: FilterStatus {
+                fix: fixes[(rng.uniform() * 4.0) as usize % 4],
+                nis: pick(&mut rng),
+                state_finite: rng.uniform() < 0.95,
+            },
+            command,
+        });
+        for s in &out.sensors {
+            let b = &s.bias;
+            for v in b
+                .correction_raw
+                .iter()
+                .chain(&b.inflation_raw2)
+                .chain(&b.estimate_raw)
+                .chain(&b.estimate_sigma_raw)
+                .chain(core::iter::once(&b.cusum_max))
+            {
+                assert!(v.is_finite(), "{out:?}");
+            }
+        }
+        if let Some(p) = out.beacon_power {
+            assert!(p.power_ratio.is_finite() && p.power_ratio > 0.0);
+            assert!(p.measured_ref_raw.is_finite());
+        }
+    }
 }
