@@ -24,14 +24,19 @@
 //! Visibility: a beacon is seen when it is in front of the sensor (`z_N > 0`), within the
 //! field-of-view half angle (60 deg by default) and its LED faces the sensor (`cos γ > 0`,
 //! the eq 3.38 profile is zero behind the LED). No other body occlusion is modelled.
+//!
+//! The per-step list handed to each emulator is `northstar_emulator::BeaconInView`.
 
 use crate::scenario::{
     beacon_position_m, sensor_position_m, waypoint_position_m, AttitudeMotionConfig, Dispersion,
     FaultConfig, Scenario, ScenarioError, SensitivitySetting, TrajectoryConfig,
 };
 use nalgebra::{Matrix3, Vector3};
-use nav_types::units::{inches_to_metres, metres_to_inches};
+use nav_types::units::inches_to_metres;
+use northstar_model::{forward_m, CalibrationTable, LedEmitter};
+
 use nav_types::{FrequencyId, Mrp, Quaternion, SensitivityLevel};
+pub use northstar_emulator::BeaconInView;
 
 /// The truth at one instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,19 +58,6 @@ impl TruthState {
     pub fn range_m(&self) -> f64 {
         self.position_m.norm()
     }
-}
-
-/// One beacon in one sensor's view, as handed to the emulated sensor.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BeaconInView {
-    /// The beacon's modulation frequency.
-    pub frequency: FrequencyId,
-    /// Beacon position in the sensor N frame, m.
-    pub position_n_m: Vector3<f64>,
-    /// LED power, model units (northstar-model `LedEmitter::power`).
-    pub led_power: f64,
-    /// LED emission axis in the sensor N frame (unit).
-    pub led_axis_n: Vector3<f64>,
 }
 
 /// Resolved translational motion.
@@ -392,24 +384,30 @@ pub enum LedPower {
     HoldIntensityRaw(f64),
 }
 
-/// I_scale of eq B.4 per sensitivity level (6.213 / 4.906 / 3.921 / 3.608, Appendix B).
-/// Used only to turn a held raw intensity into LED power; it must agree with the model's
-/// `CalibrationTable::appendix_b(level).i_scale`.
-pub fn i_scale(level: SensitivityLevel) -> f64 {
-    [6.213, 4.906, 3.921, 3.608][level.index()]
+/// Raw intensity per unit LED power for a beacon on the LED axis and on the boresight of
+/// a sensor at level `level`, at range `r_m`: the detailed forward model (eqs 5.10-5.18,
+/// B.4) with `P0 = 1`. The model is linear in `P0`, so this scales any power.
+pub fn intensity_per_unit_power(r_m: f64, level: SensitivityLevel) -> f64 {
+    let table = CalibrationTable::appendix_b(level);
+    let head = table.head_position_m();
+    let at = head + Vector3::new(0.0, 0.0, r_m);
+    forward_m(&table, &at, &LedEmitter::facing_sensor(1.0)).map_or(f64::NAN, |raw| raw.i)
 }
 
 /// LED power (model units) that gives raw intensity `i_raw` at range `r_m` on axis and on
-/// boresight: `I_raw = P0 / r_in² · I_scale · 65536` (eqs 5.1, B.4).
+/// boresight (the target's intensity servo of section VI.B).
 pub fn power_for_intensity(i_raw: f64, r_m: f64, level: SensitivityLevel) -> f64 {
-    let r_in = metres_to_inches(r_m);
-    i_raw * r_in * r_in / (i_scale(level) * 65536.0)
+    let unit = intensity_per_unit_power(r_m, level);
+    if unit.is_finite() && unit > 0.0 {
+        i_raw / unit
+    } else {
+        0.0
+    }
 }
 
 /// Raw intensity for power `p0` at range `r_m` (inverse of [`power_for_intensity`]).
 pub fn intensity_for_power(p0: f64, r_m: f64, level: SensitivityLevel) -> f64 {
-    let r_in = metres_to_inches(r_m);
-    p0 / (r_in * r_in) * i_scale(level) * 65536.0
+    p0 * intensity_per_unit_power(r_m, level)
 }
 
 /// The whole truth model of a scenario run.
@@ -671,8 +669,7 @@ impl Truth {
             out.push(BeaconInView {
                 frequency: b.frequency,
                 position_n_m: p_n,
-                led_power: power,
-                led_axis_n: axis_n,
+                led: LedEmitter { power, axis_n },
             });
         }
     }
