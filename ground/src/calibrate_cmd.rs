@@ -237,6 +237,7 @@ fn fit_cmd(args: &[String]) -> Result<(), String> {
         "Appendix B"
     };
     println!("{}", report::table_xvi(&fit));
+    println!("{}", report::pinhole_per_height(&fit));
     let fig48 = report::h_vs_height(&fit);
     match a.get("h-csv") {
         Some(p) => {

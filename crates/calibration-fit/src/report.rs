@@ -78,6 +78,49 @@ pub fn table_xvi(fit: &UnitFit) -> String {
     s
 }
 
+/// Stage 1 per height: every pin-hole parameter with its 1-sigma (the rows behind Table
+/// XVI's summary).
+pub fn pinhole_per_height(fit: &UnitFit) -> String {
+    let mut s = String::from(
+        "Pin-hole fit per height: level, height_in, points, H, d1_in, d2_in, yaw_deg, pitch_deg, roll_deg (value +- 1-sigma), X/Y rms raw\n",
+    );
+    for r in &fit.levels {
+        for f in &r.pinhole {
+            match f {
+                Ok(f) => {
+                    let p = &f.params;
+                    let sg = &f.sigmas;
+                    let _ = writeln!(
+                        s,
+                        "{} {:5.1} {:4} {:8.1}+-{:5.1} {:6.3}+-{:5.3} {:6.3}+-{:5.3} {:6.3}+-{:5.3} {:6.3}+-{:5.3} {:6.3}+-{:5.3} {:7.1} {:7.1}",
+                        r.level.number(),
+                        f.height_in,
+                        f.points,
+                        p.h,
+                        sg[0],
+                        p.d_in[0],
+                        sg[1],
+                        p.d_in[1],
+                        sg[2],
+                        p.ypr_rad[0].to_degrees(),
+                        sg[3].to_degrees(),
+                        p.ypr_rad[1].to_degrees(),
+                        sg[4].to_degrees(),
+                        p.ypr_rad[2].to_degrees(),
+                        sg[5].to_degrees(),
+                        f.rms_raw[0],
+                        f.rms_raw[1]
+                    );
+                }
+                Err(e) => {
+                    let _ = writeln!(s, "{} {e}", r.level.number());
+                }
+            }
+        }
+    }
+    s
+}
+
 /// Fig 48 as a table: H (and its 1-sigma) against plate height, per level.
 pub fn h_vs_height(fit: &UnitFit) -> String {
     let mut s = String::from("Fig 48. Pin-hole H against CTA height\nheight_in");
