@@ -7,9 +7,7 @@ use nav_types::{FrequencyId, SensitivityLevel};
 use northstar_driver::protocol::{encode_frame, Command, Response, Sensitivity, MAX_FRAME};
 use northstar_driver::{timing, Parsed, Parser, RawReport};
 use northstar_emulator::pipe::PipeEnd;
-use northstar_emulator::{
-    saturate, BeaconInView, Division, Emulator, EmulatorConfig, Fault,
-};
+use northstar_emulator::{saturate, BeaconInView, Division, Emulator, EmulatorConfig, Fault};
 use northstar_model::{noise, LedEmitter, RawXyi};
 
 fn send(port: &mut PipeEnd, cmd: Command) {
@@ -45,7 +43,10 @@ fn stream(cfg: EmulatorConfig, samples: u16, end_us: u64) -> Vec<(u64, RawReport
         emu.step(now, &b);
         if now == 200_000 {
             send(&mut port, Command::SetSamples(samples));
-            send(&mut port, Command::SetSensitivity(Sensitivity::Fixed(SensitivityLevel::L1)));
+            send(
+                &mut port,
+                Command::SetSensitivity(Sensitivity::Fixed(SensitivityLevel::L1)),
+            );
             send(&mut port, Command::SetIntensityScale(10));
             send(&mut port, Command::SetBaud(115_200));
         }
@@ -70,7 +71,10 @@ fn report_rate_follows_the_timing_law() {
         let period = timing::cycle_period_us(2, samples);
         let span = reps.last().unwrap().0 - reps[0].0;
         let mean = span as f64 / (reps.len() - 1) as f64;
-        assert!((mean - period as f64).abs() < 1000.0, "{samples}: {mean} vs {period}");
+        assert!(
+            (mean - period as f64).abs() < 1000.0,
+            "{samples}: {mean} vs {period}"
+        );
         // Consecutive sequence numbers: the link keeps up at 115200.
         for w in reps.windows(2) {
             assert_eq!(w[1].1.seq, w[0].1.seq.wrapping_add(1));
@@ -124,7 +128,10 @@ fn frequency_division_inflates_the_noise() {
     let n = time.len().min(freq.len()) as f64;
     assert!(n > 250.0);
     // The ratio of two sample standard deviations: ~3 within 4 sigma (each ~1/sqrt(2n)).
-    assert!((ratio - 3.0).abs() < 3.0 * 4.0 * (1.0 / n).sqrt(), "{ratio}");
+    assert!(
+        (ratio - 3.0).abs() < 3.0 * 4.0 * (1.0 / n).sqrt(),
+        "{ratio}"
+    );
     // The common-mode share correlates the two beacons of one report (rho = 0.5 on the
     // standard-normal draws); time division leaves them independent.
     let corr = |r: &[(u64, RawReport)]| {
@@ -133,7 +140,11 @@ fn frequency_division_inflates_the_noise() {
             a.iter().sum::<f64>() / a.len() as f64,
             b.iter().sum::<f64>() / b.len() as f64,
         );
-        let c: f64 = a.iter().zip(&b).map(|(p, q)| (p - ma) * (q - mb)).sum::<f64>()
+        let c: f64 = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (p - ma) * (q - mb))
+            .sum::<f64>()
             / (a.len() - 1) as f64;
         c / (std_of(&a) * std_of(&b))
     };
@@ -170,4 +181,48 @@ fn same_seed_same_reports() {
     assert!(!a.is_empty());
     assert_eq!(a, stream(EmulatorConfig::appendix_b(8), 2000, 2_000_000));
     assert_ne!(a, stream(EmulatorConfig::appendix_b(9), 2000, 2_000_000));
+}
+
+#[test]
+fn out_of_range_settings_are_nacked_and_ignored() {
+    let mut emu = Emulator::new(EmulatorConfig::appendix_b(2)).unwrap();
+    let mut port = emu.host_port();
+    emu.step(100_000, &[]);
+    let _ = port.drain(); // banner
+    send(&mut port, Command::SetSamples(100));
+    send(
+        &mut port,
+        Command::SetBeacons(heapless::Vec::from_slice(&[3, 3]).unwrap()),
+    );
+    send(&mut port, Command::SetBaud(1000));
+    send(&mut port, Command::SetSamples(10_000));
+    emu.step(2_000_000, &[]);
+    // Four 7-8 byte answers at 1200 baud take ~250 ms on the wire.
+    emu.step(2_100_000, &[]);
+    assert!(port.available() < 30);
+    emu.step(2_400_000, &[]);
+    let mut got = Vec::new();
+    Parser::<Response>::new().feed(&port.drain(), |p| got.push(p));
+    use northstar_driver::protocol::NackReason::OutOfRange;
+    assert_eq!(
+        got,
+        vec![
+            Parsed::Frame(Response::Nack {
+                command: 0x02,
+                reason: OutOfRange
+            }),
+            Parsed::Frame(Response::Nack {
+                command: 0x06,
+                reason: OutOfRange
+            }),
+            Parsed::Frame(Response::Nack {
+                command: 0x03,
+                reason: OutOfRange
+            }),
+            Parsed::Frame(Response::Ack { command: 0x02 }),
+        ]
+    );
+    assert_eq!(emu.settings().samples, 10_000);
+    assert_eq!(emu.settings().baud, 1200);
+    assert_eq!(emu.stats().nacks, 3);
 }
