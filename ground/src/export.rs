@@ -348,3 +348,74 @@ pub fn xtce() -> String {
     s.push_str("    </xtce:ContainerSet>\n  </xtce:TelemetryMetaData>\n</xtce:SpaceSystem>\n");
     s
 }
+
+/// The catalog as Markdown tables (the generated part of `docs/telemetry.md`).
+pub fn catalog_markdown() -> String {
+    fn table(s: &mut String, fields: &[Field]) {
+        s.push_str(
+            "| offset | field | type | unit | description |\n| --- | --- | --- | --- | --- |\n",
+        );
+        let mut off = 0;
+        for f in fields {
+            let ty = if f.is_array {
+                format!("{}[{}]", f.ty.mavlink_name(), f.count)
+            } else {
+                f.ty.mavlink_name().to_string()
+            };
+            let _ = writeln!(
+                s,
+                "| {off} | `{}` | {ty} | {} | {} |",
+                f.name, f.unit, f.description
+            );
+            off += f.size();
+        }
+    }
+    let mut s = String::new();
+    s.push_str("### Telemetry\n\n");
+    s.push_str(
+        "| APID | message | MAVLink id | MAVLink name | payload B | CCSDS packet B | CRC_EXTRA |\n",
+    );
+    s.push_str("| --- | --- | --- | --- | --- | --- | --- |\n");
+    for d in CATALOG {
+        let _ = writeln!(
+            s,
+            "| 0x{:03X} | `{}` | {} | `{}` | {} | {} | {} |",
+            d.apid,
+            d.name,
+            d.msg_id,
+            d.mavlink_name,
+            d.wire_len,
+            TM_OVERHEAD + d.wire_len,
+            d.crc_extra
+        );
+    }
+    for d in CATALOG {
+        let _ = writeln!(
+            s,
+            "\n#### 0x{:03X} `{}`\n\n{}\n",
+            d.apid,
+            d.name,
+            d.description.trim()
+        );
+        table(&mut s, d.fields);
+    }
+    s.push_str("\n### Telecommands\n\n| code | command | argument B | description |\n| --- | --- | --- | --- |\n");
+    for c in telemetry::tc::COMMANDS {
+        let _ = writeln!(
+            s,
+            "| 0x{:02X} | `{}` | {} | {} |",
+            c.code,
+            c.name,
+            c.wire_len,
+            c.description.trim()
+        );
+    }
+    for c in telemetry::tc::COMMANDS
+        .iter()
+        .filter(|c| !c.fields.is_empty())
+    {
+        let _ = writeln!(s, "\n#### 0x{:02X} `{}`\n", c.code, c.name);
+        table(&mut s, c.fields);
+    }
+    s
+}

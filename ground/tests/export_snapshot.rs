@@ -62,3 +62,21 @@ fn exports_cover_every_message_and_field() {
         xtce.matches("</xtce:SequenceContainer>").count()
     );
 }
+
+#[test]
+fn docs_catalog_section_is_generated() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../docs/telemetry.md");
+    let doc = std::fs::read_to_string(&path).unwrap();
+    let (begin, end) = ("<!-- catalog:begin -->\n", "<!-- catalog:end -->");
+    let (head, rest) = doc.split_once(begin).expect("begin marker");
+    let (_, tail) = rest.split_once(end).expect("end marker");
+    let generated = ground::export::catalog_markdown();
+    let want = format!("{head}{begin}{generated}{end}{tail}");
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
+        std::fs::write(&path, &want).unwrap();
+    }
+    assert!(
+        std::fs::read_to_string(&path).unwrap() == want,
+        "docs/telemetry.md catalog is out of date: run UPDATE_SNAPSHOTS=1 cargo test -p ground"
+    );
+}
