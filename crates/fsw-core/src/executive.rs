@@ -115,8 +115,8 @@ impl RateGroups {
         let t = self.tick;
         self.tick = self.tick.wrapping_add(1);
         GroupsDue {
-            navigation: t % u64::from(self.config.nav_divisor) == 0,
-            housekeeping: t % u64::from(self.config.housekeeping_divisor) == 0,
+            navigation: t.is_multiple_of(u64::from(self.config.nav_divisor)),
+            housekeeping: t.is_multiple_of(u64::from(self.config.housekeeping_divisor)),
         }
     }
 }
@@ -179,8 +179,7 @@ impl CycleStats {
     /// Closes a load-measurement window at `now_us` (called by housekeeping).
     pub fn close_window(&mut self, now_us: u64) {
         let span = now_us.saturating_sub(self.window_start_us);
-        if span > 0 {
-            let permille = self.busy_us_window.saturating_mul(1000) / span;
+        if let Some(permille) = self.busy_us_window.saturating_mul(1000).checked_div(span) {
             self.load_permille = u16::try_from(permille.min(1000)).unwrap_or(1000);
         }
         self.busy_us_window = 0;

@@ -27,6 +27,7 @@ pub mod inverse;
 pub mod noise;
 pub mod optics;
 pub mod pinhole;
+pub mod table_file;
 
 pub use calibration::{CalibrationError, CalibrationTable, UnitCalibration};
 pub use forward::{forward_in, forward_m, simplified_xy, ModelError, SimplifiedModel};

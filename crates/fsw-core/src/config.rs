@@ -1,0 +1,278 @@
+//! Application configuration: plain serde data, validated once at start-up.
+//!
+//! Everything the app needs to know about its bus: the rate groups, each sensor's mount
+//! and serial configuration, the target's beacons, the navigation tuning, the filter and
+//! health configurations, and the telemetry plan. [`AppConfig::validate`] checks it all
+//! and names the part that is wrong.
+
+use crate::executive::{RateConfigError, RateGroupConfig};
+use crate::{MAX_BEACONS, MAX_SENSORS};
+use heapless::Vec;
+use nav_types::{FrequencyId, Quaternion};
+use northstar_driver::SensorConfig;
+use serde::{Deserialize, Serialize};
+
+/// One Northstar sensor on the chaser.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensorSetup {
+    /// Unit id of the sensor (the serial number its calibration table carries).
+    pub unit_id: u32,
+    /// `X_d`: origin of the sensor's N frame in the chaser frame, metres (eq 6.2).
+    pub position_m: [f64; 3],
+    /// `A_d` as a scalar-first unit quaternion, chaser frame to sensor N frame (eq 6.1).
+    pub attitude_chaser_to_sensor: [f64; 4],
+    /// The serial link and sensor settings.
+    pub driver: SensorConfig,
+}
+
+/// One beacon on the target.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BeaconSetup {
+    /// Its modulation frequency (Table XXV).
+    pub frequency: FrequencyId,
+    /// `R_i`: position in the target frame, metres (eq 6.2).
+    pub position_m: [f64; 3],
+}
+
+/// How the telemetry is framed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TmFraming {
+    /// CCSDS Space Packets (the downlink).
+    Ccsds,
+    /// MAVLink v2 frames (bench serial links).
+    Mavlink,
+}
+
+/// Which messages go down, how often.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TelemetryPlan {
+    /// Framing.
+    pub framing: TmFraming,
+    /// Navigation solution every N navigation cycles (0: off).
+    pub nav_every: u16,
+    /// Raw measurements of every fresh report, every N navigation cycles (0: off).
+    pub raw_every: u16,
+    /// GLSDC status every N navigation cycles that solved (0: off).
+    pub glsdc_every: u16,
+    /// Sensor health every N housekeeping cycles (0: off).
+    pub health_every: u16,
+    /// Housekeeping every N housekeeping cycles (0: off).
+    pub housekeeping_every: u16,
+    /// APID telecommands must carry.
+    pub tc_apid: u16,
+    /// MAVLink system id.
+    pub mavlink_system_id: u8,
+    /// MAVLink component id.
+    pub mavlink_component_id: u8,
+}
+
+impl Default for TelemetryPlan {
+    fn default() -> Self {
+        Self {
+            framing: TmFraming::Ccsds,
+            nav_every: 1,
+            raw_every: 1,
+            glsdc_every: 1,
+            health_every: 1,
+            housekeeping_every: 1,
+            tc_apid: telemetry::DEFAULT_TC_APID,
+            mavlink_system_id: telemetry::mavlink::DEFAULT_SYSTEM_ID,
+            mavlink_component_id: telemetry::mavlink::DEFAULT_COMPONENT_ID,
+        }
+    }
+}
+
+/// Beacon schedule: one beacon lit at a time, or all at once on their own frequencies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum BeaconDivision {
+    /// Time division (the characterisation's mode, Tables XIII-XIV apply).
+    Time,
+    /// Frequency division: noisier and correlated (section V.C).
+    Frequency,
+}
+
+/// Navigation tuning: calibration, GLSDC and near-field feedback.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NavTuning {
+    /// Multiplies the standard deviations of eq 5.8 (1: Table XIV literally; about 10: the
+    /// case study's 0.3 deg at intensity 5000, see `docs/model.md`).
+    pub noise_sigma_scale: f64,
+    /// Extra standard-deviation factor in frequency-division mode (section V.C gives no
+    /// model; an inflation, see `docs/fsw-core.md`).
+    pub frequency_division_sigma_factor: f64,
+    /// Beacon schedule in force at boot.
+    pub division: BeaconDivision,
+    /// A report older than this is not used for a pose, microseconds.
+    pub max_report_age_us: u64,
+    /// GLSDC solver settings.
+    pub solver: glsdc::SolverConfig,
+    /// Near-field feedback passes per pose (section V.D, eq 6.15); 0 disables it.
+    pub feedback_passes: u8,
+    /// Relaxation of the near-field corrections between epochs, (0, 1].
+    pub feedback_relaxation: f64,
+    /// Cold-start position guess, chaser frame, metres (the case study's [0.1 0.1 0.1] in).
+    pub cold_start_position_m: [f64; 3],
+}
+
+impl Default for NavTuning {
+    fn default() -> Self {
+        Self {
+            noise_sigma_scale: 1.0,
+            frequency_division_sigma_factor: 2.0,
+            division: BeaconDivision::Time,
+            max_report_age_us: 400_000,
+            solver: glsdc::SolverConfig::default(),
+            feedback_passes: 1,
+            feedback_relaxation: 0.6,
+            cold_start_position_m: [0.00254; 3],
+        }
+    }
+}
+
+/// The whole application configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AppConfig {
+    /// Rate groups.
+    pub rates: RateGroupConfig,
+    /// Sensors, in `SensorId` order.
+    pub sensors: Vec<SensorSetup, MAX_SENSORS>,
+    /// Target beacons.
+    pub beacons: Vec<BeaconSetup, MAX_BEACONS>,
+    /// Navigation tuning.
+    pub nav: NavTuning,
+    /// Filter; its `step_us` must equal the navigation period.
+    pub filter: nav_filter::FilterConfig,
+    /// Health monitor; its `sensor_count` must equal the number of sensors.
+    pub health: health::HealthConfig,
+    /// Telemetry plan.
+    pub telemetry: TelemetryPlan,
+}
+
+/// Which part of the configuration is wrong.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AppConfigError {
+    /// Rate groups.
+    Rates(RateConfigError),
+    /// No sensor configured.
+    NoSensors,
+    /// A sensor's driver configuration.
+    Sensor {
+        /// Index.
+        index: u8,
+        /// Why.
+        error: northstar_driver::ConfigError,
+    },
+    /// A sensor's mount: non-finite position or a quaternion far from unit norm.
+    Mount {
+        /// Index.
+        index: u8,
+    },
+    /// A sensor is configured for a frequency no beacon of the target uses.
+    UnknownBeacon {
+        /// Sensor index.
+        sensor: u8,
+        /// The frequency.
+        frequency: FrequencyId,
+    },
+    /// Fewer than three beacons, two with one frequency, or a non-finite position.
+    Beacons,
+    /// Navigation tuning out of range.
+    Nav(&'static str),
+    /// The GLSDC solver configuration.
+    Solver(glsdc::ConfigError),
+    /// The filter configuration.
+    Filter(nav_filter::ConfigError),
+    /// The filter step differs from the navigation period.
+    FilterStep,
+    /// The health configuration.
+    Health(health::ConfigError),
+    /// Health `sensor_count` differs from the number of sensors.
+    HealthSensorCount,
+}
+
+fn finite3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl SensorSetup {
+    /// `A_d` as a quaternion (checked to be near unit norm by validation).
+    pub fn attitude(&self) -> Quaternion {
+        let q = self.attitude_chaser_to_sensor;
+        Quaternion::new(q[0], nalgebra::Vector3::new(q[1], q[2], q[3])).normalized()
+    }
+}
+
+impl AppConfig {
+    /// Checks every part; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), AppConfigError> {
+        self.rates.validate().map_err(AppConfigError::Rates)?;
+        if self.sensors.is_empty() {
+            return Err(AppConfigError::NoSensors);
+        }
+        if self.beacons.len() < 3
+            || !self.beacons.iter().all(|b| finite3(&b.position_m))
+            || self
+                .beacons
+                .iter()
+                .enumerate()
+                .any(|(i, b)| self.beacons[..i].iter().any(|o| o.frequency == b.frequency))
+        {
+            return Err(AppConfigError::Beacons);
+        }
+        for (i, s) in self.sensors.iter().enumerate() {
+            let index = i as u8;
+            s.driver
+                .validate()
+                .map_err(|error| AppConfigError::Sensor { index, error })?;
+            let q = s.attitude_chaser_to_sensor;
+            let n2: f64 = q.iter().map(|x| x * x).sum();
+            if !finite3(&s.position_m) || !n2.is_finite() || (n2 - 1.0).abs() > 1e-6 {
+                return Err(AppConfigError::Mount { index });
+            }
+            for f in &s.driver.beacons {
+                if !self.beacons.iter().any(|b| b.frequency == *f) {
+                    return Err(AppConfigError::UnknownBeacon {
+                        sensor: index,
+                        frequency: *f,
+                    });
+                }
+            }
+        }
+        let n = &self.nav;
+        if !(n.noise_sigma_scale.is_finite() && n.noise_sigma_scale > 0.0) {
+            return Err(AppConfigError::Nav("noise_sigma_scale"));
+        }
+        if !(n.frequency_division_sigma_factor.is_finite()
+            && n.frequency_division_sigma_factor >= 1.0)
+        {
+            return Err(AppConfigError::Nav("frequency_division_sigma_factor"));
+        }
+        if n.max_report_age_us == 0 {
+            return Err(AppConfigError::Nav("max_report_age_us"));
+        }
+        if !(n.feedback_relaxation > 0.0 && n.feedback_relaxation <= 1.0) {
+            return Err(AppConfigError::Nav("feedback_relaxation"));
+        }
+        if !finite3(&n.cold_start_position_m) {
+            return Err(AppConfigError::Nav("cold_start_position_m"));
+        }
+        n.solver.validate().map_err(AppConfigError::Solver)?;
+        self.filter.validate().map_err(AppConfigError::Filter)?;
+        if self.filter.step_us != self.rates.nav_period_us() {
+            return Err(AppConfigError::FilterStep);
+        }
+        self.health.validate().map_err(AppConfigError::Health)?;
+        if usize::from(self.health.sensor_count) != self.sensors.len() {
+            return Err(AppConfigError::HealthSensorCount);
+        }
+        Ok(())
+    }
+
+    /// The index of the beacon with frequency `f`.
+    pub fn beacon_index(&self, f: FrequencyId) -> Option<u8> {
+        self.beacons
+            .iter()
+            .position(|b| b.frequency == f)
+            .map(|i| i as u8)
+    }
+}
