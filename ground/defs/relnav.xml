@@ -97,6 +97,15 @@
       <field type="uint8_t" name="chunk_len" units="bytes">Bytes of data used in this chunk</field>
       <field type="uint8_t[200]" name="data">Table bytes (zero after chunk_len)</field>
     </message>
+    <message id="42010" name="RELNAV_NAV_COVARIANCE">
+      <description>Covariance blocks of the navigation solution and of the GLSDC fix, and the filter's innovation test of that fix: what the SIL needs for NEES, NIS and the Cramer-Rao ratio. Each 3x3 block is its upper triangle `xx xy xz yy yz zz`.</description>
+      <field type="uint64_t" name="time_us" units="us">App time of the solution</field>
+      <field type="float[24]" name="filter_blocks">Filter covariance blocks: position m^2, velocity (m/s)^2, attitude rad^2, rate (rad/s)^2</field>
+      <field type="float[12]" name="glsdc_blocks">GLSDC covariance (H^T R^-1 H)^-1 blocks: position m^2, attitude rad^2</field>
+      <field type="float" name="nis">Normalised innovation squared of this cycle's fix (0 when none)</field>
+      <field type="uint8_t" name="fix_outcome">0 no fix, 1 initialised, 2 accepted, 3 rejected</field>
+      <field type="uint8_t" name="glsdc_valid">1 when glsdc_blocks hold this cycle's converged fix</field>
+    </message>
     <message id="42009" name="RELNAV_BEACON_POWER_REQUEST">
       <description>Request to the target to change the power of its beacons (to avoid saturation).</description>
       <field type="uint64_t" name="time_us" units="us">App time</field>

@@ -133,6 +133,19 @@ CALIBRATION_DUMP = FixedLength([
     PacketField(name="crc", data_type="uint", bit_length=16),
 ])
 
+# APID 0x10A: Covariance blocks of the navigation solution and of the GLSDC fix, and the filter's innovation test of that fix: what the SIL needs for NEES, NIS and the Cramer-Rao ratio. Each 3x3 block is its upper triangle `xx xy xz yy yz zz`. (172 bytes)
+NAV_COVARIANCE = FixedLength([
+    PacketField(name="cuc_coarse", data_type="uint", bit_length=32),
+    PacketField(name="cuc_fine", data_type="uint", bit_length=16),
+    PacketField(name="time_us", data_type="uint", bit_length=64, byte_order="little"),
+    PacketArray(name="filter_blocks", data_type="float", bit_length=32, array_shape=24, byte_order="little"),
+    PacketArray(name="glsdc_blocks", data_type="float", bit_length=32, array_shape=12, byte_order="little"),
+    PacketField(name="nis", data_type="float", bit_length=32, byte_order="little"),
+    PacketField(name="fix_outcome", data_type="uint", bit_length=8),
+    PacketField(name="glsdc_valid", data_type="uint", bit_length=8),
+    PacketField(name="crc", data_type="uint", bit_length=16),
+])
+
 # APID 0x109: Request to the target to change the power of its beacons (to avoid saturation). (33 bytes)
 BEACON_POWER_REQUEST = FixedLength([
     PacketField(name="cuc_coarse", data_type="uint", bit_length=32),
@@ -154,6 +167,7 @@ PACKETS = {
     0x106: EVENT,
     0x107: COMMAND_ACK,
     0x108: CALIBRATION_DUMP,
+    0x10A: NAV_COVARIANCE,
     0x109: BEACON_POWER_REQUEST,
 }
 
@@ -167,5 +181,6 @@ NAMES = {
     0x106: "Event",
     0x107: "CommandAck",
     0x108: "CalibrationDump",
+    0x10A: "NavCovariance",
     0x109: "BeaconPowerRequest",
 }

@@ -29,6 +29,7 @@
       <xtce:ArrayParameterType name="u8_x3" arrayTypeRef="u8"><xtce:DimensionList><xtce:Dimension><xtce:StartingIndex><xtce:FixedValue>0</xtce:FixedValue></xtce:StartingIndex><xtce:EndingIndex><xtce:FixedValue>2</xtce:FixedValue></xtce:EndingIndex></xtce:Dimension></xtce:DimensionList></xtce:ArrayParameterType>
       <xtce:ArrayParameterType name="u32_le_x2" arrayTypeRef="u32_le"><xtce:DimensionList><xtce:Dimension><xtce:StartingIndex><xtce:FixedValue>0</xtce:FixedValue></xtce:StartingIndex><xtce:EndingIndex><xtce:FixedValue>1</xtce:FixedValue></xtce:EndingIndex></xtce:Dimension></xtce:DimensionList></xtce:ArrayParameterType>
       <xtce:ArrayParameterType name="u8_x200" arrayTypeRef="u8"><xtce:DimensionList><xtce:Dimension><xtce:StartingIndex><xtce:FixedValue>0</xtce:FixedValue></xtce:StartingIndex><xtce:EndingIndex><xtce:FixedValue>199</xtce:FixedValue></xtce:EndingIndex></xtce:Dimension></xtce:DimensionList></xtce:ArrayParameterType>
+      <xtce:ArrayParameterType name="f32_le_x24" arrayTypeRef="f32_le"><xtce:DimensionList><xtce:Dimension><xtce:StartingIndex><xtce:FixedValue>0</xtce:FixedValue></xtce:StartingIndex><xtce:EndingIndex><xtce:FixedValue>23</xtce:FixedValue></xtce:EndingIndex></xtce:Dimension></xtce:DimensionList></xtce:ArrayParameterType>
     </xtce:ParameterTypeSet>
     <xtce:ParameterSet>
       <xtce:Parameter name="ccsds_version" parameterTypeRef="be_u3"/>
@@ -110,6 +111,12 @@
       <xtce:Parameter name="CalibrationDump.chunk_count" parameterTypeRef="u16_le" shortDescription="Chunks in the dump"/>
       <xtce:Parameter name="CalibrationDump.chunk_len" parameterTypeRef="u8" shortDescription="Bytes of data used in this chunk [B]"/>
       <xtce:Parameter name="CalibrationDump.data" parameterTypeRef="u8_x200" shortDescription="Table bytes (zero after chunk_len)"/>
+      <xtce:Parameter name="NavCovariance.time_us" parameterTypeRef="u64_le" shortDescription="App time of the solution [us]"/>
+      <xtce:Parameter name="NavCovariance.filter_blocks" parameterTypeRef="f32_le_x24" shortDescription="Filter covariance blocks: position m^2, velocity (m/s)^2, attitude rad^2, rate (rad/s)^2"/>
+      <xtce:Parameter name="NavCovariance.glsdc_blocks" parameterTypeRef="f32_le_x12" shortDescription="GLSDC covariance (H^T R^-1 H)^-1 blocks: position m^2, attitude rad^2"/>
+      <xtce:Parameter name="NavCovariance.nis" parameterTypeRef="f32_le" shortDescription="Normalised innovation squared of this cycle's fix (0 when none)"/>
+      <xtce:Parameter name="NavCovariance.fix_outcome" parameterTypeRef="u8" shortDescription="0 no fix, 1 initialised, 2 accepted, 3 rejected"/>
+      <xtce:Parameter name="NavCovariance.glsdc_valid" parameterTypeRef="u8" shortDescription="1 when glsdc_blocks hold this cycle's converged fix"/>
       <xtce:Parameter name="BeaconPowerRequest.time_us" parameterTypeRef="u64_le" shortDescription="App time [us]"/>
       <xtce:Parameter name="BeaconPowerRequest.frequency_id" parameterTypeRef="u8_x5" shortDescription="Beacon frequency ids (Table XXV), 255 when unused"/>
       <xtce:Parameter name="BeaconPowerRequest.power_pct" parameterTypeRef="u8_x5" shortDescription="Requested LED drive per beacon [%]"/>
@@ -245,6 +252,18 @@
           <xtce:ParameterRefEntry parameterRef="crc"/>
         </xtce:EntryList>
         <xtce:BaseContainer containerRef="CCSDSPacket"><xtce:RestrictionCriteria><xtce:ComparisonList><xtce:Comparison parameterRef="ccsds_apid" value="264"/><xtce:Comparison parameterRef="ccsds_type" value="0"/></xtce:ComparisonList></xtce:RestrictionCriteria></xtce:BaseContainer>
+      </xtce:SequenceContainer>
+      <xtce:SequenceContainer name="RELNAV_NAV_COVARIANCE" shortDescription="Covariance blocks of the navigation solution and of the GLSDC fix, and the filter's innovation test of that fix: what the SIL needs for NEES, NIS and the Cramer-Rao ratio. Each 3x3 block is its upper triangle `xx xy xz yy yz zz`.">
+        <xtce:EntryList>
+          <xtce:ParameterRefEntry parameterRef="NavCovariance.time_us"/>
+          <xtce:ParameterRefEntry parameterRef="NavCovariance.filter_blocks"/>
+          <xtce:ParameterRefEntry parameterRef="NavCovariance.glsdc_blocks"/>
+          <xtce:ParameterRefEntry parameterRef="NavCovariance.nis"/>
+          <xtce:ParameterRefEntry parameterRef="NavCovariance.fix_outcome"/>
+          <xtce:ParameterRefEntry parameterRef="NavCovariance.glsdc_valid"/>
+          <xtce:ParameterRefEntry parameterRef="crc"/>
+        </xtce:EntryList>
+        <xtce:BaseContainer containerRef="CCSDSPacket"><xtce:RestrictionCriteria><xtce:ComparisonList><xtce:Comparison parameterRef="ccsds_apid" value="266"/><xtce:Comparison parameterRef="ccsds_type" value="0"/></xtce:ComparisonList></xtce:RestrictionCriteria></xtce:BaseContainer>
       </xtce:SequenceContainer>
       <xtce:SequenceContainer name="RELNAV_BEACON_POWER_REQUEST" shortDescription="Request to the target to change the power of its beacons (to avoid saturation).">
         <xtce:EntryList>

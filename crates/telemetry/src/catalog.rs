@@ -318,6 +318,18 @@ catalog! {
         data: [u8; CAL_CHUNK_LEN], "", "Table bytes (zero after chunk_len)";
     }
 
+    /// Covariance blocks of the navigation solution and of the GLSDC fix, and the filter's
+    /// innovation test of that fix: what the SIL needs for NEES, NIS and the Cramer-Rao
+    /// ratio. Each 3x3 block is its upper triangle `xx xy xz yy yz zz`.
+    NavCovariance [apid 0x10A, msg 42010, "RELNAV_NAV_COVARIANCE"] {
+        time_us: u64, "us", "App time of the solution";
+        filter_blocks: [f32; 24], "", "Filter covariance blocks: position m^2, velocity (m/s)^2, attitude rad^2, rate (rad/s)^2";
+        glsdc_blocks: [f32; 12], "", "GLSDC covariance (H^T R^-1 H)^-1 blocks: position m^2, attitude rad^2";
+        nis: f32, "", "Normalised innovation squared of this cycle's fix (0 when none)";
+        fix_outcome: u8, "", "0 no fix, 1 initialised, 2 accepted, 3 rejected";
+        glsdc_valid: u8, "", "1 when glsdc_blocks hold this cycle's converged fix";
+    }
+
     /// Request to the target to change the power of its beacons (to avoid saturation).
     BeaconPowerRequest [apid 0x109, msg 42009, "RELNAV_BEACON_POWER_REQUEST"] {
         time_us: u64, "us", "App time";

@@ -41,16 +41,18 @@ macro_rules! codes {
 codes! {
     /// Application / navigation mode (`NavSolution::mode`, `Housekeeping::mode`, `SetMode`).
     Mode: u8 {
-        /// Sensors powered, no navigation output.
-        Standby = 0,
-        /// Searching for beacons, solving GLSDC from scratch.
+        /// Boot: waiting for the first sensor report.
+        Init = 0,
+        /// Filter reset; GLSDC runs cold until consecutive good fixes.
         Acquire = 1,
-        /// Filter running on GLSDC fixes.
+        /// Fixes arrive and pass the filter's gate.
         Track = 2,
-        /// Close approach: near-field feedback active (section V.D).
-        Proximity = 3,
-        /// Fault: outputs flagged invalid until commanded out.
-        Safe = 4,
+        /// No good fix recently: the filter propagates with growing covariance.
+        Coast = 3,
+        /// Coasted too long: the state is not trusted; re-acquiring.
+        Lost = 4,
+        /// Non-finite filter state or every sensor failed.
+        Fault = 5,
     }
 }
 
@@ -132,7 +134,7 @@ mod tests {
         for e in EventCode::ALL {
             assert_eq!(EventCode::from_code(e.code()), Some(*e));
         }
-        assert_eq!(Mode::from_code(5), None);
+        assert_eq!(Mode::from_code(6), None);
         assert_eq!(EventCode::from_code(0), None);
         assert_eq!(Quality::Nominal.name(), "Nominal");
     }
