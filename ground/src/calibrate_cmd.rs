@@ -14,7 +14,7 @@ use std::io::{BufWriter, Write};
 use calibration_fit::apparatus::{perturbed_unit, simulate, Apparatus};
 use calibration_fit::csv::{read_points, write_csv};
 use calibration_fit::report;
-use calibration_fit::table_file::{self, LevelFitRecord, UnitTableFile};
+use calibration_fit::table_file::{self, UnitTableFile};
 use calibration_fit::unit_fit::{fit_unit, UnitFitOptions};
 use nav_types::SensitivityLevel;
 use northstar_model::UnitCalibration;
@@ -189,11 +189,7 @@ fn simulate_cmd(args: &[String]) -> Result<(), String> {
         sim.skipped
     );
     if let Some(t) = a.get("truth-out") {
-        let file = UnitTableFile {
-            unit_id: 0,
-            calibration: unit,
-            fits: [LevelFitRecord::NOT_FITTED; 4],
-        };
+        let file = UnitTableFile::unfitted(0, unit);
         let n = write_table_file(t, &file)?;
         println!("wrote the simulated unit's tables ({n} bytes) to {t}");
     }
