@@ -209,6 +209,12 @@ fn due_every(count: u64, period: u16) -> bool {
     period > 0 && count.is_multiple_of(u64::from(period))
 }
 
+/// The upper triangle `xx xy xz yy yz zz` of the 3x3 diagonal block of `m` at `at`.
+fn upper_triangle<const N: usize>(m: &nalgebra::SMatrix<f64, N, N>, at: usize) -> [f32; 6] {
+    let g = |i: usize, j: usize| m.get((at + i, at + j)).copied().unwrap_or(0.0) as f32;
+    [g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)]
+}
+
 fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
     [v.x as f32, v.y as f32, v.z as f32]
 }
@@ -231,16 +237,21 @@ impl App {
             calibration
                 .validate()
                 .map_err(|_| BootError::Calibration { sensor: i as u8 })?;
-            let driver = Driver::new(SensorId(i as u8), s.driver.clone()).map_err(|error| {
+            // Automatic sensitivity is the health monitor's (hysteresis, dwell, matching
+            // calibration table), so the sensor itself is always held at a fixed level;
+            // it starts at the most sensitive one, which far targets need.
+            let (level, auto) = match s.driver.sensitivity {
+                Sensitivity::Fixed(l) => (l, false),
+                Sensitivity::Auto => (SensitivityLevel::L1, true),
+            };
+            let mut driver_cfg = s.driver.clone();
+            driver_cfg.sensitivity = Sensitivity::Fixed(level);
+            let driver = Driver::new(SensorId(i as u8), driver_cfg).map_err(|error| {
                 BootError::Config(AppConfigError::Sensor {
                     index: i as u8,
                     error,
                 })
             })?;
-            let (level, auto) = match s.driver.sensitivity {
-                Sensitivity::Fixed(l) => (l, false),
-                Sensitivity::Auto => (SensitivityLevel::L1, true),
-            };
             let table = calibration.table(level);
             let mount = SensorMount::from_calibration(
                 Vector3::from(s.position_m),
@@ -648,6 +659,7 @@ impl App {
         let mut filter_status = FilterStatus::default();
         let mut residuals: [Vec<health::Residual, MAX_BEACONS>; MAX_SENSORS] = Default::default();
         let mut glsdc_tm = None;
+        let mut glsdc_blocks: Option<[f32; 12]> = None;
         if any_fresh {
             let (initial, warm) = self.initial_pose();
             let n = &self.cfg.nav;
@@ -657,7 +669,9 @@ impl App {
                 passes: if warm { 0 } else { n.feedback_passes },
                 correct_from_initial: warm && n.feedback_passes > 0,
                 relaxation: n.feedback_relaxation,
-                led: LedAxis::TowardSensor,
+                led: n.led_axis_target.map_or(LedAxis::TowardSensor, |a| {
+                    LedAxis::TargetFrame(Vector3::from(a))
+                }),
                 inverse: northstar_model::InverseOptions::default(),
             };
             let ns = self.sensors.len();
@@ -721,6 +735,10 @@ impl App {
                 }
             }
             if sol.status.is_usable() {
+                let mut b = [0f32; 12];
+                b[..6].copy_from_slice(&upper_triangle(&sol.covariance, 0));
+                b[6..].copy_from_slice(&upper_triangle(&sol.covariance, 3));
+                glsdc_blocks = Some(b);
                 snapshot.pose = Some(sol.pose);
                 self.last_pose = Some(sol.pose);
                 if self.mode.feed_filter {
@@ -811,6 +829,26 @@ impl App {
         if due_every(self.nav_cycles, self.periods.nav) {
             let msg = self.nav_message(now);
             self.emit(TmMessage::NavSolution(msg), now, io.telemetry);
+            let mut filter_blocks = [0f32; 24];
+            if let Some(p) = self.filter.covariance() {
+                for (k, chunk) in filter_blocks.chunks_mut(6).enumerate() {
+                    chunk.copy_from_slice(&upper_triangle(p, 3 * k));
+                }
+            }
+            let cov = telemetry::NavCovariance {
+                time_us: now,
+                filter_blocks,
+                glsdc_blocks: glsdc_blocks.unwrap_or([0.0; 12]),
+                nis: filter_status.nis as f32,
+                fix_outcome: match filter_status.fix {
+                    FixOutcome::NoFix => 0,
+                    FixOutcome::Initialised => 1,
+                    FixOutcome::Accepted => 2,
+                    FixOutcome::Rejected => 3,
+                },
+                glsdc_valid: u8::from(glsdc_blocks.is_some()),
+            };
+            self.emit(TmMessage::NavCovariance(cov), now, io.telemetry);
         }
         for slot in self.sensors.iter_mut() {
             slot.fresh = false;

@@ -112,6 +112,9 @@ pub struct NavTuning {
     pub feedback_relaxation: f64,
     /// Cold-start position guess, chaser frame, metres (the case study's [0.1 0.1 0.1] in).
     pub cold_start_position_m: [f64; 3],
+    /// Emission axis of the target's LEDs in the target frame, for the near-field model's
+    /// radiation profile (eq 3.38); `None` assumes each LED points at the sensor.
+    pub led_axis_target: Option<[f64; 3]>,
 }
 
 impl Default for NavTuning {
@@ -125,6 +128,7 @@ impl Default for NavTuning {
             feedback_passes: 1,
             feedback_relaxation: 0.6,
             cold_start_position_m: [0.00254; 3],
+            led_axis_target: None,
         }
     }
 }
@@ -252,6 +256,12 @@ impl AppConfig {
         }
         if !(n.feedback_relaxation > 0.0 && n.feedback_relaxation <= 1.0) {
             return Err(AppConfigError::Nav("feedback_relaxation"));
+        }
+        if let Some(a) = n.led_axis_target {
+            let norm2: f64 = a.iter().map(|x| x * x).sum();
+            if !(norm2.is_finite() && norm2 > 0.0) {
+                return Err(AppConfigError::Nav("led_axis_target"));
+            }
         }
         if !finite3(&n.cold_start_position_m) {
             return Err(AppConfigError::Nav("cold_start_position_m"));

@@ -6,6 +6,7 @@
 //!   motion, and the beacons each sensor sees in its N frame (eqs 6.1-6.3);
 //! - [`run`]: the deterministic run loop and the seams to the flight software, the
 //!   emulated sensors and the telemetry decoder;
+//! - [`backend`]: the real flight core, emulator and decoder behind the run loop's seams;
 //! - [`observe`]: the decoded telemetry the report is computed from;
 //! - [`output`]: run directories (telemetry, CSV, report.json, PNG plots) and rayon
 //!   campaigns with shards;
@@ -16,6 +17,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod observe;
 pub mod output;
 pub mod report;

@@ -91,6 +91,8 @@ pub struct SimSerialPort {
     to_sensor: VecDeque<u8>,
     bytes_per_tick: f64,
     budget: f64,
+    step_us: u64,
+    baud: u32,
 }
 
 impl SimSerialPort {
@@ -102,7 +104,21 @@ impl SimSerialPort {
             to_sensor: VecDeque::with_capacity(1024),
             bytes_per_tick,
             budget: bytes_per_tick,
+            step_us,
+            baud,
         }
+    }
+
+    /// The app sets its UART baud (the driver probes at 1200, then configures 115200):
+    /// the read budget follows, and the sensor side sees the new rate.
+    pub fn set_baud(&mut self, baud: u32) {
+        self.baud = baud;
+        self.bytes_per_tick = baud as f64 / 10.0 * self.step_us as f64 * 1e-6;
+    }
+
+    /// The app side's current baud.
+    pub fn baud(&self) -> u32 {
+        self.baud
     }
 
     /// App side: reads what has arrived (within this tick's baud budget).
@@ -116,6 +132,11 @@ impl SimSerialPort {
         }
         self.budget -= n as f64;
         n
+    }
+
+    /// App side: whether this tick's baud budget allows another byte.
+    pub fn has_budget(&self) -> bool {
+        self.budget >= 1.0
     }
 
     /// App side: bytes waiting (including those beyond this tick's budget).
@@ -183,6 +204,15 @@ pub struct FlightSetup {
     pub sensors: Vec<SensorSetup>,
     /// Beacons: frequency and `R_i` (target frame, m).
     pub beacons: Vec<(FrequencyId, [f64; 3])>,
+    /// Clohessy-Wiltshire mean motion the filter propagates with (0: constant velocity).
+    pub mean_motion_rad_s: f64,
+    /// Noise model the app assumes (the same as the emulators').
+    pub noise: NoiseModelName,
+    /// Frequency-division noise inflation the app assumes.
+    pub frequency_division_inflation: f64,
+    /// The LEDs' common emission axis in the target frame, when they share one (the
+    /// near-field model's radiation profile, eq 3.38).
+    pub led_axis_target: Option<[f64; 3]>,
 }
 
 impl FlightSetup {
@@ -222,29 +252,52 @@ impl FlightSetup {
             .iter()
             .filter_map(|b| FrequencyId::new(b.frequency_id).map(|f| (f, beacon_position_m(b))))
             .collect();
+        let mean_motion_rad_s = match s.trajectory {
+            crate::scenario::TrajectoryConfig::ClohessyWiltshire {
+                mean_motion_rad_s, ..
+            } => mean_motion_rad_s,
+            _ => 0.0,
+        };
+        let led_axis_target = s
+            .beacons
+            .first()
+            .map(|b| b.led_axis)
+            .filter(|a| s.beacons.iter().all(|b| b.led_axis == *a));
         Ok(Self {
             rates: s.app,
             sensors,
             beacons,
+            led_axis_target,
+            mean_motion_rad_s,
+            noise: s.noise.model,
+            frequency_division_inflation: s.noise.frequency_division_inflation,
         })
     }
 }
 
-/// A fault edge delivered to an emulated sensor.
+/// A fault delivered to an emulated sensor at its start time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SensorFault {
-    /// Power removed.
-    PowerOff,
-    /// Power restored: the emulator draws a new field shift (eq 5.9).
-    PowerOn,
-    /// Packet loss probability from now on.
+    /// Power removed for `off_us`, then restored: the emulator restarts with a new
+    /// whole-field shift (eq 5.9).
+    PowerCycle {
+        /// Time without power, µs.
+        off_us: u64,
+    },
+    /// Report loss probability from now on.
     PacketLoss(f64),
-    /// Packet corruption probability from now on.
+    /// Report corruption probability from now on.
     PacketCorruption(f64),
-    /// Silent on/off.
-    Silent(bool),
-    /// Stuck on/off.
-    Stuck(bool),
+    /// No output for `duration_us`.
+    Silent {
+        /// Duration, µs (`u64::MAX`: to the end of the run).
+        duration_us: u64,
+    },
+    /// The same report repeated for `duration_us`.
+    Stuck {
+        /// Duration, µs (`u64::MAX`: to the end of the run).
+        duration_us: u64,
+    },
 }
 
 /// The flight software under test (the lead implements this for fsw-core).
@@ -332,10 +385,15 @@ pub fn fault_schedule(s: &Scenario) -> Vec<(u64, usize, SensorFault)> {
             if !f.applies_to(c.id) {
                 continue;
             }
+            let duration_us = |d: f64| if d.is_finite() { to_us(d) } else { u64::MAX };
+            let span = f.end_s() - f.start_s();
             let (on, off) = match f {
-                FaultConfig::PowerCycle { .. } => {
-                    (SensorFault::PowerOff, Some(SensorFault::PowerOn))
-                }
+                FaultConfig::PowerCycle { off_s, .. } => (
+                    SensorFault::PowerCycle {
+                        off_us: to_us(*off_s),
+                    },
+                    None,
+                ),
                 FaultConfig::PacketLoss { rate, .. } => (
                     SensorFault::PacketLoss(*rate),
                     Some(SensorFault::PacketLoss(0.0)),
@@ -344,12 +402,18 @@ pub fn fault_schedule(s: &Scenario) -> Vec<(u64, usize, SensorFault)> {
                     SensorFault::PacketCorruption(*rate),
                     Some(SensorFault::PacketCorruption(0.0)),
                 ),
-                FaultConfig::Silent { .. } => {
-                    (SensorFault::Silent(true), Some(SensorFault::Silent(false)))
-                }
-                FaultConfig::Stuck { .. } => {
-                    (SensorFault::Stuck(true), Some(SensorFault::Stuck(false)))
-                }
+                FaultConfig::Silent { .. } => (
+                    SensorFault::Silent {
+                        duration_us: duration_us(span),
+                    },
+                    None,
+                ),
+                FaultConfig::Stuck { .. } => (
+                    SensorFault::Stuck {
+                        duration_us: duration_us(span),
+                    },
+                    None,
+                ),
                 // Light faults act on the truth, not the emulator.
                 FaultConfig::BeaconDropout { .. } | FaultConfig::Saturation { .. } => continue,
             };

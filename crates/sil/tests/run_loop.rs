@@ -40,10 +40,10 @@ impl EmulatedSensor for EchoSensor {
         port.sensor_write(&self.frame);
     }
     fn inject(&mut self, _now_us: u64, fault: SensorFault) {
+        // The stand-in keeps a fault on for good (the tests look at detection only).
         match fault {
-            SensorFault::PowerOff => self.off = true,
-            SensorFault::PowerOn => self.off = false,
-            SensorFault::Silent(s) => self.silent = s,
+            SensorFault::PowerCycle { .. } => self.off = true,
+            SensorFault::Silent { .. } => self.silent = true,
             _ => {}
         }
     }
@@ -291,13 +291,14 @@ fn serial_link_delivers_at_the_baud_rate() {
 }
 
 #[test]
-fn fault_schedule_is_sorted_with_on_and_off_edges() {
+fn fault_schedule_is_sorted_and_carries_durations() {
     let s = load("power-cycles");
     let sched = fault_schedule(&s);
-    assert_eq!(sched.len(), 8);
     assert!(sched.windows(2).all(|w| w[0].0 <= w[1].0));
-    assert_eq!(sched[0], (60_000_000, 0, SensorFault::PowerOff));
-    assert_eq!(sched[1], (61_000_000, 0, SensorFault::PowerOn));
+    assert_eq!(
+        sched[0],
+        (60_000_000, 0, SensorFault::PowerCycle { off_us: 1_000_000 })
+    );
 }
 
 #[test]

@@ -1,0 +1,529 @@
+//! The real backend of the SIL: the flight core (`fsw-core`), the emulated Northstar
+//! (`northstar-emulator`) speaking the real serial protocol, and the ground decoder
+//! (`telemetry`), wired into the run loop of [`crate::run`].
+//!
+//! - [`FswBackend::flight`] turns a scenario's [`FlightSetup`] into the app's
+//!   [`fsw_core::AppConfig`] (rates, mounts, beacons, the noise the app assumes, the
+//!   filter's mean motion) and boots the app with the Appendix B tables.
+//! - [`EmuSensor`] moves bytes between the emulator's own baud-aware pipe and the run
+//!   loop's [`SimSerialPort`], draws packet loss and corruption per report from its seed,
+//!   and turns scenario faults into emulator faults.
+//! - [`TmDecoder`] recovers every verified packet from the telemetry bytes and maps them to
+//!   the report's [`Observation`]s.
+
+use crate::observe::{
+    Cov3, EventKind, EventSample, InnovationSample, NavSample, Observation, PoseSample, PoseStatus,
+};
+use crate::run::{
+    FlightSetup, FlightUnderTest, Framing, SensorFault, SensorSetup, SilBackend, SilError,
+    SimSerialPort, TelemetryDecoder,
+};
+use crate::scenario::{Division, NoiseModelName, SensitivitySetting};
+use crate::truth::BeaconInView;
+use fsw_core::hal::{MonotonicClock, NoChaserRate, NoWatchdog, TelemetrySink};
+use fsw_core::{AppConfig, BeaconDivision, BeaconSetup, Io, NavTuning, TelemetryPlan, TmFraming};
+use nav_types::{Mrp, Quaternion};
+use northstar_driver::{Sensitivity, SensorConfig};
+use northstar_emulator::pipe::PipeEnd;
+use northstar_emulator::{Emulator, EmulatorConfig, Fault};
+use northstar_model::noise::NoiseLevel;
+use northstar_model::UnitCalibration;
+use rand::{Rng, SeedableRng};
+
+/// A uniform draw in [0, 1) with 53 bits.
+fn uniform(rng: &mut ChaCha8Rng) -> f64 {
+    (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+}
+use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
+
+/// The real flight software, emulator and decoder.
+#[derive(Clone, Debug, Default)]
+pub struct FswBackend {
+    /// The units the emulators simulate (Appendix B when empty; index = sensor).
+    pub sensor_units: Vec<UnitCalibration>,
+    /// The tables the app boots with (Appendix B when empty; index = sensor).
+    pub app_tables: Vec<UnitCalibration>,
+    /// Telecommand packets to deliver to the app, at their times (µs).
+    pub telecommands: Vec<(u64, Vec<u8>)>,
+    /// Changes to the app configuration a scenario implies (studies and tests, e.g. the
+    /// near-field feedback off).
+    pub tweak: Option<fn(&mut AppConfig)>,
+}
+
+/// The noise factor on the eq 5.8 standard deviations for a scenario's noise model.
+pub fn noise_sigma_scale(model: NoiseModelName) -> f64 {
+    match model {
+        NoiseModelName::TableXiv => NoiseLevel::TableXiv.sigma_scale(),
+        NoiseModelName::CaseStudy0p3Deg => NoiseLevel::CaseStudy0p3Deg.sigma_scale(),
+    }
+}
+
+/// The app configuration a scenario's flight setup implies.
+pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, SilError> {
+    let bad = |m: String| SilError::Setup(m);
+    let r = &setup.rates;
+    let base = r.base_rate_hz.round();
+    if !(1.0..=1000.0).contains(&base) {
+        return Err(bad(format!("base rate {base} Hz")));
+    }
+    let divisor = |rate: f64| (base / rate).round().clamp(1.0, 65535.0) as u16;
+    let rates = fsw_core::executive::RateGroupConfig {
+        base_rate_hz: base as u16,
+        nav_divisor: divisor(r.nav_rate_hz),
+        housekeeping_divisor: divisor(r.housekeeping_rate_hz),
+    };
+    let mut sensors = heapless::Vec::new();
+    let mut frequency_division = false;
+    for s in &setup.sensors {
+        let mut driver = SensorConfig::flight(&s.frequencies)
+            .map_err(|e| bad(format!("sensor {}: {e:?}", s.id)))?;
+        driver.baud = s.baud;
+        driver.samples_per_measurement = u16::try_from(s.samples_n).unwrap_or(u16::MAX);
+        driver.sensitivity = match s.sensitivity {
+            SensitivitySetting::Auto => Sensitivity::Auto,
+            SensitivitySetting::Fixed(l) => Sensitivity::Fixed(l),
+        };
+        frequency_division |= s.division == Division::Frequency;
+        let q = Mrp(nalgebra::Vector3::from(s.attitude_mrp)).to_quaternion();
+        sensors
+            .push(fsw_core::SensorSetup {
+                unit_id: u32::from(s.id),
+                position_m: s.position_m,
+                attitude_chaser_to_sensor: [q.q0, q.qv.x, q.qv.y, q.qv.z],
+                driver,
+            })
+            .map_err(|_| bad("more sensors than the app holds".into()))?;
+    }
+    let mut beacons = heapless::Vec::new();
+    for (f, p) in &setup.beacons {
+        beacons
+            .push(BeaconSetup {
+                frequency: *f,
+                position_m: *p,
+            })
+            .map_err(|_| bad("more beacons than the app holds".into()))?;
+    }
+    let nav = NavTuning {
+        noise_sigma_scale: noise_sigma_scale(setup.noise),
+        frequency_division_sigma_factor: setup.frequency_division_inflation.max(1.0),
+        led_axis_target: setup.led_axis_target,
+        division: if frequency_division {
+            BeaconDivision::Frequency
+        } else {
+            BeaconDivision::Time
+        },
+        ..NavTuning::default()
+    };
+    let filter = nav_filter::FilterConfig {
+        step_us: rates.nav_period_us(),
+        mean_motion_rad_s: setup.mean_motion_rad_s,
+        ..nav_filter::FilterConfig::default()
+    };
+    let health = health::HealthConfig {
+        sensor_count: sensors.len() as u8,
+        ..health::HealthConfig::default()
+    };
+    let telemetry = TelemetryPlan {
+        framing: match framing {
+            Framing::Ccsds => TmFraming::Ccsds,
+            Framing::Mavlink => TmFraming::Mavlink,
+        },
+        ..TelemetryPlan::default()
+    };
+    let cfg = AppConfig {
+        rates,
+        sensors,
+        beacons,
+        nav,
+        filter,
+        health,
+        telemetry,
+    };
+    cfg.validate()
+        .map_err(|e| bad(format!("app configuration: {e:?}")))?;
+    Ok(cfg)
+}
+
+/// The simulated clock: the run loop's time, frozen for the whole tick.
+struct SimClock(u64);
+
+impl MonotonicClock for SimClock {
+    fn now_us(&self) -> u64 {
+        self.0
+    }
+}
+
+/// Appends every packet to the run's telemetry buffer.
+struct AppendSink<'a>(&'a mut Vec<u8>);
+
+impl TelemetrySink for AppendSink<'_> {
+    fn send(&mut self, packet: &[u8]) -> bool {
+        self.0.extend_from_slice(packet);
+        true
+    }
+}
+
+/// Telecommands queued at their delivery times.
+struct TimedCommands {
+    queue: VecDeque<(u64, Vec<u8>)>,
+    now: u64,
+}
+
+impl fsw_core::hal::TelecommandSource for TimedCommands {
+    fn poll(&mut self, buf: &mut [u8]) -> Option<usize> {
+        match self.queue.front() {
+            Some((t, bytes)) if *t <= self.now && bytes.len() <= buf.len() => {
+                let n = bytes.len();
+                buf[..n].copy_from_slice(bytes);
+                self.queue.pop_front();
+                Some(n)
+            }
+            _ => None,
+        }
+    }
+}
+
+impl embedded_io::ErrorType for SimSerialPort {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_io::Read for SimSerialPort {
+    fn read(&mut self, buf: &mut [u8]) -> Result<usize, Self::Error> {
+        Ok(SimSerialPort::read(self, buf))
+    }
+}
+
+impl embedded_io::ReadReady for SimSerialPort {
+    fn read_ready(&mut self) -> Result<bool, Self::Error> {
+        Ok(self.pending_to_app() > 0 && self.has_budget())
+    }
+}
+
+impl embedded_io::Write for SimSerialPort {
+    fn write(&mut self, buf: &[u8]) -> Result<usize, Self::Error> {
+        Ok(SimSerialPort::write(self, buf))
+    }
+    fn flush(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+
+impl fsw_core::SensorPort for SimSerialPort {
+    fn set_baud(&mut self, baud: u32) {
+        SimSerialPort::set_baud(self, baud);
+    }
+}
+
+/// The flight core under test.
+pub struct FswFlight {
+    app: fsw_core::App,
+    commands: TimedCommands,
+}
+
+impl FswFlight {
+    /// The app inside.
+    pub fn app(&self) -> &fsw_core::App {
+        &self.app
+    }
+}
+
+impl FlightUnderTest for FswFlight {
+    fn step(&mut self, now_us: u64, ports: &mut [SimSerialPort], telemetry: &mut Vec<u8>) {
+        self.commands.now = now_us;
+        let mut sink = AppendSink(telemetry);
+        let mut io = Io {
+            ports,
+            telemetry: &mut sink,
+            commands: &mut self.commands,
+            gyro: &mut NoChaserRate,
+            watchdog: &mut NoWatchdog,
+        };
+        self.app.tick(&SimClock(now_us), &mut io);
+    }
+}
+
+/// One emulated Northstar behind the run loop's serial link.
+pub struct EmuSensor {
+    emu: Emulator,
+    host: PipeEnd,
+    view: Vec<northstar_emulator::BeaconInView>,
+    buf: Vec<u8>,
+    loss: f64,
+    corruption: f64,
+    rng: ChaCha8Rng,
+    reports_seen: u64,
+}
+
+impl crate::run::EmulatedSensor for EmuSensor {
+    fn step(&mut self, now_us: u64, beacons: &[BeaconInView], port: &mut SimSerialPort) {
+        use embedded_io::{Read, ReadReady, Write};
+        if self.host.baud() != port.baud() {
+            self.host.set_baud(port.baud());
+        }
+        // Commands from the app reach the sensor before it steps.
+        loop {
+            let n = port.sensor_read(&mut self.buf);
+            if n == 0 {
+                break;
+            }
+            let _ = self.host.write(&self.buf[..n]);
+        }
+        self.view.clear();
+        self.view
+            .extend(beacons.iter().map(|b| northstar_emulator::BeaconInView {
+                frequency: b.frequency,
+                position_n_m: b.position_n_m,
+                led: b.led,
+            }));
+        self.emu.step(now_us, &self.view);
+        // Loss and corruption are drawn once per report the sensor sent, and act on the
+        // next one (the emulator's faults are counted in reports).
+        let sent = self.emu.stats().reports_sent;
+        while self.reports_seen < sent {
+            self.reports_seen += 1;
+            if self.loss > 0.0 && uniform(&mut self.rng) < self.loss {
+                self.emu.inject(Fault::LoseReports { count: 1 }, now_us);
+            }
+            if self.corruption > 0.0 && uniform(&mut self.rng) < self.corruption {
+                self.emu.inject(Fault::CorruptBytes { count: 1 }, now_us);
+            }
+        }
+        while self.host.read_ready().unwrap_or(false) {
+            let n = self.host.read(&mut self.buf).unwrap_or(0);
+            if n == 0 {
+                break;
+            }
+            port.sensor_write(&self.buf[..n]);
+        }
+    }
+
+    fn inject(&mut self, now_us: u64, fault: SensorFault) {
+        match fault {
+            SensorFault::PowerCycle { off_us } => {
+                self.emu.inject(Fault::PowerCycle { off_us }, now_us)
+            }
+            SensorFault::PacketLoss(p) => self.loss = p,
+            SensorFault::PacketCorruption(p) => self.corruption = p,
+            SensorFault::Silent { duration_us } => {
+                self.emu.inject(Fault::Silent { duration_us }, now_us)
+            }
+            SensorFault::Stuck { duration_us } => {
+                self.emu.inject(Fault::Stuck { duration_us }, now_us)
+            }
+        }
+    }
+}
+
+/// Telemetry bytes to observations, through the ground-side stream scanner.
+pub struct TmDecoder {
+    framing: telemetry::Framing,
+}
+
+fn cov3(upper: &[f32]) -> Option<Cov3> {
+    let u = |i: usize| f64::from(upper.get(i).copied().unwrap_or(0.0));
+    let c = [[u(0), u(1), u(2)], [u(1), u(3), u(4)], [u(2), u(4), u(5)]];
+    (u(0) > 0.0 && u(3) > 0.0 && u(5) > 0.0).then_some(c)
+}
+
+fn diag3(d: &[f32]) -> Option<Cov3> {
+    let g = |i: usize| f64::from(d.get(i).copied().unwrap_or(0.0));
+    (g(0) > 0.0).then_some([[g(0), 0.0, 0.0], [0.0, g(1), 0.0], [0.0, 0.0, g(2)]])
+}
+
+fn f64x3(v: [f32; 3]) -> [f64; 3] {
+    [f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]
+}
+
+/// The report's event kind for a telemetry event code (`fsw_core::events`).
+pub fn event_kind(code: u16, arg: u32) -> EventKind {
+    use fsw_core::events::{DRIVER_BASE, HEALTH_BASE};
+    match code {
+        c if c == HEALTH_BASE | 3 || c == DRIVER_BASE | 3 => EventKind::PowerCycleDetected,
+        c if c == HEALTH_BASE | 5 || c == DRIVER_BASE | 4 => EventKind::SensorSilent,
+        c if c == HEALTH_BASE | 6 || c == DRIVER_BASE | 5 => EventKind::SensorRecovered,
+        c if c == HEALTH_BASE | 7 || c == DRIVER_BASE | 7 => EventKind::SensorStuck,
+        c if c == HEALTH_BASE | 9 => EventKind::Saturation,
+        c if c == HEALTH_BASE | 12 => EventKind::BeaconsLost,
+        c if c == HEALTH_BASE | 8 || c == DRIVER_BASE | 6 => EventKind::PacketsRejected,
+        c if c == HEALTH_BASE | 1 => {
+            let to = (arg & 0xFF) as u8;
+            let mode = fsw_core::app::mode_from_code(to)
+                .map_or_else(|| format!("code {to}"), |m| format!("{m:?}"));
+            EventKind::ModeChange { mode }
+        }
+        c if c == telemetry::codes::EventCode::Overrun.code() => EventKind::CycleSlip,
+        code => EventKind::Other { code },
+    }
+}
+
+impl TmDecoder {
+    fn push(
+        &self,
+        msg: &telemetry::TmMessage,
+        out: &mut Vec<Observation>,
+        last_nav: &mut Option<usize>,
+        last_pose: &mut Option<usize>,
+    ) {
+        use telemetry::TmMessage as M;
+        match msg {
+            M::NavSolution(n) => {
+                if n.quality == telemetry::codes::Quality::Invalid.code() {
+                    return;
+                }
+                let q = n.attitude_q.map(f64::from);
+                let mrp = Mrp::from_quaternion(&Quaternion::new(
+                    q[0],
+                    nalgebra::Vector3::new(q[1], q[2], q[3]),
+                ));
+                out.push(Observation::Nav(NavSample {
+                    t_us: n.time_us,
+                    position_m: f64x3(n.position_m),
+                    velocity_m_s: f64x3(n.velocity_mps),
+                    attitude_mrp: [mrp.0.x, mrp.0.y, mrp.0.z],
+                    rate_rad_s: f64x3(n.rate_radps),
+                    position_cov_m2: diag3(&n.cov_diag[0..3]),
+                    velocity_cov_m2_s2: diag3(&n.cov_diag[3..6]),
+                    attitude_cov_rad2: diag3(&n.cov_diag[6..9]),
+                    rate_cov_rad2_s2: diag3(&n.cov_diag[9..12]),
+                }));
+                *last_nav = Some(out.len() - 1);
+            }
+            M::GlsdcStatus(g) => {
+                out.push(Observation::Pose(PoseSample {
+                    t_us: g.time_us,
+                    status: if g.converged == 1 {
+                        PoseStatus::Converged
+                    } else {
+                        PoseStatus::Failed
+                    },
+                    position_m: f64x3(g.position_m),
+                    attitude_mrp: f64x3(g.mrp),
+                    position_cov_m2: None,
+                    attitude_cov_rad2: None,
+                    beacons_used: g.measurements,
+                }));
+                *last_pose = Some(out.len() - 1);
+            }
+            M::NavCovariance(c) => {
+                if let Some(Observation::Nav(n)) = last_nav.and_then(|i| out.get_mut(i)) {
+                    if n.t_us == c.time_us {
+                        n.position_cov_m2 = cov3(&c.filter_blocks[0..6]);
+                        n.velocity_cov_m2_s2 = cov3(&c.filter_blocks[6..12]);
+                        n.attitude_cov_rad2 = cov3(&c.filter_blocks[12..18]);
+                        n.rate_cov_rad2_s2 = cov3(&c.filter_blocks[18..24]);
+                    }
+                }
+                if c.glsdc_valid == 1 {
+                    if let Some(Observation::Pose(p)) = last_pose.and_then(|i| out.get_mut(i)) {
+                        if p.t_us == c.time_us {
+                            p.position_cov_m2 = cov3(&c.glsdc_blocks[0..6]);
+                            p.attitude_cov_rad2 = cov3(&c.glsdc_blocks[6..12]);
+                        }
+                    }
+                }
+                // Accepted and gated fixes both went through the innovation test.
+                if matches!(c.fix_outcome, 2 | 3) && c.nis.is_finite() {
+                    out.push(Observation::Innovation(InnovationSample {
+                        t_us: c.time_us,
+                        nis: f64::from(c.nis),
+                        dof: 6,
+                    }));
+                }
+            }
+            M::Event(e) => {
+                let sensor = (e.arg[0] != fsw_core::events::NO_SENSOR).then_some(e.arg[0] as u8);
+                out.push(Observation::Event(EventSample {
+                    t_us: e.time_us,
+                    sensor,
+                    kind: event_kind(e.code, e.arg[1]),
+                }));
+            }
+            _ => {}
+        }
+    }
+}
+
+impl TelemetryDecoder for TmDecoder {
+    fn decode(&mut self, bytes: &[u8], out: &mut Vec<Observation>) {
+        let (mut last_nav, mut last_pose) = (None, None);
+        let mut i = 0;
+        while i < bytes.len() {
+            let rest = &bytes[i..];
+            let scan = telemetry::scan(self.framing, rest, None, true);
+            let Some(len) = scan.packet_len else {
+                break;
+            };
+            let start = scan.skipped;
+            let packet = &rest[start..start + len];
+            let msg = match self.framing {
+                telemetry::Framing::Ccsds => telemetry::parse_tm(packet).ok().map(|p| p.message),
+                telemetry::Framing::Mavlink => {
+                    telemetry::parse_frame(packet).ok().map(|f| f.message)
+                }
+            };
+            if let Some(m) = msg {
+                self.push(&m, out, &mut last_nav, &mut last_pose);
+            }
+            i += start + len;
+        }
+    }
+}
+
+impl SilBackend for FswBackend {
+    type Flight = FswFlight;
+    type Sensor = EmuSensor;
+    type Decoder = TmDecoder;
+
+    fn flight(&self, setup: &FlightSetup, framing: Framing) -> Result<FswFlight, SilError> {
+        let mut cfg = app_config(setup, framing)?;
+        if let Some(t) = self.tweak {
+            t(&mut cfg);
+        }
+        let app = fsw_core::App::new(cfg, &self.app_tables)
+            .map_err(|e| SilError::Setup(format!("app boot: {e:?}")))?;
+        Ok(FswFlight {
+            app,
+            commands: TimedCommands {
+                queue: self.telecommands.iter().cloned().collect(),
+                now: 0,
+            },
+        })
+    }
+
+    fn sensor(&self, setup: &SensorSetup, seed: u64) -> Result<EmuSensor, SilError> {
+        let mut cfg = EmulatorConfig::appendix_b(seed);
+        if let Some(u) = self.sensor_units.get(usize::from(setup.id)) {
+            cfg.calibration = *u;
+        }
+        cfg.noise_scale = noise_sigma_scale(setup.noise);
+        cfg.division = match setup.division {
+            Division::Time => northstar_emulator::Division::TimeDivision,
+            Division::Frequency => northstar_emulator::Division::FrequencyDivision {
+                inflation: setup.frequency_division_inflation.max(1.0),
+                correlation: 0.5,
+            },
+        };
+        let emu = Emulator::new(cfg).map_err(|e| SilError::Setup(format!("emulator: {e:?}")))?;
+        let host = emu.host_port();
+        Ok(EmuSensor {
+            emu,
+            host,
+            view: Vec::with_capacity(8),
+            buf: vec![0u8; 1024],
+            loss: 0.0,
+            corruption: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_F00D),
+            reports_seen: 0,
+        })
+    }
+
+    fn decoder(&self, framing: Framing) -> TmDecoder {
+        TmDecoder {
+            framing: match framing {
+                Framing::Ccsds => telemetry::Framing::Ccsds,
+                Framing::Mavlink => telemetry::Framing::Mavlink,
+            },
+        }
+    }
+}
