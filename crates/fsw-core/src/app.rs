@@ -666,7 +666,11 @@ impl App {
             let fb = FeedbackConfig {
                 // Warm: correct from the prediction (the online calibration of section VI.B);
                 // cold: iterate the feedback from the first solution.
-                passes: if warm { 0 } else { n.feedback_passes },
+                passes: if warm {
+                    n.warm_feedback_passes
+                } else {
+                    n.feedback_passes
+                },
                 correct_from_initial: warm && n.feedback_passes > 0,
                 relaxation: n.feedback_relaxation,
                 led: n.led_axis_target.map_or(LedAxis::TowardSensor, |a| {

@@ -106,8 +106,12 @@ pub struct NavTuning {
     pub max_report_age_us: u64,
     /// GLSDC solver settings.
     pub solver: glsdc::SolverConfig,
-    /// Near-field feedback passes per pose (section V.D, eq 6.15); 0 disables it.
+    /// Near-field feedback passes after a cold GLSDC solve (section V.D, eq 6.15); 0
+    /// disables the feedback entirely.
     pub feedback_passes: u8,
+    /// Feedback passes after a warm solve, whose first pass is already corrected from the
+    /// filter's prediction (the online calibration of section VI.B).
+    pub warm_feedback_passes: u8,
     /// Relaxation of the near-field corrections between epochs, (0, 1].
     pub feedback_relaxation: f64,
     /// Cold-start position guess, chaser frame, metres (the case study's [0.1 0.1 0.1] in).
@@ -125,7 +129,8 @@ impl Default for NavTuning {
             division: BeaconDivision::Time,
             max_report_age_us: 400_000,
             solver: glsdc::SolverConfig::default(),
-            feedback_passes: 1,
+            feedback_passes: 3,
+            warm_feedback_passes: 0,
             feedback_relaxation: 0.6,
             cold_start_position_m: [0.00254; 3],
             led_axis_target: None,
@@ -207,6 +212,63 @@ impl SensorSetup {
 }
 
 impl AppConfig {
+    /// The case-study configuration of section VI.B (eqs 6.10-6.14): two sensors at
+    /// `X_d = [+-5 0 0]` in with `A_d = I`, the five-beacon cross on the frequencies of
+    /// Table XII, 50 Hz base tick, 5 Hz navigation, 1 Hz housekeeping, Table XIV noise.
+    pub fn case_study() -> Self {
+        use nav_types::units::inches_to_metres as m;
+        let ids: [u8; 5] = [0, 1, 2, 3, 4];
+        let freqs: Vec<FrequencyId, MAX_BEACONS> =
+            ids.iter().filter_map(|&i| FrequencyId::new(i)).collect();
+        let beacon_in = [
+            [0.0, 0.0, -5.0],
+            [-2.5, 0.0, 0.0],
+            [2.5, 0.0, 0.0],
+            [0.0, 2.5, 0.0],
+            [0.0, -2.5, 0.0],
+        ];
+        let beacons = freqs
+            .iter()
+            .zip(beacon_in)
+            .map(|(f, p)| BeaconSetup {
+                frequency: *f,
+                position_m: [m(p[0]), m(p[1]), m(p[2])],
+            })
+            .collect();
+        let mut sensors = Vec::new();
+        for (unit_id, x_in) in [(0u32, 5.0), (1, -5.0)] {
+            if let Ok(driver) = SensorConfig::flight(&freqs) {
+                let _ = sensors.push(SensorSetup {
+                    unit_id,
+                    position_m: [m(x_in), 0.0, 0.0],
+                    attitude_chaser_to_sensor: [1.0, 0.0, 0.0, 0.0],
+                    driver,
+                });
+            }
+        }
+        let rates = RateGroupConfig::default();
+        let rates = RateGroupConfig {
+            nav_divisor: 10,
+            ..rates
+        };
+        Self {
+            rates,
+            sensors,
+            beacons,
+            nav: NavTuning {
+                led_axis_target: Some([0.0, 0.0, -1.0]),
+                ..NavTuning::default()
+            },
+            filter: nav_filter::FilterConfig {
+                step_us: rates.nav_period_us(),
+                mean_motion_rad_s: 0.0,
+                ..nav_filter::FilterConfig::default()
+            },
+            health: health::HealthConfig::default(),
+            telemetry: TelemetryPlan::default(),
+        }
+    }
+
     /// Checks every part; the first problem found is returned.
     pub fn validate(&self) -> Result<(), AppConfigError> {
         self.rates.validate().map_err(AppConfigError::Rates)?;

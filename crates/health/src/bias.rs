@@ -25,7 +25,8 @@
 //!
 //! Choices where the seed is silent (see `docs/health.md`): a detection is treated like an
 //! undetected restart (prior reset to eq 5.9, since the dissertation ties the shift to power
-//! cycles); the sensor is treated as freshly started at boot (`arm_at_boot`).
+//! cycles); with `arm_at_boot` the sensor is also treated as freshly started at boot (off by
+//! default: see `docs/health.md`, "Arming at boot").
 
 use crate::config::{check_positive, check_range, ConfigError};
 use crate::input::Residual;
@@ -54,7 +55,8 @@ pub struct BiasConfig {
     pub min_residuals: u8,
     /// Residuals of the OTHER sensors needed for the shift to be observable. Default 3.
     pub min_other_beacons: u8,
-    /// Treat boot as a restart (the startup offset of section V.A.2 is unknown). Default true.
+    /// Treat boot as a restart (the startup offset of section V.A.2 is unknown). Default
+    /// false: the calibration table's own start-up is the reference (see `docs/health.md`).
     pub arm_at_boot: bool,
 }
 
@@ -69,7 +71,7 @@ impl Default for BiasConfig {
             drift_raw_per_sqrt_s: 0.2,
             min_residuals: 2,
             min_other_beacons: 3,
-            arm_at_boot: true,
+            arm_at_boot: false,
         }
     }
 }

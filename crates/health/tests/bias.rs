@@ -262,7 +262,11 @@ fn partial_absorption_gain_still_converges_to_the_shift() {
 
 #[test]
 fn non_finite_and_bad_sigma_residuals_are_discarded() {
-    let mut det = PowerCycleDetector::new(BiasConfig::default()).unwrap();
+    let mut det = PowerCycleDetector::new(BiasConfig {
+        arm_at_boot: true,
+        ..BiasConfig::default()
+    })
+    .unwrap();
     let f = FrequencyId::new(0).unwrap();
     let bad = [
         Residual {

@@ -33,7 +33,7 @@ impl World {
     fn new(seed: u64) -> Self {
         Self {
             rng: Normal::new(seed),
-            monitor: HealthMonitor::new(HealthConfig::default()).unwrap(),
+            monitor: HealthMonitor::new(armed_at_boot()).unwrap(),
             bias: [[0.0; 2]; 2],
             applied: [[0.0; 2]; 2],
             light: [5000.0; 2],
@@ -224,7 +224,7 @@ fn single_sensor_in_view_flags_unobservable_bias() {
 
 #[test]
 fn non_finite_residual_is_flagged_and_never_put_out() {
-    let mut mon = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let mut mon = HealthMonitor::new(armed_at_boot()).unwrap();
     let bad = [Residual {
         frequency: FrequencyId::new(0).unwrap(),
         dx_raw: f64::NAN,
@@ -287,7 +287,7 @@ fn non_finite_residual_is_flagged_and_never_put_out() {
 
 #[test]
 fn unknown_and_duplicate_sensor_ids_are_rejected() {
-    let mut mon = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let mut mon = HealthMonitor::new(armed_at_boot()).unwrap();
     let c = |id| SensorCycle {
         sensor: SensorId(id),
         events: DriverEvents::default(),
@@ -406,7 +406,7 @@ fn config_validation() {
 #[test]
 fn garbage_input_never_panics_and_never_puts_out_non_finite() {
     let mut rng = Normal::new(77);
-    let mut mon = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let mut mon = HealthMonitor::new(armed_at_boot()).unwrap();
     let pick = |rng: &mut Normal| -> f64 {
         match (rng.uniform() * 8.0) as u32 {
             0 => f64::NAN,
@@ -517,4 +517,12 @@ fn garbage_input_never_panics_and_never_puts_out_non_finite() {
             assert!(p.measured_ref_raw.is_finite());
         }
     }
+}
+
+/// The health configuration with the bias estimator armed at boot (the start-up shift
+/// unknown), which these scripted-residual tests exercise.
+fn armed_at_boot() -> HealthConfig {
+    let mut c = HealthConfig::default();
+    c.bias.arm_at_boot = true;
+    c
 }

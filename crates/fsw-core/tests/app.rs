@@ -1,0 +1,380 @@
+//! The application core against its contract: configuration validation, telecommands
+//! (every one acked or nacked, a rejected one changes nothing, the calibration upload is
+//! atomic), a cycle with no input only propagates, and determinism with emulated sensors.
+
+use fsw_core::app::{mode_from_code, SensorPort};
+use fsw_core::hal::{MonotonicClock, NoChaserRate, NoWatchdog, TelecommandSource, TelemetrySink};
+use fsw_core::{App, AppConfig, AppConfigError, Io};
+use nav_types::FrequencyId;
+use northstar_emulator::pipe::PipeEnd;
+use northstar_emulator::{BeaconInView, Emulator, EmulatorConfig};
+use northstar_model::{table_file, LedEmitter, UnitCalibration};
+use std::collections::VecDeque;
+use telemetry::{encode_tc, Telecommand, TmMessage};
+
+struct Clock(u64);
+impl MonotonicClock for Clock {
+    fn now_us(&self) -> u64 {
+        self.0
+    }
+}
+
+#[derive(Default)]
+struct Capture(Vec<Vec<u8>>);
+impl TelemetrySink for Capture {
+    fn send(&mut self, p: &[u8]) -> bool {
+        self.0.push(p.to_vec());
+        true
+    }
+}
+
+#[derive(Default)]
+struct Commands(VecDeque<Vec<u8>>);
+impl TelecommandSource for Commands {
+    fn poll(&mut self, buf: &mut [u8]) -> Option<usize> {
+        let p = self.0.pop_front()?;
+        buf[..p.len()].copy_from_slice(&p);
+        Some(p.len())
+    }
+}
+
+/// A link with nothing on the other end.
+struct DeadPort;
+impl embedded_io::ErrorType for DeadPort {
+    type Error = core::convert::Infallible;
+}
+impl embedded_io::Read for DeadPort {
+    fn read(&mut self, _: &mut [u8]) -> Result<usize, Self::Error> {
+        Ok(0)
+    }
+}
+impl embedded_io::ReadReady for DeadPort {
+    fn read_ready(&mut self) -> Result<bool, Self::Error> {
+        Ok(false)
+    }
+}
+impl embedded_io::Write for DeadPort {
+    fn write(&mut self, b: &[u8]) -> Result<usize, Self::Error> {
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+impl SensorPort for DeadPort {
+    fn set_baud(&mut self, _: u32) {}
+}
+
+/// The app's end of an emulator's pipe.
+struct EmuPort(PipeEnd);
+impl embedded_io::ErrorType for EmuPort {
+    type Error = core::convert::Infallible;
+}
+impl embedded_io::Read for EmuPort {
+    fn read(&mut self, b: &mut [u8]) -> Result<usize, Self::Error> {
+        self.0.read(b)
+    }
+}
+impl embedded_io::ReadReady for EmuPort {
+    fn read_ready(&mut self) -> Result<bool, Self::Error> {
+        self.0.read_ready()
+    }
+}
+impl embedded_io::Write for EmuPort {
+    fn write(&mut self, b: &[u8]) -> Result<usize, Self::Error> {
+        self.0.write(b)
+    }
+    fn flush(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+impl SensorPort for EmuPort {
+    fn set_baud(&mut self, baud: u32) {
+        self.0.set_baud(baud);
+    }
+}
+
+fn messages(packets: &[Vec<u8>]) -> Vec<TmMessage> {
+    packets
+        .iter()
+        .map(|p| {
+            telemetry::parse_tm(p)
+                .expect("every packet the app sends verifies")
+                .message
+        })
+        .collect()
+}
+
+fn acks(msgs: &[TmMessage]) -> Vec<(u8, u8, u8)> {
+    msgs.iter()
+        .filter_map(|m| match m {
+            TmMessage::CommandAck(a) => Some((a.command, a.status, a.reason)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn tc(cmd: &Telecommand, seq: u16) -> Vec<u8> {
+    let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
+    let n = encode_tc(cmd, telemetry::DEFAULT_TC_APID, seq, &mut buf).unwrap();
+    buf[..n].to_vec()
+}
+
+/// Ticks a dead-link app at 50 Hz from `t0`, delivering `cmds` one per tick.
+fn run_dead(app: &mut App, t0: u64, ticks: u64, cmds: Vec<Vec<u8>>) -> Vec<TmMessage> {
+    let mut ports = [DeadPort, DeadPort];
+    let mut sink = Capture::default();
+    let mut commands = Commands::default();
+    for k in 0..ticks {
+        if let Some(c) = cmds.get(k as usize) {
+            commands.0.push_back(c.clone());
+        }
+        let mut io = Io {
+            ports: &mut ports,
+            telemetry: &mut sink,
+            commands: &mut commands,
+            gyro: &mut NoChaserRate,
+            watchdog: &mut NoWatchdog,
+        };
+        app.tick(&Clock(t0 + k * 20_000), &mut io);
+    }
+    messages(&sink.0)
+}
+
+#[test]
+fn case_study_configuration_is_valid_and_bad_parts_are_named() {
+    let good = AppConfig::case_study();
+    assert_eq!(good.validate(), Ok(()));
+    let mut c = good.clone();
+    c.filter.step_us = 123;
+    assert_eq!(c.validate(), Err(AppConfigError::FilterStep));
+    let mut c = good.clone();
+    c.sensors[0].attitude_chaser_to_sensor = [2.0, 0.0, 0.0, 0.0];
+    assert_eq!(c.validate(), Err(AppConfigError::Mount { index: 0 }));
+    let mut c = good.clone();
+    c.beacons[1].frequency = c.beacons[0].frequency;
+    assert_eq!(c.validate(), Err(AppConfigError::Beacons));
+    let mut c = good.clone();
+    c.nav.noise_sigma_scale = f64::NAN;
+    assert_eq!(c.validate(), Err(AppConfigError::Nav("noise_sigma_scale")));
+    let mut c = good.clone();
+    c.health.sensor_count = 1;
+    assert_eq!(c.validate(), Err(AppConfigError::HealthSensorCount));
+    let mut c = good.clone();
+    c.sensors[1].driver.beacons[0] = FrequencyId::new(30).unwrap();
+    assert!(matches!(
+        c.validate(),
+        Err(AppConfigError::UnknownBeacon { sensor: 1, .. })
+    ));
+    let mut c = good;
+    c.rates.nav_divisor = 0;
+    assert!(matches!(c.validate(), Err(AppConfigError::Rates(_))));
+}
+
+#[test]
+fn mode_codes_on_the_wire_match_the_mode_machine() {
+    for code in 0..=5u8 {
+        let mode = mode_from_code(code).unwrap();
+        assert_eq!(mode.code(), code);
+        let wire = telemetry::codes::Mode::from_code(code).unwrap();
+        assert_eq!(format!("{mode:?}"), wire.name());
+    }
+    assert_eq!(mode_from_code(6), None);
+}
+
+#[test]
+fn a_cycle_with_no_input_only_propagates() {
+    let mut app = App::new(AppConfig::case_study(), &[]).unwrap();
+    let msgs = run_dead(&mut app, 1_000_000, 150, vec![]);
+    // 3 s: no report, so no GLSDC, no raw measurements, no fix; the filter stays
+    // uninitialised; navigation solutions (flagged invalid) and housekeeping still go down.
+    assert!(msgs
+        .iter()
+        .all(|m| !matches!(m, TmMessage::GlsdcStatus(_) | TmMessage::RawMeasurements(_))));
+    let navs: Vec<_> = msgs
+        .iter()
+        .filter_map(|m| {
+            if let TmMessage::NavSolution(n) = m {
+                Some(*n)
+            } else {
+                None
+            }
+        })
+        .collect();
+    assert_eq!(navs.len(), 15, "5 Hz for 3 s");
+    assert!(navs
+        .iter()
+        .all(|n| n.quality == telemetry::codes::Quality::Invalid.code()));
+    assert_eq!(app.filter_output().counters.accepted, 0);
+    assert_eq!(
+        msgs.iter()
+            .filter(|m| matches!(m, TmMessage::Housekeeping(_)))
+            .count(),
+        3
+    );
+    assert!(!app.snapshot().solved);
+}
+
+#[test]
+fn every_telecommand_is_acked_and_rejected_ones_change_nothing() {
+    use telemetry::tc::*;
+    let mut app = App::new(AppConfig::case_study(), &[]).unwrap();
+    let mut bad_crc = tc(&Telecommand::Noop(Noop {}), 2);
+    let last = bad_crc.len() - 1;
+    bad_crc[last] ^= 0x01;
+    let mut wrong_apid_buf = [0u8; telemetry::MAX_PACKET_LEN];
+    let n = encode_tc(&Telecommand::Noop(Noop {}), 0x081, 3, &mut wrong_apid_buf).unwrap();
+    let before = app.config().telemetry;
+    let cmds = vec![
+        tc(&Telecommand::Noop(Noop {}), 1),
+        bad_crc,
+        wrong_apid_buf[..n].to_vec(),
+        tc(
+            &Telecommand::SetSensitivity(SetSensitivity {
+                sensor: 3,
+                level: 2,
+            }),
+            4,
+        ),
+        tc(
+            &Telecommand::SetTelemetryRate(SetTelemetryRate {
+                apid: 0x1FF,
+                period_cycles: 2,
+            }),
+            5,
+        ),
+        tc(&Telecommand::CalUploadCommit(CalUploadCommit {}), 6),
+        tc(&Telecommand::SetMode(SetMode { mode: 9 }), 7),
+    ];
+    let msgs = run_dead(&mut app, 0, 20, cmds);
+    let a = acks(&msgs);
+    let nack = |r: NackReason| r.code();
+    assert_eq!(
+        a,
+        vec![
+            (0x01, 0, 0),
+            (0x01, 1, nack(NackReason::BadCrc)),
+            (0x01, 1, nack(NackReason::WrongApid)),
+            (0x02, 1, nack(NackReason::BadArgument)),
+            (0x04, 1, nack(NackReason::BadArgument)),
+            (0x09, 1, nack(NackReason::BadState)),
+            (0x06, 1, nack(NackReason::BadArgument)),
+        ]
+    );
+    assert_eq!(app.config().telemetry, before);
+    let l = app.link_counters();
+    assert_eq!((l.tc_accepted, l.tc_rejected), (1, 6));
+}
+
+fn upload(table: &[u8], corrupt_chunk: Option<usize>, seq0: u16) -> Vec<Vec<u8>> {
+    let (begin, chunks) = telemetry::calibration::upload_chunks(table);
+    let mut out = vec![tc(&Telecommand::CalUploadBegin(begin), seq0)];
+    for (i, mut c) in chunks.enumerate() {
+        if corrupt_chunk == Some(i) {
+            c.data[3] ^= 0x40;
+        }
+        out.push(tc(&Telecommand::CalUploadChunk(c), seq0 + 1 + i as u16));
+    }
+    out.push(tc(
+        &Telecommand::CalUploadCommit(telemetry::tc::CalUploadCommit {}),
+        seq0 + 100,
+    ));
+    out
+}
+
+#[test]
+fn calibration_upload_is_atomic() {
+    let mut app = App::new(AppConfig::case_study(), &[]).unwrap();
+    let mut unit = UnitCalibration::appendix_b();
+    unit.tables[0].o = 0.95;
+    let mut buf = [0u8; table_file::MAX_FILE_LEN];
+    let n = table_file::encode(&table_file::UnitTableFile::unfitted(1, unit), &mut buf).unwrap();
+    let file = buf[..n].to_vec();
+
+    // A chunk corrupted in transit: the whole-table CRC fails at commit; nothing changes.
+    let msgs = run_dead(&mut app, 0, 20, upload(&file, Some(1), 10));
+    let a = acks(&msgs);
+    assert_eq!(
+        a.last(),
+        Some(&(0x09, 1, telemetry::NackReason::TableCrc.code()))
+    );
+    assert_eq!(app.calibration(1), Some(&UnitCalibration::appendix_b()));
+
+    // A valid table for another unit id: parsed, but applied to no sensor.
+    let mut other = [0u8; table_file::MAX_FILE_LEN];
+    let m = table_file::encode(&table_file::UnitTableFile::unfitted(77, unit), &mut other).unwrap();
+    let msgs = run_dead(&mut app, 1_000_000, 20, upload(&other[..m], None, 200));
+    assert_eq!(
+        acks(&msgs).last(),
+        Some(&(0x09, 1, telemetry::NackReason::TableRejected.code()))
+    );
+    assert_eq!(app.calibration(1), Some(&UnitCalibration::appendix_b()));
+
+    // The good upload replaces sensor 1's table only, and says so.
+    let msgs = run_dead(&mut app, 2_000_000, 20, upload(&file, None, 300));
+    let a = acks(&msgs);
+    assert!(a.iter().all(|x| x.1 == 0), "{a:?}");
+    assert_eq!(app.calibration(1), Some(&unit));
+    assert_eq!(app.calibration(0), Some(&UnitCalibration::appendix_b()));
+    assert!(msgs.iter().any(|m| matches!(m, TmMessage::Event(e)
+        if e.code == telemetry::codes::EventCode::CalibrationApplied.code() && e.arg == [1, 1])));
+    assert_eq!(app.link_counters().tables_applied, 1);
+}
+
+/// Two sensors on emulators at the case-study geometry (target at 10 in), run for `s`.
+fn run_emulated(seconds: u64, seed: u64) -> (Vec<u8>, App) {
+    let cfg = AppConfig::case_study();
+    let mut app = App::new(cfg.clone(), &[]).unwrap();
+    let mut emus: Vec<Emulator> = (0..2)
+        .map(|i| Emulator::new(EmulatorConfig::appendix_b(seed + i)).unwrap())
+        .collect();
+    let mut ports: Vec<EmuPort> = emus.iter().map(|e| EmuPort(e.host_port())).collect();
+    let target_m = nalgebra::Vector3::new(0.0, 0.0, 0.254);
+    let views: Vec<Vec<BeaconInView>> = cfg
+        .sensors
+        .iter()
+        .map(|s| {
+            cfg.beacons
+                .iter()
+                .map(|b| BeaconInView {
+                    frequency: b.frequency,
+                    position_n_m: target_m + nalgebra::Vector3::from(b.position_m)
+                        - nalgebra::Vector3::from(s.position_m),
+                    led: LedEmitter::facing_sensor(0.7),
+                })
+                .collect()
+        })
+        .collect();
+    let mut sink = Capture::default();
+    for k in 0..seconds * 50 {
+        let now = k * 20_000;
+        for (e, v) in emus.iter_mut().zip(&views) {
+            e.step(now, v);
+        }
+        let mut io = Io {
+            ports: &mut ports,
+            telemetry: &mut sink,
+            commands: &mut Commands::default(),
+            gyro: &mut NoChaserRate,
+            watchdog: &mut NoWatchdog,
+        };
+        app.tick(&Clock(now), &mut io);
+    }
+    (sink.0.concat(), app)
+}
+
+#[test]
+fn same_inputs_give_identical_telemetry_and_the_pose_is_right() {
+    let (a, app) = run_emulated(12, 7);
+    let (b, _) = run_emulated(12, 7);
+    assert!(!a.is_empty());
+    assert_eq!(a, b, "same scenario and seed, same bytes");
+    let (c, _) = run_emulated(12, 8);
+    assert_ne!(a, c, "another seed draws other noise");
+    // The sensors were configured, the mode reached Track and the pose is right.
+    assert_eq!(app.mode(), health::Mode::Track);
+    let out = app.filter_output();
+    let err = (out.position_m - nalgebra::Vector3::new(0.0, 0.0, 0.254)).norm();
+    assert!(err < 1e-3, "position error {err} m");
+    assert!(out.counters.accepted > 20);
+}
