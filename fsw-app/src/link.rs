@@ -26,9 +26,11 @@ impl TelemetryOut {
     /// Opens `udp://HOST:PORT` or a file path.
     pub fn open(target: &str) -> Result<Self, String> {
         if target.starts_with("udp://") {
-            let to = parse_udp_url(target).ok_or_else(|| {
-                format!("bad telemetry address '{target}' (want udp://HOST:PORT)")
-            })?;
+            let to = parse_udp_url(target)
+                .filter(|a| a.port() != 0 && !a.ip().is_unspecified())
+                .ok_or_else(|| {
+                    format!("bad telemetry address '{target}' (want udp://IP:PORT, port not 0)")
+                })?;
             let bind: SocketAddr = if to.is_ipv4() {
                 "0.0.0.0:0".parse().expect("literal address")
             } else {
@@ -84,7 +86,7 @@ impl UdpCommands {
             .map_err(|e| format!("cannot make {addr} non-blocking: {e}"))?;
         Ok(Self {
             socket,
-            allowed_source,
+            allowed_source: allowed_source.to_canonical(),
             rejected_source: 0,
         })
     }
@@ -99,8 +101,17 @@ impl fsw_core::hal::TelecommandSource for UdpCommands {
     fn poll(&mut self, buf: &mut [u8]) -> Option<usize> {
         loop {
             match self.socket.recv_from(buf) {
-                Ok((n, from)) if from.ip() == self.allowed_source => return Some(n),
-                Ok(_) => self.rejected_source += 1,
+                // An IPv6 socket reports IPv4 peers as mapped addresses.
+                Ok((n, from)) if from.ip().to_canonical() == self.allowed_source => return Some(n),
+                Ok((_, from)) => {
+                    if self.rejected_source == 0 {
+                        eprintln!(
+                            "fsw-app: telecommand datagram from {from} dropped (only {} may command; further ones are counted)",
+                            self.allowed_source
+                        );
+                    }
+                    self.rejected_source += 1;
+                }
                 Err(_) => return None,
             }
         }
@@ -121,6 +132,12 @@ mod tests {
         assert_eq!(parse_udp_url("tcp://127.0.0.1:5000"), None);
         assert_eq!(parse_udp_url("udp://localhost"), None);
         assert!(TelemetryOut::open("udp://nonsense").is_err());
+        assert!(TelemetryOut::open("udp://127.0.0.1:0").is_err());
+        assert!(TelemetryOut::open("udp://0.0.0.0:5000").is_err());
+        let err = TelemetryOut::open("/nonexistent-dir-relnav/tm.bin")
+            .err()
+            .unwrap();
+        assert!(err.contains("cannot create telemetry file"), "{err}");
     }
 
     #[test]

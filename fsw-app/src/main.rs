@@ -7,14 +7,16 @@
 use std::process::ExitCode;
 
 mod link;
+mod run_cmd;
 mod serial;
 mod sil_cmd;
 
 fn usage() -> String {
     format!(
         "fsw-app: Northstar relative-navigation flight application (host)\n\n\
-         usage:\n  fsw-app                 run the built-in SIL case study\n  {}\n",
-        sil_cmd::USAGE
+         usage:\n  fsw-app                 run the built-in SIL case study\n  {}\n  {}\n",
+        sil_cmd::USAGE,
+        run_cmd::USAGE
     )
 }
 
@@ -27,6 +29,7 @@ fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
         Some("sil") => sil_cmd::run(&args[1..]),
+        Some("run") => run_cmd::run(&args[1..]),
         Some(other) => Err(format!("unknown command '{other}'\n\n{}", usage())),
     };
     match result {

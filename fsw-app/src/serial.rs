@@ -36,6 +36,7 @@ impl embedded_io::Error for TtyError {
 pub struct TtyPort {
     file: File,
     path: String,
+    baud_errors: u32,
 }
 
 /// The termios speed for a baud rate of Table XI (1200-115200).
@@ -65,6 +66,7 @@ impl TtyPort {
         let mut port = Self {
             file,
             path: path.to_string(),
+            baud_errors: 0,
         };
         port.configure(baud)?;
         Ok(port)
@@ -83,9 +85,57 @@ impl TtyPort {
         Ok(())
     }
 
+    /// Changes only the line speed, keeping raw mode (the driver's baud switches).
+    ///
+    /// Applied at once (`TCSANOW`): the driver switches only after the sensor has acked the
+    /// command at the old rate, so nothing it wrote is still waiting in the output queue;
+    /// waiting for the queue to drain (`TCSADRAIN`) could block the cycle forever on a
+    /// pseudo-terminal nobody reads.
+    pub fn set_speed(&mut self, baud: u32) -> Result<(), String> {
+        let speed = baud_rate(baud)
+            .ok_or_else(|| format!("{}: unsupported baud rate {baud}", self.path))?;
+        let mut t = termios::tcgetattr(self.file.as_fd())
+            .map_err(|e| format!("{}: not a terminal ({e})", self.path))?;
+        termios::cfsetspeed(&mut t, speed).map_err(|e| format!("{}: {e}", self.path))?;
+        termios::tcsetattr(self.file.as_fd(), SetArg::TCSANOW, &t)
+            .map_err(|e| format!("{}: {e}", self.path))
+    }
+
+    /// The line speed in force, as read back from the terminal.
+    pub fn speed(&self) -> Option<u32> {
+        let t = termios::tcgetattr(self.file.as_fd()).ok()?;
+        speed_baud(termios::cfgetospeed(&t))
+    }
+
     /// The device path.
     pub fn path(&self) -> &str {
         &self.path
+    }
+
+    /// Baud switches that the terminal refused (each also reported once on stderr).
+    pub fn baud_errors(&self) -> u32 {
+        self.baud_errors
+    }
+}
+
+/// The baud rate of a termios speed of Table XI, if it is one.
+pub fn speed_baud(speed: BaudRate) -> Option<u32> {
+    [1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200]
+        .into_iter()
+        .find(|&b| baud_rate(b) == Some(speed))
+}
+
+impl fsw_core::SensorPort for TtyPort {
+    /// Reconfigures the terminal's speed. The trait cannot fail, so a refusal is counted
+    /// and reported on stderr (once per device); the driver then sees a dead link, probes
+    /// again and reports the failure in its counters.
+    fn set_baud(&mut self, baud: u32) {
+        if let Err(e) = self.set_speed(baud) {
+            if self.baud_errors == 0 {
+                eprintln!("fsw-app: {e}");
+            }
+            self.baud_errors = self.baud_errors.saturating_add(1);
+        }
     }
 }
 
@@ -167,6 +217,37 @@ mod tests {
         master.read_exact(&mut back).unwrap();
         assert_eq!(back, [1, 2, 3]);
         assert!(port.configure(1234).is_err());
+    }
+
+    #[test]
+    fn set_baud_changes_the_speed_and_keeps_raw_mode() {
+        use fsw_core::SensorPort as _;
+        let pty = nix::pty::openpty(None, None).expect("openpty");
+        let name = nix::unistd::ttyname(pty.slave.as_fd()).expect("ttyname");
+        let mut port = TtyPort::open(name.to_str().unwrap(), 1200).expect("open");
+        assert_eq!(port.speed(), Some(1200));
+        port.set_baud(115_200);
+        assert_eq!(port.speed(), Some(115_200));
+        assert_eq!(port.baud_errors(), 0);
+        // The pty master sees the slave's settings (what the e2e test's bridge relies on).
+        let t = termios::tcgetattr(pty.master.as_fd()).unwrap();
+        assert_eq!(speed_baud(termios::cfgetospeed(&t)), Some(115_200));
+        // Still raw: ^C passes through.
+        let mut master = File::from(pty.master);
+        master.write_all(&[0x03]).unwrap();
+        let mut got = [0u8; 1];
+        let mut n = 0;
+        for _ in 0..1000 {
+            n = port.read(&mut got).unwrap();
+            if n > 0 {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        assert_eq!((n, got[0]), (1, 0x03));
+        port.set_baud(1234);
+        assert_eq!(port.baud_errors(), 1);
+        assert_eq!(port.speed(), Some(115_200));
     }
 
     #[test]

@@ -1,0 +1,602 @@
+//! `fsw-app run ...`: the flight application in real time against serial devices (the
+//! bench), on the same core, drivers and telemetry as the SIL.
+//!
+//! - Sensors: one POSIX terminal per `--sensor` (a USB-UART adapter or a pseudo-terminal),
+//!   raw and non-blocking ([`crate::serial::TtyPort`]); the driver's baud switches reach
+//!   the terminal through `SensorPort::set_baud`.
+//! - Time: a monotonic clock (`Instant` since start, microseconds), the only time the app
+//!   sees. The loop sleeps to absolute deadlines `start + k * base_period`, so ticks do
+//!   not drift; a tick that comes late runs at once, and deadlines already missed are
+//!   skipped (not run in a burst), which the app's budget monitor counts as a slip.
+//! - Telemetry: one UDP datagram per packet to `udp://IP:PORT`, or the packets back to
+//!   back in a file; CCSDS (default) or MAVLink framing.
+//! - Telecommands: CCSDS TC datagrams on `--commands udp://IP:PORT`, accepted only from
+//!   `--allow-commands-from` (the loopback address by default); the app then checks the
+//!   APID and CRC and acks or nacks every packet (rejections are counted in housekeeping
+//!   `tc_rejected`). Datagrams from any other source never reach the app; they are
+//!   counted by the link and reported in the exit summary.
+//! - Configuration: `--config FILE` is a TOML [`fsw_core::AppConfig`], checked field by
+//!   field (an error names the path of the bad field, and unknown keys are refused) and
+//!   then by [`fsw_core::AppConfig::validate`]. Without it the default is the case study of
+//!   section VI.B (SPEC.md 4.1) for the number of sensors given (see [`default_config`]).
+//! - Stop: SIGINT (or `--duration-s`) ends the loop; the app sends a final housekeeping
+//!   packet ([`fsw_core::App::shutdown`]) and a one-line summary goes to stderr; exit 0.
+//!   Any start-up problem is one line on stderr and exit code 1.
+
+use crate::link::{TelemetryOut, UdpCommands};
+use crate::serial::TtyPort;
+use fsw_core::hal::{MonotonicClock, NoChaserRate, NoTelecommands, NoWatchdog, TelecommandSource};
+use fsw_core::{App, AppConfig, AppConfigError, BootError, Io, SensorSetup, TmFraming};
+use nav_types::units::inches_to_metres;
+use nav_types::FrequencyId;
+use std::net::IpAddr;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Usage of the subcommand.
+pub const USAGE: &str = "\
+fsw-app run --sensor PATH [--sensor PATH ...] --telemetry udp://IP:PORT|FILE
+            [--framing ccsds|mavlink] [--commands udp://IP:PORT] [--allow-commands-from IP]
+            [--config FILE] [--duration-s S]
+    runs the app in real time against serial devices (UARTs or pseudo-terminals);
+    SIGINT stops it with a final housekeeping packet
+fsw-app run --print-config [--sensors N]
+    prints the default configuration for N sensors (2) as TOML, a start for --config";
+
+/// The case study's sensor baseline (X_d = [+-5 0 0] in), inches.
+pub const CASE_STUDY_BASELINE_IN: f64 = 10.0;
+
+/// The command line of `fsw-app run`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunArgs {
+    /// Serial devices, in sensor order.
+    pub sensors: Vec<String>,
+    /// `udp://IP:PORT` or a file path.
+    pub telemetry: String,
+    /// Framing override (the configuration's otherwise).
+    pub framing: Option<TmFraming>,
+    /// Telecommand address to bind.
+    pub commands: Option<String>,
+    /// The one source address allowed to command.
+    pub allow_commands_from: Option<IpAddr>,
+    /// Configuration file.
+    pub config: Option<PathBuf>,
+    /// Stop after this long (otherwise at SIGINT).
+    pub duration_s: Option<f64>,
+}
+
+fn value<'a>(args: &'a [String], i: &mut usize, flag: &str) -> Result<&'a str, String> {
+    *i += 1;
+    args.get(*i)
+        .map(String::as_str)
+        .ok_or_else(|| format!("{flag} needs a value"))
+}
+
+fn parse_framing(s: &str) -> Result<TmFraming, String> {
+    match s {
+        "ccsds" => Ok(TmFraming::Ccsds),
+        "mavlink" => Ok(TmFraming::Mavlink),
+        other => Err(format!("--framing takes ccsds or mavlink, not '{other}'")),
+    }
+}
+
+/// Parses the arguments after `run`.
+pub fn parse_args(args: &[String]) -> Result<RunArgs, String> {
+    let mut a = RunArgs {
+        sensors: Vec::new(),
+        telemetry: String::new(),
+        framing: None,
+        commands: None,
+        allow_commands_from: None,
+        config: None,
+        duration_s: None,
+    };
+    let mut telemetry = None;
+    let mut i = 0;
+    while i < args.len() {
+        match args[i].as_str() {
+            "--sensor" => a.sensors.push(value(args, &mut i, "--sensor")?.to_string()),
+            "--telemetry" => telemetry = Some(value(args, &mut i, "--telemetry")?.to_string()),
+            "--framing" => a.framing = Some(parse_framing(value(args, &mut i, "--framing")?)?),
+            "--commands" => a.commands = Some(value(args, &mut i, "--commands")?.to_string()),
+            "--allow-commands-from" => {
+                let v = value(args, &mut i, "--allow-commands-from")?;
+                a.allow_commands_from =
+                    Some(v.parse().map_err(|_| {
+                        format!("--allow-commands-from: '{v}' is not an IP address")
+                    })?);
+            }
+            "--config" => a.config = Some(PathBuf::from(value(args, &mut i, "--config")?)),
+            "--duration-s" => {
+                let v = value(args, &mut i, "--duration-s")?;
+                let d: f64 = v
+                    .parse()
+                    .ok()
+                    .filter(|d: &f64| d.is_finite() && *d > 0.0)
+                    .ok_or_else(|| format!("--duration-s takes a positive number, not '{v}'"))?;
+                a.duration_s = Some(d);
+            }
+            other => return Err(format!("unknown argument '{other}'\n{USAGE}")),
+        }
+        i += 1;
+    }
+    if a.sensors.is_empty() {
+        return Err(format!("at least one --sensor PATH is needed\n{USAGE}"));
+    }
+    a.telemetry = telemetry.ok_or_else(|| format!("--telemetry is needed\n{USAGE}"))?;
+    if a.allow_commands_from.is_some() && a.commands.is_none() {
+        return Err("--allow-commands-from needs --commands".into());
+    }
+    Ok(a)
+}
+
+/// The default configuration for `sensors` sensors: [`AppConfig::case_study`] (section
+/// VI.B, SPEC.md 4.1, in metres: beacons R1..R5 of eqs 6.10-6.14 on the Table XII ids,
+/// Table XI/XII driver settings at 115200 baud, 50 Hz base tick, 5 Hz navigation, 1 Hz
+/// housekeeping, Table XIV noise), with the sensors on the chaser's X axis 10 in apart,
+/// centred on the origin, `A_d` = identity, unit ids 0, 1, ... (two sensors: exactly the
+/// case study's X_d = [+5 0 0] and [-5 0 0] in; one: at the origin), and the framing asked.
+pub fn default_config(sensors: usize, framing: TmFraming) -> Result<AppConfig, String> {
+    if sensors == 0 || sensors > fsw_core::MAX_SENSORS {
+        return Err(format!(
+            "the app takes 1 to {} sensors, not {sensors}",
+            fsw_core::MAX_SENSORS
+        ));
+    }
+    let mut cfg = AppConfig::case_study();
+    let template = cfg
+        .sensors
+        .first()
+        .cloned()
+        .ok_or("the case-study configuration has no sensor")?;
+    cfg.sensors.clear();
+    let centre = (sensors as f64 - 1.0) / 2.0;
+    for k in 0..sensors {
+        let x_in = (centre - k as f64) * CASE_STUDY_BASELINE_IN;
+        let _ = cfg.sensors.push(SensorSetup {
+            unit_id: k as u32,
+            position_m: [inches_to_metres(x_in), 0.0, 0.0],
+            ..template.clone()
+        });
+    }
+    cfg.health.sensor_count = sensors as u8;
+    cfg.telemetry.framing = framing;
+    cfg.validate().map_err(|e| explain_config_error(&e))?;
+    Ok(cfg)
+}
+
+/// A one-line explanation of a configuration the app refuses.
+pub fn explain_config_error(e: &AppConfigError) -> String {
+    match e {
+        AppConfigError::Rates(r) => format!("rates: {r:?}"),
+        AppConfigError::NoSensors => "sensors: none configured".into(),
+        AppConfigError::Sensor { index, error } => format!("sensors[{index}].driver: {error:?}"),
+        AppConfigError::Mount { index } => format!(
+            "sensors[{index}]: position_m not finite or attitude_chaser_to_sensor not a unit quaternion"
+        ),
+        AppConfigError::UnknownBeacon { sensor, frequency } => format!(
+            "sensors[{sensor}].driver.beacons: frequency id {} is not one of the target's beacons",
+            frequency.index()
+        ),
+        AppConfigError::Beacons => {
+            "beacons: fewer than three, a repeated frequency, or a non-finite position".into()
+        }
+        AppConfigError::Nav(field) => format!("nav.{field}: out of range"),
+        AppConfigError::Solver(s) => format!("nav.solver: {s:?}"),
+        AppConfigError::Filter(f) => format!("filter: {f:?}"),
+        AppConfigError::FilterStep => {
+            "filter.step_us: must equal the navigation period (1e6 / base_rate_hz * nav_divisor)"
+                .into()
+        }
+        AppConfigError::Health(h) => format!("health: {h:?}"),
+        AppConfigError::HealthSensorCount => {
+            "health.sensor_count: must equal the number of sensors".into()
+        }
+    }
+}
+
+/// Keys present in `input` that deserialising into the configuration ignored (typos),
+/// found by comparing the input's tables with the parsed configuration written back out.
+fn unknown_keys(input: &toml::Value, parsed: &toml::Value, path: &str, out: &mut Vec<String>) {
+    match (input, parsed) {
+        (toml::Value::Table(a), toml::Value::Table(b)) => {
+            for (k, v) in a {
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                match b.get(k) {
+                    Some(w) => unknown_keys(v, w, &p, out),
+                    None => out.push(p),
+                }
+            }
+        }
+        (toml::Value::Array(a), toml::Value::Array(b)) => {
+            for (i, (v, w)) in a.iter().zip(b).enumerate() {
+                unknown_keys(v, w, &format!("{path}[{i}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Parses a TOML [`AppConfig`] and validates it. `origin` names it in errors.
+pub fn parse_config(text: &str, origin: &str) -> Result<AppConfig, String> {
+    let line_of = |offset: usize| text[..offset.min(text.len())].matches('\n').count() + 1;
+    let de = toml::Deserializer::parse(text).map_err(|e| {
+        let at = e
+            .span()
+            .map_or(String::new(), |s| format!(":{}", line_of(s.start)));
+        format!("{origin}{at}: {}", e.message().trim())
+    })?;
+    let cfg: AppConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let at = inner
+            .span()
+            .map_or(String::new(), |s| format!(" (line {})", line_of(s.start)));
+        format!("{origin}: {path}{at}: {}", inner.message().trim())
+    })?;
+    let input: toml::Value = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+    let back = toml::Value::try_from(&cfg).map_err(|e| format!("{origin}: {e}"))?;
+    let mut unknown = Vec::new();
+    unknown_keys(&input, &back, "", &mut unknown);
+    if !unknown.is_empty() {
+        return Err(format!("{origin}: unknown key(s) {}", unknown.join(", ")));
+    }
+    cfg.validate()
+        .map_err(|e| format!("{origin}: {}", explain_config_error(&e)))?;
+    // `AppConfig::validate` checks the sensors' frequency ids but not the beacons' own.
+    if let Some((i, b)) = cfg
+        .beacons
+        .iter()
+        .enumerate()
+        .find(|(_, b)| FrequencyId::new(b.frequency.index()).is_none())
+    {
+        return Err(format!(
+            "{origin}: beacons[{i}].frequency: {} is not a Table XXV frequency id (0-{})",
+            b.frequency.index(),
+            FrequencyId::COUNT - 1
+        ));
+    }
+    Ok(cfg)
+}
+
+/// The configuration as TOML (what `--print-config` writes).
+pub fn config_to_toml(cfg: &AppConfig) -> Result<String, String> {
+    toml::to_string(cfg).map_err(|e| format!("cannot write the configuration as TOML: {e}"))
+}
+
+fn load_config(args: &RunArgs) -> Result<AppConfig, String> {
+    let mut cfg = match &args.config {
+        Some(path) => {
+            let origin = path.display().to_string();
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("cannot read configuration {origin}: {e}"))?;
+            let cfg = parse_config(&text, &origin)?;
+            if cfg.sensors.len() != args.sensors.len() {
+                return Err(format!(
+                    "{origin}: configures {} sensor(s) but {} --sensor device(s) were given",
+                    cfg.sensors.len(),
+                    args.sensors.len()
+                ));
+            }
+            cfg
+        }
+        None => default_config(args.sensors.len(), TmFraming::Ccsds)?,
+    };
+    if let Some(f) = args.framing {
+        cfg.telemetry.framing = f;
+    }
+    Ok(cfg)
+}
+
+/// The monotonic clock of the host: microseconds since the run started.
+#[derive(Clone, Copy, Debug)]
+pub struct StdClock {
+    start: Instant,
+}
+
+impl StdClock {
+    /// A clock starting now.
+    pub fn new() -> Self {
+        Self {
+            start: Instant::now(),
+        }
+    }
+
+    /// The instant of `us` on this clock.
+    pub fn instant_at(&self, us: u64) -> Instant {
+        self.start + Duration::from_micros(us)
+    }
+}
+
+impl Default for StdClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MonotonicClock for StdClock {
+    fn now_us(&self) -> u64 {
+        u64::try_from(self.start.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+}
+
+/// The next absolute deadline after a tick that was due at `due_us` and ended at `now_us`:
+/// the next grid point `k * period` that is still ahead (missed ones are skipped, never
+/// run back to back; the app counts the gap as a slip).
+pub fn next_deadline_us(due_us: u64, now_us: u64, period_us: u64) -> u64 {
+    let next = due_us.saturating_add(period_us);
+    if next > now_us || period_us == 0 {
+        next
+    } else {
+        // First grid point strictly after now.
+        (now_us / period_us + 1) * period_us
+    }
+}
+
+/// The commands link, or none.
+enum Commands {
+    Udp(UdpCommands),
+    None(NoTelecommands),
+}
+
+impl Commands {
+    fn source(&mut self) -> &mut dyn TelecommandSource {
+        match self {
+            Commands::Udp(u) => u,
+            Commands::None(n) => n,
+        }
+    }
+
+    fn rejected_source(&self) -> u64 {
+        match self {
+            Commands::Udp(u) => u.rejected_source,
+            Commands::None(_) => 0,
+        }
+    }
+}
+
+fn boot_error(e: &BootError) -> String {
+    match e {
+        BootError::Config(c) => format!("configuration: {}", explain_config_error(c)),
+        BootError::Calibration { sensor } => {
+            format!("sensor {sensor}: its calibration table is invalid")
+        }
+        BootError::Geometry => {
+            "configuration: the GLSDC geometry refuses these sensor mounts and beacons".into()
+        }
+    }
+}
+
+/// `fsw-app run`.
+pub fn run(args: &[String]) -> Result<(), String> {
+    if args.first().map(String::as_str) == Some("--print-config") {
+        let n = match args.get(1..) {
+            Some([flag, n]) if flag == "--sensors" => n
+                .parse()
+                .map_err(|_| format!("--sensors takes a whole number, not '{n}'"))?,
+            Some([]) => 2,
+            _ => return Err(format!("unexpected arguments\n{USAGE}")),
+        };
+        print!("{}", config_to_toml(&default_config(n, TmFraming::Ccsds)?)?);
+        return Ok(());
+    }
+    let args = parse_args(args)?;
+    let cfg = load_config(&args)?;
+
+    // Everything outside is opened before the app boots, so a bad device or address is
+    // reported before anything runs.
+    let mut ports = Vec::with_capacity(args.sensors.len());
+    for (path, s) in args.sensors.iter().zip(cfg.sensors.iter()) {
+        ports.push(TtyPort::open(path, s.driver.baud)?);
+    }
+    let mut telemetry = TelemetryOut::open(&args.telemetry)?;
+    let mut commands = match &args.commands {
+        Some(url) => {
+            let allowed = args.allow_commands_from.unwrap_or_else(|| {
+                if crate::link::parse_udp_url(url).is_some_and(|a| a.is_ipv6()) {
+                    IpAddr::from(std::net::Ipv6Addr::LOCALHOST)
+                } else {
+                    IpAddr::from(std::net::Ipv4Addr::LOCALHOST)
+                }
+            });
+            let c = UdpCommands::bind(url, allowed)?;
+            if let Some(a) = c.local_addr() {
+                eprintln!("fsw-app: telecommands on udp://{a}, accepted from {allowed}");
+            }
+            Commands::Udp(c)
+        }
+        None => Commands::None(NoTelecommands),
+    };
+    let period_us = cfg.rates.base_period_us();
+    let mut app = App::new(cfg, &[]).map_err(|e| boot_error(&e))?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
+            .map_err(|e| format!("cannot install the SIGINT handler: {e}"))?;
+    }
+    let clock = StdClock::new();
+    let end_us = args
+        .duration_s
+        .map(|s| (s * 1e6).min(u64::MAX as f64) as u64);
+    eprintln!(
+        "fsw-app: running {} sensor(s), base tick {period_us} us, telemetry to {}",
+        ports.len(),
+        args.telemetry
+    );
+
+    let mut due_us = 0u64;
+    let mut ticks = 0u64;
+    while !stop.load(Ordering::SeqCst) && end_us.is_none_or(|e| due_us < e) {
+        let now = clock.now_us();
+        if now < due_us {
+            std::thread::sleep(clock.instant_at(due_us) - clock.instant_at(now));
+            continue;
+        }
+        let mut io = Io {
+            ports: &mut ports,
+            telemetry: &mut telemetry,
+            commands: commands.source(),
+            gyro: &mut NoChaserRate,
+            watchdog: &mut NoWatchdog,
+        };
+        app.tick(&clock, &mut io);
+        ticks += 1;
+        due_us = next_deadline_us(due_us, clock.now_us(), period_us);
+    }
+
+    let mut io = Io {
+        ports: &mut ports,
+        telemetry: &mut telemetry,
+        commands: commands.source(),
+        gyro: &mut NoChaserRate,
+        watchdog: &mut NoWatchdog,
+    };
+    app.shutdown(clock.now_us(), &mut io);
+    telemetry.flush()?;
+    let l = app.link_counters();
+    let s = app.cycle_stats();
+    let lines: Vec<String> = ports
+        .iter()
+        .map(|p| {
+            let baud = p.speed().map_or("?".to_string(), |b| b.to_string());
+            match p.baud_errors() {
+                0 => format!("{} at {baud} baud", p.path()),
+                n => format!("{} at {baud} baud ({n} refused baud changes)", p.path()),
+            }
+        })
+        .collect();
+    eprintln!(
+        "fsw-app: stopped after {ticks} ticks: mode {:?}, tm sent {} dropped {}, tc accepted {} rejected {}, \
+         datagrams from other sources {}, max cycle {} us, overruns {}, slips {}; {}",
+        app.mode(),
+        l.tm_sent,
+        l.tm_dropped,
+        l.tc_accepted,
+        l.tc_rejected,
+        commands.rejected_source(),
+        s.max_us,
+        s.overruns,
+        s.slips,
+        lines.join(", ")
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+
+    #[test]
+    fn arguments_parse_and_bad_ones_are_refused() {
+        let a = parse_args(&args(
+            "--sensor /dev/a --sensor /dev/b --telemetry udp://127.0.0.1:5000 --framing mavlink \
+             --commands udp://127.0.0.1:5001 --allow-commands-from 127.0.0.2 --duration-s 2.5",
+        ))
+        .unwrap();
+        assert_eq!(a.sensors, vec!["/dev/a", "/dev/b"]);
+        assert_eq!(a.framing, Some(TmFraming::Mavlink));
+        assert_eq!(a.allow_commands_from, Some("127.0.0.2".parse().unwrap()));
+        assert_eq!(a.duration_s, Some(2.5));
+        for bad in [
+            "--telemetry x",
+            "--sensor /dev/a",
+            "--sensor /dev/a --telemetry x --framing xml",
+            "--sensor /dev/a --telemetry x --duration-s -1",
+            "--sensor /dev/a --telemetry x --allow-commands-from 127.0.0.1",
+            "--sensor /dev/a --telemetry x --allow-commands-from nobody --commands udp://127.0.0.1:1",
+            "--sensor /dev/a --telemetry x --bogus",
+        ] {
+            assert!(parse_args(&args(bad)).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn default_config_is_the_case_study_in_metres() {
+        let c = default_config(2, TmFraming::Ccsds).unwrap();
+        assert_eq!(c, AppConfig::case_study());
+        assert_eq!(c.sensors[0].position_m, [0.127, 0.0, 0.0]);
+        assert_eq!(c.sensors[1].position_m, [-0.127, 0.0, 0.0]);
+        assert_eq!(c.beacons[0].position_m, [0.0, 0.0, -0.127]);
+        assert_eq!(c.beacons[1].position_m, [-0.0635, 0.0, 0.0]);
+        assert_eq!(c.beacons.len(), 5);
+        assert_eq!(c.rates.nav_period_us(), 200_000);
+        assert_eq!(c.sensors[0].driver.baud, 115_200);
+        let one = default_config(1, TmFraming::Mavlink).unwrap();
+        assert_eq!(one.sensors[0].position_m, [0.0; 3]);
+        assert_eq!(one.health.sensor_count, 1);
+        let three = default_config(3, TmFraming::Ccsds).unwrap();
+        assert_eq!(three.sensors[2].position_m, [-0.254, 0.0, 0.0]);
+        assert_eq!(three.sensors[2].unit_id, 2);
+        assert_eq!(one.telemetry.framing, TmFraming::Mavlink);
+        assert!(default_config(0, TmFraming::Ccsds).is_err());
+        assert!(default_config(fsw_core::MAX_SENSORS + 1, TmFraming::Ccsds).is_err());
+    }
+
+    #[test]
+    fn config_round_trips_through_toml() {
+        let c = default_config(2, TmFraming::Ccsds).unwrap();
+        let text = config_to_toml(&c).unwrap();
+        assert_eq!(parse_config(&text, "x.toml").unwrap(), c);
+    }
+
+    #[test]
+    fn example_config_file_parses_and_has_the_case_study_geometry() {
+        // Tuning defaults of the other crates may move on; the file must still be a
+        // complete, valid configuration with the bench geometry.
+        let text = include_str!("../config/bench-2-sensors.toml");
+        let c = parse_config(text, "bench-2-sensors.toml").unwrap();
+        let d = default_config(2, TmFraming::Ccsds).unwrap();
+        assert_eq!(c.rates, d.rates);
+        assert_eq!(c.sensors, d.sensors);
+        assert_eq!(c.beacons, d.beacons);
+        assert_eq!(c.telemetry, d.telemetry);
+    }
+
+    #[test]
+    fn config_errors_name_the_bad_field() {
+        let c = default_config(2, TmFraming::Ccsds).unwrap();
+        let text = config_to_toml(&c).unwrap();
+        let bad_type = text.replacen("base_rate_hz = 50", "base_rate_hz = \"fast\"", 1);
+        let e = parse_config(&bad_type, "x.toml").unwrap_err();
+        assert!(e.contains("x.toml: rates.base_rate_hz"), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        let typo = text.replacen("nav_divisor", "nav_divisr", 1);
+        let e = parse_config(&typo, "x.toml").unwrap_err();
+        assert!(e.contains("nav_divis"), "{e}");
+        let bad_baud = text.replacen("baud = 115200", "baud = 300", 1);
+        let e = parse_config(&bad_baud, "x.toml").unwrap_err();
+        assert!(e.contains("sensors[0].driver: UnsupportedBaud(300)"), "{e}");
+        let extra = format!("{text}\n[surprise]\nx = 1\n");
+        let e = parse_config(&extra, "x.toml").unwrap_err();
+        assert!(e.contains("unknown key(s) surprise"), "{e}");
+        let bad_id = text
+            .replace("beacons = [0, 1, 2, 3, 4]", "beacons = [0, 1, 2, 3]")
+            .replacen("frequency = 4", "frequency = 200", 1);
+        let e = parse_config(&bad_id, "x.toml").unwrap_err();
+        assert!(e.contains("beacons[4].frequency: 200"), "{e}");
+        let e = parse_config("rates = [", "x.toml").unwrap_err();
+        assert!(e.starts_with("x.toml:1:"), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+    }
+
+    #[test]
+    fn deadlines_stay_on_the_grid_and_skip_missed_ticks() {
+        assert_eq!(next_deadline_us(0, 300, 20_000), 20_000);
+        assert_eq!(next_deadline_us(20_000, 39_999, 20_000), 40_000);
+        // Late by more than a period: the missed grid points are skipped.
+        assert_eq!(next_deadline_us(20_000, 95_000, 20_000), 100_000);
+        assert_eq!(next_deadline_us(20_000, 100_000, 20_000), 120_000);
+    }
+}
