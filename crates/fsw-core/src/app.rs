@@ -103,6 +103,7 @@ struct SensorSlot {
     saturations: u32,
     restarts: u16,
     last_visible: u8,
+    configured_once: bool,
 }
 
 /// Observation bookkeeping beside the GLSDC input.
@@ -277,6 +278,7 @@ impl App {
                 saturations: 0,
                 restarts: 0,
                 last_visible: 0,
+                configured_once: false,
             });
         }
         let beacons: Vec<Vector3<f64>, MAX_BEACONS> = cfg
@@ -477,7 +479,10 @@ impl App {
             for e in &driver_events {
                 match *e {
                     DriverEvent::SetPortBaud { baud } => port.set_baud(baud),
-                    DriverEvent::Restarted { .. } => {
+                    DriverEvent::Configured => slot.configured_once = true,
+                    // The power-on banner before the first configuration is the boot
+                    // itself, not a restart; every later one is (section V.A.2).
+                    DriverEvent::Restarted { .. } if slot.configured_once => {
                         slot.events.restart_detected = true;
                         slot.restarts = slot.restarts.saturating_add(1);
                     }

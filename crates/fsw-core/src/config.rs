@@ -129,7 +129,7 @@ impl Default for NavTuning {
             division: BeaconDivision::Time,
             max_report_age_us: 400_000,
             solver: glsdc::SolverConfig::default(),
-            feedback_passes: 3,
+            feedback_passes: 8,
             warm_feedback_passes: 0,
             feedback_relaxation: 0.6,
             cold_start_position_m: [0.00254; 3],

@@ -250,6 +250,12 @@ impl ModeMachine {
                 Mode::Acquire => {
                     if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_track {
                         self.enter(Mode::Track);
+                    } else if self.filter_initialised
+                        && self.miss_streak >= self.cfg.misses_to_coast
+                    {
+                        // The fix the filter started from disagrees with the ones after it
+                        // (a cold fix still carrying near-field error): start it again.
+                        reset |= self.enter(Mode::Acquire);
                     }
                 }
                 Mode::Track => {

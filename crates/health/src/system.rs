@@ -247,7 +247,9 @@ impl HealthMonitor {
                 events.push(HealthEvent::FaultCountersHigh { sensor: id });
             }
             let failed = s.monitor.failed();
-            all_failed &= failed;
+            // A sensor that never reported is still starting (its driver probes and
+            // configures it), not failed: boot is not a Fault.
+            all_failed &= failed && s.monitor.ever_reported();
             any_healthy |= !failed && s.monitor.ever_reported();
 
             // Power-cycle bias.

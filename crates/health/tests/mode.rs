@@ -93,6 +93,24 @@ fn init_to_acquire_resets_the_filter() {
 }
 
 #[test]
+fn acquire_restarts_the_filter_when_its_first_fix_is_gated_out_after() {
+    let mut h = Harness::new();
+    h.step(FixAttempt::None);
+    // The filter starts from a fix, then the next two are gated out: it started badly.
+    assert!(!h.step(FixAttempt::Good).reset_filter);
+    assert!(!h.step(FixAttempt::Failed).reset_filter);
+    let o = h.step(FixAttempt::Failed);
+    assert_eq!((o.previous, o.mode), (Mode::Acquire, Mode::Acquire));
+    assert!(o.reset_filter);
+    // Failures before any fix initialised the filter reset nothing.
+    let mut h = Harness::new();
+    h.step(FixAttempt::None);
+    for _ in 0..4 {
+        assert!(!h.step(FixAttempt::Failed).reset_filter);
+    }
+}
+
+#[test]
 fn acquire_to_track_after_k_consecutive_good_fixes() {
     let mut h = Harness::new();
     h.step(FixAttempt::None);
