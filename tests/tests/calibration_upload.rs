@@ -34,8 +34,8 @@ use telemetry::{encode_tc, CommandAck, NackReason, Telecommand, TmMessage, DEFAU
 /// The case study's sensors run at sensitivity level 1 (Table XI), the level we fit.
 const LEVEL: SensitivityLevel = SensitivityLevel::L1;
 /// The perturbed unit on sensor 0: seed and scale of `perturbed_unit`. At scale 0.75
-/// Appendix B is wrong for this unit by about 1,000 raw X/Y over the CTA, a pose bias of
-/// about 15 mm at 10 in, and GLSDC still converges on every fix.
+/// Appendix B is wrong for this unit by a pose bias of about 15 mm and 2 deg at 10 in
+/// (several times the per-fix noise), and GLSDC still converges on every fix.
 const UNIT_SEED: u64 = 2;
 const UNIT_SCALE: f64 = 0.75;
 /// Seed of the simulated characterization run.
