@@ -6,7 +6,8 @@
 //! measurement reports from the beacons the SIL hands it each step:
 //!
 //! 1. mean raw X, Y, I from the detailed forward model, eqs 5.10-5.18 and B.2-B.4
-//!    (`northstar_model::forward_m`) with the level's calibration table;
+//!    (`northstar_model::forward_m`, with the cell normals of each level evaluated once)
+//!    with the level's calibration table;
 //! 2. the power-cycle shift in force (section V.A.2, eq 5.9: X, Y offsets of the whole
 //!    field, sigma 46.5 / 50.3 raw, intensity scaled by 1 + 1 % N(0,1)), drawn at every
 //!    restart and exposed as ground truth by [`Emulator::current_bias`];
@@ -41,7 +42,7 @@ use northstar_driver::protocol::{
 };
 use northstar_driver::{timing, Parsed, Parser};
 use northstar_model::noise;
-use northstar_model::{forward_m, LedEmitter, RawXyi, UnitCalibration};
+use northstar_model::{forward_m_with_normals, LedEmitter, RawXyi, UnitCalibration};
 use pipe::PipeEnd;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha20Rng;
@@ -299,6 +300,8 @@ struct OnWire {
 #[derive(Debug)]
 pub struct Emulator {
     cfg: EmulatorConfig,
+    /// The cell normals (eq 5.18) of each level's table, evaluated once (index = level).
+    normals: [[Vector3<f64>; 4]; 4],
     port: PipeEnd,
     host: PipeEnd,
     parser: Parser<Command>,
@@ -419,6 +422,7 @@ impl Emulator {
             fault_rng: ChaCha20Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15),
             bias: cfg.initial_bias,
             faults: faults.into(),
+            normals: cfg.calibration.tables.each_ref().map(|t| t.cell_normals()),
             cfg,
             port,
             host,
@@ -724,6 +728,8 @@ impl Emulator {
             };
         }
         let table = *self.cfg.calibration.table(level);
+        // index() is 0..=3 by construction (as in `UnitCalibration::table`).
+        let normals = self.normals[level.index()];
         let gain = if at_us < self.bright.1 {
             self.bright.0
         } else {
@@ -764,7 +770,7 @@ impl Emulator {
                     power: b.led.power * gain,
                     axis_n: b.led.axis_n,
                 };
-                forward_m(&table, &b.position_n_m, &led).ok()
+                forward_m_with_normals(&table, &normals, &b.position_n_m, &led).ok()
             });
             if let Some(mean) = seen.filter(|m| m.i > 0.0) {
                 let mean = RawXyi {

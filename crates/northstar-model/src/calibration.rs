@@ -209,14 +209,17 @@ impl CalibrationTable {
     }
 
     /// The cell unit normals `n_i` of eq 5.18, N frame (the columns of `S`, eq 5.17).
+    ///
+    /// Each angle goes through one `sincos` (one argument reduction instead of two, and
+    /// `cos phi` once instead of twice): the same bits as separate `sin` and `cos`, at about
+    /// half the cost (this runs in every forward-model and inverse call). Callers that
+    /// evaluate the model many times with one table keep the result and use
+    /// [`crate::forward::forward_in_with_normals`].
     pub fn cell_normals(&self) -> [Vector3<f64>; 4] {
         let n = |i: usize| {
-            let (phi, rho) = (self.phi_rad[i], self.rho_rad[i]);
-            Vector3::new(
-                libm::cos(phi) * libm::cos(rho),
-                libm::cos(phi) * libm::sin(rho),
-                libm::sin(phi),
-            )
+            let (sin_phi, cos_phi) = libm::sincos(self.phi_rad[i]);
+            let (sin_rho, cos_rho) = libm::sincos(self.rho_rad[i]);
+            Vector3::new(cos_phi * cos_rho, cos_phi * sin_rho, sin_phi)
         };
         [n(0), n(1), n(2), n(3)]
     }
@@ -264,6 +267,56 @@ impl UnitCalibration {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Eq 5.18 with separate `sin` and `cos` calls (the reference for the `sincos` form).
+    fn normal_reference(phi: f64, rho: f64) -> [f64; 3] {
+        [
+            libm::cos(phi) * libm::cos(rho),
+            libm::cos(phi) * libm::sin(rho),
+            libm::sin(phi),
+        ]
+    }
+
+    #[test]
+    fn cell_normals_are_bit_identical_to_separate_sin_and_cos() {
+        for t in &UnitCalibration::appendix_b().tables {
+            let got = t.cell_normals();
+            for (i, n) in got.iter().enumerate() {
+                let want = normal_reference(t.phi_rad[i], t.rho_rad[i]);
+                for k in 0..3 {
+                    assert_eq!(
+                        n[k].to_bits(),
+                        want[k].to_bits(),
+                        "level {:?} cell {i}",
+                        t.level
+                    );
+                }
+            }
+        }
+        // Any angle a fitted table may carry, including zero, tiny and multiples of pi/2.
+        let mut t = CalibrationTable::appendix_b(SensitivityLevel::L1);
+        let specials = [
+            0.0,
+            1e-9,
+            -1e-9,
+            2e-8,
+            core::f64::consts::FRAC_PI_2,
+            -3.0,
+            3.2,
+        ];
+        let sweep = (0..4000).map(|k| -7.0 + 14.0 * k as f64 / 3999.0);
+        let angles = specials.iter().copied().chain(sweep);
+        for (k, phi) in angles.enumerate() {
+            let rho = specials[k % specials.len()] + 0.5 * phi;
+            t.phi_rad[0] = phi;
+            t.rho_rad[0] = rho;
+            let got = t.cell_normals()[0];
+            let want = normal_reference(phi, rho);
+            for k in 0..3 {
+                assert_eq!(got[k].to_bits(), want[k].to_bits(), "phi {phi} rho {rho}");
+            }
+        }
+    }
 
     #[test]
     fn appendix_b_tables_validate_and_carry_eq_b4_scales() {

@@ -89,6 +89,19 @@ pub fn forward_in(
     beacon_n_in: &Vector3<f64>,
     led: &LedEmitter,
 ) -> Result<RawXyi, ModelError> {
+    forward_in_with_normals(table, &table.cell_normals(), beacon_n_in, led)
+}
+
+/// [`forward_in`] with the cell normals of eq 5.18 already evaluated
+/// (`table.cell_normals()`, which costs more than the rest of the model): for callers that
+/// evaluate one table many times (the emulator, the SIL truth). Same result, bit for bit,
+/// as [`forward_in`] when `normals == table.cell_normals()`.
+pub fn forward_in_with_normals(
+    table: &CalibrationTable,
+    normals: &[Vector3<f64>; 4],
+    beacon_n_in: &Vector3<f64>,
+    led: &LedEmitter,
+) -> Result<RawXyi, ModelError> {
     if !beacon_n_in.iter().all(|v| v.is_finite())
         || !led.power.is_finite()
         || !led.axis_n.iter().all(|v| v.is_finite())
@@ -100,7 +113,6 @@ pub fn forward_in(
         return Err(ModelError::InvalidEmitter);
     }
     let axis = led.axis_n / axis_len;
-    let normals = table.cell_normals();
     let mut i_star = [0.0; 4];
     for (cell, out) in i_star.iter_mut().enumerate() {
         let r_vec = beacon_n_in - table.cell_position_vec_in(cell); // eq 5.16
@@ -135,6 +147,16 @@ pub fn forward_m(
     led: &LedEmitter,
 ) -> Result<RawXyi, ModelError> {
     forward_in(table, &beacon_n_m.map(metres_to_inches), led)
+}
+
+/// [`forward_m`] with the cell normals already evaluated (see [`forward_in_with_normals`]).
+pub fn forward_m_with_normals(
+    table: &CalibrationTable,
+    normals: &[Vector3<f64>; 4],
+    beacon_n_m: &Vector3<f64>,
+    led: &LedEmitter,
+) -> Result<RawXyi, ModelError> {
+    forward_in_with_normals(table, normals, &beacon_n_m.map(metres_to_inches), led)
 }
 
 /// The simplified (far-field, eqs 5.27-5.29) model linearised around a direction: the
@@ -207,6 +229,43 @@ pub fn simplified_xy(
 mod tests {
     use super::*;
     use nav_types::SensitivityLevel;
+
+    #[test]
+    fn forward_with_precomputed_normals_is_bit_identical() {
+        for level in SensitivityLevel::ALL {
+            let t = CalibrationTable::appendix_b(level);
+            let normals = t.cell_normals();
+            for k in 0..200 {
+                let a = k as f64 * 0.037;
+                let b_in = t.head_position_in()
+                    + Vector3::new(
+                        8.0 * libm::sin(a),
+                        6.0 * libm::cos(1.3 * a),
+                        3.0 + k as f64 * 0.1,
+                    );
+                let led = LedEmitter {
+                    power: 1.0 + a,
+                    axis_n: Vector3::new(0.1 * libm::cos(a), 0.2, -1.0),
+                };
+                let want = forward_in(&t, &b_in, &led);
+                let got = forward_in_with_normals(&t, &normals, &b_in, &led);
+                match (want, got) {
+                    (Ok(w), Ok(g)) => {
+                        assert_eq!(
+                            [w.x, w.y, w.i].map(f64::to_bits),
+                            [g.x, g.y, g.i].map(f64::to_bits)
+                        );
+                    }
+                    (w, g) => assert_eq!(w, g),
+                }
+                let b_m = b_in.map(nav_types::units::inches_to_metres);
+                assert_eq!(
+                    forward_m(&t, &b_m, &led),
+                    forward_m_with_normals(&t, &normals, &b_m, &led)
+                );
+            }
+        }
+    }
 
     fn boresight(table: &CalibrationTable, range_in: f64) -> RawXyi {
         let b = table.head_position_in() + Vector3::new(0.0, 0.0, range_in);

@@ -30,7 +30,10 @@ pub mod pinhole;
 pub mod table_file;
 
 pub use calibration::{CalibrationError, CalibrationTable, UnitCalibration};
-pub use forward::{forward_in, forward_m, simplified_xy, ModelError, SimplifiedModel};
+pub use forward::{
+    forward_in, forward_in_with_normals, forward_m, forward_m_with_normals, simplified_xy,
+    ModelError, SimplifiedModel,
+};
 pub use inverse::{inverse, InverseError, InverseOptions, LineOfSight};
 /// The linear-algebra crate of the public API, for callers that do not depend on it.
 pub use nalgebra;

@@ -33,7 +33,7 @@ use crate::scenario::{
 };
 use nalgebra::{Matrix3, Vector3};
 use nav_types::units::inches_to_metres;
-use northstar_model::{forward_m, CalibrationTable, LedEmitter};
+use northstar_model::{forward_m_with_normals, CalibrationTable, LedEmitter};
 
 use nav_types::{FrequencyId, Mrp, Quaternion, SensitivityLevel};
 pub use northstar_emulator::BeaconInView;
@@ -388,21 +388,65 @@ pub enum LedPower {
 /// a sensor at level `level`, at range `r_m`: the detailed forward model (eqs 5.10-5.18,
 /// B.4) with `P0 = 1`. The model is linear in `P0`, so this scales any power.
 pub fn intensity_per_unit_power(r_m: f64, level: SensitivityLevel) -> f64 {
-    let table = CalibrationTable::appendix_b(level);
-    let head = table.head_position_m();
-    let at = head + Vector3::new(0.0, 0.0, r_m);
-    forward_m(&table, &at, &LedEmitter::facing_sensor(1.0)).map_or(f64::NAN, |raw| raw.i)
+    UnitPowerModel::new().intensity_per_unit_power(r_m, level)
 }
 
-/// LED power (model units) that gives raw intensity `i_raw` at range `r_m` on axis and on
-/// boresight (the target's intensity servo of section VI.B).
-pub fn power_for_intensity(i_raw: f64, r_m: f64, level: SensitivityLevel) -> f64 {
-    let unit = intensity_per_unit_power(r_m, level);
+/// The Appendix B tables of the four levels with their cell normals (eq 5.18) evaluated
+/// once: the intensity servo of [`LedPower::HoldIntensityRaw`] evaluates the forward model
+/// for every beacon at every tick, and the normals cost more than the rest of the model.
+/// Gives the same bits as [`intensity_per_unit_power`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct UnitPowerModel {
+    levels: [(CalibrationTable, [Vector3<f64>; 4], Vector3<f64>); 4],
+}
+
+impl Default for UnitPowerModel {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl UnitPowerModel {
+    /// Evaluates the tables, normals and head positions of the four levels.
+    pub fn new() -> Self {
+        Self {
+            levels: SensitivityLevel::ALL.map(|level| {
+                let table = CalibrationTable::appendix_b(level);
+                let normals = table.cell_normals();
+                let head = table.head_position_m();
+                (table, normals, head)
+            }),
+        }
+    }
+
+    /// [`intensity_per_unit_power`].
+    pub fn intensity_per_unit_power(&self, r_m: f64, level: SensitivityLevel) -> f64 {
+        let Some((table, normals, head)) = self.levels.get(level.index()) else {
+            return f64::NAN;
+        };
+        let at = head + Vector3::new(0.0, 0.0, r_m);
+        forward_m_with_normals(table, normals, &at, &LedEmitter::facing_sensor(1.0))
+            .map_or(f64::NAN, |raw| raw.i)
+    }
+
+    /// [`power_for_intensity`].
+    pub fn power_for_intensity(&self, i_raw: f64, r_m: f64, level: SensitivityLevel) -> f64 {
+        power_from_unit(i_raw, self.intensity_per_unit_power(r_m, level))
+    }
+}
+
+fn power_from_unit(i_raw: f64, unit: f64) -> f64 {
     if unit.is_finite() && unit > 0.0 {
         i_raw / unit
     } else {
         0.0
     }
+}
+
+/// LED power (model units) that gives raw intensity `i_raw` at range `r_m` on axis and on
+/// boresight (the target's intensity servo of section VI.B).
+pub fn power_for_intensity(i_raw: f64, r_m: f64, level: SensitivityLevel) -> f64 {
+    power_from_unit(i_raw, intensity_per_unit_power(r_m, level))
 }
 
 /// Raw intensity for power `p0` at range `r_m` (inverse of [`power_for_intensity`]).
@@ -426,6 +470,8 @@ pub struct Truth {
     pub light_faults: Vec<LightFault>,
     /// Position offset added to kinematic trajectories (dispersion).
     pub position_offset_m: Vector3<f64>,
+    /// The forward model of the intensity servo, evaluated once.
+    unit_power: UnitPowerModel,
 }
 
 /// A fault acting on the light a sensor receives.
@@ -613,6 +659,7 @@ impl Truth {
             sensors,
             light_faults,
             position_offset_m,
+            unit_power: UnitPowerModel::new(),
         })
     }
 
@@ -664,7 +711,10 @@ impl Truth {
             }
             let power = match b.power {
                 LedPower::Fixed(p) => p,
-                LedPower::HoldIntensityRaw(i) => power_for_intensity(i, r, sensor.level_for_power),
+                LedPower::HoldIntensityRaw(i) => {
+                    self.unit_power
+                        .power_for_intensity(i, r, sensor.level_for_power)
+                }
             } * scale;
             out.push(BeaconInView {
                 frequency: b.frequency,
@@ -714,4 +764,31 @@ pub fn attitude_error_vector_rad(truth: &Mrp, estimate: &Mrp) -> Vector3<f64> {
         return qv * 2.0;
     }
     qv * (2.0 * s.atan2(q0) / s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use northstar_model::forward_m;
+
+    #[test]
+    fn precomputed_servo_model_gives_the_bits_of_the_direct_forward_model() {
+        let model = UnitPowerModel::new();
+        for level in SensitivityLevel::ALL {
+            let table = CalibrationTable::appendix_b(level);
+            for k in 0..400 {
+                let r_m = 0.05 + 0.02 * k as f64;
+                let at = table.head_position_m() + Vector3::new(0.0, 0.0, r_m);
+                let direct = forward_m(&table, &at, &LedEmitter::facing_sensor(1.0))
+                    .map_or(f64::NAN, |raw| raw.i);
+                let fast = model.intensity_per_unit_power(r_m, level);
+                assert_eq!(direct.to_bits(), fast.to_bits(), "level {level:?} r {r_m}");
+                assert!(direct > 0.0);
+                assert_eq!(
+                    power_for_intensity(5000.0, r_m, level).to_bits(),
+                    model.power_for_intensity(5000.0, r_m, level).to_bits()
+                );
+            }
+        }
+    }
 }
