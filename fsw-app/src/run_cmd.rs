@@ -15,9 +15,10 @@
 //!   APID and CRC and acks or nacks every packet (rejections are counted in housekeeping
 //!   `tc_rejected`). Datagrams from any other source never reach the app; they are
 //!   counted by the link and reported in the exit summary.
-//! - Configuration: `--config FILE` is a TOML [`fsw_core::AppConfig`], checked field by
-//!   field (an error names the path of the bad field, and unknown keys are refused) and
-//!   then by [`fsw_core::AppConfig::validate`]. Without it the default is the case study of
+//! - Configuration: `--config FILE` is a TOML [`fsw_core::AppConfig`] laid over the
+//!   default (keys it leaves out keep their default values), checked field by field (an
+//!   error names the path of the bad field, and unknown keys are refused) and then by
+//!   [`fsw_core::AppConfig::validate`]. Without it the default is the case study of
 //!   section VI.B (SPEC.md 4.1) for the number of sensors given (see [`default_config`]).
 //! - Stop: SIGINT (or `--duration-s`) ends the loop; the app sends a final housekeeping
 //!   packet ([`fsw_core::App::shutdown`]) and a one-line summary goes to stderr; exit 0.
@@ -223,24 +224,59 @@ fn unknown_keys(input: &toml::Value, parsed: &toml::Value, path: &str, out: &mut
     }
 }
 
-/// Parses a TOML [`AppConfig`] and validates it. `origin` names it in errors.
-pub fn parse_config(text: &str, origin: &str) -> Result<AppConfig, String> {
+/// Lays `over` onto `base`: tables key by key, arrays of tables element by element (an
+/// element beyond the base's takes the base's last one as its defaults; the array takes
+/// the length of `over`), anything else replaced.
+fn merge_onto(base: &mut toml::Value, over: toml::Value) {
+    use toml::Value;
+    match (base, over) {
+        (Value::Table(b), Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(bv) => merge_onto(bv, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (Value::Array(b), Value::Array(o))
+            if !b.is_empty() && b.iter().chain(o.iter()).all(Value::is_table) =>
+        {
+            let template = b.last().cloned().unwrap_or(Value::Boolean(false));
+            let merged = o
+                .into_iter()
+                .enumerate()
+                .map(|(i, v)| {
+                    let mut e = b.get(i).cloned().unwrap_or_else(|| template.clone());
+                    merge_onto(&mut e, v);
+                    e
+                })
+                .collect();
+            *b = merged;
+        }
+        (b, o) => *b = o,
+    }
+}
+
+/// Parses a TOML [`AppConfig`] laid over `base` (keys the file leaves out keep the base's
+/// values, so a bench file holds only what differs, typically the mounts and the target)
+/// and validates it. `origin` names the file in errors, which are one line and name the
+/// path of the bad field.
+pub fn parse_config(text: &str, origin: &str, base: &AppConfig) -> Result<AppConfig, String> {
     let line_of = |offset: usize| text[..offset.min(text.len())].matches('\n').count() + 1;
-    let de = toml::Deserializer::parse(text).map_err(|e| {
+    let input: toml::Value = toml::from_str(text).map_err(|e| {
         let at = e
             .span()
             .map_or(String::new(), |s| format!(":{}", line_of(s.start)));
         format!("{origin}{at}: {}", e.message().trim())
     })?;
-    let cfg: AppConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+    let mut merged = toml::Value::try_from(base).map_err(|e| format!("{origin}: {e}"))?;
+    merge_onto(&mut merged, input.clone());
+    let cfg: AppConfig = serde_path_to_error::deserialize(merged).map_err(|e| {
         let path = e.path().to_string();
-        let inner = e.into_inner();
-        let at = inner
-            .span()
-            .map_or(String::new(), |s| format!(" (line {})", line_of(s.start)));
-        format!("{origin}: {path}{at}: {}", inner.message().trim())
+        format!("{origin}: {path}: {}", e.into_inner().message().trim())
     })?;
-    let input: toml::Value = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
     let back = toml::Value::try_from(&cfg).map_err(|e| format!("{origin}: {e}"))?;
     let mut unknown = Vec::new();
     unknown_keys(&input, &back, "", &mut unknown);
@@ -276,7 +312,8 @@ fn load_config(args: &RunArgs) -> Result<AppConfig, String> {
             let origin = path.display().to_string();
             let text = std::fs::read_to_string(path)
                 .map_err(|e| format!("cannot read configuration {origin}: {e}"))?;
-            let cfg = parse_config(&text, &origin)?;
+            let base = default_config(args.sensors.len(), TmFraming::Ccsds)?;
+            let cfg = parse_config(&text, &origin, &base)?;
             if cfg.sensors.len() != args.sensors.len() {
                 return Err(format!(
                     "{origin}: configures {} sensor(s) but {} --sensor device(s) were given",
@@ -548,20 +585,46 @@ mod tests {
     fn config_round_trips_through_toml() {
         let c = default_config(2, TmFraming::Ccsds).unwrap();
         let text = config_to_toml(&c).unwrap();
-        assert_eq!(parse_config(&text, "x.toml").unwrap(), c);
+        assert_eq!(parse_config(&text, "x.toml", &c).unwrap(), c);
     }
 
     #[test]
-    fn example_config_file_parses_and_has_the_case_study_geometry() {
-        // Tuning defaults of the other crates may move on; the file must still be a
-        // complete, valid configuration with the bench geometry.
+    fn example_config_file_is_the_default_for_two_sensors() {
         let text = include_str!("../config/bench-2-sensors.toml");
-        let c = parse_config(text, "bench-2-sensors.toml").unwrap();
         let d = default_config(2, TmFraming::Ccsds).unwrap();
-        assert_eq!(c.rates, d.rates);
-        assert_eq!(c.sensors, d.sensors);
-        assert_eq!(c.beacons, d.beacons);
-        assert_eq!(c.telemetry, d.telemetry);
+        // Laid over the one-sensor default it must still give the two-sensor case study:
+        // the file carries the whole geometry.
+        let one = default_config(1, TmFraming::Ccsds).unwrap();
+        let mut c = parse_config(text, "bench-2-sensors.toml", &one).unwrap();
+        c.health.sensor_count = 2;
+        assert_eq!(c, d);
+    }
+
+    #[test]
+    fn a_partial_file_keeps_the_defaults_it_leaves_out() {
+        let base = default_config(2, TmFraming::Ccsds).unwrap();
+        let text = "[[sensors]]\nposition_m = [0.2, 0.0, 0.0]\n[[sensors]]\nunit_id = 7\n\
+                    [sensors.driver]\nbaud = 57600\n[telemetry]\nframing = \"Mavlink\"\n";
+        let c = parse_config(text, "p.toml", &base).unwrap();
+        assert_eq!(c.sensors[0].position_m, [0.2, 0.0, 0.0]);
+        assert_eq!(c.sensors[0].unit_id, 0);
+        assert_eq!(c.sensors[1].unit_id, 7);
+        assert_eq!(c.sensors[1].driver.baud, 57_600);
+        assert_eq!(c.sensors[1].driver.beacons, base.sensors[1].driver.beacons);
+        assert_eq!(c.sensors[1].position_m, base.sensors[1].position_m);
+        assert_eq!(c.telemetry.framing, TmFraming::Mavlink);
+        assert_eq!(c.filter, base.filter);
+        // One sensor in the file: one sensor configured (and health must say so).
+        let e = parse_config("[[sensors]]\nunit_id = 3\n", "p.toml", &base).unwrap_err();
+        assert!(e.contains("health.sensor_count"), "{e}");
+        let typo = parse_config(
+            "[[sensors]]\nposition = [0.0, 0.0, 0.0]\n[[sensors]]\n",
+            "p.toml",
+            &base,
+        );
+        assert!(typo
+            .unwrap_err()
+            .contains("unknown key(s) sensors[0].position"));
     }
 
     #[test]
@@ -569,24 +632,24 @@ mod tests {
         let c = default_config(2, TmFraming::Ccsds).unwrap();
         let text = config_to_toml(&c).unwrap();
         let bad_type = text.replacen("base_rate_hz = 50", "base_rate_hz = \"fast\"", 1);
-        let e = parse_config(&bad_type, "x.toml").unwrap_err();
+        let e = parse_config(&bad_type, "x.toml", &c).unwrap_err();
         assert!(e.contains("x.toml: rates.base_rate_hz"), "{e}");
         assert!(!e.contains('\n'), "{e}");
         let typo = text.replacen("nav_divisor", "nav_divisr", 1);
-        let e = parse_config(&typo, "x.toml").unwrap_err();
+        let e = parse_config(&typo, "x.toml", &c).unwrap_err();
         assert!(e.contains("nav_divis"), "{e}");
         let bad_baud = text.replacen("baud = 115200", "baud = 300", 1);
-        let e = parse_config(&bad_baud, "x.toml").unwrap_err();
+        let e = parse_config(&bad_baud, "x.toml", &c).unwrap_err();
         assert!(e.contains("sensors[0].driver: UnsupportedBaud(300)"), "{e}");
         let extra = format!("{text}\n[surprise]\nx = 1\n");
-        let e = parse_config(&extra, "x.toml").unwrap_err();
+        let e = parse_config(&extra, "x.toml", &c).unwrap_err();
         assert!(e.contains("unknown key(s) surprise"), "{e}");
         let bad_id = text
             .replace("beacons = [0, 1, 2, 3, 4]", "beacons = [0, 1, 2, 3]")
             .replacen("frequency = 4", "frequency = 200", 1);
-        let e = parse_config(&bad_id, "x.toml").unwrap_err();
+        let e = parse_config(&bad_id, "x.toml", &c).unwrap_err();
         assert!(e.contains("beacons[4].frequency: 200"), "{e}");
-        let e = parse_config("rates = [", "x.toml").unwrap_err();
+        let e = parse_config("rates = [", "x.toml", &c).unwrap_err();
         assert!(e.starts_with("x.toml:1:"), "{e}");
         assert!(!e.contains('\n'), "{e}");
     }
