@@ -471,6 +471,17 @@ impl Emulator {
         self.power == Power::On
     }
 
+    /// Whether [`Self::step`] at `now_us` may look at the beacons it is handed: only a
+    /// measurement cycle that ends by `now_us` reads them, and a cycle is always scheduled
+    /// at least one cycle period (> 16.7 ms) ahead, so one that ends within a step was
+    /// already pending before it. Faults and commands in the step can only cancel it, so
+    /// `false` is exact and `true` conservative. A caller whose beacons are expensive to
+    /// compute (the SIL truth) may pass an empty list when this is `false`: the bytes the
+    /// emulator produces are the same.
+    pub fn measurement_due(&self, now_us: u64) -> bool {
+        self.next_cycle_end_us.is_some_and(|end| end <= now_us)
+    }
+
     /// Applies a fault now (as if scripted at `now_us`).
     pub fn inject(&mut self, fault: Fault, now_us: u64) {
         match fault {
@@ -845,5 +856,63 @@ impl Emulator {
             self.wire = None;
         }
         self.port.set_baud(self.settings.baud);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn send(port: &mut PipeEnd, cmd: Command) {
+        let mut buf = [0u8; MAX_FRAME];
+        if let Some(n) = encode_frame(&cmd, &mut buf) {
+            let _ = port.write_all(&buf[..n]);
+        }
+    }
+
+    /// Runs a unit for 3 s (continuous reports from 0.3 s, one power cycle at 1.7 s),
+    /// handing it the beacons at every step, or only when it says a measurement is due.
+    fn run(only_when_due: bool) -> (Vec<u8>, u64, EmulatorStats) {
+        let mut emu = Emulator::new(EmulatorConfig::appendix_b(7)).unwrap();
+        let mut port = emu.host_port();
+        let beacons: Vec<BeaconInView> = (0..2u8)
+            .map(|k| BeaconInView {
+                frequency: FrequencyId::new(k).unwrap(),
+                position_n_m: Vector3::new(0.03 * f64::from(k), 0.01, 0.3),
+                led: LedEmitter::facing_sensor(0.6),
+            })
+            .collect();
+        let (mut bytes, mut due_steps) = (Vec::new(), 0);
+        for k in 1..=1500u64 {
+            let now = k * 2000;
+            if now == 300_000 {
+                send(&mut port, Command::SetContinuous(true));
+            }
+            if now == 1_700_000 {
+                emu.inject(Fault::PowerCycle { off_us: 100_000 }, now);
+            }
+            if now == 2_000_000 {
+                send(&mut port, Command::Query);
+            }
+            let due = emu.measurement_due(now);
+            due_steps += u64::from(due);
+            let view: &[BeaconInView] = if due || !only_when_due { &beacons } else { &[] };
+            emu.step(now, view);
+            bytes.extend(port.drain());
+        }
+        (bytes, due_steps, emu.stats())
+    }
+
+    #[test]
+    fn beacons_are_only_read_when_a_measurement_is_due() {
+        let (always, due_steps, stats) = run(false);
+        let (when_due, _, stats_when_due) = run(true);
+        assert_eq!(always, when_due);
+        assert_eq!(stats, stats_when_due);
+        // Cycles ran and reports went out (at 1200 baud most are dropped, line busy), and
+        // far fewer steps than all needed the beacons.
+        assert!(stats.cycles > 10 && stats.reports_sent > 3, "{stats:?}");
+        assert_eq!(stats.starts, 2);
+        assert!(due_steps >= stats.cycles && due_steps < 200, "{due_steps}");
     }
 }

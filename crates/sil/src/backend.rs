@@ -298,6 +298,10 @@ impl crate::run::EmulatedSensor for EmuSensor {
         }
     }
 
+    fn needs_view(&self, now_us: u64) -> bool {
+        self.emu.measurement_due(now_us)
+    }
+
     fn inject(&mut self, now_us: u64, fault: SensorFault) {
         match fault {
             SensorFault::PowerCycle { off_us } => {

@@ -213,6 +213,8 @@ pub struct FlightSetup {
     /// The LEDs' common emission axis in the target frame, when they share one (the
     /// near-field model's radiation profile, eq 3.38).
     pub led_axis_target: Option<[f64; 3]>,
+    /// The scenario's filter process noise, if it sets one.
+    pub filter: Option<crate::scenario::FilterTuning>,
 }
 
 impl FlightSetup {
@@ -268,6 +270,7 @@ impl FlightSetup {
             sensors,
             beacons,
             led_axis_target,
+            filter: s.filter,
             mean_motion_rad_s,
             noise: s.noise.model,
             frequency_division_inflation: s.noise.frequency_division_inflation,
@@ -312,6 +315,13 @@ pub trait EmulatedSensor {
     /// One base tick: the beacons in view now (N frame), the link to write reports to and
     /// read commands from.
     fn step(&mut self, now_us: u64, beacons: &[BeaconInView], port: &mut SimSerialPort);
+    /// Whether the next [`Self::step`] at `now_us` may use its beacons: when `false` the run
+    /// loop skips the truth's view (the most expensive part of the simulation side, since
+    /// an LED intensity servo runs the forward model per beacon) and passes an empty list.
+    /// Must be `true` whenever the sensor could look at the beacons. Default: always.
+    fn needs_view(&self, _now_us: u64) -> bool {
+        true
+    }
     /// A fault edge.
     fn inject(&mut self, now_us: u64, fault: SensorFault);
 }
@@ -482,7 +492,11 @@ pub fn run_scenario_with<B: SilBackend>(
             next_fault += 1;
         }
         for (i, (sensor, port)) in sensors.iter_mut().zip(ports.iter_mut()).enumerate() {
-            truth.beacons_in_view(i, &state, &mut view);
+            if sensor.needs_view(now_us) {
+                truth.beacons_in_view(i, &state, &mut view);
+            } else {
+                view.clear();
+            }
             sensor.step(now_us, &view, port);
         }
         flight.step(now_us, &mut ports, &mut telemetry);
