@@ -1202,6 +1202,10 @@ impl App {
                 for (i, slot) in self.sensors.iter_mut().enumerate() {
                     if slot.unit_id == file.unit_id {
                         slot.calibration = file.calibration;
+                        // State built under the old table goes: the bias estimate starts
+                        // again from the eq 5.9 prior (as after a restart), the filter below.
+                        slot.events.restart_detected = true;
+                        slot.bias_correction_raw = [0.0; 2];
                         applied += 1;
                         let ev = events::app_event(
                             now,
@@ -1227,6 +1231,9 @@ impl App {
                     return Err(NackReason::TableRejected);
                 }
                 self.links.tables_applied = self.links.tables_applied.saturating_add(applied);
+                self.filter.reset();
+                self.fixes_used = 0;
+                self.last_pose = None;
                 Ok(true)
             }
             Telecommand::RequestCalDump(_) => {

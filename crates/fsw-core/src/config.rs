@@ -211,6 +211,21 @@ impl SensorSetup {
     }
 }
 
+/// The app's filter tuning for a navigation period and a mean motion: the filter crate's
+/// defaults with process noise sized for a target that manoeuvres gently (1e-6 m^2/s^3,
+/// about 1 mm/s of velocity uncertainty per sqrt(s)), not a perfectly drifting one: the
+/// GLSDC errors are correlated in time (near-field residuals), and too little process noise
+/// averages them as if they were white (see `docs/fsw-core.md`).
+pub fn filter_tuning(step_us: u64, mean_motion_rad_s: f64) -> nav_filter::FilterConfig {
+    nav_filter::FilterConfig {
+        step_us,
+        mean_motion_rad_s,
+        accel_psd_m2_s3: 1e-6,
+        angular_accel_psd_rad2_s3: 1e-8,
+        ..nav_filter::FilterConfig::default()
+    }
+}
+
 impl AppConfig {
     /// The case-study configuration of section VI.B (eqs 6.10-6.14): two sensors at
     /// `X_d = [+-5 0 0]` in with `A_d = I`, the five-beacon cross on the frequencies of
@@ -259,11 +274,7 @@ impl AppConfig {
                 led_axis_target: Some([0.0, 0.0, -1.0]),
                 ..NavTuning::default()
             },
-            filter: nav_filter::FilterConfig {
-                step_us: rates.nav_period_us(),
-                mean_motion_rad_s: 0.0,
-                ..nav_filter::FilterConfig::default()
-            },
+            filter: filter_tuning(rates.nav_period_us(), 0.0),
             health: health::HealthConfig::default(),
             telemetry: TelemetryPlan::default(),
         }

@@ -293,6 +293,15 @@ impl PowerCycleDetector {
         self.state
     }
 
+    /// Clears the CUSUM statistics without touching the estimate: the residuals' mean may
+    /// step for a reason other than a power cycle (a sensitivity level change swaps the
+    /// calibration table, and with it the near-field residual), so the evidence gathered
+    /// before it is not evidence of a shift.
+    pub fn restart_detection(&mut self) {
+        self.cusum_pos = [0.0; 2];
+        self.cusum_neg = [0.0; 2];
+    }
+
     /// Resets the offset belief to the eq 5.9 prior: a new startup offset, independent of
     /// the old one.
     fn arm(&mut self) {

@@ -57,6 +57,10 @@ pub struct ModeConfig {
     pub lost_after_s: f64,
     /// Fault causes must be clear this long for Fault -> Acquire. Default 2 s.
     pub fault_recovery_s: f64,
+    /// Converged GLSDC fixes in a row that the filter's gate rejects before the filter is
+    /// judged wrong (not GLSDC) and restarted: Track/Coast -> Acquire. Default 10 (2 s at
+    /// 5 Hz). GLSDC failures (a dropout) never count here.
+    pub gated_to_reacquire: u8,
 }
 
 impl Default for ModeConfig {
@@ -68,6 +72,7 @@ impl Default for ModeConfig {
             coast_after_s: 1.0,
             lost_after_s: 20.0,
             fault_recovery_s: 2.0,
+            gated_to_reacquire: 10,
         }
     }
 }
@@ -80,6 +85,9 @@ impl ModeConfig {
         }
         if self.fixes_to_resume == 0 {
             return Err(ConfigError::OutOfRange("mode.fixes_to_resume"));
+        }
+        if self.gated_to_reacquire == 0 {
+            return Err(ConfigError::OutOfRange("mode.gated_to_reacquire"));
         }
         if self.misses_to_coast == 0 {
             return Err(ConfigError::OutOfRange("mode.misses_to_coast"));
@@ -101,8 +109,10 @@ pub enum FixAttempt {
     None,
     /// Converged and initialised or accepted by the filter.
     Good,
-    /// GLSDC failed or the gate rejected the fix.
+    /// GLSDC failed (did not converge, too few beacons, non-finite).
     Failed,
+    /// GLSDC converged but the filter's chi-square gate rejected the fix.
+    Gated,
 }
 
 /// The distilled inputs of one mode step.
@@ -148,6 +158,7 @@ pub struct ModeMachine {
     mode: Mode,
     good_streak: u8,
     miss_streak: u8,
+    gated_streak: u8,
     last_good_us: Option<u64>,
     filter_initialised: bool,
     fault_clear_since_us: Option<u64>,
@@ -170,6 +181,7 @@ impl ModeMachine {
             mode: Mode::Init,
             good_streak: 0,
             miss_streak: 0,
+            gated_streak: 0,
             last_good_us: None,
             filter_initialised: false,
             fault_clear_since_us: None,
@@ -188,6 +200,7 @@ impl ModeMachine {
     fn enter(&mut self, to: Mode) -> bool {
         self.good_streak = 0;
         self.miss_streak = 0;
+        self.gated_streak = 0;
         self.fault_clear_since_us = None;
         self.mode = to;
         let reset = matches!(to, Mode::Init | Mode::Acquire);
@@ -208,6 +221,7 @@ impl ModeMachine {
             FixAttempt::Good => {
                 self.good_streak = self.good_streak.saturating_add(1);
                 self.miss_streak = 0;
+                self.gated_streak = 0;
                 self.last_good_us = Some(inp.now_us);
                 if matches!(self.mode, Mode::Acquire | Mode::Track | Mode::Coast) {
                     self.filter_initialised = true;
@@ -216,6 +230,11 @@ impl ModeMachine {
             FixAttempt::Failed => {
                 self.good_streak = 0;
                 self.miss_streak = self.miss_streak.saturating_add(1);
+            }
+            FixAttempt::Gated => {
+                self.good_streak = 0;
+                self.miss_streak = self.miss_streak.saturating_add(1);
+                self.gated_streak = self.gated_streak.saturating_add(1);
             }
             FixAttempt::None => {}
         }
@@ -251,7 +270,7 @@ impl ModeMachine {
                     if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_track {
                         self.enter(Mode::Track);
                     } else if self.filter_initialised
-                        && self.miss_streak >= self.cfg.misses_to_coast
+                        && self.gated_streak >= self.cfg.misses_to_coast
                     {
                         // The fix the filter started from disagrees with the ones after it
                         // (a cold fix still carrying near-field error): start it again.
@@ -261,12 +280,19 @@ impl ModeMachine {
                 Mode::Track => {
                     let timed_out = since_good.is_none_or(|d| d >= self.coast_after_us);
                     if self.miss_streak >= self.cfg.misses_to_coast || timed_out {
+                        // Keep the gated count: Coast decides whether the filter is wrong.
+                        let gated = self.gated_streak;
                         self.enter(Mode::Coast);
+                        self.gated_streak = gated;
                     }
                 }
                 Mode::Coast => {
                     if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_resume {
                         self.enter(Mode::Track);
+                    } else if self.gated_streak >= self.cfg.gated_to_reacquire {
+                        // GLSDC keeps converging where the filter says it cannot be (for
+                        // example the target started to move): the filter is wrong.
+                        reset |= self.enter(Mode::Acquire);
                     } else if since_good.is_none_or(|d| d >= self.lost_after_us) {
                         self.enter(Mode::Lost);
                     }

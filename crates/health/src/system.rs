@@ -106,6 +106,8 @@ struct SensorHealth {
     bias: PowerCycleDetector,
     sensitivity: SensitivityManager,
     monitor: SensorMonitor,
+    /// Level of the last report, to see level changes.
+    level: Option<nav_types::SensitivityLevel>,
 }
 
 /// The health monitor: one per app.
@@ -125,6 +127,7 @@ impl HealthMonitor {
             bias: PowerCycleDetector::new(cfg.bias)?,
             sensitivity: SensitivityManager::new(cfg.sensitivity)?,
             monitor: SensorMonitor::new(cfg.monitor)?,
+            level: None,
         };
         Ok(Self {
             cfg,
@@ -252,7 +255,16 @@ impl HealthMonitor {
             all_failed &= failed && s.monitor.ever_reported();
             any_healthy |= !failed && s.monitor.ever_reported();
 
-            // Power-cycle bias.
+            // Power-cycle bias. A level change is not a shift: start the detection afresh.
+            let level = cycle
+                .and_then(|c| c.measurements.first())
+                .map(|m| m.sensitivity);
+            if level.is_some() && s.level.is_some() && level != s.level {
+                s.bias.restart_detection();
+            }
+            if level.is_some() {
+                s.level = level;
+            }
             let residuals = match cycle {
                 Some(c) if glsdc_ok => c.residuals,
                 _ => &[],
@@ -377,7 +389,7 @@ impl HealthMonitor {
             });
         }
         let fix = match (input.glsdc, input.filter.fix) {
-            (GlsdcStatus::Converged, FixOutcome::Rejected) => FixAttempt::Failed,
+            (GlsdcStatus::Converged, FixOutcome::Rejected) => FixAttempt::Gated,
             (GlsdcStatus::Converged, _) if !filter_non_finite => FixAttempt::Good,
             (GlsdcStatus::Converged, _) => FixAttempt::Failed,
             (s, _) if s.is_failure() => FixAttempt::Failed,

@@ -98,16 +98,43 @@ fn acquire_restarts_the_filter_when_its_first_fix_is_gated_out_after() {
     h.step(FixAttempt::None);
     // The filter starts from a fix, then the next two are gated out: it started badly.
     assert!(!h.step(FixAttempt::Good).reset_filter);
-    assert!(!h.step(FixAttempt::Failed).reset_filter);
-    let o = h.step(FixAttempt::Failed);
+    assert!(!h.step(FixAttempt::Gated).reset_filter);
+    let o = h.step(FixAttempt::Gated);
     assert_eq!((o.previous, o.mode), (Mode::Acquire, Mode::Acquire));
     assert!(o.reset_filter);
-    // Failures before any fix initialised the filter reset nothing.
+    // GLSDC failures, or gating before any fix initialised the filter, reset nothing.
     let mut h = Harness::new();
     h.step(FixAttempt::None);
     for _ in 0..4 {
+        assert!(!h.step(FixAttempt::Gated).reset_filter);
+    }
+    h.step(FixAttempt::Good);
+    for _ in 0..4 {
         assert!(!h.step(FixAttempt::Failed).reset_filter);
     }
+}
+
+#[test]
+fn coast_reacquires_when_glsdc_keeps_converging_outside_the_gate() {
+    let mut h = Harness::to_track();
+    let mut resets = 0;
+    let mut modes = Vec::new();
+    for _ in 0..10 {
+        let o = h.step(FixAttempt::Gated);
+        resets += o.reset_filter as u32;
+        modes.push(o.mode);
+    }
+    assert_eq!(modes[1], Mode::Coast);
+    assert_eq!(*modes.last().unwrap(), Mode::Acquire);
+    assert_eq!(resets, 1);
+    // A dropout (GLSDC fails, nothing gated) coasts without a reset.
+    let mut h = Harness::to_track();
+    for k in 0..50 {
+        let o = h.step(FixAttempt::Failed);
+        assert!(!o.reset_filter);
+        assert_eq!(o.mode, if k == 0 { Mode::Track } else { Mode::Coast });
+    }
+    assert_eq!(h.step(FixAttempt::Good).mode, Mode::Track);
 }
 
 #[test]

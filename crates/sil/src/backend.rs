@@ -115,11 +115,12 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
         },
         ..NavTuning::default()
     };
-    let filter = nav_filter::FilterConfig {
-        step_us: rates.nav_period_us(),
-        mean_motion_rad_s: setup.mean_motion_rad_s,
-        ..nav_filter::FilterConfig::default()
-    };
+    let mut filter =
+        fsw_core::config::filter_tuning(rates.nav_period_us(), setup.mean_motion_rad_s);
+    if let Some(t) = setup.filter {
+        filter.accel_psd_m2_s3 = t.accel_psd_m2_s3;
+        filter.angular_accel_psd_rad2_s3 = t.angular_accel_psd_rad2_s3;
+    }
     let health = health::HealthConfig {
         sensor_count: sensors.len() as u8,
         ..health::HealthConfig::default()

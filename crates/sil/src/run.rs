@@ -213,6 +213,8 @@ pub struct FlightSetup {
     /// The LEDs' common emission axis in the target frame, when they share one (the
     /// near-field model's radiation profile, eq 3.38).
     pub led_axis_target: Option<[f64; 3]>,
+    /// The scenario's filter process noise, if it sets one.
+    pub filter: Option<crate::scenario::FilterTuning>,
 }
 
 impl FlightSetup {
@@ -268,6 +270,7 @@ impl FlightSetup {
             sensors,
             beacons,
             led_axis_target,
+            filter: s.filter,
             mean_motion_rad_s,
             noise: s.noise.model,
             frequency_division_inflation: s.noise.frequency_division_inflation,

@@ -91,6 +91,10 @@ pub struct Scenario {
     /// Report settings.
     #[serde(default)]
     pub report: ReportConfig,
+    /// The flight filter's process noise for this scenario's target dynamics (the app's
+    /// `fsw_core::config::filter_tuning` when absent).
+    #[serde(default)]
+    pub filter: Option<FilterTuning>,
 }
 
 /// Rates of the application under test (issue 7: base tick, navigation, housekeeping).
@@ -522,6 +526,16 @@ impl FaultConfig {
     }
 }
 
+/// Process noise of the flight filter: how much the target may manoeuvre.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FilterTuning {
+    /// White relative acceleration noise density, m^2/s^3.
+    pub accel_psd_m2_s3: f64,
+    /// White angular acceleration noise density, rad^2/s^3.
+    pub angular_accel_psd_rad2_s3: f64,
+}
+
 /// Gaussian dispersion of the initial conditions between Monte Carlo runs (1 sigma).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -626,6 +640,22 @@ impl Scenario {
 
     /// Checks every field; the first problem found is returned.
     pub fn validate(&self) -> Result<(), ScenarioError> {
+        if let Some(f) = &self.filter {
+            for (name, v) in [
+                ("filter.accel_psd_m2_s3", f.accel_psd_m2_s3),
+                (
+                    "filter.angular_accel_psd_rad2_s3",
+                    f.angular_accel_psd_rad2_s3,
+                ),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(ScenarioError {
+                        path: name.into(),
+                        reason: format!("{v} is not a finite, non-negative density"),
+                    });
+                }
+            }
+        }
         if self.name.trim().is_empty() {
             return Err(ScenarioError::new("name", "must not be empty"));
         }

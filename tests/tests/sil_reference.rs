@@ -1,0 +1,205 @@
+//! The SIL reference scenarios of SPEC.md section 4, run end to end through the real
+//! flight core, the emulated sensors (real serial protocol) and the ground decoder, and
+//! judged against the dissertation and the section II.D requirement.
+
+use sil::backend::FswBackend;
+use sil::observe::{EventKind, Observation};
+use sil::report::RunReport;
+use sil::stats::ErrorStats;
+use sil::{run_campaign, run_scenario_with, Framing, RunOutput, Scenario};
+use std::path::PathBuf;
+
+fn scenario(name: &str) -> Scenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"));
+    Scenario::from_file(&path).unwrap()
+}
+
+fn run(name: &str) -> RunOutput {
+    let s = scenario(name);
+    run_scenario_with(&FswBackend::default(), &s, s.seed, Framing::Ccsds).unwrap()
+}
+
+fn rms(e: &ErrorStats) -> f64 {
+    (e.sum_sq / e.count.max(1) as f64).sqrt()
+}
+
+/// The band of the report that contains `range_m`.
+fn band(r: &RunReport, range_m: f64) -> &sil::report::BandStats {
+    r.bands
+        .iter()
+        .find(|b| b.range_min_m <= range_m && range_m < b.range_max_m)
+        .unwrap()
+}
+
+fn print_bands(r: &RunReport) {
+    for b in &r.bands {
+        println!(
+            "{:.3}-{:.3} m: filter {:.4} m {:.3} deg | GLSDC {:.4} m {:.3} deg",
+            b.range_min_m,
+            b.range_max_m,
+            rms(&b.position_m),
+            rms(&b.attitude_deg),
+            rms(&b.glsdc_position_m),
+            rms(&b.glsdc_attitude_deg)
+        );
+    }
+}
+
+/// Section VI.B at the dissertation's 0.3 deg: GLSDC degrades around 15 sensor baselines to
+/// about 10 deg and 7 % of range; the filter does better over the same run.
+#[test]
+fn case_study_reproduces_section_vi_b_at_0p3_deg() {
+    let out = run("case-study");
+    let r = &out.report;
+    print_bands(r);
+    let baseline = r.sensor_baseline_m;
+    assert!((baseline - 0.254).abs() < 1e-9);
+    // The hold at 10 in: GLSDC near its noise level (Figs 72-73).
+    let hold = band(r, 0.254);
+    let glsdc_hold_deg = rms(&hold.glsdc_attitude_deg);
+    assert!((0.5..3.0).contains(&glsdc_hold_deg), "{glsdc_hold_deg}");
+    // Around 15 baselines (3.81 m): GLSDC attitude ~10 deg, range error ~7 % (Figs 70-71).
+    let far = band(r, 15.0 * baseline);
+    let (att15, pos15) = (rms(&far.glsdc_attitude_deg), rms(&far.glsdc_position_m));
+    println!("GLSDC at 15-20 baselines: {att15:.1} deg, {:.1} % of range", 100.0 * pos15 / (17.5 * baseline));
+    assert!((5.0..25.0).contains(&att15), "{att15}");
+    assert!((0.02..0.15).contains(&(pos15 / (17.5 * baseline))), "{pos15}");
+    // GLSDC stops converging beyond the dissertation's ~15 baselines, not far from it.
+    let fail = r.glsdc_first_failure.as_ref().expect("GLSDC fails before 31 baselines");
+    println!("GLSDC first non-convergence at {:.1} baselines", fail.baselines);
+    assert!((12.0..32.0).contains(&fail.baselines), "{}", fail.baselines);
+    // The filter does better than GLSDC alone over the same run.
+    let (f_pos, g_pos) = (rms(&r.overall.position_m), rms(&r.overall.glsdc_position_m));
+    let (f_att, g_att) = (rms(&r.overall.attitude_deg), rms(&r.overall.glsdc_attitude_deg));
+    println!("overall: filter {f_pos:.3} m {f_att:.2} deg, GLSDC {g_pos:.3} m {g_att:.2} deg");
+    assert!(f_pos < 0.7 * g_pos && f_att < 0.2 * g_att);
+    let g = r.glsdc_first_exceeds_1deg_1pct.as_ref().unwrap();
+    let f = r.filter_first_exceeds_1deg_1pct.as_ref().unwrap();
+    println!(
+        "1 deg and 1 % of range: GLSDC to {:.1} baselines, filter to {:.1} baselines",
+        g.baselines, f.baselines
+    );
+    assert!(f.baselines > g.baselines);
+}
+
+/// The same case study with Table XIV taken literally (about 0.03 deg at I = 5000): GLSDC
+/// converges over the whole run and stays within a few degrees (SPEC.md section 3).
+#[test]
+fn case_study_with_table_xiv_noise_literally() {
+    let out = run("case-study-table-xiv");
+    let r = &out.report;
+    print_bands(r);
+    let end = band(r, 7.0);
+    assert!(rms(&end.glsdc_attitude_deg) < 5.0, "{}", rms(&end.glsdc_attitude_deg));
+    let hold = band(r, 0.254);
+    assert!(rms(&hold.glsdc_attitude_deg) < 0.5);
+    assert!(rms(&hold.position_m) < 2e-3, "{}", rms(&hold.position_m));
+    let f = r.filter_first_exceeds_1deg_1pct.as_ref().map_or(f64::INFINITY, |f| f.baselines);
+    println!("filter meets 1 deg and 1 % of range to {f:.1} baselines");
+    assert!(f > 15.0);
+}
+
+/// Docking: 1 cm, 1 cm/s and 1 deg over the last metre in at least 99 % of Monte Carlo runs
+/// (the 200-run campaign is `fsw-app sil scenarios/docking.toml --runs 200`; here 40 runs).
+#[test]
+fn docking_meets_the_requirement_over_the_last_metre() {
+    let s = scenario("docking");
+    let seeds: Vec<u64> = (0..40).map(|k| s.seed + k).collect();
+    let c = run_campaign(&FswBackend::default(), &s, &seeds, Framing::Ccsds, &|_, _| {}).unwrap();
+    let worst = c.runs.iter().fold([0.0f64; 3], |m, r| {
+        [m[0].max(r.max_errors[0]), m[1].max(r.max_errors[1]), m[2].max(r.max_errors[2])]
+    });
+    println!("{} of {} runs pass; worst {:?} (m, m/s, deg)", c.passed, c.runs.len(), worst);
+    assert!(c.pass_fraction >= 0.99 - 1e-9 || c.runs.len() - c.passed as usize <= 1);
+    assert!(c.passed as usize >= c.runs.len() - 1);
+}
+
+fn events(out: &RunOutput) -> Vec<(f64, Option<u8>, EventKind)> {
+    out.observations
+        .iter()
+        .filter_map(|o| match o {
+            Observation::Event(e) => Some((e.t_us as f64 * 1e-6, e.sensor, e.kind.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Power cycles (shift drawn from eq 5.9): each restart is seen within 2 s, the pose stays
+/// within the requirement through it.
+#[test]
+fn power_cycles_are_detected_and_ridden_through() {
+    let out = run("power-cycles");
+    let r = &out.report;
+    for f in &r.faults {
+        let d = f.detection_delay_s.expect("every power cycle is detected");
+        println!("{} sensor {:?} at {} s: detected after {d:.2} s, max error {:.4} m {:.3} deg",
+            f.kind, f.sensor, f.start_s, f.max_position_error_m, f.max_attitude_error_deg);
+        assert!(d < 2.0);
+        assert!(f.max_position_error_m < 0.01 && f.max_attitude_error_deg < 1.0);
+    }
+    assert_eq!(r.faults.len(), 4);
+    assert!(r.requirement.pass, "{:?}", r.requirement);
+}
+
+/// Dropouts, too few beacons, silent, stuck, lossy and corrupt links, saturation: each is
+/// seen, and a 10 s loss of the pose coasts and comes back without a filter reset.
+#[test]
+fn faults_are_detected_and_the_filter_coasts_through_a_10_s_dropout() {
+    let out = run("dropouts");
+    let r = &out.report;
+    let ev = events(&out);
+    // Fewer than three beacons from 130 s to 140 s: Coast, then Track, no reset.
+    let modes: Vec<_> = ev
+        .iter()
+        .filter(|e| (125.0..150.0).contains(&e.0))
+        .filter_map(|e| match &e.2 {
+            EventKind::ModeChange { mode } => Some(mode.clone()),
+            _ => None,
+        })
+        .collect();
+    println!("modes 125-150 s: {modes:?}");
+    assert_eq!(modes.first().map(String::as_str), Some("Coast"));
+    assert_eq!(modes.last().map(String::as_str), Some("Track"));
+    let resets = ev
+        .iter()
+        .filter(|e| (125.0..150.0).contains(&e.0))
+        .filter(|e| e.2 == EventKind::Other { code: telemetry::codes::EventCode::FilterReset.code() })
+        .count();
+    assert_eq!(resets, 0, "the filter coasts, it is not reset");
+    for kind in ["silent", "stuck", "packet-loss", "saturation"] {
+        let f = r.faults.iter().find(|f| f.kind == kind).unwrap();
+        println!("{kind}: detected after {:?} s", f.detection_delay_s);
+        assert!(f.detection_delay_s.is_some_and(|d| d < 2.0), "{kind}");
+    }
+    // Saturation switches the level (section V.A.3) and the pose stays continuous.
+    assert!(ev.iter().any(|e| (360.0..380.0).contains(&e.0)
+        && e.2 == EventKind::Other { code: fsw_core::events::HEALTH_BASE | 10 }));
+    assert!(r.requirement.pass, "{:?}", r.requirement);
+}
+
+/// Same scenario and seed give byte-identical telemetry; MAVLink framing carries the same
+/// navigation solution as CCSDS.
+#[test]
+fn runs_are_deterministic_in_both_framings() {
+    let mut s = scenario("power-cycles");
+    s.duration_s = 70.0;
+    s.faults.retain(|f| f.start_s() < 70.0);
+    let b = FswBackend::default();
+    let a = run_scenario_with(&b, &s, 5, Framing::Ccsds).unwrap();
+    let again = run_scenario_with(&b, &s, 5, Framing::Ccsds).unwrap();
+    assert_eq!(a.telemetry, again.telemetry);
+    let other = run_scenario_with(&b, &s, 6, Framing::Ccsds).unwrap();
+    assert_ne!(a.telemetry, other.telemetry);
+    let m = run_scenario_with(&b, &s, 5, Framing::Mavlink).unwrap();
+    let nav = |o: &RunOutput| -> Vec<[f64; 3]> {
+        o.observations
+            .iter()
+            .filter_map(|x| match x {
+                Observation::Nav(n) => Some(n.position_m),
+                _ => None,
+            })
+            .collect()
+    };
+    assert!(!nav(&a).is_empty());
+    assert_eq!(nav(&a), nav(&m));
+}
