@@ -298,18 +298,27 @@ fn solve(
     let cells = Cells::new(table);
     let mut iterations: u32 = 0;
     let mut converged = false;
+    // With the King-aware scheme, the prediction and Jacobian at the current `p` (a pure
+    // function of `p`): carried into the next pass and to the final check instead of being
+    // evaluated again at the same point (same bits, two model evaluations fewer per call).
+    let mut aware_at_p: Option<(Vector2<f64>, Matrix2<f64>)> = None;
     for _pass in 0..opts.king_passes {
         let (pass_start, _) = direction_of(&p);
-        let frozen = SimplifiedModel::at_with_normals(table, &cells.normals, &pass_start);
-        let predict = |q: &Vector2<f64>| match scheme {
-            KingScheme::Aware => predict_king_aware(table, &cells, q),
-            KingScheme::Frozen => predict_frozen(&frozen, q),
+        // Only the frozen scheme uses the frozen model.
+        let frozen = (scheme == KingScheme::Frozen)
+            .then(|| SimplifiedModel::at_with_normals(table, &cells.normals, &pass_start));
+        let predict = |q: &Vector2<f64>| match &frozen {
+            Some(model) => predict_frozen(model, q),
+            None => predict_king_aware(table, &cells, q),
         };
         let cost_of = |pred: &Vector2<f64>| {
             let dy = meas - pred;
             (dy.transpose() * w * dy).x
         };
-        let (mut pred, mut jac) = predict(&p).ok_or(InverseError::NoConvergence)?;
+        let (mut pred, mut jac) = match aware_at_p {
+            Some(at_p) => at_p,
+            None => predict(&p).ok_or(InverseError::NoConvergence)?,
+        };
         let mut cost = cost_of(&pred);
         let mut gn_converged = false;
         for _ in 0..opts.max_iterations {
@@ -357,6 +366,10 @@ fn solve(
         if !gn_converged {
             return Err(InverseError::NoConvergence);
         }
+        if scheme == KingScheme::Aware {
+            // (pred, jac) are predict(p) here: every accepted step moved both together.
+            aware_at_p = Some((pred, jac));
+        }
         let (pass_end, _) = direction_of(&p);
         // The pass started where F was last evaluated; if it did not move, F is current.
         if angle_between(&pass_start, &pass_end) < opts.tolerance_rad {
@@ -370,7 +383,10 @@ fn solve(
     let (r, n) = direction_of(&p);
     // Final residual and Jacobian with F at the solution: an unreachable measurement
     // leaves a residual.
-    let (pred, jac) = predict_king_aware(table, &cells, &p).ok_or(InverseError::NoConvergence)?;
+    let (pred, jac) = match aware_at_p {
+        Some(at_p) => at_p,
+        None => predict_king_aware(table, &cells, &p).ok_or(InverseError::NoConvergence)?,
+    };
     if (meas - pred).norm() > MAX_RESIDUAL_RAW {
         return Err(InverseError::OutOfRange);
     }
