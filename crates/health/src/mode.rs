@@ -58,8 +58,10 @@ pub struct ModeConfig {
     /// Fault causes must be clear this long for Fault -> Acquire. Default 2 s.
     pub fault_recovery_s: f64,
     /// Converged GLSDC fixes in a row that the filter's gate rejects before the filter is
-    /// judged wrong (not GLSDC) and restarted: Track/Coast -> Acquire. Default 10 (2 s at
-    /// 5 Hz). GLSDC failures (a dropout) never count here.
+    /// judged wrong (not GLSDC) and restarted: Track/Coast -> Acquire. Default 50 (5 s at
+    /// 10 Hz, 10 s at 5 Hz): long enough to ride through the short gated stretches of a
+    /// close approach, where a reset costs the velocity estimate. GLSDC failures (a dropout)
+    /// never count here.
     pub gated_to_reacquire: u8,
 }
 
@@ -72,7 +74,7 @@ impl Default for ModeConfig {
             coast_after_s: 1.0,
             lost_after_s: 20.0,
             fault_recovery_s: 2.0,
-            gated_to_reacquire: 10,
+            gated_to_reacquire: 50,
         }
     }
 }

@@ -119,7 +119,7 @@ fn coast_reacquires_when_glsdc_keeps_converging_outside_the_gate() {
     let mut h = Harness::to_track();
     let mut resets = 0;
     let mut modes = Vec::new();
-    for _ in 0..10 {
+    for _ in 0..ModeConfig::default().gated_to_reacquire {
         let o = h.step(FixAttempt::Gated);
         resets += o.reset_filter as u32;
         modes.push(o.mode);
