@@ -98,6 +98,10 @@ impl UdpCommands {
 }
 
 impl fsw_core::hal::TelecommandSource for UdpCommands {
+    fn rejected_count(&self) -> u32 {
+        u32::try_from(self.rejected_source).unwrap_or(u32::MAX)
+    }
+
     fn poll(&mut self, buf: &mut [u8]) -> Option<usize> {
         loop {
             match self.socket.recv_from(buf) {

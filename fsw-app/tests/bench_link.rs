@@ -5,7 +5,7 @@
 //! a source that is not allowed, with a bad CRC, and with a wrong APID: housekeeping goes
 //! on, none of them is counted as accepted, the bad-CRC and wrong-APID ones are nacked and
 //! counted in `tc_rejected`, and the foreign datagram is counted by the link (exit
-//! summary). The same command, valid and from the allowed source, is acked and does stop
+//! summary) and added to housekeeping's `tc_rejected` too. The same command, valid and from the allowed source, is acked and does stop
 //! housekeeping; the final housekeeping packet at SIGINT still comes (and carries the
 //! counts). Framing is MAVLink here (the CCSDS path is the other test's).
 
@@ -91,7 +91,7 @@ fn foreign_or_corrupt_telecommands_change_nothing_and_are_counted() {
 
     let mark = ground.packets.len();
     let counted = wait(&mut ground, &mut |p| {
-        housekeeping(&p[mark..]).iter().any(|h| h.tc_rejected == 2)
+        housekeeping(&p[mark..]).iter().any(|h| h.tc_rejected == 3)
     });
     assert!(
         counted,
@@ -103,7 +103,7 @@ fn foreign_or_corrupt_telecommands_change_nothing_and_are_counted() {
     assert!(wait(&mut ground, &mut |p| housekeeping(&p[after..]).len() >= 2));
     for h in housekeeping(&ground.packets[mark..]) {
         assert_eq!(h.tc_accepted, 0, "{h:?}");
-        assert!(h.tc_rejected <= 2, "{h:?}");
+        assert!(h.tc_rejected <= 3, "{h:?}");
     }
     let nacks = acks(&ground.packets);
     assert_eq!(nacks.len(), 2, "{nacks:?}");
@@ -141,7 +141,7 @@ fn foreign_or_corrupt_telecommands_change_nothing_and_are_counted() {
     assert!(wait(&mut ground, &mut |p| !housekeeping(&p[acked..]).is_empty()));
     let last = housekeeping(&ground.packets[acked..]);
     assert_eq!(last.len(), 1);
-    assert_eq!((last[0].tc_accepted, last[0].tc_rejected), (1, 2));
+    assert_eq!((last[0].tc_accepted, last[0].tc_rejected), (1, 3));
     let summary = app
         .stderr()
         .into_iter()

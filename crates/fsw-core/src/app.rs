@@ -191,6 +191,7 @@ pub struct App {
     dump: Option<(u8, u16)>,
     division: BeaconDivision,
     fixes_used: u8,
+    link_rejected: u32,
 }
 
 fn default_mode_output() -> health::ModeOutput {
@@ -342,6 +343,7 @@ impl App {
             dump: None,
             division,
             fixes_used: 0,
+            link_rejected: 0,
         })
     }
 
@@ -1019,7 +1021,7 @@ impl App {
             max_cycle_time_us: s.max_us,
             overruns: s.overruns.saturating_add(s.slips),
             tc_accepted: self.links.tc_accepted,
-            tc_rejected: self.links.tc_rejected,
+            tc_rejected: self.links.tc_rejected.saturating_add(self.link_rejected),
             cpu_load: f32::from(s.load_permille) / 10.0,
             mode: self.mode.mode.code(),
             version: VERSION,
@@ -1058,6 +1060,7 @@ impl App {
     // ----- telecommands -----
 
     fn handle_telecommands<P: SensorPort>(&mut self, now: u64, io: &mut Io<'_, P>) {
+        self.link_rejected = io.commands.rejected_count();
         let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
         for _ in 0..MAX_TC_PER_TICK {
             let Some(n) = io.commands.poll(&mut buf) else {

@@ -22,6 +22,13 @@ pub trait TelemetrySink {
 pub trait TelecommandSource {
     /// Next pending telecommand packet, if any.
     fn poll(&mut self, buf: &mut [u8]) -> Option<usize>;
+
+    /// Packets the link itself refused before the app saw them (for example a datagram
+    /// from an address that may not command), in total since start. Housekeeping adds them
+    /// to the app's own rejections.
+    fn rejected_count(&self) -> u32 {
+        0
+    }
 }
 
 /// Optional chaser angular rate from the bus (a gyro), rad/s in the chaser frame.

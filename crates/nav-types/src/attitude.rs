@@ -149,7 +149,8 @@ impl Quaternion {
         let q = self.normalized();
         let (q0, v) = (q.q0, q.qv);
         let sx = skew(&v);
-        Matrix3::identity() * (q0 * q0 - v.norm_squared()) + v * v.transpose() * 2.0 - sx * (2.0 * q0)
+        Matrix3::identity() * (q0 * q0 - v.norm_squared()) + v * v.transpose() * 2.0
+            - sx * (2.0 * q0)
     }
 
     /// The rotation angle Φ in radians, in [0, π].

@@ -12,7 +12,37 @@ pub struct SensorId(pub u8);
 /// optimized" column, both in the table's row order. The id, not the frequency, is what
 /// the serial protocol carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "u8", into = "u8")]
 pub struct FrequencyId(u8);
+
+/// A number that is not one of the 40 frequency ids of Table XXV.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnknownFrequency(pub u8);
+
+impl core::fmt::Display for UnknownFrequency {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "frequency id {} is not one of the 40 of Table XXV (0-39)",
+            self.0
+        )
+    }
+}
+
+impl TryFrom<u8> for FrequencyId {
+    type Error = UnknownFrequency;
+    /// Deserialised ids come through here, so a configuration or a table cannot carry an
+    /// id outside Table XXV.
+    fn try_from(index: u8) -> Result<Self, UnknownFrequency> {
+        Self::new(index).ok_or(UnknownFrequency(index))
+    }
+}
+
+impl From<FrequencyId> for u8 {
+    fn from(id: FrequencyId) -> u8 {
+        id.0
+    }
+}
 
 /// Table XXV, 60 Hz optimized column then 50 Hz optimized column, in hertz.
 const MODULATION_FREQUENCIES_HZ: [u16; FrequencyId::COUNT] = [
@@ -127,6 +157,13 @@ mod tests {
         }
         assert_eq!(FrequencyId::new(40), None);
         assert_eq!(FrequencyId::new(255), None);
+    }
+
+    #[test]
+    fn deserialised_ids_are_checked() {
+        assert_eq!(FrequencyId::try_from(39), Ok(FrequencyId(39)));
+        assert_eq!(FrequencyId::try_from(40), Err(UnknownFrequency(40)));
+        assert_eq!(u8::from(FrequencyId(7)), 7);
     }
 
     #[test]
