@@ -53,27 +53,14 @@ pub fn rotated_beacon_partial(sigma: &Mrp, ct_r: &Vector3<f64>) -> Matrix3<f64> 
     let s = sigma.vector();
     let s2 = s.norm_squared();
     let d = (1.0 + s2) * (1.0 + s2);
-    skew(ct_r) * mrp_b_matrix(s) * (-4.0 / d)
-}
-
-/// `B(σ)` of the MRP kinematics `σ̇ = ¼ B(σ) ω`.
-pub fn mrp_b_matrix(s: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::identity() * (1.0 - s.norm_squared()) + skew(s) * 2.0 + s * s.transpose() * 2.0
-}
-
-/// Jacobian of the small-angle rotation vector `δθ` (target frame, `C(σ + δσ) ≈ (I − [δθ×])
-/// C(σ)`) with respect to `σ`: `δθ = 4 Bᵀ(σ) δσ / (1 + σᵀσ)²` (the inverse of `δσ = ¼ B δθ`).
-pub fn mrp_to_rotation_vector_jacobian(sigma: &Mrp) -> Matrix3<f64> {
-    let s = sigma.vector();
-    let s2 = s.norm_squared();
-    mrp_b_matrix(s).transpose() * (4.0 / ((1.0 + s2) * (1.0 + s2)))
+    skew(ct_r) * Mrp(*s).kinematics_matrix() * (-4.0 / d)
 }
 
 /// Converts a `[X_r; σ]` covariance to `[X_r; δθ]` (see [`Solution::covariance`]).
 pub fn mrp_covariance_to_rotation_vector(sigma: &Mrp, p_mrp: &Matrix6<f64>) -> Matrix6<f64> {
     let mut j = Matrix6::identity();
     j.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&mrp_to_rotation_vector_jacobian(sigma));
+        .copy_from(&sigma.rotation_vector_jacobian());
     j * p_mrp * j.transpose()
 }
 
@@ -480,7 +467,7 @@ mod tests {
             e[(2, 0)] - e[(0, 2)],
             e[(0, 1)] - e[(1, 0)],
         ) * 0.5;
-        let predicted = mrp_to_rotation_vector_jacobian(&sigma) * ds;
+        let predicted = sigma.rotation_vector_jacobian() * ds;
         assert!(
             (dtheta - predicted).norm() < 1e-12,
             "{dtheta} vs {predicted}"

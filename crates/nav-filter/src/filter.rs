@@ -57,7 +57,7 @@ impl PoseFix {
         attitude: Mrp,
         covariance_mrp: Matrix6<f64>,
     ) -> Self {
-        let j = mrp_to_rotation_jacobian(&attitude);
+        let j = attitude.rotation_vector_jacobian();
         let mut big = Matrix6::identity();
         big.fixed_view_mut::<3, 3>(3, 3).copy_from(&j);
         Self {
@@ -67,36 +67,6 @@ impl PoseFix {
             covariance: big * covariance_mrp * big.transpose(),
         }
     }
-}
-
-/// `∂δθ/∂δσ` at `σ`: `4 Bᵀ(σ) / (1 + σᵀσ)²` (see [`PoseFix::from_mrp`]).
-pub fn mrp_to_rotation_jacobian(sigma: &Mrp) -> Matrix3<f64> {
-    let s = sigma.vector();
-    let s2 = s.norm_squared();
-    let b = Matrix3::identity() * (1.0 - s2) + skew(s) * 2.0 + s * s.transpose() * 2.0;
-    b.transpose() * (4.0 / ((1.0 + s2) * (1.0 + s2)))
-}
-
-/// The rotation vector `φ` (angle times axis, angle in [0, π]) of a quaternion.
-pub fn rotation_vector(q: &Quaternion) -> Vector3<f64> {
-    let q = q.normalized();
-    let (q0, v) = if q.q0 >= 0.0 {
-        (q.q0, q.qv)
-    } else {
-        (-q.q0, -q.qv)
-    };
-    let s = v.norm();
-    if s < 1e-12 {
-        // 2 atan2(s, q0) / s → 2 / q0.
-        v * (2.0 / q0)
-    } else {
-        v * (2.0 * libm::atan2(s, q0) / s)
-    }
-}
-
-/// The quaternion of the rotation vector `φ`, so that its DCM is `exp(−[φ×])`.
-pub fn quaternion_from_rotation_vector(phi: &Vector3<f64>) -> Quaternion {
-    Quaternion::from_axis_angle(phi, phi.norm())
 }
 
 /// Why a pose fix was rejected. Every rejection is counted in [`FilterCounters`].
@@ -523,15 +493,15 @@ impl NavFilter {
         let tau = age_s;
         let wc = self.chaser_rate_rad_s;
         let r_pred = est.r - (est.v - wc.cross(&est.r)) * tau;
-        let q_pred = quaternion_from_rotation_vector(&(-est.w * tau))
+        let q_pred = Quaternion::from_rotation_vector(&(-est.w * tau))
             .compose(&est.q)
-            .compose(&quaternion_from_rotation_vector(&(-wc * tau)).conjugate());
+            .compose(&Quaternion::from_rotation_vector(&(-wc * tau)).conjugate());
         let mut y = Vector6::zeros();
         y.fixed_rows_mut::<3>(0)
             .copy_from(&(fix.position_m - r_pred));
         // C_meas Ĉᵀ = exp(−[δθ×]): the left error of the fix relative to the prediction.
         y.fixed_rows_mut::<3>(3)
-            .copy_from(&rotation_vector(&q_meas.compose(&q_pred.conjugate())));
+            .copy_from(&q_meas.compose(&q_pred.conjugate()).rotation_vector());
 
         // H = [I, −τI, 0, 0; 0, 0, I, −τI] (first order in τ), applied through its sparsity.
         let pht = times_ht(&est.p, tau);
@@ -561,7 +531,7 @@ impl NavFilter {
         let next = Estimate {
             r: est.r + dx.fixed_rows::<3>(0),
             v: est.v + dx.fixed_rows::<3>(3),
-            q: quaternion_from_rotation_vector(&dtheta)
+            q: Quaternion::from_rotation_vector(&dtheta)
                 .compose(&est.q)
                 .normalized(),
             w: est.w + dx.fixed_rows::<3>(9),

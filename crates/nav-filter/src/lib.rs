@@ -23,6 +23,6 @@ pub mod propagation;
 
 pub use config::{ConfigError, FilterConfig, LvlhAxes, SignedAxis};
 pub use filter::{
-    mrp_to_rotation_jacobian, quaternion_from_rotation_vector, rotation_vector, FilterCounters,
-    FilterOutput, Matrix12, NavFilter, PoseFix, PropagateStatus, Quality, Rejection, UpdateOutcome,
+    FilterCounters, FilterOutput, Matrix12, NavFilter, PoseFix, PropagateStatus, Quality,
+    Rejection, UpdateOutcome,
 };

@@ -6,8 +6,7 @@ mod common;
 use common::{exact_fix, fix_covariance, noisy_fix};
 use nalgebra::{Matrix6, Vector3};
 use nav_filter::{
-    mrp_to_rotation_jacobian, rotation_vector, FilterConfig, NavFilter, PoseFix, PropagateStatus,
-    Quality, Rejection, UpdateOutcome,
+    FilterConfig, NavFilter, PoseFix, PropagateStatus, Quality, Rejection, UpdateOutcome,
 };
 use nav_types::{Mrp, Quaternion};
 use rand::SeedableRng;
@@ -304,7 +303,7 @@ fn latency_is_compensated() {
 #[test]
 fn mrp_covariance_maps_to_rotation_vector() {
     let sigma = Mrp(Vector3::new(0.2, -0.3, 0.1));
-    let j = mrp_to_rotation_jacobian(&sigma);
+    let j = sigma.rotation_vector_jacobian();
     let ds = Vector3::new(1e-8, 2e-8, -1.5e-8);
     // C(σ + δσ) C(σ)ᵀ = exp(−[δθ×]) with δθ = J δσ.
     let c = Mrp(sigma.0 + ds).to_dcm() * sigma.to_dcm().transpose();
@@ -325,6 +324,7 @@ fn mrp_covariance_maps_to_rotation_vector() {
     cs[(0, 0)] = 1e-5;
     assert!((att - j * cs * j.transpose()).abs().max() < 1e-18);
     assert!(
-        (rotation_vector(&fix.attitude.compose(&sigma.to_quaternion().conjugate()))).norm() < 1e-15
+        ((fix.attitude.compose(&sigma.to_quaternion().conjugate())).rotation_vector()).norm()
+            < 1e-15
     );
 }

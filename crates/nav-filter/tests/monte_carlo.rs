@@ -20,10 +20,7 @@ use common::{gauss3, noisy_fix};
 use nalgebra::{Matrix3, SVector, Vector3};
 use nav_filter::chi2::average_chi_square_interval;
 use nav_filter::propagation::cw_stm_chaser;
-use nav_filter::{
-    quaternion_from_rotation_vector, rotation_vector, FilterConfig, LvlhAxes, NavFilter,
-    SignedAxis, UpdateOutcome,
-};
+use nav_filter::{FilterConfig, LvlhAxes, NavFilter, SignedAxis, UpdateOutcome};
 use nav_types::Quaternion;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -79,7 +76,7 @@ impl Truth {
         let dw = gauss3(rng, (cfg.angular_accel_psd_rad2_s3 * h).sqrt());
         let w_mid = self.w + dw * 0.5;
         self.w += dw;
-        self.q = quaternion_from_rotation_vector(&(w_mid * h))
+        self.q = Quaternion::from_rotation_vector(&(w_mid * h))
             .compose(&self.q)
             .normalized();
     }
@@ -111,7 +108,7 @@ fn run(seed: u64, stats: &mut Stats) {
     let mut truth = Truth {
         r: r0,
         v: v0,
-        q: quaternion_from_rotation_vector(&gauss3(&mut rng, 0.2)),
+        q: Quaternion::from_rotation_vector(&gauss3(&mut rng, 0.2)),
         w: Vector3::new(0.3, -0.2, 0.5).map(f64::to_radians)
             + gauss3(&mut rng, 0.1f64.to_radians()),
     };
@@ -159,7 +156,7 @@ fn run(seed: u64, stats: &mut Stats) {
         e.fixed_rows_mut::<3>(3)
             .copy_from(&(truth.v - o.velocity_m_s));
         e.fixed_rows_mut::<3>(6)
-            .copy_from(&rotation_vector(&truth.q.compose(&o.attitude.conjugate())));
+            .copy_from(&(truth.q.compose(&o.attitude.conjugate())).rotation_vector());
         e.fixed_rows_mut::<3>(9)
             .copy_from(&(truth.w - o.rate_rad_s));
         stats.nees_sum[epoch] += e.dot(&chol.solve(&e));

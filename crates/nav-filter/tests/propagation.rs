@@ -6,7 +6,7 @@ use nav_filter::propagation::{
     attitude_error_stm, cw_process_noise, cw_stm, cw_stm_chaser, propagate_attitude,
     propagate_translation, rotation_dcm,
 };
-use nav_filter::{quaternion_from_rotation_vector, rotation_vector, LvlhAxes, SignedAxis};
+use nav_filter::{LvlhAxes, SignedAxis};
 use nav_types::{skew, Quaternion};
 
 /// The CW ODE in Hill axes: ẍ = 3n²x + 2nẏ, ÿ = −2nẋ, z̈ = −n²z.
@@ -190,7 +190,7 @@ fn rotation_vector_round_trip() {
         Vector3::new(0.3, -0.2, 0.9),
         Vector3::new(0.0, 3.0, 0.0),
     ] {
-        let back = rotation_vector(&quaternion_from_rotation_vector(&phi));
+        let back = (Quaternion::from_rotation_vector(&phi)).rotation_vector();
         assert!((back - phi).norm() < 1e-12, "{phi:?} -> {back:?}");
     }
 }

@@ -73,6 +73,21 @@ impl Mrp {
         Quaternion::new(q0, qv)
     }
 
+    /// `B(σ) = (1 − σᵀσ) I + 2[σ×] + 2σσᵀ`: the MRP kinematics `σ̇ = ¼ B(σ) ω` (the
+    /// bracket of eq 6.8).
+    pub fn kinematics_matrix(&self) -> Matrix3<f64> {
+        let s = &self.0;
+        Matrix3::identity() * (1.0 - s.norm_squared()) + skew(s) * 2.0 + s * s.transpose() * 2.0
+    }
+
+    /// `∂δθ/∂δσ = 4 Bᵀ(σ) / (1 + σᵀσ)²`: how an additive MRP error maps to the small-angle
+    /// rotation vector `δθ` of `C(σ + δσ) ≈ (I − [δθ×]) C(σ)` (target-frame components).
+    /// Turns a solver's `[X_r; σ]` covariance into the filter's `[X_r; δθ]`.
+    pub fn rotation_vector_jacobian(&self) -> Matrix3<f64> {
+        let s2 = self.0.norm_squared();
+        self.kinematics_matrix().transpose() * (4.0 / ((1.0 + s2) * (1.0 + s2)))
+    }
+
     /// The MRP set of a quaternion, choosing the canonical (|σ| ≤ 1) set.
     pub fn from_quaternion(q: &Quaternion) -> Self {
         // q and -q are the same attitude; q0 >= 0 gives |σ| <= 1.
@@ -158,6 +173,28 @@ impl Quaternion {
         let q = self.normalized();
         2.0 * libm::atan2(q.qv.norm(), libm::fabs(q.q0))
     }
+
+    /// The rotation vector `φ` (angle times axis, angle in [0, π]).
+    pub fn rotation_vector(&self) -> Vector3<f64> {
+        let q = self.normalized();
+        let (q0, v) = if q.q0 >= 0.0 {
+            (q.q0, q.qv)
+        } else {
+            (-q.q0, -q.qv)
+        };
+        let s = v.norm();
+        if s < 1e-12 {
+            // 2 atan2(s, q0) / s -> 2 / q0 as s -> 0.
+            v * (2.0 / q0)
+        } else {
+            v * (2.0 * libm::atan2(s, q0) / s)
+        }
+    }
+
+    /// The quaternion of the rotation vector `φ`, whose DCM is `exp(−[φ×])`.
+    pub fn from_rotation_vector(phi: &Vector3<f64>) -> Self {
+        Self::from_axis_angle(phi, phi.norm())
+    }
 }
 
 #[cfg(test)]
@@ -203,6 +240,26 @@ mod tests {
             // Round trip through the quaternion lands on the canonical set.
             let back = Mrp::from_quaternion(&s.to_quaternion());
             prop_assert!((back.0 - s.canonical().0).norm() < 1e-9 * (1.0 + s.0.norm()));
+        }
+
+        #[test]
+        fn rotation_vector_round_trips_and_jacobian_matches_finite_differences(
+            x in -0.9f64..0.9, y in -0.9f64..0.9, z in -0.9f64..0.9
+        ) {
+            let phi = Vector3::new(x, y, z);
+            let q = Quaternion::from_rotation_vector(&phi);
+            prop_assert!((q.rotation_vector() - phi).norm() < 1e-12);
+            // C(σ + δσ) C(σ)ᵀ = I − [δθ×] to first order, δθ = J δσ.
+            let s = Mrp(phi * 0.3);
+            let j = s.rotation_vector_jacobian();
+            let h = 1e-6;
+            for k in 0..3 {
+                let mut d = Vector3::zeros();
+                d[k] = h;
+                let dc = Mrp(s.0 + d).to_dcm() * s.to_dcm().transpose();
+                let dtheta = Vector3::new(dc[(1, 2)], dc[(2, 0)], dc[(0, 1)]) / h;
+                prop_assert!((dtheta - j.column(k)).norm() < 1e-5, "{k}");
+            }
         }
 
         #[test]

@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use nalgebra::{Matrix6, Vector3, Vector6};
-use nav_filter::{quaternion_from_rotation_vector, PoseFix};
+use nav_filter::PoseFix;
 use nav_types::Quaternion;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -53,7 +53,7 @@ pub fn noisy_fix(
     PoseFix {
         time_us,
         position_m: r_true + dp,
-        attitude: quaternion_from_rotation_vector(&dth).compose(q_true),
+        attitude: Quaternion::from_rotation_vector(&dth).compose(q_true),
         covariance: cov,
     }
 }
