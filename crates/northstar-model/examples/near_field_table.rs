@@ -5,8 +5,8 @@
 //! `cargo run --release -p northstar-model --example near_field_table`
 
 use nalgebra::{Matrix2, Vector3};
-use northstar_model::{forward_in, inverse, CalibrationTable, InverseOptions, LedEmitter};
 use northstar_model::SensitivityLevel;
+use northstar_model::{forward_in, inverse, CalibrationTable, InverseOptions, LedEmitter};
 
 fn main() {
     let bands = [10.0, 30.0, 45.0, 55.0];
@@ -25,7 +25,10 @@ fn main() {
                         let (th, a) = (f64::to_radians(theta), f64::to_radians(f64::from(az)));
                         let u = Vector3::new(th.sin() * a.cos(), th.sin() * a.sin(), th.cos());
                         let b = t.head_position_in() + u * (range_d * 0.3);
-                        let led = LedEmitter { power: 1.0, axis_n: -u };
+                        let led = LedEmitter {
+                            power: 1.0,
+                            axis_n: -u,
+                        };
                         let Ok(raw) = forward_in(&t, &b, &led) else {
                             failures += 1;
                             continue;
