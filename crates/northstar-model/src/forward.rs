@@ -212,6 +212,16 @@ pub fn simplified_xy(
     table: &CalibrationTable,
     unit_n: &Vector3<f64>,
 ) -> Result<[f64; 2], ModelError> {
+    simplified_xy_with_normals(table, &table.cell_normals(), unit_n)
+}
+
+/// [`simplified_xy`] with the cell normals already evaluated (see
+/// [`forward_in_with_normals`]). Same bits as [`simplified_xy`].
+pub fn simplified_xy_with_normals(
+    table: &CalibrationTable,
+    normals: &[Vector3<f64>; 4],
+    unit_n: &Vector3<f64>,
+) -> Result<[f64; 2], ModelError> {
     if !unit_n.iter().all(|v| v.is_finite()) {
         return Err(ModelError::NonFinite);
     }
@@ -220,7 +230,7 @@ pub fn simplified_xy(
         return Err(ModelError::NonFinite);
     }
     let u = unit_n / len;
-    let b = SimplifiedModel::at(table, &u).b_ns(&u);
+    let b = SimplifiedModel::at_with_normals(table, normals, &u).b_ns(&u);
     let raw = to_raw(table, &b)?;
     Ok([raw.x, raw.y])
 }
@@ -258,6 +268,11 @@ mod tests {
                     }
                     (w, g) => assert_eq!(w, g),
                 }
+                let u = b_in - t.head_position_in();
+                assert_eq!(
+                    simplified_xy(&t, &u).map(|v| v.map(f64::to_bits)),
+                    simplified_xy_with_normals(&t, &normals, &u).map(|v| v.map(f64::to_bits))
+                );
                 let b_m = b_in.map(nav_types::units::inches_to_metres);
                 assert_eq!(
                     forward_m(&t, &b_m, &led),

@@ -151,8 +151,8 @@ struct Cells {
 }
 
 impl Cells {
-    fn new(table: &CalibrationTable) -> Self {
-        let normals = table.cell_normals();
+    fn new(table: &CalibrationTable, normals: &[Vector3<f64>; 4]) -> Self {
+        let normals = *normals;
         let columns = core::array::from_fn(|i| {
             let mut unit = [0.0; 4];
             unit[i] = table.g[i];
@@ -257,7 +257,21 @@ pub fn inverse(
     r_xy_raw: &Matrix2<f64>,
     opts: &InverseOptions,
 ) -> Result<LineOfSight, InverseError> {
-    solve(table, xy_raw, r_xy_raw, opts, KingScheme::Aware)
+    inverse_with_normals(table, &table.cell_normals(), xy_raw, r_xy_raw, opts)
+}
+
+/// [`inverse`] with the cell normals of eq 5.18 already evaluated (`table.cell_normals()`):
+/// for callers that invert many measurements with one table (the normals cost about a
+/// tenth of an inversion). Same result, bit for bit, as [`inverse`] when
+/// `normals == table.cell_normals()`.
+pub fn inverse_with_normals(
+    table: &CalibrationTable,
+    normals: &[Vector3<f64>; 4],
+    xy_raw: [f64; 2],
+    r_xy_raw: &Matrix2<f64>,
+    opts: &InverseOptions,
+) -> Result<LineOfSight, InverseError> {
+    solve(table, normals, xy_raw, r_xy_raw, opts, KingScheme::Aware)
 }
 
 /// The inverse exactly as section V.B.3 describes it: `F` frozen during each Gauss-Newton
@@ -270,11 +284,19 @@ pub fn inverse_frozen_king(
     r_xy_raw: &Matrix2<f64>,
     opts: &InverseOptions,
 ) -> Result<LineOfSight, InverseError> {
-    solve(table, xy_raw, r_xy_raw, opts, KingScheme::Frozen)
+    solve(
+        table,
+        &table.cell_normals(),
+        xy_raw,
+        r_xy_raw,
+        opts,
+        KingScheme::Frozen,
+    )
 }
 
 fn solve(
     table: &CalibrationTable,
+    normals: &[Vector3<f64>; 4],
     xy_raw: [f64; 2],
     r_xy_raw: &Matrix2<f64>,
     opts: &InverseOptions,
@@ -295,7 +317,7 @@ fn solve(
     let h = pinhole::h_for(table.level);
     let mut p = meas / h;
     let max_tan = libm::tan(FOV_LIMIT_DEG.to_radians() + 0.2);
-    let cells = Cells::new(table);
+    let cells = Cells::new(table, normals);
     let mut iterations: u32 = 0;
     let mut converged = false;
     // With the King-aware scheme, the prediction and Jacobian at the current `p` (a pure
@@ -427,6 +449,28 @@ mod tests {
     use super::*;
     use crate::{forward_in, simplified_xy, LedEmitter};
     use nav_types::SensitivityLevel;
+
+    #[test]
+    fn inverse_with_precomputed_normals_is_bit_identical() {
+        let r = Matrix2::new(40.0, 3.0, 3.0, 55.0);
+        let opts = InverseOptions::default();
+        let mut solved = 0;
+        for level in SensitivityLevel::ALL {
+            let t = CalibrationTable::appendix_b(level);
+            let normals = t.cell_normals();
+            for k in 0..60 {
+                let a = k as f64 * 0.11;
+                let xy = [9000.0 * libm::sin(a), 7000.0 * libm::cos(1.7 * a)];
+                let want = inverse(&t, xy, &r, &opts);
+                let got = inverse_with_normals(&t, &normals, xy, &r, &opts);
+                // No NaN is ever returned, so equality of every f64 is equality of bits
+                // (up to the sign of zero).
+                assert_eq!(want, got, "level {level:?} xy {xy:?}");
+                solved += usize::from(want.is_ok());
+            }
+        }
+        assert!(solved > 200, "{solved}");
+    }
 
     fn dir(theta_deg: f64, az_deg: f64) -> Vector3<f64> {
         let (t, a) = (theta_deg.to_radians(), az_deg.to_radians());

@@ -32,9 +32,9 @@ pub mod table_file;
 pub use calibration::{CalibrationError, CalibrationTable, UnitCalibration};
 pub use forward::{
     forward_in, forward_in_with_normals, forward_m, forward_m_with_normals, simplified_xy,
-    ModelError, SimplifiedModel,
+    simplified_xy_with_normals, ModelError, SimplifiedModel,
 };
-pub use inverse::{inverse, InverseError, InverseOptions, LineOfSight};
+pub use inverse::{inverse, inverse_with_normals, InverseError, InverseOptions, LineOfSight};
 /// The linear-algebra crate of the public API, for callers that do not depend on it.
 pub use nalgebra;
 pub use nav_types::SensitivityLevel;
