@@ -222,7 +222,9 @@ fn lost_and_corrupted_reports_are_counted_exactly() {
     // may still be in flight at the end).
     let undelivered = st.dropped_fault + st.reports_sent - c.reports as u64;
     assert!(undelivered >= c.reports_lost as u64 && undelivered <= c.reports_lost as u64 + 1);
-    assert!(c.reports_lost >= 3 + 1 + 1, "{c:?}");
+    // Three reports dropped by the fault, one corrupted and one truncated on the wire.
+    const INJECTED_LOSSES: u32 = 3 + 1 + 1;
+    assert!(c.reports_lost >= INJECTED_LOSSES, "{c:?}");
 }
 
 #[test]

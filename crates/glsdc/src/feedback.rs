@@ -23,9 +23,26 @@ use crate::{MAX_OBS, MAX_SENSORS};
 use heapless::Vec;
 use nalgebra::{Matrix2, Vector3};
 use northstar_model::{
-    forward_m, inverse, simplified_xy, CalibrationTable, InverseError, InverseOptions, LedEmitter,
-    ModelError,
+    forward_m_with_normals, inverse_with_normals, simplified_xy_with_normals, CalibrationTable,
+    InverseError, InverseOptions, LedEmitter, ModelError,
 };
+
+/// A sensor's calibration with its cell normals (eq 5.18) worked out once per solve: the
+/// model evaluates them on every call otherwise, 30 times per navigation cycle.
+#[derive(Clone, Copy)]
+struct SensorModel<'a> {
+    table: &'a CalibrationTable,
+    normals: [Vector3<f64>; 4],
+}
+
+impl<'a> SensorModel<'a> {
+    fn new(table: &'a CalibrationTable) -> Self {
+        Self {
+            table,
+            normals: table.cell_normals(),
+        }
+    }
+}
 
 /// Where a beacon's LED points, for the detailed model's radiation profile (eq 3.38).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -97,6 +114,27 @@ pub fn near_field_correction(
     xy_raw: [f64; 2],
     led: LedAxis,
 ) -> Result<NearFieldCorrection, FeedbackError> {
+    correction_with(
+        geometry,
+        pose,
+        sensor,
+        beacon,
+        &SensorModel::new(table),
+        xy_raw,
+        led,
+    )
+}
+
+fn correction_with(
+    geometry: &Geometry,
+    pose: &Pose,
+    sensor: u8,
+    beacon: u8,
+    model: &SensorModel<'_>,
+    xy_raw: [f64; 2],
+    led: LedAxis,
+) -> Result<NearFieldCorrection, FeedbackError> {
+    let (table, normals) = (model.table, &model.normals);
     if !(xy_raw[0].is_finite() && xy_raw[1].is_finite()) {
         return Err(FeedbackError::NonFinite);
     }
@@ -115,8 +153,10 @@ pub fn near_field_correction(
     };
     // X and Y are ratios of cell signals, independent of the LED power (eqs 5.10-5.11).
     let emitter = LedEmitter { power: 1.0, axis_n };
-    let detailed = forward_m(table, &b_n, &emitter).map_err(FeedbackError::Model)?;
-    let far = simplified_xy(table, &from_head).map_err(FeedbackError::Model)?;
+    let detailed =
+        forward_m_with_normals(table, normals, &b_n, &emitter).map_err(FeedbackError::Model)?;
+    let far =
+        simplified_xy_with_normals(table, normals, &from_head).map_err(FeedbackError::Model)?;
     let delta_raw = [far[0] - detailed.x, far[1] - detailed.y];
     Ok(NearFieldCorrection {
         delta_raw,
@@ -183,7 +223,7 @@ pub struct FeedbackSolution {
 
 /// Inverts the (corrected) raw observations; failed ones are dropped and counted.
 fn lines_of_sight(
-    tables: &[CalibrationTable],
+    models: &[SensorModel<'_>],
     raw: &[RawObservation],
     corrections: &[[f64; 2]],
     opts: &InverseOptions,
@@ -192,12 +232,13 @@ fn lines_of_sight(
     let mut rejected = 0u8;
     for (k, r) in raw.iter().enumerate() {
         let d = corrections.get(k).copied().unwrap_or([0.0; 2]);
-        let Some(table) = tables.get(r.sensor as usize) else {
+        let Some(m) = models.get(r.sensor as usize) else {
             rejected = rejected.saturating_add(1);
             continue;
         };
         let xy = [r.xy_raw[0] + d[0], r.xy_raw[1] + d[1]];
-        let los: Result<_, InverseError> = inverse(table, xy, &r.r_xy_raw, opts);
+        let los: Result<_, InverseError> =
+            inverse_with_normals(m.table, &m.normals, xy, &r.r_xy_raw, opts);
         match los {
             Ok(los) => {
                 let obs = Observation {
@@ -217,19 +258,17 @@ fn lines_of_sight(
 
 fn corrections_at(
     geometry: &Geometry,
-    tables: &[CalibrationTable],
+    models: &[SensorModel<'_>],
     raw: &[RawObservation],
     pose: &Pose,
     led: LedAxis,
 ) -> Vec<[f64; 2], MAX_OBS> {
     let mut out = Vec::new();
     for r in raw.iter().take(MAX_OBS) {
-        let d = tables
+        let d = models
             .get(r.sensor as usize)
             .ok_or(FeedbackError::InvalidIndex)
-            .and_then(|t| {
-                near_field_correction(geometry, pose, r.sensor, r.beacon, t, r.xy_raw, led)
-            })
+            .and_then(|m| correction_with(geometry, pose, r.sensor, r.beacon, m, r.xy_raw, led))
             .map(|c| c.delta_raw)
             .unwrap_or([0.0; 2]);
         let _ = out.push(d);
@@ -249,7 +288,12 @@ pub fn solve_with_feedback(
     config: &SolverConfig,
     feedback: &FeedbackConfig,
 ) -> FeedbackSolution {
-    let tables = &tables[..tables.len().min(MAX_SENSORS)];
+    let models: Vec<SensorModel<'_>, MAX_SENSORS> = tables
+        .iter()
+        .take(MAX_SENSORS)
+        .map(SensorModel::new)
+        .collect();
+    let tables = models.as_slice();
     let mut corrections = if feedback.correct_from_initial {
         corrections_at(geometry, tables, raw, initial, feedback.led)
     } else {

@@ -313,6 +313,7 @@ pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation])
     );
     let mut nees = [Chi2Stats::new(3.0); 4];
     let mut nis = Chi2Stats::new(0.0);
+    let mut nis_bounds: Option<(f64, f64)> = None;
     let mut crb_sq = [0.0f64; 4]; // glsdc pos err², glsdc att err², pos bound², att bound²
     let mut crb_n = 0u64;
     let mut nav_in_crb = [0.0f64; 2];
@@ -432,10 +433,13 @@ pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation])
                     nis = Chi2Stats::new(dof);
                 }
                 if nis.dof == dof {
-                    let b = (
-                        chi2_quantile(0.5 * ALPHA, dof),
-                        chi2_quantile(1.0 - 0.5 * ALPHA, dof),
-                    );
+                    // One pair of quantiles per run (the dof is fixed), not per sample.
+                    let b = *nis_bounds.get_or_insert_with(|| {
+                        (
+                            chi2_quantile(0.5 * ALPHA, dof),
+                            chi2_quantile(1.0 - 0.5 * ALPHA, dof),
+                        )
+                    });
                     nis.add(i.nis, b);
                 }
             }
