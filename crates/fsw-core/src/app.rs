@@ -206,6 +206,28 @@ fn default_mode_output() -> health::ModeOutput {
     }
 }
 
+/// Frames `msg` in the configured framing and hands it to the sink, counting it as sent or
+/// dropped (a sink that refuses it, or a message that does not frame).
+fn send_tm(
+    framer: &mut Framer,
+    links: &mut LinkCounters,
+    msg: &TmMessage,
+    now: u64,
+    sink: &mut dyn TelemetrySink,
+) {
+    let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
+    let framed = match framer {
+        Framer::Ccsds(f) => f.frame_tm(msg, Cuc::from_us(now), &mut buf),
+        Framer::Mavlink(f) => f.frame(msg, &mut buf),
+    };
+    match framed {
+        Ok(n) if sink.send(buf.get(..n).unwrap_or(&[])) => {
+            links.tm_sent = links.tm_sent.saturating_add(1)
+        }
+        _ => links.tm_dropped = links.tm_dropped.saturating_add(1),
+    }
+}
+
 /// True on every `period`-th count (never for a period of 0: the message is off).
 fn due_every(count: u64, period: u16) -> bool {
     period > 0 && count.is_multiple_of(u64::from(period))
@@ -440,17 +462,7 @@ impl App {
     }
 
     fn emit(&mut self, msg: TmMessage, now: u64, sink: &mut dyn TelemetrySink) {
-        let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
-        let framed = match &mut self.framer {
-            Framer::Ccsds(f) => f.frame_tm(&msg, Cuc::from_us(now), &mut buf),
-            Framer::Mavlink(f) => f.frame(&msg, &mut buf),
-        };
-        match framed {
-            Ok(n) if sink.send(&buf[..n]) => {
-                self.links.tm_sent = self.links.tm_sent.saturating_add(1)
-            }
-            _ => self.links.tm_dropped = self.links.tm_dropped.saturating_add(1),
-        }
+        send_tm(&mut self.framer, &mut self.links, &msg, now, sink);
     }
 
     fn drain_sensors<P: SensorPort>(&mut self, now: u64, io: &mut Io<'_, P>) {
@@ -508,19 +520,9 @@ impl App {
             };
             for e in &driver_events {
                 if let Some(ev) = events::driver_event(now, i as u8, e) {
-                    // Borrow of `self.sensors` ends here; emit through the framer directly.
-                    let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
+                    // `self.sensors` is borrowed: the framer and counters are separate fields.
                     let msg = TmMessage::Event(ev);
-                    let framed = match &mut self.framer {
-                        Framer::Ccsds(f) => f.frame_tm(&msg, Cuc::from_us(now), &mut buf),
-                        Framer::Mavlink(f) => f.frame(&msg, &mut buf),
-                    };
-                    match framed {
-                        Ok(n) if io.telemetry.send(&buf[..n]) => {
-                            self.links.tm_sent = self.links.tm_sent.saturating_add(1)
-                        }
-                        _ => self.links.tm_dropped = self.links.tm_dropped.saturating_add(1),
-                    }
+                    send_tm(&mut self.framer, &mut self.links, &msg, now, io.telemetry);
                 }
             }
         }
@@ -1217,17 +1219,8 @@ impl App {
                             file.unit_id,
                             Severity::Info,
                         );
-                        let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
                         let msg = TmMessage::Event(ev);
-                        let framed = match &mut self.framer {
-                            Framer::Ccsds(f) => f.frame_tm(&msg, Cuc::from_us(now), &mut buf),
-                            Framer::Mavlink(f) => f.frame(&msg, &mut buf),
-                        };
-                        if let Ok(n) = framed {
-                            if io.telemetry.send(&buf[..n]) {
-                                self.links.tm_sent = self.links.tm_sent.saturating_add(1);
-                            }
-                        }
+                        send_tm(&mut self.framer, &mut self.links, &msg, now, io.telemetry);
                     }
                 }
                 if applied == 0 {
