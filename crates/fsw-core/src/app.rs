@@ -414,6 +414,14 @@ impl App {
         self.sensors.get(sensor).map(|s| s.bias_correction_raw)
     }
 
+    /// A sensor's current power-cycle shift estimate (section V.A.2) and the larger of its
+    /// two axis standard deviations, raw units.
+    pub fn bias_estimate_raw(&self, sensor: usize) -> Option<([f64; 2], f64)> {
+        self.sensors
+            .get(sensor)
+            .map(|s| (s.bias_estimate_raw, s.bias_sigma_raw))
+    }
+
     /// A sensor's active calibration.
     pub fn calibration(&self, sensor: usize) -> Option<&UnitCalibration> {
         self.sensors.get(sensor).map(|s| &s.calibration)

@@ -226,6 +226,24 @@ pub fn filter_tuning(step_us: u64, mean_motion_rad_s: f64) -> nav_filter::Filter
     }
 }
 
+/// The app's health tuning for `sensor_count` sensors: the health crate's defaults with the
+/// bias estimator's random walk at 2 raw/sqrt(s) instead of 0.2. With two or more sensors the
+/// GLSDC pose still absorbs part of one sensor's whole-field shift (along the baseline
+/// most), so each post-fit residual shows only a fraction of what is left uncorrected; the
+/// estimator must keep adapting for its correction to reach the whole shift. Measured through
+/// the emulator and the real driver (`tests/app.rs`,
+/// `a_power_cycle_mid_track_is_estimated_and_corrected`): with 0.2 the X estimate stopped
+/// 15-26 % short of the injected shift at a claimed 1 raw sigma; with 2.0 it lands within
+/// 1.2 sigma (sigma about 3 raw) for every seed tried.
+pub fn health_tuning(sensor_count: u8) -> health::HealthConfig {
+    let mut h = health::HealthConfig {
+        sensor_count,
+        ..health::HealthConfig::default()
+    };
+    h.bias.drift_raw_per_sqrt_s = 2.0;
+    h
+}
+
 impl AppConfig {
     /// The case-study configuration of section VI.B (eqs 6.10-6.14): two sensors at
     /// `X_d = [+-5 0 0]` in with `A_d = I`, the five-beacon cross on the frequencies of
@@ -275,7 +293,7 @@ impl AppConfig {
                 ..NavTuning::default()
             },
             filter: filter_tuning(rates.nav_period_us(), 0.0),
-            health: health::HealthConfig::default(),
+            health: health_tuning(2),
             telemetry: TelemetryPlan::default(),
         }
     }

@@ -323,6 +323,17 @@ fn calibration_upload_is_atomic() {
 
 /// Two sensors on emulators at the case-study geometry (target at 10 in), run for `s`.
 fn run_emulated(seconds: u64, seed: u64) -> (Vec<u8>, App) {
+    let (bytes, app, _) = run_emulated_with(seconds, seed, None);
+    (bytes, app)
+}
+
+/// The same, with an optional power cycle of sensor 0 at a time (s); also returns the
+/// emulators (their injected shift is the truth for the bias estimate).
+fn run_emulated_with(
+    seconds: u64,
+    seed: u64,
+    power_cycle_at_s: Option<u64>,
+) -> (Vec<u8>, App, Vec<Emulator>) {
     let cfg = AppConfig::case_study();
     let mut app = App::new(cfg.clone(), &[]).unwrap();
     let mut emus: Vec<Emulator> = (0..2)
@@ -348,6 +359,12 @@ fn run_emulated(seconds: u64, seed: u64) -> (Vec<u8>, App) {
     let mut sink = Capture::default();
     for k in 0..seconds * 50 {
         let now = k * 20_000;
+        if power_cycle_at_s.is_some_and(|t| now == t * 1_000_000) {
+            emus[0].inject(
+                northstar_emulator::Fault::PowerCycle { off_us: 1_000_000 },
+                now,
+            );
+        }
         for (e, v) in emus.iter_mut().zip(&views) {
             e.step(now, v);
         }
@@ -360,7 +377,54 @@ fn run_emulated(seconds: u64, seed: u64) -> (Vec<u8>, App) {
         };
         app.tick(&Clock(now), &mut io);
     }
-    (sink.0.concat(), app)
+    (sink.0.concat(), app, emus)
+}
+
+/// Section V.A.2 end to end, through the emulator and the real driver: a power cycle in the
+/// middle of a track is seen, the pose stays within its 3-sigma, and the estimated whole-field
+/// shift converges to the injected one within its predicted uncertainty.
+#[test]
+fn a_power_cycle_mid_track_is_estimated_and_corrected() {
+    let (bytes, app, emus) = run_emulated_with(60, 11, Some(20));
+    let truth = emus[0].current_bias();
+    let (estimate, sigma) = app.bias_estimate_raw(0).unwrap();
+    println!(
+        "injected ({:.1}, {:.1}) raw, estimated ({:.1}, {:.1}) +- {sigma:.1}",
+        truth.x_raw, truth.y_raw, estimate[0], estimate[1]
+    );
+    assert!(
+        truth.x_raw.abs() + truth.y_raw.abs() > 1.0,
+        "a shift was drawn"
+    );
+    assert!(sigma > 0.0 && sigma < 10.0, "converged: {sigma}");
+    assert!((estimate[0] - truth.x_raw).abs() < 3.0 * sigma);
+    assert!((estimate[1] - truth.y_raw).abs() < 3.0 * sigma);
+    // Sensor 1 never restarted: no shift estimated there.
+    assert_eq!(app.bias_estimate_raw(1).unwrap().0, [0.0, 0.0]);
+    // The restart was reported, and the pose is right and inside its 3-sigma.
+    let msgs: Vec<TmMessage> = {
+        let mut v = Vec::new();
+        let mut i = 0;
+        while i < bytes.len() {
+            let s = telemetry::scan(telemetry::Framing::Ccsds, &bytes[i..], None, true);
+            let Some(n) = s.packet_len else { break };
+            let p = &bytes[i + s.skipped..i + s.skipped + n];
+            v.push(telemetry::parse_tm(p).unwrap().message);
+            i += s.skipped + n;
+        }
+        v
+    };
+    assert!(msgs.iter().any(|m| matches!(m, TmMessage::Event(e)
+        if e.code == fsw_core::events::DRIVER_BASE | 3 && e.arg[0] == 0)));
+    let out = app.filter_output();
+    let err = out.position_m - nalgebra::Vector3::new(0.0, 0.0, 0.254);
+    for k in 0..3 {
+        assert!(
+            err[k].abs() < 3.0 * out.covariance_diagonal[k].sqrt() + 1e-5,
+            "{k}: {err:?}"
+        );
+    }
+    assert_eq!(app.mode(), health::Mode::Track);
 }
 
 #[test]

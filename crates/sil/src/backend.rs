@@ -121,10 +121,7 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
         filter.accel_psd_m2_s3 = t.accel_psd_m2_s3;
         filter.angular_accel_psd_rad2_s3 = t.angular_accel_psd_rad2_s3;
     }
-    let health = health::HealthConfig {
-        sensor_count: sensors.len() as u8,
-        ..health::HealthConfig::default()
-    };
+    let health = fsw_core::config::health_tuning(sensors.len() as u8);
     let telemetry = TelemetryPlan {
         framing: match framing {
             Framing::Ccsds => TmFraming::Ccsds,
