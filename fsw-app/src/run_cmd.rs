@@ -29,7 +29,6 @@ use crate::serial::TtyPort;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoTelecommands, NoWatchdog, TelecommandSource};
 use fsw_core::{App, AppConfig, AppConfigError, BootError, Io, SensorSetup, TmFraming};
 use nav_types::units::inches_to_metres;
-use nav_types::FrequencyId;
 use std::net::IpAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -285,19 +284,7 @@ pub fn parse_config(text: &str, origin: &str, base: &AppConfig) -> Result<AppCon
     }
     cfg.validate()
         .map_err(|e| format!("{origin}: {}", explain_config_error(&e)))?;
-    // `AppConfig::validate` checks the sensors' frequency ids but not the beacons' own.
-    if let Some((i, b)) = cfg
-        .beacons
-        .iter()
-        .enumerate()
-        .find(|(_, b)| FrequencyId::new(b.frequency.index()).is_none())
-    {
-        return Err(format!(
-            "{origin}: beacons[{i}].frequency: {} is not a Table XXV frequency id (0-{})",
-            b.frequency.index(),
-            FrequencyId::COUNT - 1
-        ));
-    }
+    // Frequency ids are checked against Table XXV as they are deserialised (nav-types).
     Ok(cfg)
 }
 
@@ -648,7 +635,7 @@ mod tests {
             .replace("beacons = [0, 1, 2, 3, 4]", "beacons = [0, 1, 2, 3]")
             .replacen("frequency = 4", "frequency = 200", 1);
         let e = parse_config(&bad_id, "x.toml", &c).unwrap_err();
-        assert!(e.contains("beacons[4].frequency: 200"), "{e}");
+        assert!(e.contains("beacons[4].frequency: frequency id 200"), "{e}");
         let e = parse_config("rates = [", "x.toml", &c).unwrap_err();
         assert!(e.starts_with("x.toml:1:"), "{e}");
         assert!(!e.contains('\n'), "{e}");
