@@ -365,7 +365,11 @@ pub fn solve(
         let dp = Vector3::new(dx[0], dx[1], dx[2]).norm();
         let ds = Vector3::new(dx[3], dx[4], dx[5]).norm();
         let range = pose.position_m.norm();
-        let converged = ds <= config.tolerance && dp <= config.tolerance * range.max(1e-3);
+        // Δxᵀ N Δx = Δxᵀ g (Δx = N⁻¹ g): the squared step length in standard deviations of
+        // the solution's own covariance (section V.C).
+        let step_sigma_sq = lin.gradient.dot(&dx);
+        let converged = (ds <= config.tolerance && dp <= config.tolerance * range.max(1e-3))
+            || step_sigma_sq <= config.step_sigma_tolerance * config.step_sigma_tolerance;
         // At the floor of floating-point resolution the cost stops falling before the step
         // meets a tight tolerance; a step this small is then accepted as converged.
         let near = ds <= STAGNATION_STEP && dp <= STAGNATION_STEP * range.max(1e-3);

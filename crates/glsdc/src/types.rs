@@ -186,6 +186,14 @@ pub struct SolverConfig {
     pub max_iterations: u8,
     /// Convergence: stop when `|Δσ| ≤ tol` and `|ΔX_r| ≤ tol · max(|X_r|, 1 mm)`.
     pub tolerance: f64,
+    /// Convergence, statistical: also stop when the step is at most this many standard
+    /// deviations long in the metric of the solution's own covariance,
+    /// `√(Δxᵀ HᵀR⁻¹H Δx) ≤ step_sigma_tolerance` (0 disables it). With noisy lines of sight
+    /// Gauss-Newton converges only linearly, and the absolute `tolerance` then costs several
+    /// iterations that move the pose by less than a thousandth of its own uncertainty
+    /// (see `docs/glsdc.md`).
+    #[serde(default = "default_step_sigma_tolerance")]
+    pub step_sigma_tolerance: f64,
     /// Step guard: the largest MRP change accepted in one iteration (the whole step is scaled).
     pub max_mrp_step: f64,
     /// Step guard: the largest position change in one iteration, as a multiple of
@@ -200,11 +208,17 @@ pub struct SolverConfig {
     pub min_rcond: f64,
 }
 
+/// Default of [`SolverConfig::step_sigma_tolerance`]: a step of 1e-3 sigma.
+fn default_step_sigma_tolerance() -> f64 {
+    1e-3
+}
+
 impl Default for SolverConfig {
     fn default() -> Self {
         Self {
             max_iterations: 50,
             tolerance: 1e-8,
+            step_sigma_tolerance: default_step_sigma_tolerance(),
             max_mrp_step: 0.5,
             max_position_step_ratio: 10.0,
             max_halvings: 20,
@@ -219,6 +233,7 @@ impl SolverConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let f = [
             self.tolerance,
+            self.step_sigma_tolerance,
             self.max_mrp_step,
             self.max_position_step_ratio,
             self.max_range_m,
@@ -232,6 +247,9 @@ impl SolverConfig {
         }
         if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
             return Err(ConfigError::OutOfRange("tolerance"));
+        }
+        if !(self.step_sigma_tolerance >= 0.0 && self.step_sigma_tolerance < 1.0) {
+            return Err(ConfigError::OutOfRange("step_sigma_tolerance"));
         }
         if self.max_mrp_step <= 0.0 {
             return Err(ConfigError::OutOfRange("max_mrp_step"));

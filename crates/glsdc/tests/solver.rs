@@ -191,6 +191,60 @@ fn monte_carlo_nees_matches_predicted_covariance() {
     );
 }
 
+/// The statistical stopping rule (`step_sigma_tolerance`) ends the iteration once the step
+/// is a thousandth of a standard deviation: where it stops, the pose is statistically the one
+/// the absolute tolerance alone reaches, in fewer iterations (warm-started, as in tracking:
+/// about half).
+#[test]
+fn statistical_stop_matches_the_tight_solution_in_fewer_iterations() {
+    let g = case_study_geometry(head());
+    let cov = Matrix2::identity() * (0.3f64.to_radians()).powi(2);
+    let tight = SolverConfig {
+        step_sigma_tolerance: 0.0,
+        ..SolverConfig::default()
+    };
+    let mut rng = Normal::new(0x5709_1e55);
+    let (mut iter_default, mut iter_tight) = (0u32, 0u32);
+    let mut worst = 0.0f64;
+    for z_in in [12.0, 60.0, 150.0] {
+        let truth = truth_at(z_in);
+        // As in tracking: each epoch warm-starts from the previous epoch's solution.
+        let mut start = case_study_start();
+        for _ in 0..40 {
+            let obs = observations(&g, &truth, cov, || rng.pair());
+            let a = solve(&g, &obs, &start, &SolverConfig::default());
+            let b = solve(&g, &obs, &start, &tight);
+            start = b.pose;
+            assert_eq!(a.status, SolveStatus::Converged, "{z_in} in: {a:?}");
+            assert_eq!(b.status, SolveStatus::Converged, "{z_in} in: {b:?}");
+            assert!(a.iterations <= b.iterations);
+            iter_default += u32::from(a.iterations);
+            iter_tight += u32::from(b.iterations);
+            // Mahalanobis distance between the two, in the solver's own parameters.
+            let d = nalgebra::Vector6::from_iterator(
+                (b.pose.position_m - a.pose.position_m)
+                    .iter()
+                    .chain((b.pose.attitude.vector() - a.pose.attitude.vector()).iter())
+                    .copied(),
+            );
+            let p_inv = b
+                .covariance_mrp
+                .try_inverse()
+                .expect("converged covariance");
+            worst = worst.max((d.transpose() * p_inv * d)[(0, 0)].sqrt());
+        }
+    }
+    println!("iterations {iter_default} vs {iter_tight}; worst distance {worst:e} sigma");
+    assert!(
+        worst < 1e-2,
+        "stopped {worst} sigma from the tight solution"
+    );
+    assert!(
+        3 * iter_default < 2 * iter_tight,
+        "{iter_default} iterations against {iter_tight}"
+    );
+}
+
 #[test]
 fn shadow_set_keeps_sigma_canonical() {
     // A target turned 175° about a tilted axis, started from 150°: the MRP passes |σ| = 1.
@@ -295,6 +349,17 @@ fn degenerate_geometry_returns_a_status() {
         solve(&g, &all, &start, &bad_cfg).status,
         SolveStatus::InvalidInput
     );
+    for bad in [-1e-3, 1.0, f64::NAN] {
+        let bad_cfg = SolverConfig {
+            step_sigma_tolerance: bad,
+            ..cfg
+        };
+        assert_eq!(
+            solve(&g, &all, &start, &bad_cfg).status,
+            SolveStatus::InvalidInput,
+            "step_sigma_tolerance {bad}"
+        );
+    }
     // The iteration limit is its own status.
     let one = SolverConfig {
         max_iterations: 1,
