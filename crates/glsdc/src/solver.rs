@@ -50,10 +50,16 @@ struct Linearization {
 /// `∂(C(σ)ᵀR)/∂σ` (eq 6.8 with the sign that matches `C(σ)` chaser → target of nav-types:
 /// to first order `C(σ)ᵀ R = R − 4 R × σ`). `B(σ) = (1 − σᵀσ) I + 2[σ×] + 2σσᵀ`.
 pub fn rotated_beacon_partial(sigma: &Mrp, ct_r: &Vector3<f64>) -> Matrix3<f64> {
+    skew(ct_r) * beacon_partial_factor(sigma)
+}
+
+/// The beacon-independent factor of eq 6.8, `−4 B(σ) / (1 + σᵀσ)²`: evaluated once per
+/// iterate, not once per beacon.
+fn beacon_partial_factor(sigma: &Mrp) -> Matrix3<f64> {
     let s = sigma.vector();
     let s2 = s.norm_squared();
     let d = (1.0 + s2) * (1.0 + s2);
-    skew(ct_r) * Mrp(*s).kinematics_matrix() * (-4.0 / d)
+    Mrp(*s).kinematics_matrix() * (-4.0 / d)
 }
 
 /// Converts a `[X_r; σ]` covariance to `[X_r; δθ]` (see [`Solution::covariance`]).
@@ -143,26 +149,84 @@ fn rotated_beacons(
     geometry: &Geometry,
     pose: &Pose,
 ) -> ([Vector3<f64>; MAX_BEACONS], [Matrix3<f64>; MAX_BEACONS]) {
-    let ct = pose.attitude.to_dcm().transpose();
-    let mut r = [Vector3::zeros(); MAX_BEACONS];
+    let r = rotated_beacon_positions(geometry, pose);
+    let factor = beacon_partial_factor(&pose.attitude);
     let mut d = [Matrix3::zeros(); MAX_BEACONS];
-    for ((ri, di), b) in r
+    for (di, ri) in d
         .iter_mut()
-        .zip(d.iter_mut())
-        .zip(geometry.target.beacons_m.iter())
+        .zip(r.iter())
+        .take(geometry.target.beacons_m.len())
     {
-        *ri = ct * b;
-        *di = rotated_beacon_partial(&pose.attitude, ri);
+        *di = skew(ri) * factor;
     }
     (r, d)
 }
 
+/// `C(σ)ᵀ R_i` for every beacon (eq 6.2).
+fn rotated_beacon_positions(geometry: &Geometry, pose: &Pose) -> [Vector3<f64>; MAX_BEACONS] {
+    let ct = pose.attitude.to_dcm().transpose();
+    let mut r = [Vector3::zeros(); MAX_BEACONS];
+    for (ri, b) in r.iter_mut().zip(geometry.target.beacons_m.iter()) {
+        *ri = ct * b;
+    }
+    r
+}
+
 /// Per-observation prediction: the residual `e` (log map, see the module doc), the tangent
-/// Jacobian `∂h/∂[X_r; σ]` (2x6), and the predicted chaser-frame direction.
+/// Jacobian `∂h/∂[X_r; σ]` (2x6).
 struct Predicted {
     e: Vector2<f64>,
     jac: nalgebra::Matrix2x6<f64>,
-    b_hat_chaser: Vector3<f64>,
+}
+
+/// The predicted direction of one observation and its log map at the measurement.
+struct LogMap {
+    /// Distance from the head, metres (eq 6.3).
+    r: f64,
+    /// Predicted chaser-frame direction `b̂`.
+    r_hat: Vector3<f64>,
+    /// `Tᵀb̂`, the projection on the tangent plane.
+    p_t: Vector2<f64>,
+    /// `|Tᵀb̂| = sin θ` and `b̃·b̂ = cos θ`.
+    sin_t: f64,
+    cos_t: f64,
+    /// The angle between measurement and prediction.
+    theta: f64,
+}
+
+/// Below this `sin θ` the residual falls back to first order (θ = 0, or π where the
+/// direction of the error is undefined).
+const SMALL_SIN: f64 = 1e-12;
+
+impl LogMap {
+    fn at(p: &Prepared, position_m: &Vector3<f64>, ct_r: &Vector3<f64>) -> Option<Self> {
+        let rel = position_m + ct_r - p.head_m; // eq 6.2 numerator, from the head
+        let r = rel.norm(); // eq 6.3
+        if !(r > MIN_DISTANCE_M) || !r.is_finite() {
+            return None;
+        }
+        let r_hat = rel / r;
+        let p_t = p.m * r_hat;
+        let sin_t = p_t.norm();
+        let cos_t = p.b_chaser.dot(&r_hat);
+        Some(Self {
+            r,
+            r_hat,
+            p_t,
+            sin_t,
+            cos_t,
+            theta: libm::atan2(sin_t, cos_t),
+        })
+    }
+
+    /// The residual `e = −θ u`, `u = Tᵀb̂/|Tᵀb̂|` (module doc).
+    fn residual(&self) -> Vector2<f64> {
+        if self.sin_t > SMALL_SIN {
+            -(self.p_t / self.sin_t) * self.theta
+        } else {
+            -self.p_t
+        }
+    }
 }
 
 fn predict(
@@ -171,39 +235,24 @@ fn predict(
     ct_r: &Vector3<f64>,
     d: &Matrix3<f64>,
 ) -> Option<Predicted> {
-    let rel = position_m + ct_r - p.head_m; // eq 6.2 numerator, from the head
-    let r = rel.norm(); // eq 6.3
-    if !(r > MIN_DISTANCE_M) || !r.is_finite() {
-        return None;
-    }
-    let r_hat = rel / r;
-    let p_t = p.m * r_hat; // Tᵀ b̂, the projection on the tangent plane
-    let sin_t = p_t.norm();
-    let cos_t = p.b_chaser.dot(&r_hat);
-    let theta = libm::atan2(sin_t, cos_t);
-    // Log map and its exact derivative with respect to r̂ (|Tᵀb̂|² + (b̃·b̂)² = 1):
-    // e = −θ u, u = Tᵀb̂/|Tᵀb̂|, dθ = cos θ uᵀ dp − sin θ b̃ᵀ dr̂,
-    // du = (I − uuᵀ) dp / sin θ, dp = Tᵀ A_d dr̂.
-    let (e, q) = if sin_t > 1e-12 {
-        let u = p_t / sin_t;
+    let lm = LogMap::at(p, position_m, ct_r)?;
+    let (r, r_hat, sin_t, cos_t, theta) = (lm.r, lm.r_hat, lm.sin_t, lm.cos_t, lm.theta);
+    // The exact derivative of the log map with respect to r̂ (|Tᵀb̂|² + (b̃·b̂)² = 1):
+    // dθ = cos θ uᵀ dp − sin θ b̃ᵀ dr̂, du = (I − uuᵀ) dp / sin θ, dp = Tᵀ A_d dr̂.
+    let e = lm.residual();
+    let q = if sin_t > SMALL_SIN {
+        let u = lm.p_t / sin_t;
         let ut_m = u.transpose() * p.m;
-        let q = u * (ut_m * cos_t - p.b_chaser.transpose() * sin_t)
-            + (p.m - u * ut_m) * (theta / sin_t);
-        (-u * theta, q)
+        u * (ut_m * cos_t - p.b_chaser.transpose() * sin_t) + (p.m - u * ut_m) * (theta / sin_t)
     } else {
-        // θ = 0 (or π, where the direction of the error is undefined): first order.
-        (-p_t, p.m)
+        p.m
     };
     // eq 6.5: ∂r̂/∂X_r = (I − r̂r̂ᵀ)/r; eq 6.7: chain with eq 6.8.
     let g = (q - (q * r_hat) * r_hat.transpose()) / r;
     let mut jac = nalgebra::Matrix2x6::zeros();
     jac.fixed_view_mut::<2, 3>(0, 0).copy_from(&g);
     jac.fixed_view_mut::<2, 3>(0, 3).copy_from(&(g * d));
-    Some(Predicted {
-        e,
-        jac,
-        b_hat_chaser: r_hat,
-    })
+    Some(Predicted { e, jac })
 }
 
 fn linearize(geometry: &Geometry, prepared: &[Prepared], pose: &Pose) -> Option<Linearization> {
@@ -275,20 +324,18 @@ fn residuals(
     prepared: &[Prepared],
     pose: &Pose,
 ) -> Vec<Residual, MAX_OBS> {
-    let (ct_r, d) = rotated_beacons(geometry, pose);
+    let ct_r = rotated_beacon_positions(geometry, pose);
     let mut out = Vec::new();
     for (o, p) in obs.iter().zip(prepared.iter()) {
-        let (Some(c), Some(dd), Some(sensor)) = (
-            ct_r.get(p.beacon),
-            d.get(p.beacon),
-            geometry.sensors.get(o.sensor as usize),
-        ) else {
+        let (Some(c), Some(sensor)) = (ct_r.get(p.beacon), geometry.sensors.get(o.sensor as usize))
+        else {
             continue;
         };
-        let Some(pr) = predict(p, &pose.position_m, c, dd) else {
+        let Some(lm) = LogMap::at(p, &pose.position_m, c) else {
             continue;
         };
-        let b_hat_n = sensor.attitude_chaser_to_sensor * pr.b_hat_chaser;
+        let e = lm.residual();
+        let b_hat_n = sensor.attitude_chaser_to_sensor * lm.r_hat;
         let raw = match (
             pinhole::project(&o.los.unit_n, sensor.pinhole_h_raw),
             pinhole::project(&b_hat_n, sensor.pinhole_h_raw),
@@ -299,9 +346,9 @@ fn residuals(
         let _ = out.push(Residual {
             sensor: o.sensor,
             beacon: o.beacon,
-            tangent_rad: pr.e,
+            tangent_rad: e,
             raw,
-            normalized_sq: pr.e.dot(&(p.w * pr.e)),
+            normalized_sq: e.dot(&(p.w * e)),
         });
     }
     out

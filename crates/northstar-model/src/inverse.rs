@@ -73,7 +73,9 @@ pub struct InverseOptions {
     pub max_iterations: u8,
     /// Convergence threshold on the step, radians on the unit sphere.
     pub tolerance_rad: f64,
-    /// Maximum number of King re-evaluations (passes).
+    /// Maximum number of King re-evaluations (passes) of the frozen scheme
+    /// ([`inverse_frozen_king`]); must be at least 1. The default scheme re-evaluates the
+    /// King factors at every iterate and needs one pass.
     pub king_passes: u8,
 }
 
@@ -248,9 +250,10 @@ enum KingScheme {
 ///
 /// The King factors are re-evaluated at every Gauss-Newton iterate and their derivative is
 /// part of the Jacobian, so the iteration solves the same equations as the dissertation's
-/// frozen-`F` passes ([`inverse_frozen_king`]) but converges quadratically; a pass ends when
-/// a step is below `tolerance_rad`, and a further pass confirms the solution with `F`
-/// re-evaluated there (`king_passes` bounds the passes).
+/// frozen-`F` passes ([`inverse_frozen_king`]) but converges quadratically in one pass,
+/// which ends when a step is below `tolerance_rad` (`king_passes` bounds the frozen
+/// scheme's passes only); the residual at the solution must then be below
+/// [`MAX_RESIDUAL_RAW`].
 pub fn inverse(
     table: &CalibrationTable,
     xy_raw: [f64; 2],
@@ -391,6 +394,12 @@ fn solve(
         if scheme == KingScheme::Aware {
             // (pred, jac) are predict(p) here: every accepted step moved both together.
             aware_at_p = Some((pred, jac));
+            // F was evaluated at every iterate, so it is current at p: a further pass would
+            // take one more step of about the square of the last (quadratic convergence),
+            // far below the tolerance, and confirm nothing the residual check below does
+            // not. One model evaluation fewer per call.
+            converged = true;
+            break;
         }
         let (pass_end, _) = direction_of(&p);
         // The pass started where F was last evaluated; if it did not move, F is current.
