@@ -13,7 +13,9 @@
 use crate::types::{Geometry, Observation, Pose, Residual, Solution, SolveStatus, SolverConfig};
 use crate::{MAX_BEACONS, MAX_OBS};
 use heapless::Vec;
-use nalgebra::{Cholesky, Matrix2, Matrix2x3, Matrix3, Matrix6, Vector2, Vector3, Vector6};
+use nalgebra::{
+    Cholesky, Matrix2, Matrix2x3, Matrix2x6, Matrix3, Matrix6, Vector2, Vector3, Vector6,
+};
 use nav_types::{skew, Mrp};
 use northstar_model::pinhole;
 
@@ -35,8 +37,9 @@ struct Prepared {
     m: Matrix2x3<f64>,
     /// Measured direction in the chaser frame, `A_dᵀ b̃`.
     b_chaser: Vector3<f64>,
-    /// `R⁻¹`, 2x2.
-    w: Matrix2<f64>,
+    /// Whitening: upper-triangular `L` with `LᵀL = R⁻¹`, so the weighted residual and
+    /// Jacobian are `L e` and `L H` (eq 5.39 becomes plain least squares).
+    l: Matrix2<f64>,
 }
 
 /// Gauss-Newton quantities at one iterate.
@@ -118,16 +121,14 @@ fn prepare(
             return Err(SolveStatus::InvalidInput);
         }
         let w = sym.try_inverse().ok_or(SolveStatus::InvalidInput)?;
-        if !w.iter().all(|x| x.is_finite()) {
-            return Err(SolveStatus::NonFinite);
-        }
+        let l = whitening(&w).ok_or(SolveStatus::NonFinite)?;
         let a = &sensor.attitude_chaser_to_sensor;
         let prepared = Prepared {
             beacon,
             head_m: sensor.head_position_chaser_m(),
             m: t.transpose() * a,
             b_chaser: a.transpose() * los.unit_n,
-            w,
+            l,
         };
         if !finite3(&prepared.head_m) || !prepared.m.iter().all(|x| x.is_finite()) {
             return Err(SolveStatus::NonFinite);
@@ -142,6 +143,32 @@ fn prepare(
         return Err(SolveStatus::TooFewObservations);
     }
     Ok(out)
+}
+
+/// The upper-triangular `L` with `LᵀL = w` for a symmetric positive definite 2x2 `w`:
+/// `[√a  b/√a; 0  √(c − b²/a)]` for `w = [a b; b c]`.
+fn whitening(w: &Matrix2<f64>) -> Option<Matrix2<f64>> {
+    let (a, b, c) = (w[(0, 0)], w[(0, 1)], w[(1, 1)]);
+    if !(a > 0.0) {
+        return None;
+    }
+    let sa = libm::sqrt(a);
+    let schur = c - b * b / a;
+    if !(schur > 0.0) {
+        return None;
+    }
+    let l = Matrix2::new(sa, b / sa, 0.0, libm::sqrt(schur));
+    l.iter().all(|x| x.is_finite()).then_some(l)
+}
+
+/// Adds `JᵀJ` to the lower triangle of `n` (21 of the 36 entries; the upper triangle is
+/// filled from it once per linearisation).
+fn add_gram_lower(n: &mut Matrix6<f64>, j: &Matrix2x6<f64>) {
+    for c in 0..6 {
+        for r in c..6 {
+            n[(r, c)] += j[(0, r)] * j[(0, c)] + j[(1, r)] * j[(1, c)];
+        }
+    }
 }
 
 /// `C(σ)ᵀ R_i` and its σ-partial for every beacon.
@@ -172,11 +199,11 @@ fn rotated_beacon_positions(geometry: &Geometry, pose: &Pose) -> [Vector3<f64>; 
     r
 }
 
-/// Per-observation prediction: the residual `e` (log map, see the module doc), the tangent
-/// Jacobian `∂h/∂[X_r; σ]` (2x6).
+/// Per-observation prediction, whitened by `L` (`LᵀL = R⁻¹`): the residual `L e` (log map,
+/// see the module doc) and the tangent Jacobian `L ∂h/∂[X_r; σ]` (2x6).
 struct Predicted {
-    e: Vector2<f64>,
-    jac: nalgebra::Matrix2x6<f64>,
+    e_w: Vector2<f64>,
+    jac_w: Matrix2x6<f64>,
 }
 
 /// The predicted direction of one observation and its log map at the measurement.
@@ -248,11 +275,14 @@ fn predict(
         p.m
     };
     // eq 6.5: ∂r̂/∂X_r = (I − r̂r̂ᵀ)/r; eq 6.7: chain with eq 6.8.
-    let g = (q - (q * r_hat) * r_hat.transpose()) / r;
-    let mut jac = nalgebra::Matrix2x6::zeros();
-    jac.fixed_view_mut::<2, 3>(0, 0).copy_from(&g);
-    jac.fixed_view_mut::<2, 3>(0, 3).copy_from(&(g * d));
-    Some(Predicted { e, jac })
+    let g = p.l * ((q - (q * r_hat) * r_hat.transpose()) / r);
+    let mut jac_w = Matrix2x6::zeros();
+    jac_w.fixed_view_mut::<2, 3>(0, 0).copy_from(&g);
+    jac_w.fixed_view_mut::<2, 3>(0, 3).copy_from(&(g * d));
+    Some(Predicted {
+        e_w: p.l * e,
+        jac_w,
+    })
 }
 
 fn linearize(geometry: &Geometry, prepared: &[Prepared], pose: &Pose) -> Option<Linearization> {
@@ -262,11 +292,11 @@ fn linearize(geometry: &Geometry, prepared: &[Prepared], pose: &Pose) -> Option<
     let mut cost = 0.0;
     for p in prepared {
         let pr = predict(p, &pose.position_m, ct_r.get(p.beacon)?, d.get(p.beacon)?)?;
-        let jtw = pr.jac.transpose() * p.w;
-        normal += jtw * pr.jac;
-        gradient += jtw * pr.e;
-        cost += 0.5 * pr.e.dot(&(p.w * pr.e)); // eq 6.4
+        add_gram_lower(&mut normal, &pr.jac_w);
+        gradient += pr.jac_w.transpose() * pr.e_w;
+        cost += 0.5 * pr.e_w.norm_squared(); // eq 6.4
     }
+    normal.fill_upper_triangle_with_lower_triangle();
     if !cost.is_finite() || !normal.iter().all(|x| x.is_finite()) {
         return None;
     }
@@ -348,7 +378,7 @@ fn residuals(
             beacon: o.beacon,
             tangent_rad: e,
             raw,
-            normalized_sq: e.dot(&(p.w * e)),
+            normalized_sq: (p.l * e).norm_squared(),
         });
     }
     out
@@ -503,6 +533,38 @@ mod tests {
             let col = (f(&sp) - f(&sm)) / (2.0 * h);
             assert!((col - analytic.column(k)).norm() < 1e-9, "column {k}");
         }
+    }
+
+    #[test]
+    fn whitening_factors_the_weight() {
+        for (a, b, c) in [(4.0, 1.0, 3.0), (1e8, -3e7, 2e7), (2.5, 0.0, 1e-3)] {
+            let w = Matrix2::new(a, b, b, c);
+            let l = whitening(&w).expect("positive definite");
+            assert_eq!(l[(1, 0)], 0.0);
+            assert!((l.transpose() * l - w).abs().max() <= 1e-14 * w.abs().max());
+        }
+        // Not positive definite: no factor.
+        for (a, b, c) in [
+            (1.0, 2.0, 1.0),
+            (0.0, 0.0, 1.0),
+            (-1.0, 0.0, 1.0),
+            (f64::NAN, 0.0, 1.0),
+        ] {
+            assert!(
+                whitening(&Matrix2::new(a, b, b, c)).is_none(),
+                "{a} {b} {c}"
+            );
+        }
+    }
+
+    #[test]
+    fn gram_lower_plus_fill_is_the_full_product() {
+        let j = Matrix2x6::from_fn(|r, c| (r as f64 + 1.0) * (c as f64 - 2.5) + 0.1 * c as f64);
+        let mut n = Matrix6::identity();
+        add_gram_lower(&mut n, &j);
+        n.fill_upper_triangle_with_lower_triangle();
+        let full = Matrix6::identity() + j.transpose() * j;
+        assert!((n - full).abs().max() < 1e-12);
     }
 
     #[test]

@@ -37,7 +37,7 @@ pub const MAX_BODY_LEN: usize = 2048;
 pub const MAX_FILE_LEN: usize = HEADER_LEN + MAX_BODY_LEN + CRC_LEN;
 
 /// The checksum: CRC-32/ISO-HDLC (poly 0x04C11DB7 reflected, init and xorout 0xFFFFFFFF).
-pub const CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
+pub static CRC32: Crc<u32> = Crc::<u32>::new(&CRC_32_ISO_HDLC);
 
 /// Fit summary of one level as stored in the file (Table XVII layout).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -11,7 +11,7 @@ use crate::catalog::{CalibrationDump, CAL_CHUNK_LEN};
 use crate::tc::{CalUploadBegin, CalUploadChunk, NackReason};
 
 /// The whole-table check: CRC-32/ISO-HDLC (the zlib/Ethernet CRC-32).
-pub const TABLE_CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+pub static TABLE_CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
 /// Chunks the received-set bitmap can track.
 pub const MAX_CHUNKS: usize = 64 * BITMAP_WORDS;

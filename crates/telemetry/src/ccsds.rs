@@ -37,7 +37,13 @@ pub const SEQ_COUNT_MASK: u16 = 0x3FFF;
 pub const SEQ_FLAGS_UNSEGMENTED: u8 = 0b11;
 
 /// The packet error control CRC: CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF).
-pub const CRC16: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_IBM_3740);
+///
+/// Slice-by-16 tables (8 KiB of read-only data): every packet is checked once by the
+/// framer and twice on the ground (stream scan, then parse), and the byte-at-a-time table
+/// made the CRC 4 % of a case-study SIL run. A `static`, not a `const`: a `const` would be
+/// materialised, tables and all, at every use.
+pub static CRC16: crc::Crc<u16, crc::Table<16>> =
+    crc::Crc::<u16, crc::Table<16>>::new(&crc::CRC_16_IBM_3740);
 
 /// Telemetry or telecommand.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -30,7 +30,7 @@ pub const DEFAULT_SYSTEM_ID: u8 = 1;
 pub const DEFAULT_COMPONENT_ID: u8 = 191;
 
 /// MAVLink's checksum: CRC-16/MCRF4XX (X.25 polynomial, init 0xFFFF, reflected, no xorout).
-pub const CRC_MCRF4XX: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_MCRF4XX);
+pub static CRC_MCRF4XX: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_MCRF4XX);
 
 /// The checksum of a frame from its bytes after the magic up to the end of the payload.
 pub fn frame_checksum(header_and_payload: &[u8], crc_extra: u8) -> u16 {
