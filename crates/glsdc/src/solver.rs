@@ -246,12 +246,17 @@ impl LogMap {
         })
     }
 
-    /// The residual `e = −θ u`, `u = Tᵀb̂/|Tᵀb̂|` (module doc).
+    /// `u = Tᵀb̂/|Tᵀb̂|`, the direction of the error on the tangent plane; `None` where
+    /// `sin θ` is too small to give one.
+    fn error_direction(&self) -> Option<Vector2<f64>> {
+        (self.sin_t > SMALL_SIN).then(|| self.p_t / self.sin_t)
+    }
+
+    /// The residual `e = −θ u` (module doc), to first order `−Tᵀb̂` without a direction.
     fn residual(&self) -> Vector2<f64> {
-        if self.sin_t > SMALL_SIN {
-            -(self.p_t / self.sin_t) * self.theta
-        } else {
-            -self.p_t
+        match self.error_direction() {
+            Some(u) => -u * self.theta,
+            None => -self.p_t,
         }
     }
 }
@@ -267,12 +272,12 @@ fn predict(
     // The exact derivative of the log map with respect to r̂ (|Tᵀb̂|² + (b̃·b̂)² = 1):
     // dθ = cos θ uᵀ dp − sin θ b̃ᵀ dr̂, du = (I − uuᵀ) dp / sin θ, dp = Tᵀ A_d dr̂.
     let e = lm.residual();
-    let q = if sin_t > SMALL_SIN {
-        let u = lm.p_t / sin_t;
-        let ut_m = u.transpose() * p.m;
-        u * (ut_m * cos_t - p.b_chaser.transpose() * sin_t) + (p.m - u * ut_m) * (theta / sin_t)
-    } else {
-        p.m
+    let q = match lm.error_direction() {
+        Some(u) => {
+            let ut_m = u.transpose() * p.m;
+            u * (ut_m * cos_t - p.b_chaser.transpose() * sin_t) + (p.m - u * ut_m) * (theta / sin_t)
+        }
+        None => p.m,
     };
     // eq 6.5: ∂r̂/∂X_r = (I − r̂r̂ᵀ)/r; eq 6.7: chain with eq 6.8.
     let g = p.l * ((q - (q * r_hat) * r_hat.transpose()) / r);
