@@ -40,7 +40,7 @@ fn events(p: &[Tm], code: u16, sensor: u32) -> usize {
 }
 
 fn is_track(n: &telemetry::NavSolution) -> bool {
-    fsw_core::app::mode_from_code(n.mode) == Some(health::Mode::Track)
+    health::Mode::from_code(n.mode) == Some(health::Mode::Track)
 }
 
 #[test]

@@ -34,14 +34,10 @@ pub struct BeaconSetup {
     pub position_m: [f64; 3],
 }
 
-/// How the telemetry is framed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum TmFraming {
-    /// CCSDS Space Packets (the downlink).
-    Ccsds,
-    /// MAVLink v2 frames (bench serial links).
-    Mavlink,
-}
+pub use interface::{BeaconDivision, Framing};
+
+/// The telemetry framing (the interface vocabulary's [`Framing`], under its older name).
+pub type TmFraming = Framing;
 
 /// Which messages go down, how often.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -80,15 +76,6 @@ impl Default for TelemetryPlan {
             mavlink_component_id: telemetry::mavlink::DEFAULT_COMPONENT_ID,
         }
     }
-}
-
-/// Beacon schedule: one beacon lit at a time, or all at once on their own frequencies.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum BeaconDivision {
-    /// Time division (the characterisation's mode, Tables XIII-XIV apply).
-    Time,
-    /// Frequency division: noisier and correlated (section V.C).
-    Frequency,
 }
 
 /// Navigation tuning: calibration, GLSDC and near-field feedback.

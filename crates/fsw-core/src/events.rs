@@ -1,15 +1,12 @@
-//! Event codes of the `Event` telemetry message, and the mapping from the health
-//! monitor's and the drivers' events onto them.
-//!
-//! Code ranges (`docs/fsw-core.md` has the table):
-//! - `0x0001..0x00FF`: application events ([`telemetry::codes::EventCode`]);
-//! - `0x0100 | c`: health event with `health::HealthEvent::code() == c`;
-//! - `0x0200 | c`: driver event (see [`driver_event`]).
+//! The `Event` telemetry message: the mapping from the health monitor's and the drivers'
+//! events onto the vocabulary's [`EventCode`]s (ranges `0x00xx` app, `0x01xx` health,
+//! `0x02xx` driver; `docs/fsw-core.md` has the table), and the beacon-power request.
 //!
 //! `arg[0]` is the sensor index (`0xFF` when the event is not about one sensor); `arg[1]`
 //! carries the event's number (a level, the modes `from << 8 | to`, a count).
 
-use health::HealthEvent;
+use crate::config::BeaconSetup;
+use health::{BeaconPowerRequest, HealthEvent};
 use northstar_driver::DriverEvent;
 use telemetry::codes::{EventCode, Severity};
 use telemetry::Event;
@@ -63,31 +60,58 @@ pub fn health_event(time_us: u64, e: &HealthEvent) -> Event {
         | HealthEvent::SensorRecovered { .. }
         | HealthEvent::BeaconPowerRequested => (0, Severity::Info),
     };
-    Event {
-        time_us,
-        arg: [sensor, arg],
-        code: HEALTH_BASE | u16::from(e.code()),
-        severity: severity.code(),
-    }
+    app_event(time_us, e.code(), sensor, arg, severity)
 }
 
 /// The telemetry event of a driver event, if it is one the ground needs (baud switches
 /// and firmware answers are routine and only counted).
 pub fn driver_event(time_us: u64, sensor: u8, e: &DriverEvent) -> Option<Event> {
-    let (c, arg, severity) = match *e {
-        DriverEvent::Configured => (1, 0, Severity::Info),
-        DriverEvent::ConfigFailed { setting, .. } => (2, setting as u32, Severity::Error),
-        DriverEvent::Restarted { cause } => (3, cause as u32, Severity::Warning),
-        DriverEvent::Silent => (4, 0, Severity::Warning),
-        DriverEvent::Recovered => (5, 0, Severity::Info),
-        DriverEvent::ReportsLost { count } => (6, u32::from(count), Severity::Warning),
-        DriverEvent::StuckSuspected { repeats } => (7, u32::from(repeats), Severity::Warning),
+    let (code, arg, severity) = match *e {
+        DriverEvent::Configured => (EventCode::DriverConfigured, 0, Severity::Info),
+        DriverEvent::ConfigFailed { setting, .. } => (
+            EventCode::DriverConfigFailed,
+            setting as u32,
+            Severity::Error,
+        ),
+        DriverEvent::Restarted { cause } => {
+            (EventCode::DriverRestarted, cause as u32, Severity::Warning)
+        }
+        DriverEvent::Silent => (EventCode::DriverSilent, 0, Severity::Warning),
+        DriverEvent::Recovered => (EventCode::DriverRecovered, 0, Severity::Info),
+        DriverEvent::ReportsLost { count } => (
+            EventCode::DriverReportsLost,
+            u32::from(count),
+            Severity::Warning,
+        ),
+        DriverEvent::StuckSuspected { repeats } => (
+            EventCode::DriverStuckSuspected,
+            u32::from(repeats),
+            Severity::Warning,
+        ),
         DriverEvent::SetPortBaud { .. } | DriverEvent::Firmware { .. } => return None,
     };
-    Some(Event {
+    Some(app_event(time_us, code, u32::from(sensor), arg, severity))
+}
+
+/// The `BeaconPowerRequest` of a health request: the same power for every configured
+/// beacon, reason 1 (dimmer) or 2 (brighter).
+pub fn beacon_power_message(
+    time_us: u64,
+    req: &BeaconPowerRequest,
+    beacons: &[BeaconSetup],
+) -> telemetry::BeaconPowerRequest {
+    let mut msg = telemetry::BeaconPowerRequest {
         time_us,
-        arg: [u32::from(sensor), arg],
-        code: DRIVER_BASE | c,
-        severity: severity.code(),
-    })
+        frequency_id: [telemetry::tc::UNUSED_SLOT; telemetry::MAX_BEACONS],
+        power_pct: [0; telemetry::MAX_BEACONS],
+        reason: if req.power_ratio < 1.0 { 1 } else { 2 },
+    };
+    // Saturating by design: a ratio above 2.55 asks for the most the field can say.
+    let pct = (f64::from(req.power_ratio) * 100.0).clamp(0.0, 255.0) as u8;
+    let slots = msg.frequency_id.iter_mut().zip(msg.power_pct.iter_mut());
+    for (b, (f, p)) in beacons.iter().zip(slots) {
+        *f = b.frequency.index();
+        *p = pct;
+    }
+    msg
 }

@@ -3,9 +3,13 @@
 //! - [`executive`]: rate groups and the cycle budget monitor;
 //! - [`hal`]: the hardware seams (clock, telemetry sink, telecommand source, gyro, watchdog);
 //! - [`config`]: [`AppConfig`], plain data validated at boot;
-//! - [`app`]: [`App`], the fixed-rate cycle wiring driver, calibration, GLSDC, filter,
-//!   health and telemetry;
-//! - [`events`]: event codes of the `Event` telemetry message.
+//! - [`app`]: [`App`], the fixed-rate cycle wiring the components below;
+//! - [`sensors`]: the sensor manager (drivers, per-sensor state, calibrated observations);
+//! - [`navigation`]: the navigation pipeline (GLSDC with near-field feedback, the filter);
+//! - [`modes`]: the health monitor and the mode in force;
+//! - [`downlink`]: framing, message periods and telemetry counters;
+//! - [`commanding`]: telecommand counters, calibration upload and dump;
+//! - [`events`]: the `Event` telemetry message of app, health and driver events.
 //!
 //! See `docs/fsw-core.md` for the cycle, the timing and the memory figures.
 #![no_std]
@@ -13,10 +17,15 @@
 #![warn(missing_docs)]
 
 pub mod app;
+pub mod commanding;
 pub mod config;
+pub mod downlink;
 pub mod events;
 pub mod executive;
 pub mod hal;
+pub mod modes;
+pub mod navigation;
+pub mod sensors;
 
 pub use app::{App, BootError, Io, LinkCounters, NavSnapshot, SensorPort};
 pub use config::{
@@ -24,7 +33,4 @@ pub use config::{
     TmFraming,
 };
 
-/// Most sensors (the GLSDC capacity).
-pub const MAX_SENSORS: usize = glsdc::MAX_SENSORS;
-/// Most beacons per target (a Northstar reports at most five, section IV.C).
-pub const MAX_BEACONS: usize = glsdc::MAX_BEACONS;
+pub use interface::{MAX_BEACONS, MAX_SENSORS};

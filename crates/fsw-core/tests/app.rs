@@ -2,9 +2,10 @@
 //! (every one acked or nacked, a rejected one changes nothing, the calibration upload is
 //! atomic), a cycle with no input only propagates, and determinism with emulated sensors.
 
-use fsw_core::app::{mode_from_code, SensorPort};
+use fsw_core::app::SensorPort;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoWatchdog, TelecommandSource, TelemetrySink};
 use fsw_core::{App, AppConfig, AppConfigError, Io};
+use health::Mode;
 use nav_types::FrequencyId;
 use northstar_emulator::pipe::PipeEnd;
 use northstar_emulator::{BeaconInView, Emulator, EmulatorConfig};
@@ -174,12 +175,12 @@ fn case_study_configuration_is_valid_and_bad_parts_are_named() {
 #[test]
 fn mode_codes_on_the_wire_match_the_mode_machine() {
     for code in 0..=5u8 {
-        let mode = mode_from_code(code).unwrap();
+        let mode = Mode::from_code(code).unwrap();
         assert_eq!(mode.code(), code);
         let wire = telemetry::codes::Mode::from_code(code).unwrap();
         assert_eq!(format!("{mode:?}"), wire.name());
     }
-    assert_eq!(mode_from_code(6), None);
+    assert_eq!(Mode::from_code(6), None);
 }
 
 #[test]

@@ -37,8 +37,8 @@ pub use types::{
 };
 
 /// Most sensors on the chaser.
-pub const MAX_SENSORS: usize = 4;
+pub const MAX_SENSORS: usize = interface::MAX_SENSORS;
 /// Most beacons on the target (the Northstar tracks 2-5 beacons, section IV.B).
-pub const MAX_BEACONS: usize = 5;
+pub const MAX_BEACONS: usize = interface::MAX_BEACONS;
 /// Most observations in one solve: every sensor sees every beacon.
 pub const MAX_OBS: usize = MAX_SENSORS * MAX_BEACONS;

@@ -2,6 +2,7 @@
 //! events (an edge, emitted once when something happens), each with a stable numeric code.
 
 use crate::mode::Mode;
+use interface::EventCode;
 use nav_types::{SensitivityLevel, SensorId};
 use serde::{Deserialize, Serialize};
 
@@ -199,25 +200,25 @@ pub enum HealthEvent {
 }
 
 impl HealthEvent {
-    /// Stable telemetry code.
-    pub const fn code(&self) -> u8 {
+    /// The event's code in the interface vocabulary (`0x01xx`, health events).
+    pub const fn code(&self) -> EventCode {
         match self {
-            Self::ModeChanged { .. } => 1,
-            Self::RestartArmed { .. } => 2,
-            Self::ShiftDetected { .. } => 3,
-            Self::BiasConverged { .. } => 4,
-            Self::SensorSilent { .. } => 5,
-            Self::SensorRecovered { .. } => 6,
-            Self::SensorStuck { .. } => 7,
-            Self::FaultCountersHigh { .. } => 8,
-            Self::Saturated { .. } => 9,
-            Self::SensitivityCommanded { .. } => 10,
-            Self::BeaconPowerRequested => 11,
-            Self::GlsdcFailed => 12,
-            Self::FixRejected => 13,
-            Self::NonFinite { .. } => 14,
-            Self::CommandRejected { .. } => 15,
-            Self::InputRejected => 16,
+            Self::ModeChanged { .. } => EventCode::ModeChanged,
+            Self::RestartArmed { .. } => EventCode::RestartArmed,
+            Self::ShiftDetected { .. } => EventCode::ShiftDetected,
+            Self::BiasConverged { .. } => EventCode::BiasConverged,
+            Self::SensorSilent { .. } => EventCode::SensorSilent,
+            Self::SensorRecovered { .. } => EventCode::SensorRecovered,
+            Self::SensorStuck { .. } => EventCode::SensorStuck,
+            Self::FaultCountersHigh { .. } => EventCode::FaultCountersHigh,
+            Self::Saturated { .. } => EventCode::Saturated,
+            Self::SensitivityCommanded { .. } => EventCode::SensitivityCommanded,
+            Self::BeaconPowerRequested => EventCode::BeaconPowerRequested,
+            Self::GlsdcFailed => EventCode::GlsdcFailed,
+            Self::FixRejected => EventCode::FixRejected,
+            Self::NonFinite { .. } => EventCode::NonFinite,
+            Self::CommandRejected { .. } => EventCode::CommandRejected,
+            Self::InputRejected => EventCode::InputRejected,
         }
     }
 

@@ -107,19 +107,7 @@ impl GlsdcStatus {
     }
 }
 
-/// What the filter did with this cycle's fix.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum FixOutcome {
-    /// No fix was offered.
-    #[default]
-    NoFix,
-    /// The filter was (re)initialised from the fix (first fix after a reset).
-    Initialised,
-    /// The fix passed the chi-square gate and was applied.
-    Accepted,
-    /// The gate rejected the fix.
-    Rejected,
-}
+pub use interface::FixOutcome;
 
 /// Filter status after this cycle's update.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

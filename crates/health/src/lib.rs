@@ -27,9 +27,9 @@ pub mod sensitivity;
 pub mod system;
 
 /// Most sensors one chaser carries (the case study uses two, section VI.B).
-pub const MAX_SENSORS: usize = 4;
+pub const MAX_SENSORS: usize = interface::MAX_SENSORS;
 /// Most beacons one Northstar report carries (section IV.C: 2-5 beacons).
-pub const MAX_BEACONS: usize = 5;
+pub const MAX_BEACONS: usize = interface::MAX_BEACONS;
 
 pub use bias::{
     BiasConfig, BiasObservability, BiasReport, BiasState, BiasTrigger, PowerCycleDetector,

@@ -11,36 +11,8 @@ use crate::flags::CommandRejection;
 use crate::input::ModeCommand;
 use serde::{Deserialize, Serialize};
 
-/// Navigation mode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Mode {
-    /// Boot: waiting for the first sensor report.
-    Init,
-    /// Filter reset; GLSDC runs cold (no warm start) until K consecutive good fixes.
-    Acquire,
-    /// Fixes arrive and pass the gate.
-    Track,
-    /// No good fix recently: the filter propagates with growing covariance.
-    Coast,
-    /// Coasted too long: the state is not trusted; waiting for a cold GLSDC fix.
-    Lost,
-    /// Non-finite filter state or every sensor failed.
-    Fault,
-}
-
-impl Mode {
-    /// Telemetry code.
-    pub const fn code(self) -> u8 {
-        match self {
-            Self::Init => 0,
-            Self::Acquire => 1,
-            Self::Track => 2,
-            Self::Coast => 3,
-            Self::Lost => 4,
-            Self::Fault => 5,
-        }
-    }
-}
+/// Navigation mode: the interface vocabulary's (its codes go down in telemetry as they are).
+pub use interface::Mode;
 
 /// Tuning of the mode machine.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -212,19 +184,14 @@ impl ModeMachine {
         reset
     }
 
-    /// One step.
-    pub fn step(&mut self, inp: &ModeInputs) -> ModeOutput {
-        let previous = self.mode;
-        let mut reset = false;
-        let mut rejected = None;
-
-        // Fix bookkeeping (before the transition logic, so a good fix counts this cycle).
-        match inp.fix {
+    /// Streaks and the time of the last good fix.
+    fn count_fix(&mut self, fix: FixAttempt, now_us: u64) {
+        match fix {
             FixAttempt::Good => {
                 self.good_streak = self.good_streak.saturating_add(1);
                 self.miss_streak = 0;
                 self.gated_streak = 0;
-                self.last_good_us = Some(inp.now_us);
+                self.last_good_us = Some(now_us);
                 if matches!(self.mode, Mode::Acquire | Mode::Track | Mode::Coast) {
                     self.filter_initialised = true;
                 }
@@ -240,83 +207,112 @@ impl ModeMachine {
             }
             FixAttempt::None => {}
         }
-        let since_good = self.last_good_us.map(|t| inp.now_us.saturating_sub(t));
+    }
 
-        let fault_cause = inp.filter_non_finite || inp.all_sensors_failed;
-
-        if let Some(cmd) = inp.command {
-            match cmd {
-                ModeCommand::Reset => reset |= self.enter(Mode::Init),
-                ModeCommand::SetMode(Mode::Fault) => {
-                    rejected = Some(CommandRejection::NotCommandable)
+    /// A mode command: `Ok(reset the filter)` when taken, `Err` why not.
+    fn command(&mut self, cmd: ModeCommand) -> Result<bool, CommandRejection> {
+        match cmd {
+            ModeCommand::Reset => Ok(self.enter(Mode::Init)),
+            // Fault is entered on evidence only; an unknown mode is no mode to enter.
+            ModeCommand::SetMode(Mode::Fault | Mode::Unknown(_)) => {
+                Err(CommandRejection::NotCommandable)
+            }
+            ModeCommand::SetMode(m @ (Mode::Track | Mode::Coast)) => {
+                if self.filter_initialised && self.mode != Mode::Fault {
+                    self.enter(m);
+                    Ok(false)
+                } else {
+                    Err(CommandRejection::FilterNotInitialised)
                 }
-                ModeCommand::SetMode(m @ (Mode::Track | Mode::Coast)) => {
-                    if self.filter_initialised && self.mode != Mode::Fault {
-                        self.enter(m);
-                    } else {
-                        rejected = Some(CommandRejection::FilterNotInitialised);
+            }
+            ModeCommand::SetMode(m) => Ok(self.enter(m)),
+        }
+    }
+
+    /// The automatic transition out of the current mode; returns whether the filter must
+    /// be reset.
+    fn transition(&mut self, inp: &ModeInputs, fault_cause: bool) -> bool {
+        let since_good = self.last_good_us.map(|t| inp.now_us.saturating_sub(t));
+        let mut reset = false;
+        match self.mode {
+            Mode::Init => {
+                if inp.any_sensor_healthy {
+                    reset |= self.enter(Mode::Acquire);
+                }
+            }
+            Mode::Acquire => {
+                if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_track {
+                    self.enter(Mode::Track);
+                } else if self.filter_initialised && self.gated_streak >= self.cfg.misses_to_coast {
+                    // The fix the filter started from disagrees with the ones after it
+                    // (a cold fix still carrying near-field error): start it again.
+                    reset |= self.enter(Mode::Acquire);
+                }
+            }
+            Mode::Track => {
+                let timed_out = since_good.is_none_or(|d| d >= self.coast_after_us);
+                if self.miss_streak >= self.cfg.misses_to_coast || timed_out {
+                    // Keep the gated count: Coast decides whether the filter is wrong.
+                    let gated = self.gated_streak;
+                    self.enter(Mode::Coast);
+                    self.gated_streak = gated;
+                }
+            }
+            Mode::Coast => {
+                if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_resume {
+                    self.enter(Mode::Track);
+                } else if self.gated_streak >= self.cfg.gated_to_reacquire {
+                    // GLSDC keeps converging where the filter says it cannot be (for
+                    // example the target started to move): the filter is wrong.
+                    reset |= self.enter(Mode::Acquire);
+                } else if since_good.is_none_or(|d| d >= self.lost_after_us) {
+                    self.enter(Mode::Lost);
+                }
+            }
+            Mode::Lost => {
+                // Re-acquisition from GLSDC alone: the first converged cold fix.
+                if inp.fix == FixAttempt::Good {
+                    reset |= self.enter(Mode::Acquire);
+                }
+            }
+            Mode::Fault => {
+                if fault_cause {
+                    self.fault_clear_since_us = None;
+                } else {
+                    let since = *self.fault_clear_since_us.get_or_insert(inp.now_us);
+                    if inp.now_us.saturating_sub(since) >= self.fault_recovery_us {
+                        reset |= self.enter(Mode::Acquire);
                     }
                 }
-                ModeCommand::SetMode(m) => reset |= self.enter(m),
+            }
+            // The machine never enters an unknown mode (commands for one are refused);
+            // should one ever stand here, start again from Init.
+            Mode::Unknown(_) => reset |= self.enter(Mode::Init),
+        }
+        reset
+    }
+
+    /// One step: the fix bookkeeping, then a command if there is one, else the automatic
+    /// transition of the current mode.
+    pub fn step(&mut self, inp: &ModeInputs) -> ModeOutput {
+        let previous = self.mode;
+        // Fix bookkeeping first, so a good fix counts this cycle.
+        self.count_fix(inp.fix, inp.now_us);
+        let fault_cause = inp.filter_non_finite || inp.all_sensors_failed;
+        let mut rejected = None;
+        let reset = if let Some(cmd) = inp.command {
+            match self.command(cmd) {
+                Ok(reset) => reset,
+                Err(r) => {
+                    rejected = Some(r);
+                    false
+                }
             }
         } else if fault_cause && self.mode != Mode::Fault {
-            self.enter(Mode::Fault);
+            self.enter(Mode::Fault)
         } else {
-            match self.mode {
-                Mode::Init => {
-                    if inp.any_sensor_healthy {
-                        reset |= self.enter(Mode::Acquire);
-                    }
-                }
-                Mode::Acquire => {
-                    if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_track {
-                        self.enter(Mode::Track);
-                    } else if self.filter_initialised
-                        && self.gated_streak >= self.cfg.misses_to_coast
-                    {
-                        // The fix the filter started from disagrees with the ones after it
-                        // (a cold fix still carrying near-field error): start it again.
-                        reset |= self.enter(Mode::Acquire);
-                    }
-                }
-                Mode::Track => {
-                    let timed_out = since_good.is_none_or(|d| d >= self.coast_after_us);
-                    if self.miss_streak >= self.cfg.misses_to_coast || timed_out {
-                        // Keep the gated count: Coast decides whether the filter is wrong.
-                        let gated = self.gated_streak;
-                        self.enter(Mode::Coast);
-                        self.gated_streak = gated;
-                    }
-                }
-                Mode::Coast => {
-                    if inp.fix == FixAttempt::Good && self.good_streak >= self.cfg.fixes_to_resume {
-                        self.enter(Mode::Track);
-                    } else if self.gated_streak >= self.cfg.gated_to_reacquire {
-                        // GLSDC keeps converging where the filter says it cannot be (for
-                        // example the target started to move): the filter is wrong.
-                        reset |= self.enter(Mode::Acquire);
-                    } else if since_good.is_none_or(|d| d >= self.lost_after_us) {
-                        self.enter(Mode::Lost);
-                    }
-                }
-                Mode::Lost => {
-                    // Re-acquisition from GLSDC alone: the first converged cold fix.
-                    if inp.fix == FixAttempt::Good {
-                        reset |= self.enter(Mode::Acquire);
-                    }
-                }
-                Mode::Fault => {
-                    if fault_cause {
-                        self.fault_clear_since_us = None;
-                    } else {
-                        let since = *self.fault_clear_since_us.get_or_insert(inp.now_us);
-                        if inp.now_us.saturating_sub(since) >= self.fault_recovery_us {
-                            reset |= self.enter(Mode::Acquire);
-                        }
-                    }
-                }
-            }
-        }
+            self.transition(inp, fault_cause)
+        };
 
         ModeOutput {
             mode: self.mode,

@@ -253,7 +253,10 @@ fn non_finite_residual_is_flagged_and_never_put_out() {
         .unwrap()
         .flags
         .contains(SensorFlags::NON_FINITE));
-    assert!(out.events.iter().any(|e| e.code() == 14));
+    assert!(out
+        .events
+        .iter()
+        .any(|e| e.code() == interface::EventCode::NonFinite));
     for s in &out.sensors {
         let b = &s.bias;
         for v in b

@@ -337,25 +337,27 @@ fn f64x3(v: [f32; 3]) -> [f64; 3] {
     [f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]
 }
 
-/// The report's event kind for a telemetry event code (`fsw_core::events`).
+/// The report's event kind for a telemetry event code (the vocabulary's `EventCode`).
 pub fn event_kind(code: u16, arg: u32) -> EventKind {
-    use fsw_core::events::{DRIVER_BASE, HEALTH_BASE};
-    match code {
-        c if c == HEALTH_BASE | 3 || c == DRIVER_BASE | 3 => EventKind::PowerCycleDetected,
-        c if c == HEALTH_BASE | 5 || c == DRIVER_BASE | 4 => EventKind::SensorSilent,
-        c if c == HEALTH_BASE | 6 || c == DRIVER_BASE | 5 => EventKind::SensorRecovered,
-        c if c == HEALTH_BASE | 7 || c == DRIVER_BASE | 7 => EventKind::SensorStuck,
-        c if c == HEALTH_BASE | 9 => EventKind::Saturation,
-        c if c == HEALTH_BASE | 12 => EventKind::BeaconsLost,
-        c if c == HEALTH_BASE | 8 || c == DRIVER_BASE | 6 => EventKind::PacketsRejected,
-        c if c == HEALTH_BASE | 1 => {
-            let to = (arg & 0xFF) as u8;
-            let mode = fsw_core::app::mode_from_code(to)
-                .map_or_else(|| format!("code {to}"), |m| format!("{m:?}"));
+    use interface::{EventCode as E, Mode};
+    match E::decode(code) {
+        E::ShiftDetected | E::DriverRestarted => EventKind::PowerCycleDetected,
+        E::SensorSilent | E::DriverSilent => EventKind::SensorSilent,
+        E::SensorRecovered | E::DriverRecovered => EventKind::SensorRecovered,
+        E::SensorStuck | E::DriverStuckSuspected => EventKind::SensorStuck,
+        E::Saturated => EventKind::Saturation,
+        E::GlsdcFailed => EventKind::BeaconsLost,
+        E::FaultCountersHigh | E::DriverReportsLost => EventKind::PacketsRejected,
+        E::ModeChanged => {
+            let to = u8::try_from(arg & 0xFF).unwrap_or(u8::MAX);
+            let mode = match Mode::decode(to) {
+                Mode::Unknown(raw) => format!("code {raw}"),
+                known => known.name().to_string(),
+            };
             EventKind::ModeChange { mode }
         }
-        c if c == telemetry::codes::EventCode::Overrun.code() => EventKind::CycleSlip,
-        code => EventKind::Other { code },
+        E::Overrun => EventKind::CycleSlip,
+        _ => EventKind::Other { code },
     }
 }
 
@@ -425,7 +427,7 @@ impl TmDecoder {
                     }
                 }
                 // Accepted and gated fixes both went through the innovation test.
-                if matches!(c.fix_outcome, 2 | 3) && c.nis.is_finite() {
+                if interface::FixOutcome::decode(c.fix_outcome).was_gated() && c.nis.is_finite() {
                     out.push(Observation::Innovation(InnovationSample {
                         t_us: c.time_us,
                         nis: f64::from(c.nis),

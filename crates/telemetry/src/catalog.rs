@@ -11,9 +11,9 @@ use crate::wire::{self, Field, FixedWire};
 use serde::{Deserialize, Serialize};
 
 /// Number of sensors the per-sensor arrays hold (the case study of section VI.B flies two).
-pub const MAX_SENSORS: usize = 4;
+pub const MAX_SENSORS: usize = interface::MAX_SENSORS;
 /// Beacons one sensor reports per frame (section IV.B: the Northstar tracks 2 to 5).
-pub const MAX_BEACONS: usize = 5;
+pub const MAX_BEACONS: usize = interface::MAX_BEACONS;
 /// Calibration bytes carried by one upload or dump chunk.
 pub const CAL_CHUNK_LEN: usize = 200;
 

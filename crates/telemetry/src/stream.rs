@@ -14,14 +14,7 @@ use crate::ccsds::{
 use crate::mavlink::{self, CHECKSUM_LEN, HEADER_LEN, STX_V2};
 use crate::tc::{command_def, TC_OVERHEAD};
 
-/// Which framing the stream carries.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Framing {
-    /// CCSDS Space Packets.
-    Ccsds,
-    /// MAVLink v2 frames.
-    Mavlink,
-}
+pub use interface::Framing;
 
 /// What a scan found: `skipped` bytes that belong to no packet, then either a verified
 /// packet of `packet_len` bytes, or (`None`) nothing yet: the rest of the buffer (empty at end

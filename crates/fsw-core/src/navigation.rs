@@ -1,0 +1,424 @@
+//! The navigation pipeline component: from one cycle's observations to its pose fix and
+//! filter update.
+//!
+//! GLSDC with near-field feedback (chapter VI, section V.D, eq 6.15) runs on the cycle's
+//! bias-corrected observations, warm-started from the filter's prediction in Track and Coast
+//! (the online calibration of section VI.B) and cold from the configured guess otherwise; a
+//! usable fix goes to the MEKF (`nav-filter`) when the mode feeds it. The post-fit residuals
+//! go back, per sensor and in raw units, to the health monitor's bias estimator (section
+//! V.A.2). The component owns the filter, the geometry and the last pose.
+
+use crate::config::{AppConfig, NavTuning};
+use crate::sensors::{ObsMeta, Observations};
+use crate::{MAX_BEACONS, MAX_SENSORS};
+use glsdc::{FeedbackConfig, Geometry, LedAxis, Pose, Solution, SolveStatus};
+use health::{FilterStatus, FixOutcome, GlsdcStatus};
+use heapless::Vec;
+use nalgebra::{SMatrix, Vector3};
+use nav_filter::{NavFilter, PoseFix, Quality, UpdateOutcome};
+use nav_types::Mrp;
+
+/// Most filter steps one navigation cycle propagates to catch up; beyond that the
+/// filter restarts at the current time (the app was stalled for over a second).
+pub const MAX_CATCHUP_STEPS: u32 = 50;
+
+/// What the last navigation cycle produced (for telemetry and tests).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NavSnapshot {
+    /// GLSDC ran this cycle.
+    pub solved: bool,
+    /// Its status.
+    pub glsdc: Option<SolveStatus>,
+    /// Its pose, when it converged.
+    pub pose: Option<Pose>,
+    /// Observations used.
+    pub observations: u8,
+    /// GLSDC iterations of the last solve.
+    pub iterations: u8,
+    /// Solves performed (1 + near-field passes).
+    pub solves: u8,
+    /// GLSDC cost.
+    pub cost: f64,
+    /// What the filter did with the fix.
+    pub fix: FixOutcome,
+}
+
+/// Post-fit residuals per sensor, for the bias monitor.
+pub type SensorResiduals = [Vec<health::Residual, MAX_BEACONS>; MAX_SENSORS];
+
+/// One navigation cycle's result.
+pub struct NavCycle {
+    /// What GLSDC and the filter did.
+    pub snapshot: NavSnapshot,
+    /// GLSDC's status for the health monitor.
+    pub glsdc: GlsdcStatus,
+    /// The filter's status for the health monitor.
+    pub filter: FilterStatus,
+    /// Post-fit residuals per sensor, raw units.
+    pub residuals: SensorResiduals,
+    /// The `GlsdcStatus` message and the solve count it belongs to, when GLSDC ran.
+    pub glsdc_message: Option<(telemetry::GlsdcStatus, u64)>,
+    /// The 3x3 position and attitude blocks of the GLSDC covariance of a usable fix.
+    pub glsdc_blocks: Option<[f32; 12]>,
+}
+
+/// The navigation pipeline component.
+pub struct NavPipeline {
+    geometry: Geometry,
+    filter: NavFilter,
+    filter_started: bool,
+    last_pose: Option<Pose>,
+    solves: u64,
+    fixes_used: u8,
+    snapshot: NavSnapshot,
+}
+
+/// The upper triangle `xx xy xz yy yz zz` of the 3x3 diagonal block of `m` at `at`.
+fn upper_triangle<const N: usize>(m: &SMatrix<f64, N, N>, at: usize) -> [f32; 6] {
+    let g = |i: usize, j: usize| m.get((at + i, at + j)).copied().unwrap_or(0.0) as f32;
+    [g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)]
+}
+
+fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// The health monitor's view of a GLSDC status.
+fn glsdc_status(s: SolveStatus) -> GlsdcStatus {
+    match s {
+        SolveStatus::Converged => GlsdcStatus::Converged,
+        SolveStatus::TooFewObservations => GlsdcStatus::TooFewBeacons,
+        SolveStatus::MaxIterations => GlsdcStatus::NotConverged,
+        SolveStatus::NonFinite => GlsdcStatus::NonFinite,
+        SolveStatus::Diverged | SolveStatus::IllConditioned | SolveStatus::InvalidInput => {
+            GlsdcStatus::Diverged
+        }
+    }
+}
+
+/// The feedback configuration of a solve: warm solves correct from the prediction (the
+/// online calibration of section VI.B), cold ones iterate from the first solution.
+fn feedback(n: &NavTuning, warm: bool) -> FeedbackConfig {
+    FeedbackConfig {
+        passes: if warm {
+            n.warm_feedback_passes
+        } else {
+            n.feedback_passes
+        },
+        correct_from_initial: warm && n.feedback_passes > 0,
+        relaxation: n.feedback_relaxation,
+        led: n.led_axis_target.map_or(LedAxis::TowardSensor, |a| {
+            LedAxis::TargetFrame(Vector3::from(a))
+        }),
+        inverse: northstar_model::InverseOptions::default(),
+    }
+}
+
+/// Post-fit residuals in raw units per sensor, with their RMS tangent error per sensor and
+/// the largest one, rad.
+fn residuals(sol: &Solution, meta: &[ObsMeta]) -> (SensorResiduals, [f32; MAX_SENSORS], f32) {
+    let mut out: SensorResiduals = Default::default();
+    let mut rms = [0.0f32; MAX_SENSORS];
+    let mut counts = [0u32; MAX_SENSORS];
+    let mut max_res = 0.0f32;
+    for r in &sol.residuals {
+        let e = r.tangent_rad.norm() as f32;
+        max_res = max_res.max(e);
+        let s = usize::from(r.sensor);
+        if let (Some(acc), Some(c)) = (rms.get_mut(s), counts.get_mut(s)) {
+            *acc += e * e;
+            *c += 1;
+        }
+        let (Some(raw_res), Some(m)) = (
+            r.raw,
+            meta.iter()
+                .find(|m| m.sensor == r.sensor && m.beacon == r.beacon),
+        ) else {
+            continue;
+        };
+        if let Some(v) = out.get_mut(s) {
+            let _ = v.push(health::Residual {
+                frequency: m.frequency,
+                dx_raw: raw_res[0],
+                dy_raw: raw_res[1],
+                sigma_x_raw: m.sigma_raw[0],
+                sigma_y_raw: m.sigma_raw[1],
+            });
+        }
+    }
+    for (acc, c) in rms.iter_mut().zip(counts.iter()) {
+        if *c > 0 {
+            *acc = libm::sqrtf(*acc / *c as f32);
+        }
+    }
+    (out, rms, max_res)
+}
+
+/// What the filter did with a fix, and its NIS when it judged it.
+fn fix_outcome(outcome: UpdateOutcome) -> (FixOutcome, f64) {
+    match outcome {
+        UpdateOutcome::Initialised => (FixOutcome::Initialised, 0.0),
+        UpdateOutcome::Accepted { nis } => (FixOutcome::Accepted, nis),
+        UpdateOutcome::Rejected(nav_filter::Rejection::Gated { nis }) => {
+            (FixOutcome::Rejected, nis)
+        }
+        UpdateOutcome::Rejected(_) => (FixOutcome::Rejected, 0.0),
+    }
+}
+
+impl NavPipeline {
+    /// The pipeline for a geometry; the filter starts on the first navigation cycle.
+    pub fn new(cfg: &AppConfig, geometry: Geometry) -> Result<Self, nav_filter::ConfigError> {
+        Ok(Self {
+            geometry,
+            filter: NavFilter::new(cfg.filter, 0)?,
+            filter_started: false,
+            last_pose: None,
+            solves: 0,
+            fixes_used: 0,
+            snapshot: NavSnapshot::default(),
+        })
+    }
+
+    /// Brings the filter's clock up to `now` by whole steps.
+    pub fn propagate_to(&mut self, cfg: &AppConfig, now: u64, gyro: Option<Vector3<f64>>) {
+        if !self.filter_started {
+            if let Ok(f) = NavFilter::new(cfg.filter, now) {
+                self.filter = f;
+            }
+            self.filter_started = true;
+            return;
+        }
+        let step = cfg.filter.step_us;
+        let mut steps = 0;
+        while self.filter.time_us().saturating_add(step) <= now {
+            if steps == MAX_CATCHUP_STEPS {
+                // Stalled: start the filter again at the present rather than spin.
+                if let Ok(f) = NavFilter::new(cfg.filter, now) {
+                    self.filter = f;
+                }
+                break;
+            }
+            self.filter.propagate(gyro);
+            steps += 1;
+        }
+    }
+
+    fn initial_pose(&self, cfg: &AppConfig, warm_start: bool) -> (Pose, bool) {
+        if warm_start {
+            let out = self.filter.output();
+            if out.quality != Quality::Uninitialised {
+                return (
+                    Pose::new(out.position_m, Mrp::from_quaternion(&out.attitude)),
+                    true,
+                );
+            }
+            if let Some(p) = self.last_pose {
+                return (p, true);
+            }
+        }
+        let cold = Pose::new(
+            Vector3::from(cfg.nav.cold_start_position_m),
+            Mrp::identity(),
+        );
+        (cold, false)
+    }
+
+    /// One cycle: GLSDC on the observations (when a report is fresh), the filter update
+    /// (when the mode feeds it).
+    pub fn cycle(
+        &mut self,
+        cfg: &AppConfig,
+        now: u64,
+        obs: &Observations,
+        mode: &health::ModeOutput,
+        sensors: usize,
+    ) -> NavCycle {
+        let mut out = NavCycle {
+            snapshot: NavSnapshot::default(),
+            glsdc: GlsdcStatus::NotRun,
+            filter: FilterStatus::default(),
+            residuals: Default::default(),
+            glsdc_message: None,
+            glsdc_blocks: None,
+        };
+        if obs.any_fresh {
+            self.solve_and_fuse(cfg, now, obs, mode, sensors, &mut out);
+        }
+        let f = self.filter.output();
+        out.filter.state_finite = f.position_m.iter().all(|x| x.is_finite())
+            && f.covariance_diagonal.iter().all(|x| x.is_finite());
+        out
+    }
+
+    fn solve_and_fuse(
+        &mut self,
+        cfg: &AppConfig,
+        now: u64,
+        obs: &Observations,
+        mode: &health::ModeOutput,
+        sensors: usize,
+        out: &mut NavCycle,
+    ) {
+        let (initial, warm) = self.initial_pose(cfg, mode.use_warm_start);
+        let n = &cfg.nav;
+        let tables = obs.tables.get(..sensors).unwrap_or(&[]);
+        let result = glsdc::solve_with_feedback(
+            &self.geometry,
+            tables,
+            &obs.raw,
+            &initial,
+            &n.solver,
+            &feedback(n, warm),
+        );
+        let sol = &result.solution;
+        let observations = u8::try_from(obs.raw.len()).unwrap_or(u8::MAX);
+        out.snapshot = NavSnapshot {
+            solved: true,
+            glsdc: Some(sol.status),
+            pose: None,
+            observations,
+            iterations: sol.iterations,
+            solves: result.solves,
+            cost: sol.cost,
+            fix: FixOutcome::NoFix,
+        };
+        self.solves += 1;
+        out.glsdc = glsdc_status(sol.status);
+        let (residuals, rms, max_res) = residuals(sol, &obs.meta);
+        out.residuals = residuals;
+        if sol.status.is_usable() {
+            self.fuse(now, obs, sol, mode, out);
+        }
+        out.snapshot.fix = out.filter.fix;
+        let p = sol.pose;
+        let msg = telemetry::GlsdcStatus {
+            time_us: now,
+            cost: sol.cost as f32,
+            residual_rms: rms,
+            max_residual: max_res,
+            position_m: f32x3(&p.position_m),
+            mrp: f32x3(p.attitude.vector()),
+            iterations: sol.iterations,
+            converged: u8::from(sol.status.is_usable()),
+            measurements: observations,
+            near_field_passes: result.solves.saturating_sub(1),
+        };
+        out.glsdc_message = Some((msg, self.solves));
+    }
+
+    /// A usable fix: its covariance blocks for telemetry, and the filter update.
+    fn fuse(
+        &mut self,
+        now: u64,
+        obs: &Observations,
+        sol: &Solution,
+        mode: &health::ModeOutput,
+        out: &mut NavCycle,
+    ) {
+        let mut b = [0f32; 12];
+        let (pos, att) = b.split_at_mut(6);
+        pos.copy_from_slice(&upper_triangle(&sol.covariance, 0));
+        att.copy_from_slice(&upper_triangle(&sol.covariance, 3));
+        out.glsdc_blocks = Some(b);
+        out.snapshot.pose = Some(sol.pose);
+        self.last_pose = Some(sol.pose);
+        if !mode.feed_filter {
+            return;
+        }
+        let fix_time = obs
+            .mean_arrival_us
+            .unwrap_or(now)
+            .min(self.filter.time_us());
+        let fix = PoseFix {
+            time_us: fix_time,
+            position_m: sol.pose.position_m,
+            attitude: sol.pose.attitude.to_quaternion(),
+            covariance: sol.covariance,
+        };
+        let (fix, nis) = fix_outcome(self.filter.update(&fix));
+        out.filter.fix = fix;
+        if fix.was_gated() {
+            out.filter.nis = nis;
+        }
+        if fix.was_used() {
+            self.fixes_used = self.fixes_used.saturating_add(1);
+        }
+    }
+
+    /// Records the cycle's snapshot (after the health step, as the tests read it).
+    pub fn set_snapshot(&mut self, snapshot: NavSnapshot) {
+        self.snapshot = snapshot;
+    }
+
+    /// What the last navigation cycle did.
+    pub fn snapshot(&self) -> &NavSnapshot {
+        &self.snapshot
+    }
+
+    /// Resets the filter (it initialises from the next fix).
+    pub fn reset_filter(&mut self) {
+        self.filter.reset();
+        self.fixes_used = 0;
+    }
+
+    /// Resets the filter and forgets the last pose (a new calibration table).
+    pub fn restart(&mut self) {
+        self.reset_filter();
+        self.last_pose = None;
+    }
+
+    /// The filter's current output.
+    pub fn filter_output(&self) -> nav_filter::FilterOutput {
+        self.filter.output()
+    }
+
+    /// `NavSolution`.
+    pub fn nav_message(&self, now: u64, mode: interface::Mode) -> telemetry::NavSolution {
+        let out = self.filter.output();
+        let q = out.attitude;
+        let mut cov = [0f32; 12];
+        for (c, v) in cov.iter_mut().zip(out.covariance_diagonal.iter()) {
+            *c = *v as f32;
+        }
+        let quality = match out.quality {
+            Quality::Uninitialised => interface::Quality::Invalid,
+            Quality::Coasting => interface::Quality::Coasting,
+            Quality::Converging => interface::Quality::Degraded,
+            Quality::Good => interface::Quality::Nominal,
+        };
+        telemetry::NavSolution {
+            time_us: now,
+            position_m: f32x3(&out.position_m),
+            velocity_mps: f32x3(&out.velocity_m_s),
+            attitude_q: [q.q0 as f32, q.qv.x as f32, q.qv.y as f32, q.qv.z as f32],
+            rate_radps: f32x3(&out.rate_wrt_chaser_rad_s),
+            cov_diag: cov,
+            time_since_fix_s: out
+                .time_since_fix_us
+                .map_or(f32::INFINITY, |t| t as f32 * 1e-6)
+                .min(f32::MAX),
+            mode: mode.code(),
+            quality: quality.code(),
+            fixes_used: self.fixes_used,
+        }
+    }
+
+    /// `NavCovariance` of this cycle.
+    pub fn covariance_message(&self, now: u64, cycle: &NavCycle) -> telemetry::NavCovariance {
+        let mut filter_blocks = [0f32; 24];
+        if let Some(p) = self.filter.covariance() {
+            for (k, chunk) in filter_blocks.chunks_mut(6).enumerate() {
+                chunk.copy_from_slice(&upper_triangle(p, 3 * k));
+            }
+        }
+        telemetry::NavCovariance {
+            time_us: now,
+            filter_blocks,
+            glsdc_blocks: cycle.glsdc_blocks.unwrap_or([0.0; 12]),
+            nis: cycle.filter.nis as f32,
+            fix_outcome: cycle.filter.fix.code(),
+            glsdc_valid: u8::from(cycle.glsdc_blocks.is_some()),
+        }
+    }
+}
