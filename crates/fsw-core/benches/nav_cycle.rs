@@ -26,6 +26,15 @@
 //!   (instructions per cycle = collected Ir / N; see `docs/performance.md`);
 //! - `--sizes` prints `size_of` of the app and its big parts (host layout).
 
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
+
 use criterion::{criterion_group, Criterion};
 use fsw_core::app::SensorPort;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoTelecommands, NoWatchdog, TelemetrySink};

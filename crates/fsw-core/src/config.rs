@@ -293,16 +293,17 @@ impl AppConfig {
         }
         if self.beacons.len() < 3
             || !self.beacons.iter().all(|b| finite3(&b.position_m))
-            || self
-                .beacons
-                .iter()
-                .enumerate()
-                .any(|(i, b)| self.beacons[..i].iter().any(|o| o.frequency == b.frequency))
+            || self.beacons.iter().enumerate().any(|(i, b)| {
+                self.beacons
+                    .iter()
+                    .take(i)
+                    .any(|o| o.frequency == b.frequency)
+            })
         {
             return Err(AppConfigError::Beacons);
         }
         for (i, s) in self.sensors.iter().enumerate() {
-            let index = i as u8;
+            let index = interface::wire::index_u8(i);
             s.driver
                 .validate()
                 .map_err(|error| AppConfigError::Sensor { index, error })?;
@@ -361,6 +362,6 @@ impl AppConfig {
         self.beacons
             .iter()
             .position(|b| b.frequency == f)
-            .map(|i| i as u8)
+            .map(interface::wire::index_u8)
     }
 }

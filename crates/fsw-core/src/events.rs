@@ -107,7 +107,7 @@ pub fn beacon_power_message(
         reason: if req.power_ratio < 1.0 { 1 } else { 2 },
     };
     // Saturating by design: a ratio above 2.55 asks for the most the field can say.
-    let pct = (f64::from(req.power_ratio) * 100.0).clamp(0.0, 255.0) as u8;
+    let pct = interface::wire::saturating_u8(f64::from(req.power_ratio) * 100.0);
     let slots = msg.frequency_id.iter_mut().zip(msg.power_pct.iter_mut());
     for (b, (f, p)) in beacons.iter().zip(slots) {
         *f = b.frequency.index();

@@ -14,6 +14,7 @@ use crate::{MAX_BEACONS, MAX_SENSORS};
 use glsdc::{FeedbackConfig, Geometry, LedAxis, Pose, Solution, SolveStatus};
 use health::{FilterStatus, FixOutcome, GlsdcStatus};
 use heapless::Vec;
+use interface::wire::{index_u8, to_f32};
 use nalgebra::{SMatrix, Vector3};
 use nav_filter::{NavFilter, PoseFix, Quality, UpdateOutcome};
 use nav_types::Mrp;
@@ -75,12 +76,12 @@ pub struct NavPipeline {
 
 /// The upper triangle `xx xy xz yy yz zz` of the 3x3 diagonal block of `m` at `at`.
 fn upper_triangle<const N: usize>(m: &SMatrix<f64, N, N>, at: usize) -> [f32; 6] {
-    let g = |i: usize, j: usize| m.get((at + i, at + j)).copied().unwrap_or(0.0) as f32;
+    let g = |i: usize, j: usize| to_f32(m.get((at + i, at + j)).copied().unwrap_or(0.0));
     [g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)]
 }
 
 fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
-    [v.x as f32, v.y as f32, v.z as f32]
+    [to_f32(v.x), to_f32(v.y), to_f32(v.z)]
 }
 
 /// The health monitor's view of a GLSDC status.
@@ -122,7 +123,7 @@ fn residuals(sol: &Solution, meta: &[ObsMeta]) -> (SensorResiduals, [f32; MAX_SE
     let mut counts = [0u32; MAX_SENSORS];
     let mut max_res = 0.0f32;
     for r in &sol.residuals {
-        let e = r.tangent_rad.norm() as f32;
+        let e = to_f32(r.tangent_rad.norm());
         max_res = max_res.max(e);
         let s = usize::from(r.sensor);
         if let (Some(acc), Some(c)) = (rms.get_mut(s), counts.get_mut(s)) {
@@ -272,7 +273,7 @@ impl NavPipeline {
             &feedback(n, warm),
         );
         let sol = &result.solution;
-        let observations = u8::try_from(obs.raw.len()).unwrap_or(u8::MAX);
+        let observations = index_u8(obs.raw.len());
         out.snapshot = NavSnapshot {
             solved: true,
             glsdc: Some(sol.status),
@@ -294,7 +295,7 @@ impl NavPipeline {
         let p = sol.pose;
         let msg = telemetry::GlsdcStatus {
             time_us: now,
-            cost: sol.cost as f32,
+            cost: to_f32(sol.cost),
             residual_rms: rms,
             max_residual: max_res,
             position_m: f32x3(&p.position_m),
@@ -379,7 +380,7 @@ impl NavPipeline {
         let q = out.attitude;
         let mut cov = [0f32; 12];
         for (c, v) in cov.iter_mut().zip(out.covariance_diagonal.iter()) {
-            *c = *v as f32;
+            *c = to_f32(*v);
         }
         let quality = match out.quality {
             Quality::Uninitialised => interface::Quality::Invalid,
@@ -391,7 +392,7 @@ impl NavPipeline {
             time_us: now,
             position_m: f32x3(&out.position_m),
             velocity_mps: f32x3(&out.velocity_m_s),
-            attitude_q: [q.q0 as f32, q.qv.x as f32, q.qv.y as f32, q.qv.z as f32],
+            attitude_q: [to_f32(q.q0), to_f32(q.qv.x), to_f32(q.qv.y), to_f32(q.qv.z)],
             rate_radps: f32x3(&out.rate_wrt_chaser_rad_s),
             cov_diag: cov,
             time_since_fix_s: out
@@ -416,7 +417,7 @@ impl NavPipeline {
             time_us: now,
             filter_blocks,
             glsdc_blocks: cycle.glsdc_blocks.unwrap_or([0.0; 12]),
-            nis: cycle.filter.nis as f32,
+            nis: to_f32(cycle.filter.nis),
             fix_outcome: cycle.filter.fix.code(),
             glsdc_valid: u8::from(cycle.glsdc_blocks.is_some()),
         }

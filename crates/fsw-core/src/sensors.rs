@@ -15,6 +15,7 @@ use crate::{MAX_BEACONS, MAX_SENSORS};
 use glsdc::RawObservation;
 use health::{HealthOutput, SensitivityMode, SensorCycle};
 use heapless::Vec;
+use interface::wire::{index_u8, to_f32};
 use nalgebra::Matrix2;
 use nav_types::{BeaconMeasurement, FrequencyId, SensitivityLevel, SensorId};
 use northstar_driver::{Driver, DriverEvent, DriverOutput, DriverState, Sensitivity};
@@ -97,11 +98,6 @@ pub struct Observations {
 pub struct SensorManager {
     slots: Vec<SensorSlot, MAX_SENSORS>,
     division: BeaconDivision,
-}
-
-/// Sensor index as carried in telemetry (`MAX_SENSORS` fits a `u8`, see `interface`).
-fn index_u8(i: usize) -> u8 {
-    u8::try_from(i).unwrap_or(u8::MAX)
 }
 
 impl SensorManager {
@@ -332,9 +328,9 @@ impl SensorManager {
         let c = slot.driver.counters();
         Some(telemetry::SensorHealth {
             time_us: now,
-            bias_x_raw: slot.bias.estimate_raw[0] as f32,
-            bias_y_raw: slot.bias.estimate_raw[1] as f32,
-            bias_sigma_raw: slot.bias.sigma_raw as f32,
+            bias_x_raw: to_f32(slot.bias.estimate_raw[0]),
+            bias_y_raw: to_f32(slot.bias.estimate_raw[1]),
+            bias_sigma_raw: to_f32(slot.bias.sigma_raw),
             frames_ok: c.frames_ok,
             crc_errors: c.bad_crc,
             timeouts: c.timeouts.saturating_add(c.reports_lost),

@@ -2,6 +2,15 @@
 //! (every one acked or nacked, a rejected one changes nothing, the calibration upload is
 //! atomic), a cycle with no input only propagates, and determinism with emulated sensors.
 
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
+
 use fsw_core::app::SensorPort;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoWatchdog, TelecommandSource, TelemetrySink};
 use fsw_core::{App, AppConfig, AppConfigError, Io};

@@ -1,5 +1,14 @@
 //! One health step for 2 sensors x 5 beacons (target <= 2 us, issue 5).
 
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use health::{
     CycleInput, DriverEvents, FilterStatus, FixOutcome, GlsdcStatus, HealthConfig, HealthMonitor,

@@ -259,7 +259,7 @@ const RAW_RANGE: f64 = 65_536.0;
 /// eq 5.9 X/Y variances.
 fn r_bias_xy() -> [f64; 2] {
     let r = power_cycle_bias_covariance_raw(0.0);
-    [r[(0, 0)], r[(1, 1)]]
+    [r.m11, r.m22]
 }
 
 impl PowerCycleDetector {
@@ -416,13 +416,15 @@ impl PowerCycleDetector {
             if self.state != BiasState::Estimating {
                 // Test the innovation against the current belief before updating it.
                 let mut alarm = false;
-                for a in 0..2 {
-                    let nu = (z[a] - self.estimate[a]) / libm::sqrt(self.variance[a] + r[a]);
-                    let (p, n) =
-                        cusum_update(self.cusum_pos[a], self.cusum_neg[a], nu, self.cfg.cusum_k);
-                    self.cusum_pos[a] = p;
-                    self.cusum_neg[a] = n;
-                    alarm |= p > self.cfg.cusum_h || n > self.cfg.cusum_h;
+                let axes = z
+                    .iter()
+                    .zip(&r)
+                    .zip(self.estimate.iter().zip(&self.variance))
+                    .zip(self.cusum_pos.iter_mut().zip(self.cusum_neg.iter_mut()));
+                for (((z, r), (x, var)), (pos, neg)) in axes {
+                    let nu = (z - x) / libm::sqrt(var + r);
+                    (*pos, *neg) = cusum_update(*pos, *neg, nu, self.cfg.cusum_k);
+                    alarm |= *pos > self.cfg.cusum_h || *neg > self.cfg.cusum_h;
                 }
                 if alarm {
                     self.arm();
@@ -431,10 +433,10 @@ impl PowerCycleDetector {
             }
 
             if self.state != BiasState::Calibrated {
-                for a in 0..2 {
-                    let (x, p, _) = scalar_update(self.estimate[a], self.variance[a], z[a], r[a]);
-                    self.estimate[a] = x;
-                    self.variance[a] = p;
+                let axes = self.estimate.iter_mut().zip(self.variance.iter_mut());
+                for ((x, var), (z, r)) in axes.zip(z.iter().zip(&r)) {
+                    let (xn, pn, _) = scalar_update(*x, *var, *z, *r);
+                    (*x, *var) = (xn, pn);
                 }
                 self.updates = self.updates.saturating_add(1);
             }

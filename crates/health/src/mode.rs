@@ -143,7 +143,7 @@ pub struct ModeMachine {
 
 /// Seconds to whole microseconds (validated, finite, positive inputs).
 fn to_us(s: f64) -> u64 {
-    libm::round(s * 1.0e6) as u64
+    interface::wire::saturating_u64(libm::round(s * 1.0e6))
 }
 
 impl ModeMachine {

@@ -384,8 +384,8 @@ impl BeaconPowerController {
         self.last_request_s = Some(now_s);
         Some(BeaconPowerRequest {
             sequence: self.sequence,
-            power_ratio: ratio as f32,
-            measured_ref_raw: measured as f32,
+            power_ratio: interface::wire::to_f32(ratio),
+            measured_ref_raw: interface::wire::to_f32(measured),
         })
     }
 }

@@ -227,7 +227,7 @@ impl HealthMonitor {
             .take(n)
             .enumerate()
         {
-            let id = SensorId(i as u8);
+            let id = SensorId(interface::wire::index_u8(i));
             let mut sf = SensorFlags::EMPTY;
             let cycle = *cycle;
             let restart = cycle.is_some_and(|c| c.events.restart_detected);

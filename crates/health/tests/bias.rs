@@ -1,4 +1,13 @@
 //! Power-cycle shift detection and bias estimation (section V.A.2, eq 5.9).
+
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
 #![allow(clippy::needless_range_loop)] // per-axis loops index several arrays in parallel
 
 mod common;

@@ -1,5 +1,14 @@
 //! Every transition of the mode machine, one by one (table in docs/health.md).
 
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
+
 use health::flags::CommandRejection;
 use health::{FixAttempt, Mode, ModeCommand, ModeConfig, ModeInputs, ModeMachine, ModeOutput};
 

@@ -1,5 +1,14 @@
 //! Silent, stuck and fault-counter detection.
 
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
+
 mod common;
 
 use common::{measurements, Normal};

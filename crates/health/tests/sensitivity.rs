@@ -1,6 +1,15 @@
 //! Saturation, sensitivity level switching with hysteresis, beacon-power loop (section
 //! V.A.3, Table XV).
 
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
+
 mod common;
 
 use common::{measurements, Normal};

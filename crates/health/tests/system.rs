@@ -1,4 +1,13 @@
 //! The whole health step with two sensors x five beacons, as fsw-core drives it.
+
+// Tests and benches may index, unwrap and panic: a failed assertion is how they report.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
 #![allow(clippy::needless_range_loop)] // per-axis loops index several arrays in parallel
 
 mod common;
