@@ -191,6 +191,7 @@ pub fn explain_config_error(e: &AppConfigError) -> String {
                 .into()
         }
         AppConfigError::Health(h) => format!("health: {h:?}"),
+        AppConfigError::Bias(b) => format!("bias: {b}"),
         AppConfigError::HealthSensorCount => {
             "health.sensor_count: must equal the number of sensors".into()
         }

@@ -314,7 +314,9 @@ impl App {
             self.modes.mode_output(),
             self.sensors.len(),
         );
-        let cycles = self.sensors.health_cycles(&cycle.residuals);
+        let converged = cycle.glsdc == health::GlsdcStatus::Converged;
+        self.sensors.estimate_bias(now, &cycle.residuals, converged);
+        let cycles = self.sensors.health_cycles();
         let hout = self.modes.step(now, &cycles, cycle.glsdc, cycle.filter);
         drop(cycles);
         self.apply_health(now, &hout, io.telemetry);

@@ -140,6 +140,9 @@ pub struct AppConfig {
     pub filter: nav_filter::FilterConfig,
     /// Health monitor; its `sensor_count` must equal the number of sensors.
     pub health: health::HealthConfig,
+    /// Power-cycle bias estimator (section V.A.2, eq 5.9), the sensor manager's.
+    #[serde(default = "bias_tuning")]
+    pub bias: power_cycle::BiasConfig,
     /// Telemetry plan.
     pub telemetry: TelemetryPlan,
 }
@@ -182,6 +185,8 @@ pub enum AppConfigError {
     FilterStep,
     /// The health configuration.
     Health(health::ConfigError),
+    /// The power-cycle bias configuration.
+    Bias(interface::field::FieldError),
     /// Health `sensor_count` differs from the number of sensors.
     HealthSensorCount,
 }
@@ -213,8 +218,16 @@ pub fn filter_tuning(step_us: u64, mean_motion_rad_s: f64) -> nav_filter::Filter
     }
 }
 
-/// The app's health tuning for `sensor_count` sensors: the health crate's defaults with the
-/// bias estimator's random walk at 2 raw/sqrt(s) instead of 0.2. With two or more sensors the
+/// The app's health tuning for `sensor_count` sensors: the health crate's defaults.
+pub fn health_tuning(sensor_count: u8) -> health::HealthConfig {
+    health::HealthConfig {
+        sensor_count,
+        ..health::HealthConfig::default()
+    }
+}
+
+/// The app's power-cycle bias tuning: the crate's defaults with the estimator's random walk
+/// at 2 raw/sqrt(s) instead of 0.2. With two or more sensors the
 /// GLSDC pose still absorbs part of one sensor's whole-field shift (along the baseline
 /// most), so each post-fit residual shows only a fraction of what is left uncorrected; the
 /// estimator must keep adapting for its correction to reach the whole shift. Measured through
@@ -222,13 +235,11 @@ pub fn filter_tuning(step_us: u64, mean_motion_rad_s: f64) -> nav_filter::Filter
 /// `a_power_cycle_mid_track_is_estimated_and_corrected`): with 0.2 the X estimate stopped
 /// 15-26 % short of the injected shift at a claimed 1 raw sigma; with 2.0 it lands within
 /// 1.2 sigma (sigma about 3 raw) for every seed tried.
-pub fn health_tuning(sensor_count: u8) -> health::HealthConfig {
-    let mut h = health::HealthConfig {
-        sensor_count,
-        ..health::HealthConfig::default()
-    };
-    h.bias.drift_raw_per_sqrt_s = 2.0;
-    h
+pub fn bias_tuning() -> power_cycle::BiasConfig {
+    power_cycle::BiasConfig {
+        drift_raw_per_sqrt_s: 2.0,
+        ..power_cycle::BiasConfig::default()
+    }
 }
 
 impl AppConfig {
@@ -281,6 +292,7 @@ impl AppConfig {
             },
             filter: filter_tuning(rates.nav_period_us(), 0.0),
             health: health_tuning(2),
+            bias: bias_tuning(),
             telemetry: TelemetryPlan::default(),
         }
     }
@@ -351,6 +363,7 @@ impl AppConfig {
             return Err(AppConfigError::FilterStep);
         }
         self.health.validate().map_err(AppConfigError::Health)?;
+        self.bias.validate().map_err(AppConfigError::Bias)?;
         if usize::from(self.health.sensor_count) != self.sensors.len() {
             return Err(AppConfigError::HealthSensorCount);
         }

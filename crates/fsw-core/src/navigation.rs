@@ -45,7 +45,7 @@ pub struct NavSnapshot {
 }
 
 /// Post-fit residuals per sensor, for the bias monitor.
-pub type SensorResiduals = [Vec<health::Residual, MAX_BEACONS>; MAX_SENSORS];
+pub type SensorResiduals = [Vec<power_cycle::Residual, MAX_BEACONS>; MAX_SENSORS];
 
 /// One navigation cycle's result.
 pub struct NavCycle {
@@ -138,7 +138,7 @@ fn residuals(sol: &Solution, meta: &[ObsMeta]) -> (SensorResiduals, [f32; MAX_SE
             continue;
         };
         if let Some(v) = out.get_mut(s) {
-            let _ = v.push(health::Residual {
+            let _ = v.push(power_cycle::Residual {
                 frequency: m.frequency,
                 dx_raw: raw_res[0],
                 dy_raw: raw_res[1],

@@ -4,7 +4,9 @@
 //! Each tick it drains every link through its driver (reports, restart and silence events,
 //! the driver events the ground needs). Each navigation cycle it turns the fresh reports into
 //! GLSDC raw observations: bias-corrected X, Y with the eq 5.8 covariance, scaled, plus the
-//! power-cycle inflation R_bias of eq 5.9 while a shift is being estimated. It owns the
+//! power-cycle inflation R_bias of eq 5.9 while a shift is being estimated. After GLSDC it
+//! steps the power-cycle bias estimator (crate `power-cycle`, section V.A.2) on the post-fit
+//! residuals and puts its correction in force for the next cycle. It owns the
 //! `SetSensitivity` and `SetBeaconSchedule` telecommands and applies uploaded tables.
 
 use crate::config::{AppConfig, AppConfigError, BeaconDivision, NavTuning, SensorSetup};
@@ -22,6 +24,7 @@ use northstar_driver::{Driver, DriverEvent, DriverOutput, DriverState, Sensitivi
 use northstar_model::noise;
 use northstar_model::table_file::UnitTableFile;
 use northstar_model::{CalibrationTable, RawXyi, UnitCalibration};
+use power_cycle::{BiasBank, BiasStep, Residual, SensorBiasInput};
 use telemetry::codes::{EventCode, SensorState, Severity};
 use telemetry::tc::{SetBeaconSchedule, SetSensitivity};
 use telemetry::{NackReason, TmMessage};
@@ -35,7 +38,7 @@ pub trait SensorPort: embedded_io::Read + embedded_io::ReadReady + embedded_io::
     fn set_baud(&mut self, baud: u32);
 }
 
-/// What the health monitor put in force for one sensor (section V.A.2, eq 5.9).
+/// What the bias estimator put in force for one sensor (section V.A.2, eq 5.9).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BiasInForce {
     /// The power-cycle shift subtracted from X, Y, raw units.
@@ -98,6 +101,8 @@ pub struct Observations {
 pub struct SensorManager {
     slots: Vec<SensorSlot, MAX_SENSORS>,
     division: BeaconDivision,
+    bias: BiasBank,
+    bias_steps: [Option<BiasStep>; MAX_SENSORS],
 }
 
 impl SensorManager {
@@ -115,9 +120,13 @@ impl SensorManager {
                     found: cfg.sensors.len(),
                 })?;
         }
+        let bias = BiasBank::new(cfg.bias)
+            .map_err(|e| SensorBootError::Config(AppConfigError::Bias(e)))?;
         Ok(Self {
             slots,
             division: cfg.nav.division,
+            bias,
+            bias_steps: [None; MAX_SENSORS],
         })
     }
 
@@ -243,38 +252,65 @@ impl SensorManager {
         obs
     }
 
-    /// The health monitor's view of each sensor this cycle.
-    pub fn health_cycles<'a>(
-        &'a self,
-        residuals: &'a [Vec<health::Residual, MAX_BEACONS>; MAX_SENSORS],
-    ) -> Vec<SensorCycle<'a>, MAX_SENSORS> {
-        self.slots
+    /// Steps the power-cycle bias estimator on this cycle's post-fit residuals and puts its
+    /// correction and inflation in force for the next cycle.
+    pub fn estimate_bias(
+        &mut self,
+        now: u64,
+        residuals: &[Vec<Residual, MAX_BEACONS>; MAX_SENSORS],
+        glsdc_converged: bool,
+    ) {
+        let inputs: Vec<SensorBiasInput<'_>, MAX_SENSORS> = self
+            .slots
             .iter()
             .zip(residuals.iter())
+            .map(|(slot, res)| SensorBiasInput {
+                restart: slot.events.restart_detected,
+                level: slot
+                    .latest
+                    .first()
+                    .filter(|_| slot.fresh)
+                    .map(|m| m.sensitivity),
+                residuals: res.as_slice(),
+                applied_correction_raw: slot.bias.correction_raw,
+            })
+            .collect();
+        self.bias_steps = self.bias.step(now, &inputs, glsdc_converged);
+        for (slot, step) in self.slots.iter_mut().zip(self.bias_steps.iter()) {
+            if let Some(b) = step {
+                let r = &b.report;
+                slot.bias = BiasInForce {
+                    correction_raw: r.correction_raw,
+                    inflation_raw2: r.inflation_raw2,
+                    estimate_raw: r.estimate_raw,
+                    sigma_raw: r.estimate_sigma_raw[0].max(r.estimate_sigma_raw[1]),
+                };
+            }
+        }
+    }
+
+    /// The health monitor's view of each sensor this cycle (with the bias estimator's
+    /// outcome of [`Self::estimate_bias`]).
+    pub fn health_cycles(&self) -> Vec<SensorCycle<'_>, MAX_SENSORS> {
+        self.slots
+            .iter()
+            .zip(self.bias_steps.iter())
             .enumerate()
-            .map(|(i, (slot, res))| SensorCycle {
+            .map(|(i, (slot, bias))| SensorCycle {
                 sensor: SensorId(index_u8(i)),
                 events: slot.events,
                 report_received: slot.fresh,
                 measurements: if slot.fresh { &slot.latest } else { &[] },
-                residuals: res.as_slice(),
-                applied_correction_raw: slot.bias.correction_raw,
+                bias: *bias,
             })
             .collect()
     }
 
-    /// Puts the health monitor's per-sensor outputs in force: bias correction and
-    /// inflation, commanded sensitivity levels.
+    /// Puts the health monitor's per-sensor outputs in force: commanded sensitivity levels.
     pub fn apply_health(&mut self, h: &HealthOutput) {
         for (i, slot) in self.slots.iter_mut().enumerate() {
             let Some(o) = h.sensor(SensorId(index_u8(i))) else {
                 continue;
-            };
-            slot.bias = BiasInForce {
-                correction_raw: o.bias.correction_raw,
-                inflation_raw2: o.bias.inflation_raw2,
-                estimate_raw: o.bias.estimate_raw,
-                sigma_raw: o.bias.estimate_sigma_raw[0].max(o.bias.estimate_sigma_raw[1]),
             };
             if let Some(cmd) = o.sensitivity_command {
                 // A refused request (link busy, not configured) is retried by the manager.

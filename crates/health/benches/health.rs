@@ -1,4 +1,5 @@
-//! One health step for 2 sensors x 5 beacons (target <= 2 us, issue 5).
+//! One health step for 2 sensors x 5 beacons with the power-cycle bias estimator before it,
+//! as the app runs them (target <= 2 us, issue 5).
 
 // Tests and benches may index, unwrap and panic: a failed assertion is how they report.
 #![allow(
@@ -12,9 +13,10 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use health::{
     CycleInput, DriverEvents, FilterStatus, FixOutcome, GlsdcStatus, HealthConfig, HealthMonitor,
-    Residual, SensorCycle,
+    SensorCycle,
 };
 use nav_types::{BeaconMeasurement, FrequencyId, SensitivityLevel, SensorId};
+use power_cycle::{BiasBank, BiasConfig, Residual, SensorBiasInput};
 use std::hint::black_box;
 
 fn measurements(sensor: u8, k: u64) -> [BeaconMeasurement; 5] {
@@ -46,6 +48,7 @@ const PREPARED: usize = 64;
 
 fn bench(c: &mut Criterion) {
     let mut monitor = HealthMonitor::new(HealthConfig::default()).unwrap();
+    let mut bank = BiasBank::new(BiasConfig::default()).unwrap();
     let data: Vec<_> = (0..PREPARED as u64)
         .map(|k| {
             (
@@ -61,24 +64,22 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             k += 1;
             let (m0, m1, r0, r1) = &data[k as usize % PREPARED];
-            let sensors = [
-                SensorCycle {
-                    sensor: SensorId(0),
-                    events: DriverEvents::default(),
-                    report_received: true,
-                    measurements: m0,
-                    residuals: r0,
-                    applied_correction_raw: [0.0; 2],
-                },
-                SensorCycle {
-                    sensor: SensorId(1),
-                    events: DriverEvents::default(),
-                    report_received: true,
-                    measurements: m1,
-                    residuals: r1,
-                    applied_correction_raw: [0.0; 2],
-                },
-            ];
+            let bias_input = |residuals| SensorBiasInput {
+                restart: false,
+                level: Some(SensitivityLevel::L1),
+                residuals,
+                applied_correction_raw: [0.0; 2],
+            };
+            let inputs = [bias_input(r0.as_slice()), bias_input(r1.as_slice())];
+            let bias = bank.step(k * 200_000, black_box(&inputs), true);
+            let cycle = |sensor: u8, measurements| SensorCycle {
+                sensor: SensorId(sensor),
+                events: DriverEvents::default(),
+                report_received: true,
+                measurements,
+                bias: bias[usize::from(sensor)],
+            };
+            let sensors = [cycle(0, m0.as_slice()), cycle(1, m1.as_slice())];
             let input = CycleInput {
                 now_us: k * 200_000,
                 sensors: &sensors,

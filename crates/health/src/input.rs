@@ -2,10 +2,10 @@
 //!
 //! Everything is borrowed from the app's own buffers: the health step allocates nothing.
 //! Order inside one app cycle: drivers -> bias correction -> model inverse -> GLSDC ->
-//! filter -> health step. The health outputs (corrections, inflations, commands, mode
+//! filter -> bias estimate (crate `power-cycle`) -> health step. The health outputs (corrections, inflations, commands, mode
 //! actions) apply from the next cycle on.
 
-use nav_types::{BeaconMeasurement, FrequencyId, SensorId};
+use nav_types::{BeaconMeasurement, SensorId};
 use serde::{Deserialize, Serialize};
 
 /// Driver fault counter totals since boot (monotonic; a decrease is treated as a driver
@@ -45,23 +45,6 @@ pub struct DriverEvents {
     pub faults: FaultCounters,
 }
 
-/// Post-fit GLSDC residual of one beacon in raw Northstar units (measured minus
-/// predicted, after the bias correction was subtracted), with the predicted standard
-/// deviations of the measurement noise (eq 5.8 diagonal, without R_bias).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Residual {
-    /// Which beacon.
-    pub frequency: FrequencyId,
-    /// X residual, raw units.
-    pub dx_raw: f64,
-    /// Y residual, raw units.
-    pub dy_raw: f64,
-    /// Predicted X standard deviation, raw units.
-    pub sigma_x_raw: f64,
-    /// Predicted Y standard deviation, raw units.
-    pub sigma_y_raw: f64,
-}
-
 /// One sensor's share of the cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SensorCycle<'a> {
@@ -73,13 +56,9 @@ pub struct SensorCycle<'a> {
     pub report_received: bool,
     /// The beacons of that report (raw X, Y, I and the level in force).
     pub measurements: &'a [BeaconMeasurement],
-    /// GLSDC post-fit residuals of this sensor's beacons (empty if GLSDC did not run or
-    /// failed).
-    pub residuals: &'a [Residual],
-    /// The bias correction the app actually subtracted from this sensor's raw X, Y this
-    /// cycle (raw units). The estimator measures `applied + residual`, so it never
-    /// forgets a correction once the residuals turn zero-mean.
-    pub applied_correction_raw: [f64; 2],
+    /// What the power-cycle bias estimator (crate `power-cycle`) did for this sensor this
+    /// cycle, if it ran.
+    pub bias: Option<power_cycle::BiasStep>,
 }
 
 /// Outcome of the GLSDC pose solve this cycle.

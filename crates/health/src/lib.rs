@@ -1,7 +1,8 @@
-//! Health and bias monitoring for the relative-navigation flight software.
+//! Health monitoring and fault management for the relative-navigation flight software.
 //!
-//! - [`bias`]: power-cycle whole-field shift detection (CUSUM on the mean post-fit residual)
-//!   and per-sensor bias estimation, section V.A.2, eq 5.9.
+//! The power-cycle bias estimate (section V.A.2, eq 5.9) is crate `power-cycle`'s: it is a
+//! correction on the measurement path, stepped by the app before this crate's step; this
+//! crate reads its outcome (flags and events) from each [`SensorCycle`].
 //! - [`sensitivity`]: saturation detection, automatic sensitivity level with hysteresis and
 //!   dwell, beacon-power request toward a setpoint, section V.A.3, Table XV.
 //! - [`monitor`]: silent / stuck sensors and driver fault counters.
@@ -16,7 +17,6 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-pub mod bias;
 pub mod config;
 pub mod flags;
 pub mod input;
@@ -31,14 +31,11 @@ pub const MAX_SENSORS: usize = interface::MAX_SENSORS;
 /// Most beacons one Northstar report carries (section IV.C: 2-5 beacons).
 pub const MAX_BEACONS: usize = interface::MAX_BEACONS;
 
-pub use bias::{
-    BiasConfig, BiasObservability, BiasReport, BiasState, BiasTrigger, PowerCycleDetector,
-};
 pub use config::ConfigError;
 pub use flags::{EventBuffer, HealthEvent, HealthFlags, SensorFlags};
 pub use input::{
     CycleInput, DriverEvents, FaultCounters, FilterStatus, FixOutcome, GlsdcStatus, ModeCommand,
-    Residual, SensorCycle,
+    SensorCycle,
 };
 pub use mode::{FixAttempt, Mode, ModeConfig, ModeInputs, ModeMachine, ModeOutput};
 pub use monitor::{MonitorConfig, SensorMonitor};

@@ -6,7 +6,7 @@
 //! GLSDC failed (too few beacons, no convergence, divergence, non-finite) or the gate
 //! rejected the fix. Cycles without new sensor data are not attempts.
 
-use crate::config::{check_positive, ConfigError};
+use crate::config::{check_above, check_at_least, check_positive, ConfigError};
 use crate::flags::CommandRejection;
 use crate::input::ModeCommand;
 use serde::{Deserialize, Serialize};
@@ -54,23 +54,13 @@ impl Default for ModeConfig {
 impl ModeConfig {
     /// Checks ranges and that Lost comes after Coast.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.fixes_to_track == 0 {
-            return Err(ConfigError::OutOfRange("mode.fixes_to_track"));
-        }
-        if self.fixes_to_resume == 0 {
-            return Err(ConfigError::OutOfRange("mode.fixes_to_resume"));
-        }
-        if self.gated_to_reacquire == 0 {
-            return Err(ConfigError::OutOfRange("mode.gated_to_reacquire"));
-        }
-        if self.misses_to_coast == 0 {
-            return Err(ConfigError::OutOfRange("mode.misses_to_coast"));
-        }
+        check_at_least(self.fixes_to_track.into(), 1, "mode.fixes_to_track")?;
+        check_at_least(self.fixes_to_resume.into(), 1, "mode.fixes_to_resume")?;
+        check_at_least(self.gated_to_reacquire.into(), 1, "mode.gated_to_reacquire")?;
+        check_at_least(self.misses_to_coast.into(), 1, "mode.misses_to_coast")?;
         check_positive(self.coast_after_s, 3600.0, "mode.coast_after_s")?;
         check_positive(self.lost_after_s, 86_400.0, "mode.lost_after_s")?;
-        if self.lost_after_s <= self.coast_after_s {
-            return Err(ConfigError::OutOfRange("mode.lost_after_s"));
-        }
+        check_above(self.lost_after_s, self.coast_after_s, "mode.lost_after_s")?;
         check_positive(self.fault_recovery_s, 3600.0, "mode.fault_recovery_s")?;
         Ok(())
     }

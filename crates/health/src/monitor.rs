@@ -12,7 +12,7 @@
 //! Non-finite values are checked where floats enter (residuals, filter status); the raw
 //! measurements are integers.
 
-use crate::config::{check_positive, ConfigError};
+use crate::config::{check_at_least, check_positive, ConfigError};
 use crate::input::SensorCycle;
 use crate::MAX_BEACONS;
 use nav_types::BeaconMeasurement;
@@ -47,10 +47,7 @@ impl MonitorConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         check_positive(self.silent_timeout_s, 3600.0, "monitor.silent_timeout_s")?;
         check_positive(self.fault_window_s, 86_400.0, "monitor.fault_window_s")?;
-        if self.stuck_repeats < 2 {
-            return Err(ConfigError::OutOfRange("monitor.stuck_repeats"));
-        }
-        Ok(())
+        check_at_least(self.stuck_repeats.into(), 2, "monitor.stuck_repeats")
     }
 }
 

@@ -19,7 +19,7 @@
 //! `setpoint / I_ref`; it is applied with a log-domain gain, a deadband and a per-request
 //! ratio limit, at most once per `min_interval_s`.
 
-use crate::config::{check_positive, check_range, ConfigError};
+use crate::config::{check_at_least, check_below, check_positive, check_range, ConfigError};
 use crate::model_link::{intensity_scale_factor, saturation_intensity_raw};
 use nav_types::{BeaconMeasurement, SensitivityLevel};
 use serde::{Deserialize, Serialize};
@@ -71,15 +71,21 @@ impl SensitivityConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         check_positive(self.high_fraction, 1.0, "sensitivity.high_fraction")?;
         check_positive(self.low_fraction, 1.0, "sensitivity.low_fraction")?;
-        if self.low_fraction >= self.high_fraction {
-            return Err(ConfigError::OutOfRange("sensitivity.low_fraction"));
-        }
-        if self.dwell_up_cycles == 0 {
-            return Err(ConfigError::OutOfRange("sensitivity.dwell_up_cycles"));
-        }
-        if self.dwell_down_cycles == 0 {
-            return Err(ConfigError::OutOfRange("sensitivity.dwell_down_cycles"));
-        }
+        check_below(
+            self.low_fraction,
+            self.high_fraction,
+            "sensitivity.low_fraction",
+        )?;
+        check_at_least(
+            self.dwell_up_cycles.into(),
+            1,
+            "sensitivity.dwell_up_cycles",
+        )?;
+        check_at_least(
+            self.dwell_down_cycles.into(),
+            1,
+            "sensitivity.dwell_down_cycles",
+        )?;
         check_range(
             self.min_switch_interval_s,
             0.0,

@@ -1,9 +1,6 @@
 //! The health step: all components for all sensors in one call per app cycle.
 
-use crate::bias::{
-    BiasConfig, BiasReport, BiasState, BiasStepInput, BiasTrigger, PowerCycleDetector,
-};
-use crate::config::ConfigError;
+use crate::config::{check_range, ConfigError};
 use crate::flags::{EventBuffer, HealthEvent, HealthFlags, NonFiniteSource, SensorFlags};
 use crate::input::{CycleInput, FixOutcome, GlsdcStatus, SensorCycle};
 use crate::mode::{FixAttempt, Mode, ModeConfig, ModeInputs, ModeMachine, ModeOutput};
@@ -14,6 +11,7 @@ use crate::sensitivity::{
 };
 use crate::MAX_SENSORS;
 use nav_types::{SensitivityLevel, SensorId};
+use power_cycle::{BiasObservability, BiasState, BiasStep, BiasTrigger};
 use serde::{Deserialize, Serialize};
 
 /// The whole health configuration (plain serde data; [`HealthMonitor::new`] validates it).
@@ -21,8 +19,6 @@ use serde::{Deserialize, Serialize};
 pub struct HealthConfig {
     /// Sensors 0..sensor_count are configured (1..=MAX_SENSORS).
     pub sensor_count: u8,
-    /// Power-cycle detector and bias estimator.
-    pub bias: BiasConfig,
     /// Sensitivity manager (the same for every sensor).
     pub sensitivity: SensitivityConfig,
     /// Beacon-power loop.
@@ -37,7 +33,6 @@ impl Default for HealthConfig {
     fn default() -> Self {
         Self {
             sensor_count: 2,
-            bias: BiasConfig::default(),
             sensitivity: SensitivityConfig::default(),
             power: BeaconPowerConfig::default(),
             monitor: MonitorConfig::default(),
@@ -49,10 +44,10 @@ impl Default for HealthConfig {
 impl HealthConfig {
     /// Checks every part.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.sensor_count == 0 || usize::from(self.sensor_count) > MAX_SENSORS {
-            return Err(ConfigError::OutOfRange("sensor_count"));
-        }
-        self.bias.validate()?;
+        // MAX_SENSORS is a handful: exact in f64.
+        #[allow(clippy::cast_precision_loss)]
+        let max = MAX_SENSORS as f64;
+        check_range(f64::from(self.sensor_count), 1.0, max, "sensor_count")?;
         self.sensitivity.validate()?;
         self.power.validate()?;
         self.monitor.validate()?;
@@ -67,8 +62,6 @@ pub struct SensorOutput {
     pub sensor: SensorId,
     /// Health word.
     pub flags: SensorFlags,
-    /// Bias correction and covariance inflation for the next cycle.
-    pub bias: BiasReport,
     /// Level command to send through the driver, if any.
     pub sensitivity_command: Option<SensitivityCommand>,
     /// Level in force per the latest report: the calibration table to use.
@@ -103,11 +96,8 @@ impl HealthOutput {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct SensorHealth {
-    bias: PowerCycleDetector,
     sensitivity: SensitivityManager,
     monitor: SensorMonitor,
-    /// Level of the last report, to see level changes.
-    level: Option<nav_types::SensitivityLevel>,
 }
 
 /// The health monitor: one per app.
@@ -124,10 +114,8 @@ impl HealthMonitor {
     pub fn new(cfg: HealthConfig) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let one = SensorHealth {
-            bias: PowerCycleDetector::new(cfg.bias)?,
             sensitivity: SensitivityManager::new(cfg.sensitivity)?,
             monitor: SensorMonitor::new(cfg.monitor)?,
-            level: None,
         };
         Ok(Self {
             cfg,
@@ -162,265 +150,55 @@ impl HealthMonitor {
         }
     }
 
-    /// One app cycle.
+    /// One app cycle: every sensor (liveness, bias outcome, sensitivity), the beacon
+    /// power, GLSDC and the filter, then the mode machine.
     pub fn step(&mut self, input: &CycleInput<'_>) -> HealthOutput {
+        // Exact to the microsecond for 285 years of uptime.
+        #[allow(clippy::cast_precision_loss)]
         let now_s = input.now_us as f64 * 1.0e-6;
-        let n = usize::from(self.cfg.sensor_count);
         let mut events = EventBuffer::new();
         let mut flags = HealthFlags::EMPTY;
-
-        // Map the input slice to configured sensors; unknown or duplicate ids are rejected.
-        let mut cycles: [Option<&SensorCycle<'_>>; MAX_SENSORS] = [None; MAX_SENSORS];
-        for c in input.sensors {
-            match cycles
-                .get_mut(usize::from(c.sensor.0))
-                .filter(|_| usize::from(c.sensor.0) < n)
-            {
-                Some(slot @ None) => *slot = Some(c),
-                _ => {
-                    if !flags.contains(HealthFlags::INPUT_REJECTED) {
-                        events.push(HealthEvent::InputRejected);
-                    }
-                    flags |= HealthFlags::INPUT_REJECTED;
-                }
-            }
-        }
-
-        let glsdc_ok = input.glsdc == GlsdcStatus::Converged;
-        // Residual counts per sensor (finite ones), for observability.
-        let mut counts = [0u16; MAX_SENSORS];
-        let mut sensors_seeing = 0u8;
-        for (count, c) in counts.iter_mut().zip(cycles.iter()) {
-            if let Some(c) = c {
-                if glsdc_ok {
-                    let finite = c
-                        .residuals
-                        .iter()
-                        .filter(|r| r.dx_raw.is_finite() && r.dy_raw.is_finite())
-                        .count();
-                    *count = u16::try_from(finite).unwrap_or(u16::MAX);
-                }
-                if c.report_received && !c.measurements.is_empty() {
-                    sensors_seeing += 1;
-                }
-            }
-        }
-        let total: u32 = counts.iter().map(|&c| u32::from(c)).sum();
-
+        let cycles = self.map_inputs(input.sensors, &mut flags, &mut events);
+        let sensors_seeing = cycles
+            .iter()
+            .flatten()
+            .filter(|c| c.report_received && !c.measurements.is_empty())
+            .count();
         let empty_out = SensorOutput {
             sensor: SensorId(0),
             flags: SensorFlags::EMPTY,
-            bias: self.sensors[0].bias.report(),
             sensitivity_command: None,
             level: None,
         };
         let mut outs = [empty_out; MAX_SENSORS];
-        let mut brightest: Option<f64> = None;
-        let mut any_healthy = false;
-        let mut all_failed = true;
-
-        for (i, ((s, out), (cycle, count))) in self
-            .sensors
-            .iter_mut()
-            .zip(outs.iter_mut())
-            .zip(cycles.iter().zip(counts.iter()))
-            .take(n)
-            .enumerate()
-        {
+        let mut fleet = Fleet {
+            brightest: None,
+            any_healthy: false,
+            all_failed: true,
+        };
+        let n = usize::from(self.cfg.sensor_count);
+        let per_sensor = self.sensors.iter_mut().zip(outs.iter_mut()).zip(cycles);
+        for (i, ((s, out), cycle)) in per_sensor.take(n).enumerate() {
             let id = SensorId(interface::wire::index_u8(i));
-            let mut sf = SensorFlags::EMPTY;
-            let cycle = *cycle;
-            let restart = cycle.is_some_and(|c| c.events.restart_detected);
-
-            // Liveness.
-            let m = s.monitor.step(now_s, cycle);
-            sf.set(SensorFlags::SILENT, m.silent);
-            sf.set(SensorFlags::STUCK, m.stuck);
-            sf.set(SensorFlags::FAULT_COUNTERS, m.faults_high);
-            if m.silent_onset {
-                events.push(HealthEvent::SensorSilent { sensor: id });
-            }
-            if m.recovered {
-                events.push(HealthEvent::SensorRecovered { sensor: id });
-            }
-            if m.stuck_onset {
-                events.push(HealthEvent::SensorStuck { sensor: id });
-            }
-            if m.faults_onset {
-                events.push(HealthEvent::FaultCountersHigh { sensor: id });
-            }
-            let failed = s.monitor.failed();
-            // A sensor that never reported is still starting (its driver probes and
-            // configures it), not failed: boot is not a Fault.
-            all_failed &= failed && s.monitor.ever_reported();
-            any_healthy |= !failed && s.monitor.ever_reported();
-
-            // Power-cycle bias. A level change is not a shift: start the detection afresh.
-            let level = cycle
-                .and_then(|c| c.measurements.first())
-                .map(|m| m.sensitivity);
-            if level.is_some() && s.level.is_some() && level != s.level {
-                s.bias.restart_detection();
-            }
-            if level.is_some() {
-                s.level = level;
-            }
-            let residuals = match cycle {
-                Some(c) if glsdc_ok => c.residuals,
-                _ => &[],
-            };
-            let b = s.bias.step(&BiasStepInput {
-                now_s,
-                restart,
-                residuals,
-                applied_correction_raw: cycle.map_or([0.0; 2], |c| c.applied_correction_raw),
-                others_pin_pose: glsdc_ok
-                    && total - u32::from(*count) >= u32::from(self.cfg.bias.min_other_beacons),
-            });
-            match b.armed {
-                Some(BiasTrigger::Restart) => {
-                    sf |= SensorFlags::RESTARTED;
-                    events.push(HealthEvent::RestartArmed { sensor: id });
-                }
-                Some(BiasTrigger::Detected) => {
-                    sf |= SensorFlags::SHIFT_DETECTED;
-                    events.push(HealthEvent::ShiftDetected { sensor: id });
-                }
-                _ => {}
-            }
-            if b.converged_now {
-                events.push(HealthEvent::BiasConverged { sensor: id });
-            }
-            if b.non_finite {
-                sf |= SensorFlags::NON_FINITE;
-                events.push(HealthEvent::NonFinite {
-                    source: NonFiniteSource::Residual,
-                });
-            }
-            sf.set(SensorFlags::INPUT_REJECTED, b.rejected);
-            sf.set(
-                SensorFlags::BIAS_ESTIMATING,
-                b.report.state == BiasState::Estimating,
-            );
-            sf.set(
-                SensorFlags::BIAS_CORRECTED,
-                b.report.state == BiasState::Converged,
-            );
-            sf.set(
-                SensorFlags::BIAS_UNOBSERVABLE,
-                b.report.observability == crate::bias::BiasObservability::Unobservable,
-            );
-
-            // Sensitivity.
-            if restart {
-                s.sensitivity.on_restart();
-            }
-            let meas = match cycle {
-                Some(c) if c.report_received => c.measurements,
-                _ => &[],
-            };
-            let st = s.sensitivity.step(now_s, meas);
-            sf.set(SensorFlags::SATURATED, st.saturated);
-            sf.set(SensorFlags::LEVEL_PENDING, st.pending);
-            if st.saturation_onset {
-                if let Some(level) = st.level {
-                    events.push(HealthEvent::Saturated { sensor: id, level });
-                }
-            }
-            if let Some(cmd) = st.command {
-                events.push(HealthEvent::SensitivityCommanded {
-                    sensor: id,
-                    level: cmd.level,
-                });
-            }
-            if let Some(r) = st.brightest_ref_raw {
-                brightest = Some(brightest.map_or(r, |b| libm::fmax(b, r)));
-            }
-
-            flags.set(
-                HealthFlags::BIAS_UNKNOWN,
-                flags.contains(HealthFlags::BIAS_UNKNOWN)
-                    || sf.contains(SensorFlags::BIAS_ESTIMATING),
-            );
-            flags.set(
-                HealthFlags::SATURATION,
-                flags.contains(HealthFlags::SATURATION) || st.saturated,
-            );
-            flags.set(
-                HealthFlags::SENSOR_DEGRADED,
-                flags.contains(HealthFlags::SENSOR_DEGRADED) || m.silent || m.stuck,
-            );
-            flags.set(
-                HealthFlags::NON_FINITE_INPUT,
-                flags.contains(HealthFlags::NON_FINITE_INPUT) || b.non_finite,
-            );
-
-            *out = SensorOutput {
-                sensor: id,
-                flags: sf,
-                bias: b.report,
-                sensitivity_command: st.command,
-                level: st.level,
-            };
+            *out = s.step(id, now_s, cycle, &mut fleet, &mut flags, &mut events);
         }
-
-        let beacon_power = self.power.step(now_s, brightest);
+        let beacon_power = self.power.step(now_s, fleet.brightest);
         if beacon_power.is_some() {
             events.push(HealthEvent::BeaconPowerRequested);
         }
-
-        // GLSDC and filter.
-        if input.glsdc.is_failure() {
-            flags |= HealthFlags::GLSDC_FAILED;
-            events.push(HealthEvent::GlsdcFailed);
-        }
-        if input.filter.fix == FixOutcome::Rejected {
-            flags |= HealthFlags::FIX_REJECTED;
-            events.push(HealthEvent::FixRejected);
-        }
-        // The NIS only means something when a fix was processed.
-        let nis_used = input.filter.fix != FixOutcome::NoFix;
-        let filter_non_finite =
-            !input.filter.state_finite || (nis_used && !input.filter.nis.is_finite());
-        if filter_non_finite {
-            flags |= HealthFlags::NON_FINITE_INPUT;
-            events.push(HealthEvent::NonFinite {
-                source: NonFiniteSource::Filter,
-            });
-        }
-        let fix = match (input.glsdc, input.filter.fix) {
-            (GlsdcStatus::Converged, FixOutcome::Rejected) => FixAttempt::Gated,
-            (GlsdcStatus::Converged, _) if !filter_non_finite => FixAttempt::Good,
-            (GlsdcStatus::Converged, _) => FixAttempt::Failed,
-            (s, _) if s.is_failure() => FixAttempt::Failed,
-            _ => FixAttempt::None,
-        };
+        let (fix, filter_non_finite) = judge_fix(input, &mut flags, &mut events);
         flags.set(HealthFlags::SINGLE_SENSOR, sensors_seeing == 1);
-        flags.set(HealthFlags::ALL_SENSORS_FAILED, all_failed);
-
+        flags.set(HealthFlags::ALL_SENSORS_FAILED, fleet.all_failed);
         let mode = self.mode.step(&ModeInputs {
             now_us: input.now_us,
             fix,
-            any_sensor_healthy: any_healthy,
-            all_sensors_failed: all_failed,
+            any_sensor_healthy: fleet.any_healthy,
+            all_sensors_failed: fleet.all_failed,
             filter_non_finite,
             command: input.command,
         });
-        if mode.mode != mode.previous {
-            events.push(HealthEvent::ModeChanged {
-                from: mode.previous,
-                to: mode.mode,
-            });
-        }
-        if let Some(reason) = mode.command_rejected {
-            flags |= HealthFlags::COMMAND_REJECTED;
-            events.push(HealthEvent::CommandRejected { reason });
-        }
-        flags.set(HealthFlags::COASTING, mode.mode == Mode::Coast);
-        flags.set(HealthFlags::LOST, mode.mode == Mode::Lost);
-        flags.set(HealthFlags::FAULT, mode.mode == Mode::Fault);
+        mode_flags(&mode, &mut flags, &mut events);
         flags.set(HealthFlags::EVENTS_DROPPED, events.dropped() > 0);
-
         HealthOutput {
             mode,
             flags,
@@ -430,4 +208,218 @@ impl HealthMonitor {
             events,
         }
     }
+
+    /// Maps the input slice onto the configured sensors; unknown or duplicate ids are
+    /// rejected (flagged, one event per cycle).
+    fn map_inputs<'c, 'a>(
+        &self,
+        inputs: &'c [SensorCycle<'a>],
+        flags: &mut HealthFlags,
+        events: &mut EventBuffer,
+    ) -> [Option<&'c SensorCycle<'a>>; MAX_SENSORS] {
+        let n = usize::from(self.cfg.sensor_count);
+        let mut cycles: [Option<&SensorCycle<'_>>; MAX_SENSORS] = [None; MAX_SENSORS];
+        for c in inputs {
+            let index = usize::from(c.sensor.0);
+            match cycles.get_mut(index).filter(|_| index < n) {
+                Some(slot @ None) => *slot = Some(c),
+                _ => {
+                    if !flags.contains(HealthFlags::INPUT_REJECTED) {
+                        events.push(HealthEvent::InputRejected);
+                    }
+                    *flags |= HealthFlags::INPUT_REJECTED;
+                }
+            }
+        }
+        cycles
+    }
+}
+
+/// What the sensors add up to this cycle.
+struct Fleet {
+    /// The brightest beacon reference of any sensor, raw (for the beacon power request).
+    brightest: Option<f64>,
+    /// Some sensor reported and is not failed.
+    any_healthy: bool,
+    /// Every sensor that ever reported has failed.
+    all_failed: bool,
+}
+
+impl SensorHealth {
+    /// One sensor's cycle: liveness, the power-cycle bias outcome, sensitivity.
+    fn step(
+        &mut self,
+        id: SensorId,
+        now_s: f64,
+        cycle: Option<&SensorCycle<'_>>,
+        fleet: &mut Fleet,
+        flags: &mut HealthFlags,
+        events: &mut EventBuffer,
+    ) -> SensorOutput {
+        let mut sf = SensorFlags::EMPTY;
+        let restart = cycle.is_some_and(|c| c.events.restart_detected);
+
+        // Liveness.
+        let m = self.monitor.step(now_s, cycle);
+        sf.set(SensorFlags::SILENT, m.silent);
+        sf.set(SensorFlags::STUCK, m.stuck);
+        sf.set(SensorFlags::FAULT_COUNTERS, m.faults_high);
+        if m.silent_onset {
+            events.push(HealthEvent::SensorSilent { sensor: id });
+        }
+        if m.recovered {
+            events.push(HealthEvent::SensorRecovered { sensor: id });
+        }
+        if m.stuck_onset {
+            events.push(HealthEvent::SensorStuck { sensor: id });
+        }
+        if m.faults_onset {
+            events.push(HealthEvent::FaultCountersHigh { sensor: id });
+        }
+        let failed = self.monitor.failed();
+        // A sensor that never reported is still starting (its driver probes and configures
+        // it), not failed: boot is not a Fault.
+        fleet.all_failed &= failed && self.monitor.ever_reported();
+        fleet.any_healthy |= !failed && self.monitor.ever_reported();
+
+        let bias = cycle.and_then(|c| c.bias);
+        if let Some(b) = &bias {
+            bias_flags(id, b, &mut sf, events);
+        }
+
+        // Sensitivity.
+        if restart {
+            self.sensitivity.on_restart();
+        }
+        let meas = match cycle {
+            Some(c) if c.report_received => c.measurements,
+            _ => &[],
+        };
+        let st = self.sensitivity.step(now_s, meas);
+        sf.set(SensorFlags::SATURATED, st.saturated);
+        sf.set(SensorFlags::LEVEL_PENDING, st.pending);
+        if st.saturation_onset {
+            if let Some(level) = st.level {
+                events.push(HealthEvent::Saturated { sensor: id, level });
+            }
+        }
+        if let Some(cmd) = st.command {
+            events.push(HealthEvent::SensitivityCommanded {
+                sensor: id,
+                level: cmd.level,
+            });
+        }
+        if let Some(r) = st.brightest_ref_raw {
+            fleet.brightest = Some(fleet.brightest.map_or(r, |b| libm::fmax(b, r)));
+        }
+
+        let bias_non_finite = bias.is_some_and(|b| b.non_finite);
+        if sf.contains(SensorFlags::BIAS_ESTIMATING) {
+            *flags |= HealthFlags::BIAS_UNKNOWN;
+        }
+        if st.saturated {
+            *flags |= HealthFlags::SATURATION;
+        }
+        if m.silent || m.stuck {
+            *flags |= HealthFlags::SENSOR_DEGRADED;
+        }
+        if bias_non_finite {
+            *flags |= HealthFlags::NON_FINITE_INPUT;
+        }
+        SensorOutput {
+            sensor: id,
+            flags: sf,
+            sensitivity_command: st.command,
+            level: st.level,
+        }
+    }
+}
+
+/// The flags and events of one sensor's power-cycle bias step.
+fn bias_flags(id: SensorId, b: &BiasStep, sf: &mut SensorFlags, events: &mut EventBuffer) {
+    match b.armed {
+        Some(BiasTrigger::Restart) => {
+            *sf |= SensorFlags::RESTARTED;
+            events.push(HealthEvent::RestartArmed { sensor: id });
+        }
+        Some(BiasTrigger::Detected) => {
+            *sf |= SensorFlags::SHIFT_DETECTED;
+            events.push(HealthEvent::ShiftDetected { sensor: id });
+        }
+        _ => {}
+    }
+    if b.converged_now {
+        events.push(HealthEvent::BiasConverged { sensor: id });
+    }
+    if b.non_finite {
+        *sf |= SensorFlags::NON_FINITE;
+        events.push(HealthEvent::NonFinite {
+            source: NonFiniteSource::Residual,
+        });
+    }
+    sf.set(SensorFlags::INPUT_REJECTED, b.rejected);
+    sf.set(
+        SensorFlags::BIAS_ESTIMATING,
+        b.report.state == BiasState::Estimating,
+    );
+    sf.set(
+        SensorFlags::BIAS_CORRECTED,
+        b.report.state == BiasState::Converged,
+    );
+    sf.set(
+        SensorFlags::BIAS_UNOBSERVABLE,
+        b.report.observability == BiasObservability::Unobservable,
+    );
+}
+
+/// GLSDC's and the filter's flags and events, and what the cycle was as a fix attempt;
+/// also whether the filter reported a non-finite value.
+fn judge_fix(
+    input: &CycleInput<'_>,
+    flags: &mut HealthFlags,
+    events: &mut EventBuffer,
+) -> (FixAttempt, bool) {
+    if input.glsdc.is_failure() {
+        *flags |= HealthFlags::GLSDC_FAILED;
+        events.push(HealthEvent::GlsdcFailed);
+    }
+    if input.filter.fix == FixOutcome::Rejected {
+        *flags |= HealthFlags::FIX_REJECTED;
+        events.push(HealthEvent::FixRejected);
+    }
+    // The NIS only means something when a fix was processed.
+    let nis_used = input.filter.fix != FixOutcome::NoFix;
+    let filter_non_finite =
+        !input.filter.state_finite || (nis_used && !input.filter.nis.is_finite());
+    if filter_non_finite {
+        *flags |= HealthFlags::NON_FINITE_INPUT;
+        events.push(HealthEvent::NonFinite {
+            source: NonFiniteSource::Filter,
+        });
+    }
+    let fix = match (input.glsdc, input.filter.fix) {
+        (GlsdcStatus::Converged, FixOutcome::Rejected) => FixAttempt::Gated,
+        (GlsdcStatus::Converged, _) if !filter_non_finite => FixAttempt::Good,
+        (GlsdcStatus::Converged, _) => FixAttempt::Failed,
+        (s, _) if s.is_failure() => FixAttempt::Failed,
+        _ => FixAttempt::None,
+    };
+    (fix, filter_non_finite)
+}
+
+/// The mode's flags and events.
+fn mode_flags(mode: &ModeOutput, flags: &mut HealthFlags, events: &mut EventBuffer) {
+    if mode.mode != mode.previous {
+        events.push(HealthEvent::ModeChanged {
+            from: mode.previous,
+            to: mode.mode,
+        });
+    }
+    if let Some(reason) = mode.command_rejected {
+        *flags |= HealthFlags::COMMAND_REJECTED;
+        events.push(HealthEvent::CommandRejected { reason });
+    }
+    flags.set(HealthFlags::COASTING, mode.mode == Mode::Coast);
+    flags.set(HealthFlags::LOST, mode.mode == Mode::Lost);
+    flags.set(HealthFlags::FAULT, mode.mode == Mode::Fault);
 }

@@ -23,8 +23,7 @@ fn cycle<'a>(report: bool, m: &'a [BeaconMeasurement], events: DriverEvents) -> 
         events,
         report_received: report,
         measurements: m,
-        residuals: &[],
-        applied_correction_raw: [0.0; 2],
+        bias: None,
     }
 }
 

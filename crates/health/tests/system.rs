@@ -1,4 +1,5 @@
-//! The whole health step with two sensors x five beacons, as fsw-core drives it.
+//! The whole health step with two sensors x five beacons, as fsw-core drives it: the
+//! power-cycle bias estimator (crate `power-cycle`) on the residuals, then the health step.
 
 // Tests and benches may index, unwrap and panic: a failed assertion is how they report.
 #![allow(
@@ -14,11 +15,86 @@ mod common;
 
 use common::{measurements, residuals, Normal};
 use health::{
-    BiasState, CycleInput, DriverEvents, FilterStatus, FixOutcome, GlsdcStatus, HealthConfig,
-    HealthEvent, HealthFlags, HealthMonitor, HealthOutput, Mode, Residual, SensorCycle,
-    SensorFlags,
+    CycleInput, DriverEvents, FilterStatus, FixOutcome, GlsdcStatus, HealthConfig, HealthEvent,
+    HealthFlags, HealthMonitor, HealthOutput, Mode, ModeCommand, SensorCycle, SensorFlags,
 };
-use nav_types::{FrequencyId, SensitivityLevel, SensorId};
+use interface::MAX_SENSORS;
+use nav_types::{BeaconMeasurement, FrequencyId, SensitivityLevel, SensorId};
+use power_cycle::{BiasBank, BiasConfig, BiasReport, BiasState, BiasStep, Residual};
+
+/// One sensor's share of a cycle, as the app hands it to the estimator and to health.
+struct Share<'a> {
+    id: u8,
+    events: DriverEvents,
+    report_received: bool,
+    measurements: &'a [BeaconMeasurement],
+    residuals: &'a [Residual],
+    applied: [f64; 2],
+}
+
+/// The app's order: the bias estimator on the residuals (sensors in slot order; a slot with
+/// no share gets none), then the health step with each share's estimator outcome.
+struct Rig {
+    monitor: HealthMonitor,
+    bank: BiasBank,
+}
+
+impl Rig {
+    fn new() -> Self {
+        Self {
+            monitor: HealthMonitor::new(HealthConfig::default()).unwrap(),
+            bank: BiasBank::new(armed_at_boot()).unwrap(),
+        }
+    }
+
+    fn step(
+        &mut self,
+        now_us: u64,
+        shares: &[Share<'_>],
+        glsdc: GlsdcStatus,
+        filter: FilterStatus,
+        command: Option<ModeCommand>,
+    ) -> (HealthOutput, [Option<BiasStep>; MAX_SENSORS]) {
+        let n = usize::from(self.monitor.config().sensor_count);
+        let inputs: Vec<power_cycle::SensorBiasInput<'_>> = (0..n)
+            .map(|i| match shares.iter().find(|s| usize::from(s.id) == i) {
+                Some(s) => power_cycle::SensorBiasInput {
+                    restart: s.events.restart_detected,
+                    level: s.measurements.first().map(|m| m.sensitivity),
+                    residuals: s.residuals,
+                    applied_correction_raw: s.applied,
+                },
+                None => power_cycle::SensorBiasInput {
+                    restart: false,
+                    level: None,
+                    residuals: &[],
+                    applied_correction_raw: [0.0; 2],
+                },
+            })
+            .collect();
+        let steps = self
+            .bank
+            .step(now_us, &inputs, glsdc == GlsdcStatus::Converged);
+        let cycles: Vec<SensorCycle<'_>> = shares
+            .iter()
+            .map(|s| SensorCycle {
+                sensor: SensorId(s.id),
+                events: s.events,
+                report_received: s.report_received,
+                measurements: s.measurements,
+                bias: steps.get(usize::from(s.id)).copied().flatten(),
+            })
+            .collect();
+        let out = self.monitor.step(&CycleInput {
+            now_us,
+            sensors: &cycles,
+            glsdc,
+            filter,
+            command,
+        });
+        (out, steps)
+    }
+}
 
 const DT_US: u64 = 200_000;
 
@@ -26,7 +102,9 @@ const DT_US: u64 = 200_000;
 /// restart events; the app applies the previous cycle's corrections.
 struct World {
     rng: Normal,
-    monitor: HealthMonitor,
+    rig: Rig,
+    /// The estimator's reports of the last step.
+    reports: [BiasReport; 2],
     bias: [[f64; 2]; 2],
     applied: [[f64; 2]; 2],
     light: [f64; 2],
@@ -42,7 +120,8 @@ impl World {
     fn new(seed: u64) -> Self {
         Self {
             rng: Normal::new(seed),
-            monitor: HealthMonitor::new(armed_at_boot()).unwrap(),
+            rig: Rig::new(),
+            reports: [BiasBank::new(armed_at_boot()).unwrap().report(0).unwrap(); 2],
             bias: [[0.0; 2]; 2],
             applied: [[0.0; 2]; 2],
             light: [5000.0; 2],
@@ -66,10 +145,10 @@ impl World {
             residuals(&mut self.rng, self.bias[1], self.applied[1], 1.0),
         ];
         let ok = self.glsdc == GlsdcStatus::Converged;
-        let cycles: Vec<SensorCycle<'_>> = (0..2)
+        let shares: Vec<Share<'_>> = (0..2)
             .filter(|&s| self.visible[s])
-            .map(|s| SensorCycle {
-                sensor: SensorId(s as u8),
+            .map(|s| Share {
+                id: s as u8,
                 events: DriverEvents {
                     restart_detected: self.restart[s],
                     ..DriverEvents::default()
@@ -77,23 +156,21 @@ impl World {
                 report_received: true,
                 measurements: &m[s],
                 residuals: if ok { &r[s] } else { &[] },
-                applied_correction_raw: self.applied[s],
+                applied: self.applied[s],
             })
             .collect();
-        let out = self.monitor.step(&CycleInput {
-            now_us: self.k * DT_US,
-            sensors: &cycles,
-            glsdc: self.glsdc,
-            filter: FilterStatus {
-                fix: if ok { self.fix } else { FixOutcome::NoFix },
-                nis: 4.0,
-                state_finite: true,
-            },
-            command: None,
-        });
+        let filter = FilterStatus {
+            fix: if ok { self.fix } else { FixOutcome::NoFix },
+            nis: 4.0,
+            state_finite: true,
+        };
+        let (out, steps) = self
+            .rig
+            .step(self.k * DT_US, &shares, self.glsdc, filter, None);
         for s in 0..2 {
             let o = out.sensor(SensorId(s as u8)).unwrap();
-            self.applied[s] = o.bias.correction_raw;
+            self.reports[s] = steps[s].unwrap().report;
+            self.applied[s] = self.reports[s].correction_raw;
             if let Some(cmd) = o.sensitivity_command {
                 self.level[s] = cmd.level;
             }
@@ -115,7 +192,7 @@ fn boot_converges_to_track_with_corrected_sensors() {
     assert_eq!(last.mode.mode, Mode::Track);
     for s in 0..2 {
         let o = last.sensor(SensorId(s)).unwrap();
-        assert_eq!(o.bias.state, BiasState::Converged);
+        assert_eq!(w.reports[usize::from(s)].state, BiasState::Converged);
         assert!(o.flags.contains(SensorFlags::BIAS_CORRECTED));
     }
     assert!(!last
@@ -162,8 +239,8 @@ fn power_cycle_mid_track_is_detected_and_estimated() {
                 "seed {seed}: {detected:?} for {shift:?}"
             );
         }
-        let o = w.step();
-        let b = o.sensor(SensorId(0)).unwrap().bias;
+        w.step();
+        let b = w.reports[0];
         if big {
             assert_eq!(b.state, BiasState::Converged);
         }
@@ -195,13 +272,10 @@ fn restart_event_arms_r_bias_for_that_sensor() {
     assert!(s1.flags.contains(SensorFlags::RESTARTED));
     // The residuals of the restart cycle already update the estimate, so the state may
     // still be Estimating with R_bias (eq 5.9) in force.
-    assert_eq!(s1.bias.state, BiasState::Estimating);
-    assert_eq!(s1.bias.inflation_raw2, [46.5 * 46.5, 50.3 * 50.3]);
+    assert_eq!(w.reports[1].state, BiasState::Estimating);
+    assert_eq!(w.reports[1].inflation_raw2, [46.5 * 46.5, 50.3 * 50.3]);
     assert!(out.flags.contains(HealthFlags::BIAS_UNKNOWN));
-    assert_eq!(
-        out.sensor(SensorId(0)).unwrap().bias.state,
-        BiasState::Converged
-    );
+    assert_eq!(w.reports[0].state, BiasState::Converged);
     let mut converged = false;
     for _ in 0..10 {
         converged |= w.step().events.contains(&HealthEvent::BiasConverged {
@@ -223,17 +297,17 @@ fn single_sensor_in_view_flags_unobservable_bias() {
     let s1 = out.sensor(SensorId(1)).unwrap();
     assert!(s1.flags.contains(SensorFlags::BIAS_UNOBSERVABLE));
     assert_eq!(
-        s1.bias.observability,
-        health::BiasObservability::Unobservable
+        w.reports[1].observability,
+        power_cycle::BiasObservability::Unobservable
     );
     // Armed at boot and never estimable alone: R_bias stays (eq 5.9).
-    assert_eq!(s1.bias.state, BiasState::Estimating);
+    assert_eq!(w.reports[1].state, BiasState::Estimating);
     assert!(out.flags.contains(HealthFlags::BIAS_UNKNOWN));
 }
 
 #[test]
 fn non_finite_residual_is_flagged_and_never_put_out() {
-    let mut mon = HealthMonitor::new(armed_at_boot()).unwrap();
+    let mut rig = Rig::new();
     let bad = [Residual {
         frequency: FrequencyId::new(0).unwrap(),
         dx_raw: f64::NAN,
@@ -241,21 +315,21 @@ fn non_finite_residual_is_flagged_and_never_put_out() {
         sigma_x_raw: 9.0,
         sigma_y_raw: 9.0,
     }];
-    let cycles = [SensorCycle {
-        sensor: SensorId(0),
+    let shares = [Share {
+        id: 0,
         events: DriverEvents::default(),
         report_received: true,
         measurements: &[],
         residuals: &bad,
-        applied_correction_raw: [f64::INFINITY, 0.0],
+        applied: [f64::INFINITY, 0.0],
     }];
-    let out = mon.step(&CycleInput {
-        now_us: 0,
-        sensors: &cycles,
-        glsdc: GlsdcStatus::Converged,
-        filter: FilterStatus::default(),
-        command: None,
-    });
+    let (out, steps) = rig.step(
+        0,
+        &shares,
+        GlsdcStatus::Converged,
+        FilterStatus::default(),
+        None,
+    );
     assert!(out.flags.contains(HealthFlags::NON_FINITE_INPUT));
     assert!(out
         .sensor(SensorId(0))
@@ -266,8 +340,7 @@ fn non_finite_residual_is_flagged_and_never_put_out() {
         .events
         .iter()
         .any(|e| e.code() == interface::EventCode::NonFinite));
-    for s in &out.sensors {
-        let b = &s.bias;
+    for b in steps.iter().flatten().map(|s| &s.report) {
         for v in b
             .correction_raw
             .iter()
@@ -277,6 +350,7 @@ fn non_finite_residual_is_flagged_and_never_put_out() {
             assert!(v.is_finite());
         }
     }
+    let mon = &mut rig.monitor;
     // A NaN NIS without a fix is ignored; with a fix it is a fault.
     let mut filter = FilterStatus {
         fix: FixOutcome::NoFix,
@@ -299,14 +373,13 @@ fn non_finite_residual_is_flagged_and_never_put_out() {
 
 #[test]
 fn unknown_and_duplicate_sensor_ids_are_rejected() {
-    let mut mon = HealthMonitor::new(armed_at_boot()).unwrap();
+    let mut mon = HealthMonitor::new(HealthConfig::default()).unwrap();
     let c = |id| SensorCycle {
         sensor: SensorId(id),
         events: DriverEvents::default(),
         report_received: true,
         measurements: &[],
-        residuals: &[],
-        applied_correction_raw: [0.0; 2],
+        bias: None,
     };
     for cycles in [vec![c(7)], vec![c(0), c(0)]] {
         let out = mon.step(&CycleInput {
@@ -418,7 +491,7 @@ fn config_validation() {
 #[test]
 fn garbage_input_never_panics_and_never_puts_out_non_finite() {
     let mut rng = Normal::new(77);
-    let mut mon = HealthMonitor::new(armed_at_boot()).unwrap();
+    let mut rig = Rig::new();
     let pick = |rng: &mut Normal| -> f64 {
         match (rng.uniform() * 8.0) as u32 {
             0 => f64::NAN,
@@ -473,9 +546,9 @@ fn garbage_input_never_panics_and_never_puts_out_non_finite() {
             })
             .collect();
         let n_meas = (rng.uniform() * 6.0) as usize;
-        let cycles: Vec<SensorCycle<'_>> = (0..(rng.uniform() * 4.0) as usize)
-            .map(|_| SensorCycle {
-                sensor: SensorId((rng.uniform() * 4.0) as u8),
+        let shares: Vec<Share<'_>> = (0..(rng.uniform() * 4.0) as usize)
+            .map(|_| Share {
+                id: (rng.uniform() * 4.0) as u8,
                 events: DriverEvents {
                     restart_detected: rng.uniform() < 0.05,
                     silent: rng.uniform() < 0.05,
@@ -488,7 +561,7 @@ fn garbage_input_never_panics_and_never_puts_out_non_finite() {
                 report_received: rng.uniform() < 0.8,
                 measurements: &m0[..n_meas.min(5)],
                 residuals: &res,
-                applied_correction_raw: [pick(&mut rng), pick(&mut rng)],
+                applied: [pick(&mut rng), pick(&mut rng)],
             })
             .collect();
         let command = if rng.uniform() < 0.03 {
@@ -500,19 +573,14 @@ fn garbage_input_never_panics_and_never_puts_out_non_finite() {
         } else {
             None
         };
-        let out = mon.step(&CycleInput {
-            now_us,
-            sensors: &cycles,
-            glsdc: statuses[(rng.uniform() * 6.0) as usize % 6],
-            filter: FilterStatus {
-                fix: fixes[(rng.uniform() * 4.0) as usize % 4],
-                nis: pick(&mut rng),
-                state_finite: rng.uniform() < 0.95,
-            },
-            command,
-        });
-        for s in &out.sensors {
-            let b = &s.bias;
+        let glsdc = statuses[(rng.uniform() * 6.0) as usize % 6];
+        let filter = FilterStatus {
+            fix: fixes[(rng.uniform() * 4.0) as usize % 4],
+            nis: pick(&mut rng),
+            state_finite: rng.uniform() < 0.95,
+        };
+        let (out, steps) = rig.step(now_us, &shares, glsdc, filter, command);
+        for b in steps.iter().flatten().map(|s| &s.report) {
             for v in b
                 .correction_raw
                 .iter()
@@ -531,10 +599,11 @@ fn garbage_input_never_panics_and_never_puts_out_non_finite() {
     }
 }
 
-/// The health configuration with the bias estimator armed at boot (the start-up shift
-/// unknown), which these scripted-residual tests exercise.
-fn armed_at_boot() -> HealthConfig {
-    let mut c = HealthConfig::default();
-    c.bias.arm_at_boot = true;
-    c
+/// The bias estimator armed at boot (the start-up shift unknown), which these
+/// scripted-residual tests exercise.
+fn armed_at_boot() -> BiasConfig {
+    BiasConfig {
+        arm_at_boot: true,
+        ..BiasConfig::default()
+    }
 }

@@ -4,6 +4,7 @@
 //! - [`limits`]: the capacities ([`MAX_SENSORS`], [`MAX_BEACONS`]) every array is sized by;
 //! - [`codes`]: the numeric codes carried in telemetry and telecommands (modes, qualities,
 //!   sensor states, fix outcomes, severities, events) with their names;
+//! - [`field`]: the out-of-range configuration field error every validator returns;
 //! - [`wire`]: the narrowing of values to their telemetry fields;
 //! - [`Framing`] and [`BeaconDivision`]: the two configuration choices shared by the app,
 //!   the SIL and the ground tools.
@@ -17,6 +18,7 @@
 #![warn(missing_docs)]
 
 pub mod codes;
+pub mod field;
 pub mod limits;
 pub mod wire;
 

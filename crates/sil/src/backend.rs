@@ -136,6 +136,7 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
         nav,
         filter,
         health,
+        bias: fsw_core::config::bias_tuning(),
         telemetry,
     };
     cfg.validate()

@@ -2,8 +2,8 @@
 //! and builders for health inputs.
 #![allow(dead_code)]
 
-use health::Residual;
 use nav_types::{BeaconMeasurement, FrequencyId, SensitivityLevel, SensorId};
+use power_cycle::Residual;
 
 /// SplitMix64 with Box-Muller standard normals: same seed, same sequence.
 pub struct Normal {

@@ -10,12 +10,16 @@
 )]
 #![allow(clippy::needless_range_loop)] // per-axis loops index several arrays in parallel
 
+// The deterministic generators and residual builders shared with the health tests.
+#[path = "../../health/tests/common/mod.rs"]
 mod common;
 
 use common::{residuals, Normal, SIGMA_BEACON_RAW};
-use health::bias::{BiasStepInput, PowerCycleDetector};
-use health::{BiasConfig, BiasObservability, BiasState, BiasTrigger, Residual};
 use nav_types::FrequencyId;
+use power_cycle::{
+    BiasConfig, BiasObservability, BiasState, BiasStepInput, BiasTrigger, PowerCycleDetector,
+    Residual,
+};
 
 const DT_S: f64 = 0.2; // 5 Hz, section VI.B
 

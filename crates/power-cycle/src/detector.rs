@@ -1,4 +1,5 @@
-//! Power-cycle (whole-field) shift detection and bias estimation, section V.A.2, eq 5.9.
+//! One sensor's power-cycle (whole-field) shift detector and bias estimator, section
+//! V.A.2, eq 5.9.
 //!
 //! After every restart a Northstar's X and Y outputs move by a common offset over its whole
 //! field of view (sigma 46.5 and 50.3 raw, `SIGMA_XBIAS_RAW`/`SIGMA_YBIAS_RAW`). Every
@@ -28,75 +29,28 @@
 //! cycles); with `arm_at_boot` the sensor is also treated as freshly started at boot (off by
 //! default: see `docs/health.md`, "Arming at boot").
 
-use crate::config::{check_positive, check_range, ConfigError};
-use crate::input::Residual;
-use crate::model_link::power_cycle_bias_covariance_raw;
+use crate::config::BiasConfig;
+use interface::field::FieldError;
 use nalgebra::{Matrix2, Matrix3};
+use nav_types::FrequencyId;
+use northstar_model::noise::power_cycle_bias_covariance_raw;
 use serde::{Deserialize, Serialize};
 
-/// Tuning of the power-cycle detector and bias estimator.
+/// Post-fit GLSDC residual of one beacon in raw Northstar units (measured minus
+/// predicted, after the bias correction was subtracted), with the predicted standard
+/// deviations of the measurement noise (eq 5.8 diagonal, without R_bias).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct BiasConfig {
-    /// CUSUM reference value k, in sigmas of the normalised innovation (half the smallest
-    /// shift worth detecting quickly). Default 0.75.
-    pub cusum_k: f64,
-    /// CUSUM decision threshold h, in sigmas. Default 8 (mean time between false alarms
-    /// over the four one-sided tests about 2e5 cycles by Siegmund's approximation).
-    pub cusum_h: f64,
-    /// Fraction of a shift that survives in the post-fit residuals, (0, 1]. Default 1.
-    pub residual_gain: f64,
-    /// The estimate counts as converged when both axis sigmas are at most this. Default 10.
-    pub converged_sigma_raw: f64,
-    /// And at least this many residual updates were made since arming. Default 3.
-    pub min_updates: u16,
-    /// Random-walk drift of the bias, raw units per sqrt(second). Default 0.2.
-    pub drift_raw_per_sqrt_s: f64,
-    /// Residuals of this sensor needed for an update. Default 2.
-    pub min_residuals: u8,
-    /// Residuals of the OTHER sensors needed for the shift to be observable. Default 3.
-    pub min_other_beacons: u8,
-    /// Treat boot as a restart (the startup offset of section V.A.2 is unknown). Default
-    /// false: the calibration table's own start-up is the reference (see `docs/health.md`).
-    pub arm_at_boot: bool,
-}
-
-impl Default for BiasConfig {
-    fn default() -> Self {
-        Self {
-            cusum_k: 0.75,
-            cusum_h: 8.0,
-            residual_gain: 1.0,
-            converged_sigma_raw: 10.0,
-            min_updates: 3,
-            drift_raw_per_sqrt_s: 0.2,
-            min_residuals: 2,
-            min_other_beacons: 3,
-            arm_at_boot: false,
-        }
-    }
-}
-
-impl BiasConfig {
-    /// Checks every field's range.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        check_range(self.cusum_k, 0.0, 10.0, "bias.cusum_k")?;
-        check_positive(self.cusum_h, 100.0, "bias.cusum_h")?;
-        check_positive(self.residual_gain, 1.0, "bias.residual_gain")?;
-        check_positive(self.converged_sigma_raw, 1.0e4, "bias.converged_sigma_raw")?;
-        check_range(
-            self.drift_raw_per_sqrt_s,
-            0.0,
-            1.0e3,
-            "bias.drift_raw_per_sqrt_s",
-        )?;
-        if self.min_residuals == 0 {
-            return Err(ConfigError::OutOfRange("bias.min_residuals"));
-        }
-        if self.min_other_beacons == 0 {
-            return Err(ConfigError::OutOfRange("bias.min_other_beacons"));
-        }
-        Ok(())
-    }
+pub struct Residual {
+    /// Which beacon.
+    pub frequency: FrequencyId,
+    /// X residual, raw units.
+    pub dx_raw: f64,
+    /// Y residual, raw units.
+    pub dy_raw: f64,
+    /// Predicted X standard deviation, raw units.
+    pub sigma_x_raw: f64,
+    /// Predicted Y standard deviation, raw units.
+    pub sigma_y_raw: f64,
 }
 
 /// What the estimator believes about the sensor's power-cycle offset.
@@ -264,7 +218,7 @@ fn r_bias_xy() -> [f64; 2] {
 
 impl PowerCycleDetector {
     /// A detector; armed at boot if the configuration says so.
-    pub fn new(cfg: BiasConfig) -> Result<Self, ConfigError> {
+    pub fn new(cfg: BiasConfig) -> Result<Self, FieldError> {
         cfg.validate()?;
         let mut d = Self {
             cfg,
@@ -337,139 +291,161 @@ impl PowerCycleDetector {
 
     /// One cycle: restart arming, drift, residual update, CUSUM test, convergence.
     pub fn step(&mut self, input: &BiasStepInput<'_>) -> BiasStep {
-        let mut armed = None;
-        let mut converged_now = false;
-        let mut non_finite = false;
-        let mut rejected = false;
-
+        let mut out = BiasStep {
+            report: self.report(),
+            armed: None,
+            converged_now: false,
+            non_finite: false,
+            rejected: false,
+        };
         if input.restart {
             self.arm();
-            armed = Some(BiasTrigger::Restart);
+            out.armed = Some(BiasTrigger::Restart);
         }
-
-        // Random-walk drift since the last step (time going backwards adds nothing).
-        if input.now_s.is_finite() {
-            if let Some(last) = self.last_s {
-                let dt = libm::fmax(0.0, input.now_s - last);
-                let q = self.cfg.drift_raw_per_sqrt_s * self.cfg.drift_raw_per_sqrt_s * dt;
-                if self.state != BiasState::Calibrated {
-                    self.variance[0] += q;
-                    self.variance[1] += q;
-                }
-            }
-            self.last_s = Some(input.now_s);
-        } else {
-            non_finite = true;
-        }
-
-        // Inverse-variance weighted mean residual per axis.
-        let mut sw = [0.0; 2];
-        let mut swr = [0.0; 2];
-        let mut count: u16 = 0;
-        for r in input.residuals {
-            let vals = [r.dx_raw, r.dy_raw, r.sigma_x_raw, r.sigma_y_raw];
-            if vals.iter().any(|v| !v.is_finite()) {
-                non_finite = true;
-                continue;
-            }
-            // Raw X, Y are i16: a residual or sigma beyond the full range is not a measurement.
-            let out_of_range = [r.dx_raw, r.dy_raw, r.sigma_x_raw, r.sigma_y_raw]
-                .iter()
-                .any(|v| libm::fabs(*v) > RAW_RANGE);
-            if r.sigma_x_raw <= 0.0 || r.sigma_y_raw <= 0.0 || out_of_range {
-                rejected = true;
-                continue;
-            }
-            let wx = 1.0 / (r.sigma_x_raw * r.sigma_x_raw);
-            let wy = 1.0 / (r.sigma_y_raw * r.sigma_y_raw);
-            sw[0] += wx;
-            sw[1] += wy;
-            swr[0] += wx * r.dx_raw;
-            swr[1] += wy * r.dy_raw;
-            count = count.saturating_add(1);
-        }
+        out.non_finite |= !self.drift(input.now_s);
+        let means = weighted_means(input.residuals);
+        out.non_finite |= means.non_finite;
+        out.rejected |= means.rejected;
         let applied = input.applied_correction_raw;
         let applied_ok = applied
             .iter()
             .all(|v| v.is_finite() && libm::fabs(*v) <= RAW_RANGE);
-        if !applied[0].is_finite() || !applied[1].is_finite() {
-            non_finite = true;
+        if !applied.iter().all(|v| v.is_finite()) {
+            out.non_finite = true;
         } else if !applied_ok {
-            rejected = true;
+            out.rejected = true;
         }
-
-        let enough = count >= u16::from(self.cfg.min_residuals);
+        let enough = means.count >= u16::from(self.cfg.min_residuals);
         self.observability = if input.others_pin_pose && enough {
             BiasObservability::Observable
         } else {
             BiasObservability::Unobservable
         };
-
-        let means = (weighted_mean(sw[0], swr[0]), weighted_mean(sw[1], swr[1]));
-        if let (BiasObservability::Observable, Some(mx), Some(my), true) =
-            (self.observability, means.0, means.1, applied_ok)
+        if let (BiasObservability::Observable, [Some(mx), Some(my)], true) =
+            (self.observability, means.axes, applied_ok)
         {
             let g = self.cfg.residual_gain;
             let z = [applied[0] + mx.0 / g, applied[1] + my.0 / g];
             let r = [mx.1 / (g * g), my.1 / (g * g)];
-
-            if self.state != BiasState::Estimating {
-                // Test the innovation against the current belief before updating it.
-                let mut alarm = false;
-                let axes = z
-                    .iter()
-                    .zip(&r)
-                    .zip(self.estimate.iter().zip(&self.variance))
-                    .zip(self.cusum_pos.iter_mut().zip(self.cusum_neg.iter_mut()));
-                for (((z, r), (x, var)), (pos, neg)) in axes {
-                    let nu = (z - x) / libm::sqrt(var + r);
-                    (*pos, *neg) = cusum_update(*pos, *neg, nu, self.cfg.cusum_k);
-                    alarm |= *pos > self.cfg.cusum_h || *neg > self.cfg.cusum_h;
-                }
-                if alarm {
-                    self.arm();
-                    armed = Some(BiasTrigger::Detected);
-                }
+            if self.state != BiasState::Estimating && self.cusum_alarm(&z, &r) {
+                // Tested against the belief before the update, as a shift must be.
+                self.arm();
+                out.armed = Some(BiasTrigger::Detected);
             }
-
-            if self.state != BiasState::Calibrated {
-                let axes = self.estimate.iter_mut().zip(self.variance.iter_mut());
-                for ((x, var), (z, r)) in axes.zip(z.iter().zip(&r)) {
-                    let (xn, pn, _) = scalar_update(*x, *var, *z, *r);
-                    (*x, *var) = (xn, pn);
-                }
-                self.updates = self.updates.saturating_add(1);
-            }
-
-            let c = self.cfg.converged_sigma_raw * self.cfg.converged_sigma_raw;
-            if self.state == BiasState::Estimating
-                && self.updates >= self.cfg.min_updates
-                && self.variance[0] <= c
-                && self.variance[1] <= c
-            {
-                self.state = BiasState::Converged;
-                converged_now = true;
-            }
+            out.converged_now = self.update(&z, &r);
         }
-
         // Belt and braces: a belief that is not finite is replaced by the eq 5.9 prior.
-        let belief = [
-            self.estimate[0],
-            self.estimate[1],
-            self.variance[0],
-            self.variance[1],
-        ];
-        if belief.iter().any(|v| !v.is_finite()) {
+        let finite = self
+            .estimate
+            .iter()
+            .chain(&self.variance)
+            .all(|v| v.is_finite());
+        if !finite {
             self.arm();
-            non_finite = true;
+            out.non_finite = true;
         }
-
-        BiasStep {
-            report: self.report(),
-            armed,
-            converged_now,
-            non_finite,
-            rejected,
-        }
+        out.report = self.report();
+        out
     }
+
+    /// Random-walk drift since the last step (time going backwards adds nothing); false
+    /// for a non-finite time.
+    fn drift(&mut self, now_s: f64) -> bool {
+        if !now_s.is_finite() {
+            return false;
+        }
+        if let Some(last) = self.last_s {
+            let dt = libm::fmax(0.0, now_s - last);
+            let q = self.cfg.drift_raw_per_sqrt_s * self.cfg.drift_raw_per_sqrt_s * dt;
+            if self.state != BiasState::Calibrated {
+                for v in &mut self.variance {
+                    *v += q;
+                }
+            }
+        }
+        self.last_s = Some(now_s);
+        true
+    }
+
+    /// The two-sided CUSUM per axis on the normalised innovation; true on an alarm.
+    fn cusum_alarm(&mut self, z: &[f64; 2], r: &[f64; 2]) -> bool {
+        let mut alarm = false;
+        let axes = z
+            .iter()
+            .zip(r)
+            .zip(self.estimate.iter().zip(&self.variance))
+            .zip(self.cusum_pos.iter_mut().zip(self.cusum_neg.iter_mut()));
+        for (((z, r), (x, var)), (pos, neg)) in axes {
+            let nu = (z - x) / libm::sqrt(var + r);
+            (*pos, *neg) = cusum_update(*pos, *neg, nu, self.cfg.cusum_k);
+            alarm |= *pos > self.cfg.cusum_h || *neg > self.cfg.cusum_h;
+        }
+        alarm
+    }
+
+    /// The scalar Kalman update per axis (not while Calibrated); true when the estimate
+    /// turned Converged.
+    fn update(&mut self, z: &[f64; 2], r: &[f64; 2]) -> bool {
+        if self.state != BiasState::Calibrated {
+            let axes = self.estimate.iter_mut().zip(self.variance.iter_mut());
+            for ((x, var), (z, r)) in axes.zip(z.iter().zip(r)) {
+                let (xn, pn, _) = scalar_update(*x, *var, *z, *r);
+                (*x, *var) = (xn, pn);
+            }
+            self.updates = self.updates.saturating_add(1);
+        }
+        let c = self.cfg.converged_sigma_raw * self.cfg.converged_sigma_raw;
+        let converged = self.state == BiasState::Estimating
+            && self.updates >= self.cfg.min_updates
+            && self.variance.iter().all(|v| *v <= c);
+        if converged {
+            self.state = BiasState::Converged;
+        }
+        converged
+    }
+}
+
+/// One cycle's inverse-variance weighted mean residual per axis.
+struct Means {
+    /// (mean, variance of the mean) per axis, when there is a weight.
+    axes: [Option<(f64, f64)>; 2],
+    /// Residuals used.
+    count: u16,
+    /// A non-finite residual or sigma was discarded.
+    non_finite: bool,
+    /// A residual with a non-positive or out-of-range sigma was discarded.
+    rejected: bool,
+}
+
+fn weighted_means(residuals: &[Residual]) -> Means {
+    let mut sw = [0.0; 2];
+    let mut swr = [0.0; 2];
+    let mut m = Means {
+        axes: [None; 2],
+        count: 0,
+        non_finite: false,
+        rejected: false,
+    };
+    for r in residuals {
+        let vals = [r.dx_raw, r.dy_raw, r.sigma_x_raw, r.sigma_y_raw];
+        if vals.iter().any(|v| !v.is_finite()) {
+            m.non_finite = true;
+            continue;
+        }
+        // Raw X, Y are i16: a residual or sigma beyond the full range is not a measurement.
+        let out_of_range = vals.iter().any(|v| libm::fabs(*v) > RAW_RANGE);
+        if r.sigma_x_raw <= 0.0 || r.sigma_y_raw <= 0.0 || out_of_range {
+            m.rejected = true;
+            continue;
+        }
+        let wx = 1.0 / (r.sigma_x_raw * r.sigma_x_raw);
+        let wy = 1.0 / (r.sigma_y_raw * r.sigma_y_raw);
+        sw[0] += wx;
+        sw[1] += wy;
+        swr[0] += wx * r.dx_raw;
+        swr[1] += wy * r.dy_raw;
+        m.count = m.count.saturating_add(1);
+    }
+    m.axes = [weighted_mean(sw[0], swr[0]), weighted_mean(sw[1], swr[1])];
+    m
 }

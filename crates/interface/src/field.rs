@@ -1,0 +1,155 @@
+//! The error of a configuration field out of its range, with the check functions every
+//! validated constructor uses: one wording for every crate's configuration errors.
+
+/// The range a field must lie in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Allowed {
+    /// `min <= value <= max`.
+    Between {
+        /// Smallest allowed.
+        min: f64,
+        /// Largest allowed.
+        max: f64,
+    },
+    /// `0 < value <= max`.
+    PositiveUpTo {
+        /// Largest allowed.
+        max: f64,
+    },
+    /// `value >= min`.
+    AtLeast {
+        /// Smallest allowed.
+        min: f64,
+    },
+    /// `value > min` (another field's value, for an ordering between two fields).
+    Above {
+        /// The bound, not allowed itself.
+        min: f64,
+    },
+    /// `value < max` (another field's value, for an ordering between two fields).
+    Below {
+        /// The bound, not allowed itself.
+        max: f64,
+    },
+}
+
+impl core::fmt::Display for Allowed {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Between { min, max } => write!(f, "from {min} to {max}"),
+            Self::PositiveUpTo { max } => write!(f, "above 0 and at most {max}"),
+            Self::AtLeast { min } => write!(f, "at least {min}"),
+            Self::Above { min } => write!(f, "above {min}"),
+            Self::Below { max } => write!(f, "below {max}"),
+        }
+    }
+}
+
+/// A configuration field outside its range (or not finite).
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("`{field}` is {found}, allowed {allowed}")]
+pub struct FieldError {
+    /// The field, as the configuration file spells it (`bias.cusum_k`).
+    pub field: &'static str,
+    /// The value found.
+    pub found: f64,
+    /// What it may be.
+    pub allowed: Allowed,
+}
+
+/// `Ok` if `v` is finite and `min <= v <= max`.
+pub fn check_between(v: f64, min: f64, max: f64, field: &'static str) -> Result<(), FieldError> {
+    if v.is_finite() && v >= min && v <= max {
+        Ok(())
+    } else {
+        Err(FieldError {
+            field,
+            found: v,
+            allowed: Allowed::Between { min, max },
+        })
+    }
+}
+
+/// `Ok` if `v` is finite, strictly positive and at most `max`.
+pub fn check_positive(v: f64, max: f64, field: &'static str) -> Result<(), FieldError> {
+    if v.is_finite() && v > 0.0 && v <= max {
+        Ok(())
+    } else {
+        Err(FieldError {
+            field,
+            found: v,
+            allowed: Allowed::PositiveUpTo { max },
+        })
+    }
+}
+
+/// `Ok` if the count `v` is at least `min`.
+pub fn check_at_least(v: u64, min: u64, field: &'static str) -> Result<(), FieldError> {
+    if v >= min {
+        Ok(())
+    } else {
+        // Counts in configurations are small: exact in f64.
+        #[allow(clippy::cast_precision_loss)]
+        let (found, min) = (v as f64, min as f64);
+        Err(FieldError {
+            field,
+            found,
+            allowed: Allowed::AtLeast { min },
+        })
+    }
+}
+
+/// `Ok` if `v > min` (`min` another field's value).
+pub fn check_above(v: f64, min: f64, field: &'static str) -> Result<(), FieldError> {
+    if v > min {
+        Ok(())
+    } else {
+        Err(FieldError {
+            field,
+            found: v,
+            allowed: Allowed::Above { min },
+        })
+    }
+}
+
+/// `Ok` if `v < max` (`max` another field's value).
+pub fn check_below(v: f64, max: f64, field: &'static str) -> Result<(), FieldError> {
+    if v < max {
+        Ok(())
+    } else {
+        Err(FieldError {
+            field,
+            found: v,
+            allowed: Allowed::Below { max },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::string::ToString;
+
+    #[test]
+    fn errors_name_the_field_the_value_and_the_range() {
+        let e = check_between(12.0, 0.0, 10.0, "bias.cusum_k").unwrap_err();
+        assert_eq!(e.to_string(), "`bias.cusum_k` is 12, allowed from 0 to 10");
+        let e = check_positive(f64::NAN, 1.0, "bias.residual_gain").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "`bias.residual_gain` is NaN, allowed above 0 and at most 1"
+        );
+        let e = check_at_least(0, 1, "bias.min_residuals").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "`bias.min_residuals` is 0, allowed at least 1"
+        );
+        assert!(check_between(10.0, 0.0, 10.0, "x").is_ok());
+        assert!(check_positive(0.0, 1.0, "x").is_err());
+        assert!(check_at_least(3, 3, "x").is_ok());
+        let e = check_above(10.0, 30.0, "mode.lost_after_s").unwrap_err();
+        assert_eq!(e.to_string(), "`mode.lost_after_s` is 10, allowed above 30");
+        assert!(check_below(0.4, 0.5, "x").is_ok() && check_below(0.5, 0.5, "x").is_err());
+    }
+}
