@@ -16,18 +16,9 @@ pub struct SensorId(pub u8);
 pub struct FrequencyId(u8);
 
 /// A number that is not one of the 40 frequency ids of Table XXV.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("frequency id {0} is not one of the 40 of Table XXV (allowed 0-39)")]
 pub struct UnknownFrequency(pub u8);
-
-impl core::fmt::Display for UnknownFrequency {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(
-            f,
-            "frequency id {} is not one of the 40 of Table XXV (0-39)",
-            self.0
-        )
-    }
-}
 
 impl TryFrom<u8> for FrequencyId {
     type Error = UnknownFrequency;
@@ -70,7 +61,8 @@ impl FrequencyId {
         MODULATION_FREQUENCIES_HZ
             .iter()
             .position(|&f| f == hz)
-            .map(|i| Self(i as u8))
+            .and_then(|i| u8::try_from(i).ok())
+            .map(Self)
     }
 
     /// The table index (0..40).
@@ -80,7 +72,12 @@ impl FrequencyId {
 
     /// The modulation frequency in hertz (Table XXV).
     pub const fn hz(self) -> u16 {
-        MODULATION_FREQUENCIES_HZ[self.0 as usize]
+        // `new` keeps the index below COUNT, so the split always leaves an entry; the 0 is
+        // unreachable and only there because a const fn cannot index without a panic path.
+        match MODULATION_FREQUENCIES_HZ.split_at_checked(self.0 as usize) {
+            Some((_, [hz, ..])) => *hz,
+            _ => 0,
+        }
     }
 }
 
@@ -118,7 +115,12 @@ impl SensitivityLevel {
 
     /// The level's number 1-4, as the dissertation's tables name it.
     pub const fn number(self) -> u8 {
-        self.index() as u8 + 1
+        match self {
+            Self::L1 => 1,
+            Self::L2 => 2,
+            Self::L3 => 3,
+            Self::L4 => 4,
+        }
     }
 
     /// Zero-based column index into the per-level tables (Tables XIII-XV, XIX-XXIV).
@@ -148,7 +150,7 @@ mod tests {
 
     #[test]
     fn frequency_table_has_forty_unique_entries_in_range() {
-        for i in 0..FrequencyId::COUNT as u8 {
+        for i in (0u8..).take(FrequencyId::COUNT) {
             let id = FrequencyId::new(i).unwrap();
             let hz = id.hz();
             // Section IV.B: 40 unique frequencies in the 2-5 kHz band (5010 Hz is the top).
