@@ -133,6 +133,29 @@ impl SensitivityLevel {
         }
     }
 
+    /// This level's entry of a per-level table (the level columns of Tables XIII-XVI and
+    /// XIX-XXIV), taken by pattern rather than by index so no lookup can go out of bounds.
+    pub const fn pick<T>(self, per_level: &[T; 4]) -> &T {
+        let [l1, l2, l3, l4] = per_level;
+        match self {
+            Self::L1 => l1,
+            Self::L2 => l2,
+            Self::L3 => l3,
+            Self::L4 => l4,
+        }
+    }
+
+    /// [`Self::pick`] for updating this level's entry in place.
+    pub fn pick_mut<T>(self, per_level: &mut [T; 4]) -> &mut T {
+        let [l1, l2, l3, l4] = per_level;
+        match self {
+            Self::L1 => l1,
+            Self::L2 => l2,
+            Self::L3 => l3,
+            Self::L4 => l4,
+        }
+    }
+
     /// The next less sensitive level (toward 4), if any.
     pub const fn less_sensitive(self) -> Option<Self> {
         Self::from_number(self.number() + 1)
@@ -182,6 +205,10 @@ mod tests {
             assert_eq!(level.index(), i);
             assert_eq!(SensitivityLevel::from_number(level.number()), Some(*level));
         }
+        let mut table = [10, 20, 30, 40];
+        assert_eq!(*SensitivityLevel::L3.pick(&table), 30);
+        *SensitivityLevel::L2.pick_mut(&mut table) = 21;
+        assert_eq!(table, [10, 21, 30, 40]);
         assert_eq!(SensitivityLevel::from_number(0), None);
         assert_eq!(SensitivityLevel::from_number(5), None);
         assert_eq!(SensitivityLevel::L4.less_sensitive(), None);

@@ -1,4 +1,6 @@
 //! Speed targets of issue 2: forward model <= 1 us, inverse <= 5 us per measurement.
+// Bench code runs on the host only: an unwrap is how it reports a broken setup.
+#![allow(clippy::unwrap_used)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Matrix2, Vector3};

@@ -11,25 +11,77 @@ use nav_types::units::METRES_PER_INCH;
 use nav_types::SensitivityLevel;
 use serde::{Deserialize, Serialize};
 
-/// Why a calibration table was rejected.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Why a calibration table was rejected: which level's table, which coefficient (its
+/// field, the dissertation table it comes from and its index in the field), what was found
+/// and what is allowed.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum CalibrationError {
-    /// A coefficient is NaN or infinite (the field is named).
-    NonFinite(&'static str),
-    /// A coefficient is finite but outside the plausible range (the field is named).
-    OutOfRange(&'static str),
+    /// A coefficient is NaN or infinite.
+    #[error(
+        "level {} calibration: {field}[{index}] ({source_table}) is {value}, not a finite number",
+        .level.number()
+    )]
+    NonFinite {
+        /// The level of the rejected table.
+        level: SensitivityLevel,
+        /// The [`CalibrationTable`] field.
+        field: &'static str,
+        /// Where the coefficient comes from in the dissertation.
+        source_table: &'static str,
+        /// Index of the coefficient within the field (row-major for `cell_position_in`).
+        index: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// A coefficient is finite but outside the plausible range.
+    #[error(
+        "level {} calibration: {field}[{index}] ({source_table}) is {value}, outside the plausible {min} to {max}",
+        .level.number()
+    )]
+    OutOfRange {
+        /// The level of the rejected table.
+        level: SensitivityLevel,
+        /// The [`CalibrationTable`] field.
+        field: &'static str,
+        /// Where the coefficient comes from in the dissertation.
+        source_table: &'static str,
+        /// Index of the coefficient within the field (row-major for `cell_position_in`).
+        index: usize,
+        /// The value found.
+        value: f64,
+        /// Smallest value allowed.
+        min: f64,
+        /// Largest value allowed.
+        max: f64,
+    },
+    /// The King polynomial (eq 3.13, Table XXII) is not positive at a cell's boresight
+    /// incidence, so that cell would read nothing or flip sign on the boresight.
+    #[error(
+        "level {} calibration: King polynomial (Table XXII beta) is {value}, not positive, at cell {cell}'s boresight incidence of {incidence_deg} degrees",
+        .level.number()
+    )]
+    KingNotPositive {
+        /// The level of the rejected table.
+        level: SensitivityLevel,
+        /// The cell (0-3).
+        cell: usize,
+        /// The incidence angle of the boresight on that cell, degrees.
+        incidence_deg: f64,
+        /// The polynomial's value there.
+        value: f64,
+    },
     /// A table of a [`UnitCalibration`] sits in the wrong slot (its level does not match).
-    LevelMismatch,
-}
-
-impl core::fmt::Display for CalibrationError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::NonFinite(field) => write!(f, "calibration field {field} is not finite"),
-            Self::OutOfRange(field) => write!(f, "calibration field {field} is out of range"),
-            Self::LevelMismatch => write!(f, "calibration table is in the wrong level slot"),
-        }
-    }
+    #[error(
+        "the slot of sensitivity level {} holds the table of level {}",
+        .slot.number(),
+        .found.number()
+    )]
+    LevelMismatch {
+        /// The level of the slot.
+        slot: SensitivityLevel,
+        /// The level the table in it says it describes.
+        found: SensitivityLevel,
+    },
 }
 
 /// One sensitivity level's calibration of one unit: Tables XIX-XXIV plus `I_scale` (eq B.4).
@@ -134,63 +186,84 @@ impl CalibrationTable {
     /// `beta_0 in [0.5, 1.5]`, `|d| <= 5 in`, `o in [0, 5]`, `I_scale in (0, 100]`, and the
     /// King factor positive at the boresight incidence of every cell.
     pub fn validate(&self) -> Result<(), CalibrationError> {
-        fn finite(field: &'static str, v: &[f64]) -> Result<(), CalibrationError> {
-            if v.iter().all(|x| x.is_finite()) {
-                Ok(())
-            } else {
-                Err(CalibrationError::NonFinite(field))
-            }
-        }
-        fn within(
-            field: &'static str,
-            v: &[f64],
-            lo: f64,
-            hi: f64,
-        ) -> Result<(), CalibrationError> {
-            if v.iter().all(|x| *x >= lo && *x <= hi) {
-                Ok(())
-            } else {
-                Err(CalibrationError::OutOfRange(field))
-            }
-        }
-        finite("epsilon", &self.epsilon)?;
-        finite("s_i", &self.s_i)?;
-        finite("g", &self.g)?;
-        finite("phi_rad", &self.phi_rad)?;
-        finite("rho_rad", &self.rho_rad)?;
-        finite("beta", &self.beta)?;
-        for d in &self.cell_position_in {
-            finite("cell_position_in", d)?;
-        }
-        finite("o", &[self.o])?;
-        finite("i_scale", &[self.i_scale])?;
-
-        within("epsilon", &self.epsilon, -0.5, 0.5)?;
-        within("s_i", &self.s_i, 1e-6, 2.0)?;
-        if self.g[0] != 1.0 {
-            return Err(CalibrationError::OutOfRange("g"));
-        }
-        within("g", &self.g, 0.5, 2.0)?;
-        within("phi_rad", &self.phi_rad, 0.6, 1.4)?;
-        within(
-            "rho_rad",
-            &self.rho_rad,
-            -2.0 * core::f64::consts::PI,
-            2.0 * core::f64::consts::PI,
-        )?;
-        within("beta", &self.beta[..1], 0.5, 1.5)?;
-        for d in &self.cell_position_in {
-            within("cell_position_in", d, -5.0, 5.0)?;
-        }
-        within("o", &[self.o], 0.0, 5.0)?;
-        within("i_scale", &[self.i_scale], 1e-6, 100.0)?;
-        for phi in &self.phi_rad {
+        self.check_finite()?;
+        self.check_ranges()?;
+        for (cell, phi) in self.phi_rad.iter().enumerate() {
             let incidence_deg = 90.0 - phi.to_degrees();
-            if crate::optics::king_polynomial(&self.beta, incidence_deg) <= 0.0 {
-                return Err(CalibrationError::OutOfRange("beta"));
+            let value = crate::optics::king_polynomial(&self.beta, incidence_deg);
+            if value <= 0.0 {
+                return Err(CalibrationError::KingNotPositive {
+                    level: self.level,
+                    cell,
+                    incidence_deg,
+                    value,
+                });
             }
         }
         Ok(())
+    }
+
+    /// Every coefficient is a finite number.
+    fn check_finite(&self) -> Result<(), CalibrationError> {
+        let finite = |field, source_table, v: &[f64]| match v
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !x.is_finite())
+        {
+            None => Ok(()),
+            Some((index, &value)) => Err(CalibrationError::NonFinite {
+                level: self.level,
+                field,
+                source_table,
+                index,
+                value,
+            }),
+        };
+        finite("epsilon", "Table XIX", &self.epsilon)?;
+        finite("s_i", "Table XIX", &self.s_i)?;
+        finite("g", "Table XX", &self.g)?;
+        finite("phi_rad", "Table XXI", &self.phi_rad)?;
+        finite("rho_rad", "Table XXI", &self.rho_rad)?;
+        finite("beta", "Table XXII", &self.beta)?;
+        let cells = self.cell_position_in.as_flattened();
+        finite("cell_position_in", "Table XXIII", cells)?;
+        finite("o", "Table XXIV", &[self.o])?;
+        finite("i_scale", "eq B.4", &[self.i_scale])
+    }
+
+    /// Every coefficient within its plausible range (see [`Self::validate`]).
+    fn check_ranges(&self) -> Result<(), CalibrationError> {
+        let within = |field, source_table, v: &[f64], min: f64, max: f64| match v
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !(**x >= min && **x <= max))
+        {
+            None => Ok(()),
+            Some((index, &value)) => Err(CalibrationError::OutOfRange {
+                level: self.level,
+                field,
+                source_table,
+                index,
+                value,
+                min,
+                max,
+            }),
+        };
+        let [g0, ..] = self.g;
+        let [beta0, ..] = self.beta;
+        within("epsilon", "Table XIX", &self.epsilon, -0.5, 0.5)?;
+        within("s_i", "Table XIX", &self.s_i, 1e-6, 2.0)?;
+        // g is normalised to the first cell (eq 5.21), so g[0] is exactly 1.
+        within("g", "Table XX", &[g0], 1.0, 1.0)?;
+        within("g", "Table XX", &self.g, 0.5, 2.0)?;
+        within("phi_rad", "Table XXI", &self.phi_rad, 0.6, 1.4)?;
+        let rho_max = 2.0 * core::f64::consts::PI;
+        within("rho_rad", "Table XXI", &self.rho_rad, -rho_max, rho_max)?;
+        within("beta", "Table XXII", &[beta0], 0.5, 1.5)?;
+        let cells = self.cell_position_in.as_flattened();
+        within("cell_position_in", "Table XXIII", cells, -5.0, 5.0)?;
+        within("o", "Table XXIV", &[self.o], 0.0, 5.0)?;
+        within("i_scale", "eq B.4", &[self.i_scale], 1e-6, 100.0)
     }
 
     /// The nominal sensor head location `d_N`, the mean of the four cell centres (eq 5.27),
@@ -216,12 +289,14 @@ impl CalibrationTable {
     /// evaluate the model many times with one table keep the result and use
     /// [`crate::forward::forward_in_with_normals`].
     pub fn cell_normals(&self) -> [Vector3<f64>; 4] {
-        let n = |i: usize| {
-            let (sin_phi, cos_phi) = libm::sincos(self.phi_rad[i]);
-            let (sin_rho, cos_rho) = libm::sincos(self.rho_rad[i]);
-            Vector3::new(cos_phi * cos_rho, cos_phi * sin_rho, sin_phi)
-        };
-        [n(0), n(1), n(2), n(3)]
+        let mut normals = [Vector3::zeros(); 4];
+        let angles = self.phi_rad.iter().zip(&self.rho_rad);
+        for (n, (phi, rho)) in normals.iter_mut().zip(angles) {
+            let (sin_phi, cos_phi) = libm::sincos(*phi);
+            let (sin_rho, cos_rho) = libm::sincos(*rho);
+            *n = Vector3::new(cos_phi * cos_rho, cos_phi * sin_rho, sin_phi);
+        }
+        normals
     }
 
     /// The cell centre `d_i` as a vector, inches, N frame (Table XXIII).
@@ -248,15 +323,17 @@ impl UnitCalibration {
 
     /// The table of one level.
     pub fn table(&self, level: SensitivityLevel) -> &CalibrationTable {
-        // index() is 0..=3 by construction, so this cannot go out of bounds.
-        &self.tables[level.index()]
+        level.pick(&self.tables)
     }
 
     /// Validates every table and that each sits in its own level's slot.
     pub fn validate(&self) -> Result<(), CalibrationError> {
         for (slot, table) in SensitivityLevel::ALL.iter().zip(self.tables.iter()) {
             if table.level != *slot {
-                return Err(CalibrationError::LevelMismatch);
+                return Err(CalibrationError::LevelMismatch {
+                    slot: *slot,
+                    found: table.level,
+                });
             }
             table.validate()?;
         }
@@ -267,6 +344,7 @@ impl UnitCalibration {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::string::ToString;
 
     /// Eq 5.18 with separate `sin` and `cos` calls (the reference for the `sincos` form).
     fn normal_reference(phi: f64, rho: f64) -> [f64; 3] {
@@ -363,18 +441,93 @@ mod tests {
         let good = CalibrationTable::appendix_b(SensitivityLevel::L1);
         let mut t = good;
         t.beta[3] = f64::NAN;
-        assert_eq!(t.validate(), Err(CalibrationError::NonFinite("beta")));
+        let e = t.validate().unwrap_err();
+        assert!(
+            matches!(
+                e,
+                CalibrationError::NonFinite {
+                    level: SensitivityLevel::L1,
+                    field: "beta",
+                    index: 3,
+                    value,
+                    ..
+                } if value.is_nan()
+            ),
+            "{e:?}"
+        );
         let mut t = good;
         t.g[0] = 1.1;
-        assert_eq!(t.validate(), Err(CalibrationError::OutOfRange("g")));
-        let mut t = good;
+        let e = t.validate().unwrap_err();
+        assert_eq!(
+            e,
+            CalibrationError::OutOfRange {
+                level: SensitivityLevel::L1,
+                field: "g",
+                source_table: "Table XX",
+                index: 0,
+                value: 1.1,
+                min: 1.0,
+                max: 1.0,
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "level 1 calibration: g[0] (Table XX) is 1.1, outside the plausible 1 to 1"
+        );
+        let mut t = CalibrationTable::appendix_b(SensitivityLevel::L3);
         t.phi_rad[1] = 0.0;
-        assert_eq!(t.validate(), Err(CalibrationError::OutOfRange("phi_rad")));
+        assert!(matches!(
+            t.validate(),
+            Err(CalibrationError::OutOfRange {
+                level: SensitivityLevel::L3,
+                field: "phi_rad",
+                index: 1,
+                min: 0.6,
+                max: 1.4,
+                ..
+            })
+        ));
+        let mut t = good;
+        t.cell_position_in[2][1] = 6.0;
+        assert!(matches!(
+            t.validate(),
+            Err(CalibrationError::OutOfRange {
+                field: "cell_position_in",
+                index: 7,
+                value: 6.0,
+                ..
+            })
+        ));
         let mut t = good;
         t.i_scale = -1.0;
-        assert_eq!(t.validate(), Err(CalibrationError::OutOfRange("i_scale")));
+        assert!(matches!(
+            t.validate(),
+            Err(CalibrationError::OutOfRange {
+                field: "i_scale",
+                value: -1.0,
+                ..
+            })
+        ));
+        // A King polynomial that vanishes at the cells' incidence (about 30 degrees).
+        let mut t = good;
+        t.beta[1] = -0.04;
+        assert!(matches!(
+            t.validate(),
+            Err(CalibrationError::KingNotPositive { cell: 0, value, .. }) if value <= 0.0
+        ));
         let mut unit = UnitCalibration::appendix_b();
         unit.tables.swap(0, 1);
-        assert_eq!(unit.validate(), Err(CalibrationError::LevelMismatch));
+        let e = unit.validate().unwrap_err();
+        assert_eq!(
+            e,
+            CalibrationError::LevelMismatch {
+                slot: SensitivityLevel::L1,
+                found: SensitivityLevel::L2
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "the slot of sensitivity level 1 holds the table of level 2"
+        );
     }
 }

@@ -24,28 +24,21 @@ pub const I_RAW_PER_MODEL: f64 = 65536.0;
 pub const MIN_RANGE_IN: f64 = 0.05;
 
 /// Why the forward model could not produce an output.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum ModelError {
     /// A position, direction, power or axis was NaN or infinite.
+    #[error("beacon position, LED power or LED axis is not finite")]
     NonFinite,
     /// The beacon is closer than [`MIN_RANGE_IN`] to a cell.
+    #[error("beacon closer than {MIN_RANGE_IN} inches to a cell of the sensor")]
     TooClose,
     /// The LED power is negative or its axis has zero length.
+    #[error("LED power is negative or its axis has zero length")]
     InvalidEmitter,
     /// No cell is illuminated (beacon behind the sensor, or out of the LED's beam), so the
     /// sensor reports nothing: `b3 <= 0` (eq 5.12).
+    #[error("no cell illuminated: the beacon is behind the sensor or outside the LED's beam (eq 5.12, b3 <= 0)")]
     NoSignal,
-}
-
-impl core::fmt::Display for ModelError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::NonFinite => write!(f, "non-finite input"),
-            Self::TooClose => write!(f, "beacon too close to the sensor"),
-            Self::InvalidEmitter => write!(f, "invalid LED power or axis"),
-            Self::NoSignal => write!(f, "no cell illuminated"),
-        }
-    }
 }
 
 /// The map `L` of eq 5.13 / 5.31 applied to the four amplified cell signals `I*`.
@@ -57,6 +50,18 @@ pub(crate) fn apply_l(table: &CalibrationTable, i_star: &[f64; 4]) -> Vector3<f6
         e[2] * i_star[0] - i_star[1] + e[3] * i_star[2] + i_star[3],
         s[0] * i_star[0] + s[1] * i_star[1] + s[2] * i_star[2] + s[3] * i_star[3],
     )
+}
+
+/// Column `cell` of `L G` (eqs 5.13-5.14, 5.31-5.32): `L` applied to the amplified signal of
+/// that one cell at unit strength. A `cell` beyond the fourth gives the zero column.
+pub(crate) fn lg_column(table: &CalibrationTable, cell: usize) -> Vector3<f64> {
+    let mut unit = table.g;
+    for (k, u) in unit.iter_mut().enumerate() {
+        if k != cell {
+            *u = 0.0;
+        }
+    }
+    apply_l(table, &unit)
 }
 
 /// `b^NS` (eq 5.13) to raw X, Y, I (eqs 5.10-5.12 with B.2-B.4).
@@ -114,7 +119,8 @@ pub fn forward_in_with_normals(
     }
     let axis = led.axis_n / axis_len;
     let mut i_star = [0.0; 4];
-    for (cell, out) in i_star.iter_mut().enumerate() {
+    let cells = i_star.iter_mut().zip(normals.iter().zip(&table.g));
+    for (cell, (out, (normal, gain))) in cells.enumerate() {
         let r_vec = beacon_n_in - table.cell_position_vec_in(cell); // eq 5.16
         let r = r_vec.norm();
         if !(r >= MIN_RANGE_IN) {
@@ -125,7 +131,7 @@ pub fn forward_in_with_normals(
             });
         }
         let r_hat = r_vec / r;
-        let cos_inc = normals[cell].dot(&r_hat);
+        let cos_inc = normal.dot(&r_hat);
         if cos_inc <= 0.0 {
             continue; // eq 3.9: a cell facing away contributes nothing, o included
         }
@@ -134,7 +140,7 @@ pub fn forward_in_with_normals(
         let gamma_deg = incidence_deg(-axis.dot(&r_hat));
         let p0_i = led.power * led_relative_power(gamma_deg);
         let signal = p0_i * (p_t * cos_inc + table.o) / (r * r); // eq 5.15
-        *out = table.g[cell] * signal; // eq 5.14, linear term
+        *out = gain * signal; // eq 5.14, linear term
     }
     to_raw(table, &apply_l(table, &i_star))
 }
@@ -190,9 +196,7 @@ impl SimplifiedModel {
                 continue; // eq 3.9
             }
             let f = king_polynomial(&table.beta, incidence_deg(cos_inc));
-            let mut unit = [0.0; 4];
-            unit[cell] = table.g[cell];
-            let l_col = apply_l(table, &unit); // column `cell` of L G
+            let l_col = lg_column(table, cell);
             t += l_col * (n.transpose() * f);
             b += l_col * table.o;
         }

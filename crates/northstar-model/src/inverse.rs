@@ -20,7 +20,7 @@
 //! `(u, v)` to an orthonormal tangent basis of the unit sphere at the solution.
 
 use crate::calibration::CalibrationTable;
-use crate::forward::{apply_l, incidence_deg, SimplifiedModel, XY_RAW_PER_MODEL};
+use crate::forward::{incidence_deg, lg_column, SimplifiedModel, XY_RAW_PER_MODEL};
 use crate::optics::{king_derivative, king_polynomial};
 use crate::pinhole;
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
@@ -39,31 +39,26 @@ pub const XY_LIMIT_RAW: f64 = 32768.0;
 pub const MAX_RESIDUAL_RAW: f64 = 0.5;
 
 /// Why a measurement could not be inverted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum InverseError {
     /// X, Y or the covariance contain NaN or infinity.
+    #[error("measurement X, Y or its covariance is not finite")]
     NonFinite,
     /// |X| or |Y| beyond what the field of view can produce, or a solution outside
     /// [`FOV_LIMIT_DEG`].
+    #[error(
+        "measurement outside the field of view (|X|, |Y| above {XY_LIMIT_RAW} raw, no direction within {FOV_LIMIT_DEG} degrees of the boresight fits it to {MAX_RESIDUAL_RAW} raw)"
+    )]
     OutOfRange,
     /// Gauss-Newton or the King re-evaluation did not converge in the allowed iterations.
+    #[error("inverse did not converge in the allowed iterations and King passes")]
     NoConvergence,
     /// The covariance is not symmetric positive definite.
+    #[error("measurement covariance is not symmetric positive definite")]
     SingularCovariance,
     /// The options are unusable (zero iterations, non-positive tolerance).
+    #[error("inverse options unusable: iterations and King passes must be at least 1, the tolerance positive")]
     InvalidOptions,
-}
-
-impl core::fmt::Display for InverseError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::NonFinite => write!(f, "non-finite measurement or covariance"),
-            Self::OutOfRange => write!(f, "measurement outside the field of view"),
-            Self::NoConvergence => write!(f, "inverse did not converge"),
-            Self::SingularCovariance => write!(f, "covariance not positive definite"),
-            Self::InvalidOptions => write!(f, "invalid inverse options"),
-        }
-    }
 }
 
 /// Iteration limits of [`inverse`].
@@ -155,11 +150,7 @@ struct Cells {
 impl Cells {
     fn new(table: &CalibrationTable, normals: &[Vector3<f64>; 4]) -> Self {
         let normals = *normals;
-        let columns = core::array::from_fn(|i| {
-            let mut unit = [0.0; 4];
-            unit[i] = table.g[i];
-            apply_l(table, &unit)
-        });
+        let columns = core::array::from_fn(|i| lg_column(table, i));
         Self { normals, columns }
     }
 }
@@ -297,6 +288,42 @@ pub fn inverse_frozen_king(
     )
 }
 
+/// Predicted raw X, Y at a gnomonic point `(u, v)` and their Jacobian with respect to it.
+type Prediction = (Vector2<f64>, Matrix2<f64>);
+
+/// The weighted least-squares objective of eq 5.39: the measurement and its weight.
+struct Objective {
+    meas: Vector2<f64>,
+    w: Matrix2<f64>,
+}
+
+impl Objective {
+    /// `(z - h)^T W (z - h)` for the prediction `h`.
+    fn cost(&self, pred: &Vector2<f64>) -> f64 {
+        let dy = self.meas - pred;
+        (dy.transpose() * self.w * dy).x
+    }
+}
+
+/// The measurement as a vector once it is finite, within the sensor's output range and
+/// the options are usable.
+fn checked_measurement(
+    xy_raw: [f64; 2],
+    opts: &InverseOptions,
+) -> Result<Vector2<f64>, InverseError> {
+    let [x, y] = xy_raw;
+    if !(x.is_finite() && y.is_finite()) {
+        return Err(InverseError::NonFinite);
+    }
+    if libm::fabs(x) > XY_LIMIT_RAW || libm::fabs(y) > XY_LIMIT_RAW {
+        return Err(InverseError::OutOfRange);
+    }
+    if opts.max_iterations == 0 || opts.king_passes == 0 || !(opts.tolerance_rad > 0.0) {
+        return Err(InverseError::InvalidOptions);
+    }
+    Ok(Vector2::new(x, y))
+}
+
 fn solve(
     table: &CalibrationTable,
     normals: &[Vector3<f64>; 4],
@@ -305,17 +332,11 @@ fn solve(
     opts: &InverseOptions,
     scheme: KingScheme,
 ) -> Result<LineOfSight, InverseError> {
-    if !(xy_raw[0].is_finite() && xy_raw[1].is_finite()) {
-        return Err(InverseError::NonFinite);
-    }
-    if libm::fabs(xy_raw[0]) > XY_LIMIT_RAW || libm::fabs(xy_raw[1]) > XY_LIMIT_RAW {
-        return Err(InverseError::OutOfRange);
-    }
-    if opts.max_iterations == 0 || opts.king_passes == 0 || !(opts.tolerance_rad > 0.0) {
-        return Err(InverseError::InvalidOptions);
-    }
-    let w = weight_matrix(r_xy_raw)?;
-    let meas = Vector2::new(xy_raw[0], xy_raw[1]);
+    let meas = checked_measurement(xy_raw, opts)?;
+    let objective = Objective {
+        meas,
+        w: weight_matrix(r_xy_raw)?,
+    };
     // Eq 5.40 in gnomonic form: r0 ~ [X Y H], so (u, v) = (X, Y) / H.
     let h = pinhole::h_for(table.level);
     let mut p = meas / h;
@@ -326,7 +347,7 @@ fn solve(
     // With the King-aware scheme, the prediction and Jacobian at the current `p` (a pure
     // function of `p`): carried into the next pass and to the final check instead of being
     // evaluated again at the same point (same bits, two model evaluations fewer per call).
-    let mut aware_at_p: Option<(Vector2<f64>, Matrix2<f64>)> = None;
+    let mut aware_at_p: Option<Prediction> = None;
     for _pass in 0..opts.king_passes {
         let (pass_start, _) = direction_of(&p);
         // Only the frozen scheme uses the frozen model.
@@ -336,64 +357,20 @@ fn solve(
             Some(model) => predict_frozen(model, q),
             None => predict_king_aware(table, &cells, q),
         };
-        let cost_of = |pred: &Vector2<f64>| {
-            let dy = meas - pred;
-            (dy.transpose() * w * dy).x
-        };
-        let (mut pred, mut jac) = match aware_at_p {
+        let at_p = match aware_at_p {
             Some(at_p) => at_p,
             None => predict(&p).ok_or(InverseError::NoConvergence)?,
         };
-        let mut cost = cost_of(&pred);
-        let mut gn_converged = false;
-        for _ in 0..opts.max_iterations {
-            iterations += 1;
-            let jt_w = jac.transpose() * w;
-            let step = (jt_w * jac)
-                .try_inverse()
-                .map(|n_inv| n_inv * (jt_w * (meas - pred)))
-                .filter(|s| s.iter().all(|v| v.is_finite()))
-                .ok_or(InverseError::OutOfRange)?;
-            // Trust region: never jump more than one unit of gnomonic coordinate at once.
-            let len = step.norm();
-            let step = if len > 1.0 { step / len } else { step };
-            // Backtracking line search (eq 5.39 steps, halved until the weighted residual
-            // does not grow). Past the fold at the edge of the field of view (the
-            // "backtracking" of section V.B.2) no step helps: the search stalls there and
-            // the residual test below reports the measurement as out of range.
-            let mut accepted = None;
-            let mut scale = 1.0;
-            for _ in 0..12 {
-                let q = p + step * scale;
-                if q.norm() <= max_tan {
-                    if let Some((pr, jc)) = predict(&q) {
-                        let c = cost_of(&pr);
-                        if c <= cost {
-                            accepted = Some((q, pr, jc, c));
-                            break;
-                        }
-                    }
-                }
-                scale *= 0.5;
-            }
-            let Some((q, pr, jc, c)) = accepted else {
-                gn_converged = true; // stalled at a minimum of the residual
-                break;
-            };
-            let (before, _) = direction_of(&p);
-            let (after, _) = direction_of(&q);
-            (p, pred, jac, cost) = (q, pr, jc, c);
-            if angle_between(&before, &after) < opts.tolerance_rad {
-                gn_converged = true;
-                break;
-            }
-        }
-        if !gn_converged {
-            return Err(InverseError::NoConvergence);
-        }
+        let search = LineSearch {
+            objective: &objective,
+            predict: &predict,
+            max_tan,
+        };
+        let at_end;
+        (p, at_end) = search.gauss_newton_pass(p, at_p, opts, &mut iterations)?;
         if scheme == KingScheme::Aware {
-            // (pred, jac) are predict(p) here: every accepted step moved both together.
-            aware_at_p = Some((pred, jac));
+            // at_end is predict(p) here: every accepted step moved both together.
+            aware_at_p = Some(at_end);
             // F was evaluated at every iterate, so it is current at p: a further pass would
             // take one more step of about the square of the last (quadratic convergence),
             // far below the tolerance, and confirm nothing the residual check below does
@@ -411,21 +388,104 @@ fn solve(
     if !converged {
         return Err(InverseError::NoConvergence);
     }
-    let (r, n) = direction_of(&p);
     // Final residual and Jacobian with F at the solution: an unreachable measurement
     // leaves a residual.
     let (pred, jac) = match aware_at_p {
         Some(at_p) => at_p,
         None => predict_king_aware(table, &cells, &p).ok_or(InverseError::NoConvergence)?,
     };
-    if (meas - pred).norm() > MAX_RESIDUAL_RAW {
+    line_of_sight(&objective, &p, &pred, &jac, iterations)
+}
+
+/// One pass of Gauss-Newton with a backtracking line search on a fixed prediction model.
+struct LineSearch<'a, P> {
+    objective: &'a Objective,
+    predict: &'a P,
+    /// Largest `|(u, v)|` a trial point may have (the field of view plus a margin).
+    max_tan: f64,
+}
+
+impl<P: Fn(&Vector2<f64>) -> Option<Prediction>> LineSearch<'_, P> {
+    /// Gauss-Newton steps (eq 5.39) from `p`, whose prediction is `at_p`, until a step
+    /// turns the line of sight by less than the tolerance or the search stalls at a minimum
+    /// of the residual. Returns the last point and its prediction; counts the iterations.
+    fn gauss_newton_pass(
+        &self,
+        mut p: Vector2<f64>,
+        at_p: Prediction,
+        opts: &InverseOptions,
+        iterations: &mut u32,
+    ) -> Result<(Vector2<f64>, Prediction), InverseError> {
+        let (mut pred, mut jac) = at_p;
+        let mut cost = self.objective.cost(&pred);
+        for _ in 0..opts.max_iterations {
+            *iterations += 1;
+            let jt_w = jac.transpose() * self.objective.w;
+            let step = (jt_w * jac)
+                .try_inverse()
+                .map(|n_inv| n_inv * (jt_w * (self.objective.meas - pred)))
+                .filter(|s| s.iter().all(|v| v.is_finite()))
+                .ok_or(InverseError::OutOfRange)?;
+            // Trust region: never jump more than one unit of gnomonic coordinate at once.
+            let len = step.norm();
+            let step = if len > 1.0 { step / len } else { step };
+            let Some((q, (pr, jc), c)) = self.backtrack(&p, &step, cost) else {
+                return Ok((p, (pred, jac))); // stalled at a minimum of the residual
+            };
+            let (before, _) = direction_of(&p);
+            let (after, _) = direction_of(&q);
+            (p, pred, jac, cost) = (q, pr, jc, c);
+            if angle_between(&before, &after) < opts.tolerance_rad {
+                return Ok((p, (pred, jac)));
+            }
+        }
+        Err(InverseError::NoConvergence)
+    }
+
+    /// Backtracking line search (eq 5.39 steps, halved until the weighted residual does
+    /// not grow). Past the fold at the edge of the field of view (the "backtracking" of
+    /// section V.B.2) no step helps: the search stalls there (`None`) and the residual test
+    /// at the end reports the measurement as out of range.
+    fn backtrack(
+        &self,
+        p: &Vector2<f64>,
+        step: &Vector2<f64>,
+        cost: f64,
+    ) -> Option<(Vector2<f64>, Prediction, f64)> {
+        let mut scale = 1.0;
+        for _ in 0..12 {
+            let q = p + step * scale;
+            if q.norm() <= self.max_tan {
+                if let Some((pr, jc)) = (self.predict)(&q) {
+                    let c = self.objective.cost(&pr);
+                    if c <= cost {
+                        return Some((q, (pr, jc), c));
+                    }
+                }
+            }
+            scale *= 0.5;
+        }
+        None
+    }
+}
+
+/// The converged point `p` as a line of sight: its residual and field-of-view checks, and
+/// the covariance `(J^T W J)^-1` in `(u, v)` mapped to the tangent plane by `d r / d(u, v)`.
+fn line_of_sight(
+    objective: &Objective,
+    p: &Vector2<f64>,
+    pred: &Vector2<f64>,
+    jac: &Matrix2<f64>,
+    iterations: u32,
+) -> Result<LineOfSight, InverseError> {
+    let (r, n) = direction_of(p);
+    if (objective.meas - pred).norm() > MAX_RESIDUAL_RAW {
         return Err(InverseError::OutOfRange);
     }
     if angle_between(&r, &Vector3::z()) > FOV_LIMIT_DEG.to_radians() {
         return Err(InverseError::OutOfRange);
     }
-    // Covariance: (J^T W J)^-1 in (u, v), mapped to the tangent plane by d r / d(u, v).
-    let p_uv = (jac.transpose() * w * jac)
+    let p_uv = (jac.transpose() * objective.w * jac)
         .try_inverse()
         .ok_or(InverseError::NoConvergence)?;
     let dr_du = (Vector3::x() - r * r.x) / n;
@@ -449,6 +509,7 @@ fn solve(
         unit_n: r,
         tangent_basis: basis,
         tangent_covariance: cov,
+        // More than 255 iterations reports as 255: the field counts effort, not identity.
         iterations: u8::try_from(iterations).unwrap_or(u8::MAX),
     })
 }

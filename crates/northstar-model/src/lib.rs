@@ -21,6 +21,10 @@
 // Guards of the form `!(x > 0.0)` are deliberate: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+// Tests check the errors' messages, which needs `String`.
+#[cfg(test)]
+extern crate std;
+
 pub mod calibration;
 pub mod forward;
 pub mod inverse;

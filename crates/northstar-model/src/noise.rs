@@ -72,7 +72,7 @@ pub fn intensity_sigma_raw(level: SensitivityLevel, i_raw: f64) -> f64 {
         y: 0.0,
         i: i_raw,
     });
-    let s0 = I_SIGMA0_RAW[level.index()];
+    let s0 = *level.pick(&I_SIGMA0_RAW);
     libm::sqrt(s0 * s0 + (K_I * i) * (K_I * i))
 }
 
@@ -80,8 +80,11 @@ pub fn intensity_sigma_raw(level: SensitivityLevel, i_raw: f64) -> f64 {
 /// entry `I_sigma0^2 + (k_I I)^2`, see the module doc).
 pub fn xyi_covariance_raw(level: SensitivityLevel, raw: &RawXyi) -> Matrix3<f64> {
     let (x, y, i) = sanitize(raw);
-    let k = level.index();
-    let (s, num, s0) = (S_SIGMA[k], SIGMA_NUM[k], I_SIGMA0_RAW[k]);
+    let (s, num, s0) = (
+        *level.pick(&S_SIGMA),
+        *level.pick(&SIGMA_NUM),
+        *level.pick(&I_SIGMA0_RAW),
+    );
     let v = Vector3::new(x * s / i, y * s / i, -s0);
     let diag = Vector3::new(
         num * num / (i * i),
@@ -114,7 +117,7 @@ pub fn power_cycle_bias_covariance_raw(i_raw: f64) -> Matrix3<f64> {
 
 /// Table XV `NS_sf` of a level.
 pub fn intensity_scale_factor(level: SensitivityLevel) -> f64 {
-    NS_SF[level.index()]
+    *level.pick(&NS_SF)
 }
 
 /// Raw intensity (in the level's own scale) at which the level saturates, section V.A.3:
@@ -158,24 +161,19 @@ impl NoiseLevel {
 
 /// Lower-triangular Cholesky factor of a 3x3 symmetric positive semi-definite matrix
 /// (non-positive pivots become 0, so the factor is always finite).
+///
+/// The Cholesky-Banachiewicz recurrence written out for 3x3, column by column, each
+/// subtraction in the order of the textbook loop (`d -= l_jk^2` for k = 0, 1).
 fn cholesky3(a: &Matrix3<f64>) -> Matrix3<f64> {
-    let mut l = Matrix3::zeros();
-    for j in 0..3 {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
-        }
-        let ljj = if d > 0.0 { libm::sqrt(d) } else { 0.0 };
-        l[(j, j)] = ljj;
-        for i in (j + 1)..3 {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= l[(i, k)] * l[(j, k)];
-            }
-            l[(i, j)] = if ljj > 0.0 { s / ljj } else { 0.0 };
-        }
-    }
-    l
+    let pivot = |d: f64| if d > 0.0 { libm::sqrt(d) } else { 0.0 };
+    let below = |s: f64, ljj: f64| if ljj > 0.0 { s / ljj } else { 0.0 };
+    let l11 = pivot(a.m11);
+    let l21 = below(a.m21, l11);
+    let l31 = below(a.m31, l11);
+    let l22 = pivot(a.m22 - l21 * l21);
+    let l32 = below(a.m32 - l31 * l21, l22);
+    let l33 = pivot(a.m33 - l31 * l31 - l32 * l32);
+    Matrix3::new(l11, 0.0, 0.0, l21, l22, 0.0, l31, l32, l33)
 }
 
 /// A correlated X, Y, I sample: `mean + scale * chol(R) n`, `R` of eq 5.8 at the mean and

@@ -180,14 +180,16 @@ pub fn pyramid_signals(
     }
     let b_hat = b / p0;
     let normals = pyramid_normals(alpha_rad);
-    core::array::from_fn(|i| {
-        let c = normals[i].dot(&b_hat);
-        if c > 0.0 {
-            k[i] * p0 * transmission.factor(c) * c
+    let mut signals = k;
+    for (signal, n) in signals.iter_mut().zip(&normals) {
+        let c = n.dot(&b_hat);
+        *signal = if c > 0.0 {
+            *signal * p0 * transmission.factor(c) * c
         } else {
             0.0
-        }
-    })
+        };
+    }
+    signals
 }
 
 /// The pyramid's estimate of the light direction and power (eqs 3.21-3.23).
@@ -303,13 +305,12 @@ pub fn near_field_pair_error_rad(
     let light = b_hat * range_d;
     let led_axis = Vector3::new(0.0, 0.0, -1.0);
     let mut sig = [0.0; 2];
-    for c in 0..2 {
-        let r_vec = light - centres[c]; // eq 3.35
+    for ((s, centre), n) in sig.iter_mut().zip(&centres).zip(&normals) {
+        let r_vec = light - centre; // eq 3.35
         let r = r_vec.norm();
         let r_hat = r_vec / r;
         let gamma_deg = libm::acos((-r_hat).dot(&led_axis).clamp(-1.0, 1.0)).to_degrees();
-        let n = &normals[c];
-        sig[c] = match effect {
+        *s = match effect {
             NearFieldEffect::UnequalIncidence => cosine_cell_signal(1.0, 1.0, n, &r_hat),
             // Scale by range_d^2 so the signals stay O(1); eq 3.8 uses only their ratio.
             NearFieldEffect::UnequalPower => {

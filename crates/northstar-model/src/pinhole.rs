@@ -13,7 +13,7 @@ pub const H_TABLE_XVI: [f64; 4] = [17645.0, 17645.0, 17557.0, 17561.0];
 
 /// H of Table XVI for a level.
 pub fn h_for(level: SensitivityLevel) -> f64 {
-    H_TABLE_XVI[level.index()]
+    *level.pick(&H_TABLE_XVI)
 }
 
 /// Eq 4.1 / eq 5.40: the unit vector for raw X, Y and ceiling height `h` (`None` for

@@ -92,19 +92,45 @@ impl UnitTableFile {
 }
 
 /// Why a table file was rejected.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum TableFileError {
     /// Shorter than header plus CRC, or than the declared body.
-    Truncated,
+    #[error("table file truncated: {available} bytes, the header and declared body need {needed}")]
+    Truncated {
+        /// Bytes the header (and, once read, its declared body and the CRC) need.
+        needed: usize,
+        /// Bytes there are.
+        available: usize,
+    },
     /// Longer than the declared body plus CRC.
-    TrailingBytes,
+    #[error("table file of {found} bytes has bytes after the CRC: the header declares {expected}")]
+    TrailingBytes {
+        /// Bytes the header declares (header, body and CRC).
+        expected: usize,
+        /// Bytes there are.
+        found: usize,
+    },
     /// Not a table file.
-    BadMagic,
+    #[error(
+        "not a calibration table file: bad magic {found:02x?}, expected {MAGIC:02x?} (\"NSCL\")"
+    )]
+    BadMagic {
+        /// The first four bytes.
+        found: [u8; 4],
+    },
     /// A version this decoder does not know.
+    #[error(
+        "table file version {0} is not supported (this decoder reads version {FORMAT_VERSION})"
+    )]
     UnsupportedVersion(u16),
-    /// Declared body longer than [`MAX_BODY_LEN`].
-    BodyTooLong(u16),
+    /// Declared (or encoded) body longer than [`MAX_BODY_LEN`].
+    #[error("body of {length} bytes is longer than the {MAX_BODY_LEN} allowed")]
+    BodyTooLong {
+        /// The body's length, bytes.
+        length: usize,
+    },
     /// The checksum does not match.
+    #[error("CRC mismatch: file says {stored:#010x}, bytes give {computed:#010x}")]
     CrcMismatch {
         /// CRC in the file.
         stored: u32,
@@ -112,96 +138,145 @@ pub enum TableFileError {
         computed: u32,
     },
     /// The body is not a valid postcard encoding of [`UnitTableFile`].
-    Decode,
-    /// The output buffer is too small, or the body exceeds [`MAX_BODY_LEN`].
-    Encode,
+    #[error("table file body does not decode: {0}")]
+    Decode(#[source] postcard::Error),
+    /// The body decodes but leaves bytes unread.
+    #[error("table file body decodes with {unread} of its {body_len} bytes unread")]
+    BodyNotConsumed {
+        /// Bytes left over.
+        unread: usize,
+        /// The declared body length.
+        body_len: usize,
+    },
+    /// The output buffer cannot hold the header and CRC.
+    #[error(
+        "a {available}-byte buffer cannot hold a table file (header and CRC alone need {needed})"
+    )]
+    BufferTooSmall {
+        /// Bytes needed.
+        needed: usize,
+        /// Bytes in the buffer.
+        available: usize,
+    },
+    /// The body does not fit the buffer or [`MAX_BODY_LEN`].
+    #[error("table file body does not encode into {capacity} bytes: {source}")]
+    Encode {
+        /// Room for the body (the buffer's, at most [`MAX_BODY_LEN`]).
+        capacity: usize,
+        /// What postcard reported.
+        #[source]
+        source: postcard::Error,
+    },
     /// The tables decode but fail validation.
-    Invalid(CalibrationError),
+    #[error("calibration rejected: {0}")]
+    Invalid(#[from] CalibrationError),
 }
 
-impl core::fmt::Display for TableFileError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::Truncated => write!(f, "table file truncated"),
-            Self::TrailingBytes => write!(f, "bytes after the CRC"),
-            Self::BadMagic => write!(f, "not a calibration table file (bad magic)"),
-            Self::UnsupportedVersion(v) => write!(f, "unsupported table file version {v}"),
-            Self::BodyTooLong(n) => write!(f, "declared body of {n} bytes is too long"),
-            Self::CrcMismatch { stored, computed } => write!(
-                f,
-                "CRC mismatch: file says {stored:#010x}, bytes give {computed:#010x}"
-            ),
-            Self::Decode => write!(f, "table file body does not decode"),
-            Self::Encode => write!(f, "table file does not fit the buffer"),
-            Self::Invalid(e) => write!(f, "calibration rejected: {e}"),
-        }
-    }
+/// The eight header bytes: magic, version, body length (all little-endian).
+fn header_bytes(body_len: u16) -> [u8; HEADER_LEN] {
+    let [m0, m1, m2, m3] = MAGIC;
+    let [v0, v1] = FORMAT_VERSION.to_le_bytes();
+    let [l0, l1] = body_len.to_le_bytes();
+    [m0, m1, m2, m3, v0, v1, l0, l1]
 }
 
 /// Encodes `file` into `out`, returning the number of bytes written.
 pub fn encode(file: &UnitTableFile, out: &mut [u8]) -> Result<usize, TableFileError> {
-    if out.len() < HEADER_LEN + CRC_LEN {
-        return Err(TableFileError::Encode);
-    }
-    let body_cap = (out.len() - HEADER_LEN - CRC_LEN).min(MAX_BODY_LEN);
+    let available = out.len();
+    let too_small = |needed| TableFileError::BufferTooSmall { needed, available };
+    let (header, rest) = out
+        .split_first_chunk_mut::<HEADER_LEN>()
+        .ok_or(too_small(HEADER_LEN + CRC_LEN))?;
+    let body_cap = rest
+        .len()
+        .checked_sub(CRC_LEN)
+        .ok_or(too_small(HEADER_LEN + CRC_LEN))?
+        .min(MAX_BODY_LEN);
     let body_len = {
-        let body = out
-            .get_mut(HEADER_LEN..HEADER_LEN + body_cap)
-            .ok_or(TableFileError::Encode)?;
+        let body = rest
+            .get_mut(..body_cap)
+            .ok_or(too_small(HEADER_LEN + CRC_LEN))?;
         postcard::to_slice(file, body)
-            .map_err(|_| TableFileError::Encode)?
+            .map_err(|source| TableFileError::Encode {
+                capacity: body_cap,
+                source,
+            })?
             .len()
     };
-    let len16 = u16::try_from(body_len).map_err(|_| TableFileError::Encode)?;
-    out[0..4].copy_from_slice(&MAGIC);
-    out[4..6].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out[6..8].copy_from_slice(&len16.to_le_bytes());
-    let end = HEADER_LEN + body_len;
-    let crc = CRC32.checksum(&out[..end]);
-    out[end..end + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-    Ok(end + CRC_LEN)
+    let len16 =
+        u16::try_from(body_len).map_err(|_| TableFileError::BodyTooLong { length: body_len })?;
+    *header = header_bytes(len16);
+    let (body, after_body) = rest
+        .split_at_mut_checked(body_len)
+        .ok_or(too_small(HEADER_LEN + body_len + CRC_LEN))?;
+    let crc_slot = after_body
+        .first_chunk_mut::<CRC_LEN>()
+        .ok_or(too_small(HEADER_LEN + body_len + CRC_LEN))?;
+    let mut digest = CRC32.digest();
+    digest.update(header);
+    digest.update(body);
+    *crc_slot = digest.finalize().to_le_bytes();
+    Ok(HEADER_LEN + body_len + CRC_LEN)
 }
 
 /// Decodes and validates a table file.
 pub fn decode(bytes: &[u8]) -> Result<UnitTableFile, TableFileError> {
-    let header = bytes.get(..HEADER_LEN).ok_or(TableFileError::Truncated)?;
-    if header[0..4] != MAGIC {
-        return Err(TableFileError::BadMagic);
+    let available = bytes.len();
+    let truncated = |needed| TableFileError::Truncated { needed, available };
+    let (header, after_header) = bytes
+        .split_first_chunk::<HEADER_LEN>()
+        .ok_or(truncated(HEADER_LEN + CRC_LEN))?;
+    let [m0, m1, m2, m3, v0, v1, l0, l1] = *header;
+    if [m0, m1, m2, m3] != MAGIC {
+        return Err(TableFileError::BadMagic {
+            found: [m0, m1, m2, m3],
+        });
     }
-    let version = u16::from_le_bytes([header[4], header[5]]);
+    let version = u16::from_le_bytes([v0, v1]);
     if version != FORMAT_VERSION {
         return Err(TableFileError::UnsupportedVersion(version));
     }
-    let body_len = u16::from_le_bytes([header[6], header[7]]);
-    if usize::from(body_len) > MAX_BODY_LEN {
-        return Err(TableFileError::BodyTooLong(body_len));
+    let body_len = usize::from(u16::from_le_bytes([l0, l1]));
+    if body_len > MAX_BODY_LEN {
+        return Err(TableFileError::BodyTooLong { length: body_len });
     }
-    let end = HEADER_LEN + usize::from(body_len);
-    let crc_bytes = bytes
-        .get(end..end + CRC_LEN)
-        .ok_or(TableFileError::Truncated)?;
-    if bytes.len() > end + CRC_LEN {
-        return Err(TableFileError::TrailingBytes);
+    let expected = HEADER_LEN + body_len + CRC_LEN;
+    let (body, after_body) = after_header
+        .split_at_checked(body_len)
+        .ok_or(truncated(expected))?;
+    let (crc_bytes, trailing) = after_body
+        .split_first_chunk::<CRC_LEN>()
+        .ok_or(truncated(expected))?;
+    if !trailing.is_empty() {
+        return Err(TableFileError::TrailingBytes {
+            expected,
+            found: available,
+        });
     }
-    let stored = u32::from_le_bytes([crc_bytes[0], crc_bytes[1], crc_bytes[2], crc_bytes[3]]);
-    let computed = CRC32.checksum(&bytes[..end]);
+    let stored = u32::from_le_bytes(*crc_bytes);
+    let mut digest = CRC32.digest();
+    digest.update(header);
+    digest.update(body);
+    let computed = digest.finalize();
     if stored != computed {
         return Err(TableFileError::CrcMismatch { stored, computed });
     }
     let (file, rest): (UnitTableFile, &[u8]) =
-        postcard::take_from_bytes(&bytes[HEADER_LEN..end]).map_err(|_| TableFileError::Decode)?;
+        postcard::take_from_bytes(body).map_err(TableFileError::Decode)?;
     if !rest.is_empty() {
-        return Err(TableFileError::Decode);
+        return Err(TableFileError::BodyNotConsumed {
+            unread: rest.len(),
+            body_len,
+        });
     }
-    file.calibration
-        .validate()
-        .map_err(TableFileError::Invalid)?;
+    file.calibration.validate()?;
     Ok(file)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::string::ToString;
 
     fn sample() -> UnitTableFile {
         UnitTableFile {
@@ -256,7 +331,25 @@ mod tests {
             );
         }
         let long = buf;
-        assert_eq!(decode(&long[..n + 1]), Err(TableFileError::TrailingBytes));
+        assert_eq!(
+            decode(&long[..n + 1]),
+            Err(TableFileError::TrailingBytes {
+                expected: n,
+                found: n + 1
+            })
+        );
+        assert_eq!(
+            decode(&good[..n - 1]),
+            Err(TableFileError::Truncated {
+                needed: n,
+                available: n - 1
+            })
+        );
+        let mut bad_magic = buf;
+        bad_magic[0] = b'X';
+        let e = decode(&bad_magic[..n]).unwrap_err();
+        assert_eq!(e, TableFileError::BadMagic { found: *b"XSCL" });
+        assert!(e.to_string().contains("bad magic [58, 53, 43, 4c]"), "{e}");
         let mut v2 = buf;
         v2[4] = 2;
         assert_eq!(decode(&v2[..n]), Err(TableFileError::UnsupportedVersion(2)));
@@ -269,8 +362,31 @@ mod tests {
         f.calibration.tables[2].o = f64::NAN;
         let mut buf = [0u8; MAX_FILE_LEN];
         let n = encode(&f, &mut buf).unwrap();
-        assert!(matches!(decode(&buf[..n]), Err(TableFileError::Invalid(_))));
+        let e = decode(&buf[..n]).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                TableFileError::Invalid(CalibrationError::NonFinite {
+                    level: nav_types::SensitivityLevel::L3,
+                    field: "o",
+                    ..
+                })
+            ),
+            "{e:?}"
+        );
+        assert!(core::error::Error::source(&e).is_some());
         let mut small = [0u8; 64];
-        assert_eq!(encode(&sample(), &mut small), Err(TableFileError::Encode));
+        assert!(matches!(
+            encode(&sample(), &mut small),
+            Err(TableFileError::Encode { capacity: 52, .. })
+        ));
+        let mut tiny = [0u8; 11];
+        assert_eq!(
+            encode(&sample(), &mut tiny),
+            Err(TableFileError::BufferTooSmall {
+                needed: 12,
+                available: 11
+            })
+        );
     }
 }
