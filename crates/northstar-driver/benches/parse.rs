@@ -1,5 +1,13 @@
 //! Parser throughput on a stream of 5-beacon report frames (target >= 50 MB/s on one
 //! core) and the driver's memory (target <= 1 KiB per sensor, also asserted by a test).
+// Bench code runs on the host only: an unwrap or index is how it reports a broken setup.
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use heapless::Vec as HVec;

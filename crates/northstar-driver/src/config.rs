@@ -80,23 +80,39 @@ pub struct SensorConfig {
     pub timing: LinkTiming,
 }
 
-/// Why a configuration was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Why a configuration was refused (each variant carries the value found).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum ConfigError {
     /// N outside 500-10000.
+    #[error("samples per measurement {0} is outside Table XI's {SAMPLES_MIN} to {SAMPLES_MAX}")]
     SamplesOutOfRange(u16),
     /// Baud not one of [`SUPPORTED_BAUDS`].
+    #[error("baud rate {0} is not one of Table XI's {SUPPORTED_BAUDS:?}")]
     UnsupportedBaud(u32),
     /// Intensity scale divider 0.
+    #[error("intensity scale divider is 0; Table XI requires an integer of at least 1")]
     ZeroIntensityScale,
     /// Fewer than 2 or more than 5 beacons.
+    #[error(
+        "{0} beacons configured; a Northstar II tracks {MIN_BEACONS} to {MAX_BEACONS} (Table XI)"
+    )]
     BeaconCount(usize),
     /// A frequency id outside the 40 of Appendix C.
+    #[error("frequency id {0} is not one of the 40 of Table XXV (allowed 0-39)")]
     UnknownFrequency(u8),
     /// The same frequency twice.
+    #[error(
+        "beacon frequency {} Hz (id {}, Table XXV) appears twice in the beacon set",
+        .0.hz(),
+        .0.index()
+    )]
     DuplicateBeacon(FrequencyId),
     /// A zero timeout or poll budget.
-    BadTiming,
+    #[error("link timing {field} is 0; it must be at least 1")]
+    BadTiming {
+        /// The [`LinkTiming`] field that is zero.
+        field: &'static str,
+    },
 }
 
 impl SensorConfig {
@@ -133,10 +149,15 @@ impl SensorConfig {
         }
         validate_beacons(&self.beacons)?;
         let t = &self.timing;
-        if t.ack_timeout_us == 0 || t.silent_timeout_us == 0 || t.max_bytes_per_poll == 0 {
-            return Err(ConfigError::BadTiming);
+        let zero = [
+            ("ack_timeout_us", t.ack_timeout_us == 0),
+            ("silent_timeout_us", t.silent_timeout_us == 0),
+            ("max_bytes_per_poll", t.max_bytes_per_poll == 0),
+        ];
+        match zero.iter().find(|(_, is_zero)| *is_zero) {
+            Some(&(field, _)) => Err(ConfigError::BadTiming { field }),
+            None => Ok(()),
         }
-        Ok(())
     }
 }
 
@@ -199,5 +220,30 @@ mod tests {
             Err(ConfigError::DuplicateBeacon(FrequencyId::new(3).unwrap()))
         );
         assert!(SensorConfig::flight(&ids(&[0, 1, 2, 3, 4, 5])).is_err());
+        let mut c = SensorConfig::flight(&ids(&[0, 1])).unwrap();
+        c.timing.silent_timeout_us = 0;
+        assert_eq!(
+            c.validate(),
+            Err(ConfigError::BadTiming {
+                field: "silent_timeout_us"
+            })
+        );
+    }
+
+    #[test]
+    fn messages_state_the_value_and_the_allowed_range() {
+        let dup = ConfigError::DuplicateBeacon(FrequencyId::new(3).unwrap());
+        assert_eq!(
+            dup.to_string(),
+            "beacon frequency 4170 Hz (id 3, Table XXV) appears twice in the beacon set"
+        );
+        assert_eq!(
+            ConfigError::SamplesOutOfRange(499).to_string(),
+            "samples per measurement 499 is outside Table XI's 500 to 10000"
+        );
+        assert_eq!(
+            ConfigError::BeaconCount(1).to_string(),
+            "1 beacons configured; a Northstar II tracks 2 to 5 (Table XI)"
+        );
     }
 }

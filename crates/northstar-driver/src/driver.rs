@@ -226,11 +226,13 @@ pub struct DriverCounters {
 }
 
 /// Why a runtime request was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum RequestError {
     /// Not configured yet (probing, configuring or failed).
+    #[error("sensor not configured yet (probing, configuring or failed)")]
     NotReady,
     /// The transmit buffer is full; try next cycle.
+    #[error("transmit buffer full; try again next cycle")]
     Busy,
 }
 

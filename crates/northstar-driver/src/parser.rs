@@ -16,19 +16,22 @@ use crate::protocol::{
 use core::marker::PhantomData;
 
 /// Why a candidate frame was rejected.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum FrameFault {
     /// The length byte exceeds [`MAX_PAYLOAD`].
+    #[error("frame length byte {len} exceeds the largest payload of {MAX_PAYLOAD} bytes")]
     Oversize {
         /// The length byte.
         len: u8,
     },
     /// The type byte is not a frame type of this direction.
+    #[error("frame type {frame_type:#04x} is not defined in this direction")]
     UnknownType {
         /// The type byte.
         frame_type: u8,
     },
     /// The length is impossible for the (known) type.
+    #[error("frame type {frame_type:#04x} cannot have a {len}-byte payload")]
     BadLength {
         /// The type byte.
         frame_type: u8,
@@ -36,12 +39,20 @@ pub enum FrameFault {
         len: u8,
     },
     /// The CRC does not match.
+    #[error(
+        "frame type {frame_type:#04x}: CRC in the frame {found:#06x}, bytes give {computed:#06x}"
+    )]
     BadCrc {
         /// The type byte.
         frame_type: u8,
+        /// The CRC the frame carries.
+        found: u16,
+        /// The CRC of the frame's type, length and payload bytes.
+        computed: u16,
     },
     /// CRC valid but the payload values are invalid (e.g. frequency id >= 40). The frame
     /// is consumed, not replayed: its bytes were sent as a frame.
+    #[error("frame type {frame_type:#04x}: CRC valid but the payload does not decode")]
     BadPayload {
         /// The type byte.
         frame_type: u8,
@@ -63,7 +74,10 @@ enum Stage {
     Sync1,
     Type,
     Len,
-    Body { total: u8 },
+    /// Waiting for the rest of a frame of `total` bytes (header, payload, CRC).
+    Body {
+        total: usize,
+    },
 }
 
 /// Resynchronising parser for frames of message type `M`.
@@ -241,13 +255,13 @@ impl<M: Message> Parser<M> {
                     }));
                 }
                 self.stage = Stage::Body {
-                    total: (HEADER_LEN + byte as usize + CRC_LEN) as u8,
+                    total: HEADER_LEN + usize::from(byte) + CRC_LEN,
                 };
                 Step::More
             }
             Stage::Body { total } => {
                 self.push(byte);
-                if self.n < total {
+                if usize::from(self.n) < total {
                     return Step::More;
                 }
                 self.finish()
@@ -256,17 +270,27 @@ impl<M: Message> Parser<M> {
     }
 
     fn finish(&mut self) -> Step<M> {
-        let n = self.n as usize;
-        let ft = self.buf[2];
-        let Some(frame) = self.buf.get(..n) else {
+        // A complete candidate always holds a header and a CRC (the Len stage sized it);
+        // `Reject(None)` below is only the answer to a buffer that somehow does not.
+        let frame = self.buf.get(..usize::from(self.n)).unwrap_or_default();
+        let Some((checked, &crc)) = frame.split_last_chunk::<CRC_LEN>() else {
             return Step::Reject(None);
         };
-        let body_end = n - CRC_LEN;
-        let crc = u16::from_le_bytes([frame[body_end], frame[body_end + 1]]);
-        if CRC16.checksum(&frame[2..body_end]) != crc {
-            return Step::Reject(Some(FrameFault::BadCrc { frame_type: ft }));
+        let Some((&[_, _, ft, _], payload)) = checked.split_first_chunk::<HEADER_LEN>() else {
+            return Step::Reject(None);
+        };
+        // The CRC covers type, length and payload: everything after the two sync bytes.
+        let covered = checked.get(2..).unwrap_or_default();
+        let found = u16::from_le_bytes(crc);
+        let computed = CRC16.checksum(covered);
+        if computed != found {
+            return Step::Reject(Some(FrameFault::BadCrc {
+                frame_type: ft,
+                found,
+                computed,
+            }));
         }
-        let decoded = M::decode(ft, &frame[HEADER_LEN..body_end]);
+        let decoded = M::decode(ft, payload);
         self.n = 0;
         self.stage = Stage::Hunt;
         match decoded {

@@ -367,7 +367,7 @@ impl Message for Command {
             Self::SetIntensityScale(d) => put(out, &d.to_le_bytes()),
             Self::SetAutocalibration(on) | Self::SetContinuous(on) => put(out, &[u8::from(*on)]),
             Self::SetBeacons(ids) => {
-                *out.first_mut()? = ids.len() as u8;
+                *out.first_mut()? = u8::try_from(ids.len()).ok()?;
                 let n = put(out.get_mut(1..)?, ids)?;
                 Some(1 + n)
             }
@@ -457,7 +457,8 @@ fn decode_report(p: &[u8]) -> Option<RawReport> {
 
 fn encode_report(r: &RawReport, out: &mut [u8]) -> Option<usize> {
     let s = r.seq.to_le_bytes();
-    let mut n = put(out, &[s[0], s[1], r.beacons.len() as u8])?;
+    let count = u8::try_from(r.beacons.len()).ok()?;
+    let mut n = put(out, &[s[0], s[1], count])?;
     for b in &r.beacons {
         let x = b.x_raw.to_le_bytes();
         let y = b.y_raw.to_le_bytes();
@@ -482,14 +483,18 @@ fn encode_report(r: &RawReport, out: &mut [u8]) -> Option<usize> {
 pub fn encode_frame<M: Message>(msg: &M, out: &mut [u8]) -> Option<usize> {
     let mut payload = [0u8; MAX_PAYLOAD];
     let len = msg.encode_payload(&mut payload)?;
-    let total = HEADER_LEN + len + CRC_LEN;
-    let frame = out.get_mut(..total)?;
-    frame[0] = SYNC0;
-    frame[1] = SYNC1;
-    frame[2] = msg.type_code();
-    frame[3] = len as u8;
-    frame[HEADER_LEN..HEADER_LEN + len].copy_from_slice(&payload[..len]);
-    let crc = CRC16.checksum(&frame[2..HEADER_LEN + len]);
-    frame[HEADER_LEN + len..].copy_from_slice(&crc.to_le_bytes());
-    Some(total)
+    let payload = payload.get(..len)?;
+    let frame_type = msg.type_code();
+    let len_byte = u8::try_from(len).ok()?;
+    let (header, rest) = out.split_first_chunk_mut::<HEADER_LEN>()?;
+    let (body, rest) = rest.split_at_mut_checked(len)?;
+    let crc_slot = rest.first_chunk_mut::<CRC_LEN>()?;
+    *header = [SYNC0, SYNC1, frame_type, len_byte];
+    body.copy_from_slice(payload);
+    // The CRC covers type, length and payload (everything after the sync bytes).
+    let mut crc = CRC16.digest();
+    crc.update(&[frame_type, len_byte]);
+    crc.update(body);
+    *crc_slot = crc.finalize().to_le_bytes();
+    Some(HEADER_LEN + len + CRC_LEN)
 }

@@ -1,6 +1,14 @@
 //! Golden bytes of every frame type (the same arrays are in docs/northstar-protocol.md,
 //! computed there independently of this crate's CRC), round trips, and the parser's
 //! recovery and fault accounting under proptest.
+// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
 
 use heapless::Vec as HVec;
 use nav_types::{FrequencyId, SensitivityLevel};
@@ -157,8 +165,18 @@ fn each_fault_kind_is_classified() {
     let golden = responses()[2].1.to_vec(); // firmware
     let mut bad_crc = golden.clone();
     *bad_crc.last_mut().unwrap() ^= 0x40;
+    let n = golden.len();
+    let computed = u16::from_le_bytes([golden[n - 2], golden[n - 1]]);
+    let found = computed ^ 0x4000;
     let cases: Vec<(Vec<u8>, FrameFault)> = vec![
-        (bad_crc, FrameFault::BadCrc { frame_type: 0x83 }),
+        (
+            bad_crc,
+            FrameFault::BadCrc {
+                frame_type: 0x83,
+                found,
+                computed,
+            },
+        ),
         (vec![0xA5, 0x5A, 0x90, 49], FrameFault::Oversize { len: 49 }),
         (
             vec![0xA5, 0x5A, 0x42],
@@ -198,7 +216,10 @@ fn frame_hidden_inside_a_false_candidate_is_recovered() {
     bytes.extend(std::iter::repeat_n(0x11, 40));
     let (frames, faults, _) = parse_all::<Response>(&bytes);
     assert_eq!(frames, vec![Response::Firmware { revision: 205 }]);
-    assert_eq!(faults, vec![FrameFault::BadCrc { frame_type: 0x90 }]);
+    assert!(
+        matches!(faults.as_slice(), [FrameFault::BadCrc { frame_type: 0x90, found, computed }] if found != computed),
+        "{faults:?}"
+    );
 }
 
 fn beacon() -> impl Strategy<Value = RawBeacon> {
