@@ -35,32 +35,66 @@ impl Default for RateGroupConfig {
 }
 
 /// Why a rate configuration was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum RateConfigError {
     /// Base rate outside 1-1000 Hz.
-    BaseRateOutOfRange,
+    #[error("rates.base_rate_hz is {found} Hz, allowed 1 to 1000 Hz")]
+    BaseRateOutOfRange {
+        /// The rate configured.
+        found: u16,
+    },
     /// A divisor of zero.
-    ZeroDivisor,
+    #[error("rates.{field} is 0, allowed at least 1")]
+    ZeroDivisor {
+        /// `nav_divisor` or `housekeeping_divisor`.
+        field: &'static str,
+    },
     /// Housekeeping must not run faster than navigation.
-    HousekeepingFasterThanNavigation,
+    #[error(
+        "rates.housekeeping_divisor is {housekeeping}, allowed at least rates.nav_divisor ({navigation}): housekeeping must not run faster than navigation"
+    )]
+    HousekeepingFasterThanNavigation {
+        /// The housekeeping divisor.
+        housekeeping: u16,
+        /// The navigation divisor.
+        navigation: u16,
+    },
     /// The base period is not a whole number of microseconds.
-    PeriodNotWholeMicroseconds,
+    #[error(
+        "rates.base_rate_hz is {base_rate_hz} Hz, whose period is not a whole number of microseconds (allowed: a divisor of 1000000)"
+    )]
+    PeriodNotWholeMicroseconds {
+        /// The rate configured.
+        base_rate_hz: u16,
+    },
 }
 
 impl RateGroupConfig {
     /// Checks the configuration.
     pub fn validate(&self) -> Result<(), RateConfigError> {
         if !(1..=1000).contains(&self.base_rate_hz) {
-            return Err(RateConfigError::BaseRateOutOfRange);
+            return Err(RateConfigError::BaseRateOutOfRange {
+                found: self.base_rate_hz,
+            });
         }
-        if self.nav_divisor == 0 || self.housekeeping_divisor == 0 {
-            return Err(RateConfigError::ZeroDivisor);
+        for (field, divisor) in [
+            ("nav_divisor", self.nav_divisor),
+            ("housekeeping_divisor", self.housekeeping_divisor),
+        ] {
+            if divisor == 0 {
+                return Err(RateConfigError::ZeroDivisor { field });
+            }
         }
         if self.housekeeping_divisor < self.nav_divisor {
-            return Err(RateConfigError::HousekeepingFasterThanNavigation);
+            return Err(RateConfigError::HousekeepingFasterThanNavigation {
+                housekeeping: self.housekeeping_divisor,
+                navigation: self.nav_divisor,
+            });
         }
         if 1_000_000 % u32::from(self.base_rate_hz) != 0 {
-            return Err(RateConfigError::PeriodNotWholeMicroseconds);
+            return Err(RateConfigError::PeriodNotWholeMicroseconds {
+                base_rate_hz: self.base_rate_hz,
+            });
         }
         Ok(())
     }
@@ -214,40 +248,54 @@ mod tests {
                     base_rate_hz: 0,
                     ..base
                 },
-                RateConfigError::BaseRateOutOfRange,
+                RateConfigError::BaseRateOutOfRange { found: 0 },
             ),
             (
                 RateGroupConfig {
                     base_rate_hz: 1001,
                     ..base
                 },
-                RateConfigError::BaseRateOutOfRange,
+                RateConfigError::BaseRateOutOfRange { found: 1001 },
             ),
             (
                 RateGroupConfig {
                     nav_divisor: 0,
                     ..base
                 },
-                RateConfigError::ZeroDivisor,
+                RateConfigError::ZeroDivisor {
+                    field: "nav_divisor",
+                },
             ),
             (
                 RateGroupConfig {
                     housekeeping_divisor: 2,
                     ..base
                 },
-                RateConfigError::HousekeepingFasterThanNavigation,
+                RateConfigError::HousekeepingFasterThanNavigation {
+                    housekeeping: 2,
+                    navigation: 5,
+                },
             ),
             (
                 RateGroupConfig {
                     base_rate_hz: 3,
                     ..base
                 },
-                RateConfigError::PeriodNotWholeMicroseconds,
+                RateConfigError::PeriodNotWholeMicroseconds { base_rate_hz: 3 },
             ),
         ];
         for (cfg, err) in bad {
             assert_eq!(RateGroups::new(cfg).err(), Some(err), "{cfg:?}");
         }
+        extern crate std;
+        use std::string::ToString;
+        let words = RateConfigError::HousekeepingFasterThanNavigation {
+            housekeeping: 2,
+            navigation: 5,
+        };
+        assert!(words
+            .to_string()
+            .starts_with("rates.housekeeping_divisor is 2, allowed at least rates.nav_divisor (5)"));
     }
 
     #[test]
