@@ -293,9 +293,9 @@ mod tests {
             housekeeping: 2,
             navigation: 5,
         };
-        assert!(words
-            .to_string()
-            .starts_with("rates.housekeeping_divisor is 2, allowed at least rates.nav_divisor (5)"));
+        assert!(words.to_string().starts_with(
+            "rates.housekeeping_divisor is 2, allowed at least rates.nav_divisor (5)"
+        ));
     }
 
     #[test]

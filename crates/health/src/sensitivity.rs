@@ -24,14 +24,9 @@ use crate::model_link::{intensity_scale_factor, saturation_intensity_raw};
 use nav_types::{BeaconMeasurement, SensitivityLevel};
 use serde::{Deserialize, Serialize};
 
-/// Who chooses the level.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum SensitivityMode {
-    /// The manager chooses (hysteresis and dwell).
-    Auto,
-    /// Held at this level.
-    Fixed(SensitivityLevel),
-}
+/// Who chooses the level: automatic (this manager, with hysteresis and dwell) or held at a
+/// fixed level; the nav-types `Sensitivity` every crate shares.
+pub use nav_types::Sensitivity as SensitivityMode;
 
 /// Tuning of the sensitivity manager.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

@@ -167,6 +167,38 @@ impl SensitivityLevel {
     }
 }
 
+/// The sensitivity setting of Table XI: automatic, or one fixed level. One definition for
+/// the driver (what the sensor is told), the health monitor (who chooses the level) and the
+/// SIL.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Sensitivity {
+    /// The sensor picks the level to avoid saturation (Table XI default).
+    Auto,
+    /// A fixed attenuation level.
+    Fixed(SensitivityLevel),
+}
+
+impl Sensitivity {
+    /// Wire code: 0 = auto, 1-4 = level.
+    pub const fn code(self) -> u8 {
+        match self {
+            Self::Auto => 0,
+            Self::Fixed(l) => l.number(),
+        }
+    }
+
+    /// From the wire code.
+    pub const fn from_code(code: u8) -> Option<Self> {
+        match code {
+            0 => Some(Self::Auto),
+            n => match SensitivityLevel::from_number(n) {
+                Some(l) => Some(Self::Fixed(l)),
+                None => None,
+            },
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

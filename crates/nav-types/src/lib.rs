@@ -21,5 +21,5 @@ pub mod measurement;
 pub mod units;
 
 pub use attitude::{skew, Mrp, Quaternion};
-pub use ids::{FrequencyId, SensitivityLevel, SensorId, UnknownFrequency};
+pub use ids::{FrequencyId, Sensitivity, SensitivityLevel, SensorId, UnknownFrequency};
 pub use measurement::BeaconMeasurement;

@@ -23,7 +23,6 @@
 
 use heapless::Vec;
 use nav_types::{FrequencyId, SensitivityLevel};
-use serde::{Deserialize, Serialize};
 
 /// First sync byte.
 pub const SYNC0: u8 = 0xA5;
@@ -97,35 +96,7 @@ pub enum LengthCheck {
     BadLength,
 }
 
-/// The sensitivity setting of Table XI: automatic, or one fixed level.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Sensitivity {
-    /// The sensor picks the level to avoid saturation (Table XI default).
-    Auto,
-    /// A fixed attenuation level.
-    Fixed(SensitivityLevel),
-}
-
-impl Sensitivity {
-    /// Wire code: 0 = auto, 1-4 = level.
-    pub const fn code(self) -> u8 {
-        match self {
-            Self::Auto => 0,
-            Self::Fixed(l) => l.number(),
-        }
-    }
-
-    /// From the wire code.
-    pub const fn from_code(code: u8) -> Option<Self> {
-        match code {
-            0 => Some(Self::Auto),
-            n => match SensitivityLevel::from_number(n) {
-                Some(l) => Some(Self::Fixed(l)),
-                None => None,
-            },
-        }
-    }
-}
+pub use nav_types::Sensitivity;
 
 /// Why the sensor refused a command (nack reason byte).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
