@@ -39,14 +39,37 @@ pub struct MessageDef {
 }
 
 /// Errors encoding or decoding a payload.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum PayloadError {
     /// The output buffer is too small.
-    BufferTooSmall,
+    #[error("a {available}-byte buffer cannot hold the {needed}-byte payload")]
+    BufferTooSmall {
+        /// The message's fixed payload length, bytes.
+        needed: usize,
+        /// Bytes in the buffer.
+        available: usize,
+    },
     /// The payload length is not the message's fixed length.
-    BadLength,
+    #[error("payload of {found} bytes where the message's fixed layout has {expected}")]
+    BadLength {
+        /// The message's fixed payload length, bytes.
+        expected: usize,
+        /// The length found, bytes.
+        found: usize,
+    },
+    /// The payload has the right length but its bytes are not a value of the layout (a
+    /// boolean byte other than 0 or 1, for example).
+    #[error("the {len} payload bytes do not decode as the message's fixed layout")]
+    Malformed {
+        /// The payload length, bytes.
+        len: usize,
+    },
     /// No message has this APID or MAVLink id.
-    UnknownMessage,
+    #[error("no catalog message has APID {apid}")]
+    UnknownMessage {
+        /// The APID asked for.
+        apid: u16,
+    },
 }
 
 /// Common interface of every catalog message.
@@ -58,24 +81,33 @@ pub trait Message: Sized + Copy {
 }
 
 fn encode<T: Serialize>(msg: &T, len: usize, buf: &mut [u8]) -> Result<usize, PayloadError> {
-    let out = buf.get_mut(..len).ok_or(PayloadError::BufferTooSmall)?;
-    let n = postcard::to_slice(msg, out)
-        .map_err(|_| PayloadError::BufferTooSmall)?
-        .len();
+    let too_small = PayloadError::BufferTooSmall {
+        needed: len,
+        available: buf.len(),
+    };
+    let out = buf.get_mut(..len).ok_or(too_small)?;
+    // The fixed layouts encode to exactly `len` bytes, so postcard can only fail for room.
+    let n = postcard::to_slice(msg, out).map_err(|_| too_small)?.len();
     if n == len {
         Ok(n)
     } else {
-        Err(PayloadError::BadLength)
+        Err(PayloadError::BadLength {
+            expected: len,
+            found: n,
+        })
     }
 }
 
 fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8], len: usize) -> Result<T, PayloadError> {
     if bytes.len() != len {
-        return Err(PayloadError::BadLength);
+        return Err(PayloadError::BadLength {
+            expected: len,
+            found: bytes.len(),
+        });
     }
     match postcard::take_from_bytes::<T>(bytes) {
         Ok((v, [])) => Ok(v),
-        _ => Err(PayloadError::BadLength),
+        _ => Err(PayloadError::Malformed { len }),
     }
 }
 
@@ -177,7 +209,8 @@ macro_rules! catalog {
             /// The catalog entry of this message.
             pub fn def(&self) -> &'static MessageDef {
                 match self {
-                    $(TmMessage::$name(_) => &CATALOG[catalog_index::$name],)*
+                    // The same entry as CATALOG's (CATALOG is built from these constants).
+                    $(TmMessage::$name(_) => &<$name as Message>::DEF,)*
                 }
             }
 
@@ -192,7 +225,7 @@ macro_rules! catalog {
             pub fn decode_payload(apid: u16, bytes: &[u8]) -> Result<TmMessage, PayloadError> {
                 match apid {
                     $($apid => $name::decode_payload(bytes).map(TmMessage::$name),)*
-                    _ => Err(PayloadError::UnknownMessage),
+                    _ => Err(PayloadError::UnknownMessage { apid }),
                 }
             }
 
@@ -203,17 +236,7 @@ macro_rules! catalog {
                 }
             }
         }
-
-        #[allow(non_upper_case_globals)]
-        mod catalog_index {
-            catalog!(@index 0usize; $($name)*);
-        }
     };
-    (@index $n:expr; $head:ident $($rest:ident)*) => {
-        pub const $head: usize = $n;
-        catalog!(@index $n + 1usize; $($rest)*);
-    };
-    (@index $n:expr;) => {};
 }
 
 catalog! {
@@ -369,12 +392,12 @@ pub fn def_by_msg_id(msg_id: u32) -> Option<&'static MessageDef> {
 /// Longest payload in the catalog.
 pub const MAX_PAYLOAD_LEN: usize = {
     let mut m = 0;
-    let mut i = 0;
-    while i < CATALOG.len() {
-        if CATALOG[i].wire_len > m {
-            m = CATALOG[i].wire_len;
+    let mut rest = CATALOG;
+    while let [def, tail @ ..] = rest {
+        if def.wire_len > m {
+            m = def.wire_len;
         }
-        i += 1;
+        rest = tail;
     }
     m
 };

@@ -93,9 +93,9 @@ impl PrimaryHeader {
 
     /// Reads a header from the first six bytes, if there are six.
     pub fn parse(bytes: &[u8]) -> Option<Self> {
-        let h = bytes.get(..PRIMARY_HEADER_LEN)?;
-        let w0 = u16::from_be_bytes([h[0], h[1]]);
-        let w1 = u16::from_be_bytes([h[2], h[3]]);
+        let &[a, b, c, d, e, f] = bytes.first_chunk::<PRIMARY_HEADER_LEN>()?;
+        let w0 = u16::from_be_bytes([a, b]);
+        let w1 = u16::from_be_bytes([c, d]);
         Some(Self {
             version: (w0 >> 13) as u8,
             packet_type: if w0 & 0x1000 != 0 {
@@ -107,7 +107,7 @@ impl PrimaryHeader {
             apid: w0 & 0x7FF,
             seq_flags: (w1 >> 14) as u8,
             seq_count: w1 & SEQ_COUNT_MASK,
-            data_len: u16::from_be_bytes([h[4], h[5]]),
+            data_len: u16::from_be_bytes([e, f]),
         })
     }
 
@@ -131,10 +131,14 @@ impl Cuc {
     /// From microseconds on the app clock (seconds wrap at 2^32, about 136 years).
     pub fn from_us(us: u64) -> Self {
         let sub_us = us % 1_000_000;
+        // The low 32 bits of the seconds: the documented wrap at 2^32 s.
+        let [.., s3, s2, s1, s0] = (us / 1_000_000).to_be_bytes();
+        // Below 2^16 because sub_us < 10^6; truncating division: the fine count never
+        // rounds up into the next second.
+        let [.., f1, f0] = ((sub_us << 16) / 1_000_000).to_be_bytes();
         Self {
-            coarse_s: (us / 1_000_000) as u32,
-            // Truncating: the fine count never rounds up into the next second.
-            fine: ((sub_us << 16) / 1_000_000) as u16,
+            coarse_s: u32::from_be_bytes([s3, s2, s1, s0]),
+            fine: u16::from_be_bytes([f1, f0]),
         }
     }
 
@@ -165,50 +169,125 @@ impl Cuc {
 }
 
 /// Errors building a packet or frame.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum FrameError {
     /// The output buffer cannot hold the packet.
-    BufferTooSmall,
+    #[error("a {available}-byte buffer cannot hold the {needed}-byte packet")]
+    BufferTooSmall {
+        /// Bytes the packet needs.
+        needed: usize,
+        /// Bytes in the buffer.
+        available: usize,
+    },
     /// The payload could not be encoded.
-    Payload(PayloadError),
+    #[error("payload not encoded: {0}")]
+    Payload(#[source] PayloadError),
+    /// The packet is longer than its length field can announce.
+    #[error("a {len}-byte packet is longer than the {max} bytes its length field can announce")]
+    TooLong {
+        /// The packet's (or payload's) length, bytes.
+        len: usize,
+        /// The most the length field can announce, bytes.
+        max: usize,
+    },
+    /// The message code or APID is not in the catalog.
+    #[error("no catalog message or command has code {code}")]
+    UnknownMessage {
+        /// The APID or command code.
+        code: u16,
+    },
 }
 
 impl From<PayloadError> for FrameError {
     fn from(e: PayloadError) -> Self {
         match e {
-            PayloadError::BufferTooSmall => FrameError::BufferTooSmall,
+            PayloadError::BufferTooSmall { needed, available } => {
+                FrameError::BufferTooSmall { needed, available }
+            }
             other => FrameError::Payload(other),
         }
     }
 }
 
 /// Why a received packet was not accepted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum PacketError {
     /// Fewer bytes than the header announces or than any packet needs.
-    TooShort,
+    #[error("{available} bytes where the packet needs {needed}")]
+    TooShort {
+        /// Bytes needed (the header's, or the whole packet's once the header is read).
+        needed: usize,
+        /// Bytes there are.
+        available: usize,
+    },
     /// Version, type, flags or MAVLink incompat flags are not what this link sends.
-    BadHeader,
+    #[error("header {field} is {found:#x}, this link sends {expected:#x}")]
+    BadHeader {
+        /// The header field.
+        field: &'static str,
+        /// Its value.
+        found: u16,
+        /// The value this link sends.
+        expected: u16,
+    },
     /// The APID / message id is not in the catalog.
-    UnknownMessage,
+    #[error("no catalog message has {kind} {id}")]
+    UnknownMessage {
+        /// "APID" or "MAVLink id".
+        kind: &'static str,
+        /// The id.
+        id: u32,
+    },
     /// The length does not match the message's fixed length.
-    BadLength,
+    #[error("length {found} bytes where the message's fixed layout gives {expected}")]
+    BadLength {
+        /// The length the message's fixed layout gives (its largest, for MAVLink).
+        expected: usize,
+        /// The length announced or received.
+        found: usize,
+    },
     /// The CRC does not match.
-    BadCrc,
+    #[error("CRC in the packet {found:#06x}, bytes give {computed:#06x}")]
+    BadCrc {
+        /// The CRC the packet carries.
+        found: u16,
+        /// The CRC of its bytes.
+        computed: u16,
+    },
+    /// CRC and length are right but the payload is not a value of the message's layout.
+    #[error("payload does not decode: {0}")]
+    Payload(#[source] PayloadError),
 }
 
-/// Writes the CRC of `buf[..len - 2]` into the last two bytes of `buf[..len]`.
+/// Writes the CRC of `buf[..len - 2]` into the last two bytes of `buf[..len]` (nothing if
+/// `buf` is shorter than `len` or `len` than the CRC).
 pub(crate) fn seal(buf: &mut [u8], len: usize) {
-    let crc = CRC16.checksum(&buf[..len - CRC_LEN]);
-    buf[len - CRC_LEN..len].copy_from_slice(&crc.to_be_bytes());
+    let packet = buf.get_mut(..len).unwrap_or_default();
+    if let Some((body, crc)) = packet.split_last_chunk_mut::<CRC_LEN>() {
+        *crc = CRC16.checksum(body).to_be_bytes();
+    }
+}
+
+/// Checks the last two bytes of `packet` against the CRC of the rest.
+pub fn check_crc(packet: &[u8]) -> Result<(), PacketError> {
+    let (body, crc) = packet
+        .split_last_chunk::<CRC_LEN>()
+        .ok_or(PacketError::TooShort {
+            needed: CRC_LEN,
+            available: packet.len(),
+        })?;
+    let found = u16::from_be_bytes(*crc);
+    let computed = CRC16.checksum(body);
+    if found == computed {
+        Ok(())
+    } else {
+        Err(PacketError::BadCrc { found, computed })
+    }
 }
 
 /// Whether the last two bytes of `packet` are the CRC of the rest.
 pub fn crc_ok(packet: &[u8]) -> bool {
-    match packet.len().checked_sub(CRC_LEN) {
-        Some(n) => CRC16.checksum(&packet[..n]).to_be_bytes() == packet[n..],
-        None => false,
-    }
+    check_crc(packet).is_ok()
 }
 
 /// Frames telemetry as Space Packets, keeping a 14-bit sequence count per APID.
@@ -227,7 +306,7 @@ impl CcsdsFramer {
 
     /// The sequence count the next packet of `apid` will carry.
     pub fn next_seq(&self, apid: u16) -> Option<u16> {
-        catalog_index_of_apid(apid).map(|i| self.seq[i])
+        catalog_index_of_apid(apid).and_then(|i| self.seq.get(i).copied())
     }
 
     /// Writes `msg` as one TM packet stamped `time` into `buf`, returning its length.
@@ -240,26 +319,49 @@ impl CcsdsFramer {
     ) -> Result<usize, FrameError> {
         let def = msg.def();
         let len = TM_OVERHEAD + def.wire_len;
-        let out = buf.get_mut(..len).ok_or(FrameError::BufferTooSmall)?;
-        let idx = catalog_index_of_apid(def.apid)
-            .ok_or(FrameError::Payload(PayloadError::UnknownMessage))?;
+        let too_small = FrameError::BufferTooSmall {
+            needed: len,
+            available: buf.len(),
+        };
+        let out = buf.get_mut(..len).ok_or(too_small)?;
+        let unknown = FrameError::UnknownMessage { code: def.apid };
+        let seq = catalog_index_of_apid(def.apid)
+            .and_then(|idx| self.seq.get_mut(idx))
+            .ok_or(unknown)?;
         let header = PrimaryHeader {
             version: 0,
             packet_type: PacketType::Tm,
             secondary_header: true,
             apid: def.apid,
             seq_flags: SEQ_FLAGS_UNSEGMENTED,
-            seq_count: self.seq[idx],
-            data_len: (len - PRIMARY_HEADER_LEN - 1) as u16,
+            seq_count: *seq,
+            data_len: data_len_field(len)?,
         };
-        out[..PRIMARY_HEADER_LEN].copy_from_slice(&header.to_bytes());
-        out[PRIMARY_HEADER_LEN..PRIMARY_HEADER_LEN + 6].copy_from_slice(&time.to_bytes());
-        let start = PRIMARY_HEADER_LEN + TM_SECONDARY_HEADER_LEN;
-        msg.encode_payload(&mut out[start..len - CRC_LEN])?;
+        {
+            let (head, rest) = out
+                .split_first_chunk_mut::<PRIMARY_HEADER_LEN>()
+                .ok_or(too_small)?;
+            let (secondary, rest) = rest
+                .split_first_chunk_mut::<TM_SECONDARY_HEADER_LEN>()
+                .ok_or(too_small)?;
+            *head = header.to_bytes();
+            *secondary = time.to_bytes();
+            msg.encode_payload(rest.get_mut(..def.wire_len).ok_or(too_small)?)?;
+        }
         seal(out, len);
-        self.seq[idx] = (self.seq[idx] + 1) & SEQ_COUNT_MASK;
+        *seq = (*seq + 1) & SEQ_COUNT_MASK;
         Ok(len)
     }
+}
+
+/// The packet data length field for a packet of `len` bytes (bytes after the primary
+/// header, minus one). Every catalog packet fits its 16 bits; a longer one is refused.
+pub(crate) fn data_len_field(len: usize) -> Result<u16, FrameError> {
+    let data_len = len.saturating_sub(PRIMARY_HEADER_LEN + 1);
+    u16::try_from(data_len).map_err(|_| FrameError::TooLong {
+        len,
+        max: PRIMARY_HEADER_LEN + 1 + usize::from(u16::MAX),
+    })
 }
 
 /// A decoded TM packet.
@@ -275,36 +377,91 @@ pub struct TmPacket {
 
 /// Checks and decodes one whole TM packet (exactly the packet's bytes).
 pub fn parse_tm(packet: &[u8]) -> Result<TmPacket, PacketError> {
-    let header = PrimaryHeader::parse(packet).ok_or(PacketError::TooShort)?;
-    if header.version != 0
-        || header.packet_type != PacketType::Tm
-        || !header.secondary_header
-        || header.seq_flags != SEQ_FLAGS_UNSEGMENTED
-    {
-        return Err(PacketError::BadHeader);
-    }
-    let def = def_by_apid(header.apid).ok_or(PacketError::UnknownMessage)?;
-    let len = TM_OVERHEAD + def.wire_len;
-    if header.packet_len() != len || packet.len() != len {
-        return Err(if packet.len() < header.packet_len() {
-            PacketError::TooShort
-        } else {
-            PacketError::BadLength
+    let available = packet.len();
+    let header = PrimaryHeader::parse(packet).ok_or(PacketError::TooShort {
+        needed: PRIMARY_HEADER_LEN,
+        available,
+    })?;
+    if let Some((field, found, expected)) = header_mismatch(&header, PacketType::Tm) {
+        return Err(PacketError::BadHeader {
+            field,
+            found,
+            expected,
         });
     }
-    if !crc_ok(packet) {
-        return Err(PacketError::BadCrc);
+    let def = def_by_apid(header.apid).ok_or(PacketError::UnknownMessage {
+        kind: "APID",
+        id: u32::from(header.apid),
+    })?;
+    let len = TM_OVERHEAD + def.wire_len;
+    let announced = header.packet_len();
+    if announced != len || available != len {
+        return Err(if available < announced {
+            PacketError::TooShort {
+                needed: announced,
+                available,
+            }
+        } else {
+            PacketError::BadLength {
+                expected: len,
+                found: if announced != len {
+                    announced
+                } else {
+                    available
+                },
+            }
+        });
     }
-    let mut t = [0u8; 6];
-    t.copy_from_slice(&packet[PRIMARY_HEADER_LEN..PRIMARY_HEADER_LEN + 6]);
-    let start = PRIMARY_HEADER_LEN + TM_SECONDARY_HEADER_LEN;
-    let message = TmMessage::decode_payload(header.apid, &packet[start..len - CRC_LEN])
-        .map_err(|_| PacketError::BadLength)?;
+    check_crc(packet)?;
+    let too_short = PacketError::TooShort {
+        needed: len,
+        available,
+    };
+    let (_, rest) = packet
+        .split_first_chunk::<PRIMARY_HEADER_LEN>()
+        .ok_or(too_short)?;
+    let (t, rest) = rest
+        .split_first_chunk::<TM_SECONDARY_HEADER_LEN>()
+        .ok_or(too_short)?;
+    let payload = rest.get(..def.wire_len).ok_or(too_short)?;
+    let message = TmMessage::decode_payload(header.apid, payload).map_err(PacketError::Payload)?;
     Ok(TmPacket {
         header,
-        time: Cuc::from_bytes(t),
+        time: Cuc::from_bytes(*t),
         message,
     })
+}
+
+/// The first primary-header field that is not what this link sends for a packet of
+/// `packet_type` (version 0, that type, secondary header, unsegmented): its name, the value
+/// found and the value expected.
+pub(crate) fn header_mismatch(
+    h: &PrimaryHeader,
+    packet_type: PacketType,
+) -> Option<(&'static str, u16, u16)> {
+    let type_bit = |t: PacketType| match t {
+        PacketType::Tm => 0,
+        PacketType::Tc => 1,
+    };
+    if h.version != 0 {
+        Some(("version", h.version.into(), 0))
+    } else if h.packet_type != packet_type {
+        Some((
+            "packet type",
+            type_bit(h.packet_type),
+            type_bit(packet_type),
+        ))
+    } else if !h.secondary_header {
+        Some(("secondary header flag", 0, 1))
+    } else if h.seq_flags != SEQ_FLAGS_UNSEGMENTED {
+        Some((
+            "sequence flags",
+            h.seq_flags.into(),
+            SEQ_FLAGS_UNSEGMENTED.into(),
+        ))
+    } else {
+        None
+    }
 }
 
 #[cfg(test)]

@@ -71,29 +71,47 @@ impl MavlinkFramer {
     pub fn frame(&mut self, msg: &TmMessage, buf: &mut [u8]) -> Result<usize, FrameError> {
         let def = msg.def();
         let full = HEADER_LEN + def.wire_len + CHECKSUM_LEN;
-        let out = buf.get_mut(..full).ok_or(FrameError::BufferTooSmall)?;
-        msg.encode_payload(&mut out[HEADER_LEN..HEADER_LEN + def.wire_len])?;
-        let payload = &out[HEADER_LEN..HEADER_LEN + def.wire_len];
+        let too_small = FrameError::BufferTooSmall {
+            needed: full,
+            available: buf.len(),
+        };
+        let out = buf.get_mut(..full).ok_or(too_small)?;
+        let (header, rest) = out.split_first_chunk_mut::<HEADER_LEN>().ok_or(too_small)?;
+        let (payload, rest) = rest.split_at_mut_checked(def.wire_len).ok_or(too_small)?;
+        msg.encode_payload(payload)?;
         // MAVLink v2 truncates trailing zeros but always sends at least one byte.
         let plen = payload.iter().rposition(|&b| b != 0).map_or(1, |i| i + 1);
-        let id = def.msg_id.to_le_bytes();
-        out[..HEADER_LEN].copy_from_slice(&[
+        let plen_byte = u8::try_from(plen).map_err(|_| FrameError::TooLong {
+            len: plen,
+            max: usize::from(u8::MAX),
+        })?;
+        let [id0, id1, id2, _] = def.msg_id.to_le_bytes();
+        *header = [
             STX_V2,
-            plen as u8,
+            plen_byte,
             0,
             0,
             self.seq,
             self.system_id,
             self.component_id,
-            id[0],
-            id[1],
-            id[2],
-        ]);
-        let end = HEADER_LEN + plen;
-        let crc = frame_checksum(&out[1..end], def.crc_extra);
-        out[end..end + CHECKSUM_LEN].copy_from_slice(&crc.to_le_bytes());
+            id0,
+            id1,
+            id2,
+        ];
+        // The checksum covers the header after the magic byte and the sent payload; it
+        // goes right after the sent payload, over the truncated zeros.
+        let [_, header_after_magic @ ..] = &*header;
+        let (sent, zeros) = payload.split_at_mut_checked(plen).ok_or(too_small)?;
+        let mut d = CRC_MCRF4XX.digest();
+        d.update(header_after_magic);
+        d.update(sent);
+        d.update(&[def.crc_extra]);
+        let crc = d.finalize().to_le_bytes();
+        for (dst, src) in zeros.iter_mut().chain(rest.iter_mut()).zip(crc) {
+            *dst = src;
+        }
         self.seq = self.seq.wrapping_add(1);
-        Ok(end + CHECKSUM_LEN)
+        Ok(HEADER_LEN + plen + CHECKSUM_LEN)
     }
 }
 
@@ -115,17 +133,56 @@ pub struct MavFrame {
 /// The catalog entry and total length of the frame at the start of `bytes`, from its header
 /// alone; `Err(TooShort)` when fewer than ten bytes are there.
 pub fn frame_layout(bytes: &[u8]) -> Result<(&'static MessageDef, usize), PacketError> {
-    let h = bytes.get(..HEADER_LEN).ok_or(PacketError::TooShort)?;
-    if h[0] != STX_V2 || h[2] != 0 {
-        return Err(PacketError::BadHeader);
+    let &[magic, plen, incompat, _, _, _, _, id0, id1, id2] = bytes
+        .first_chunk::<HEADER_LEN>()
+        .ok_or(PacketError::TooShort {
+            needed: HEADER_LEN,
+            available: bytes.len(),
+        })?;
+    if magic != STX_V2 {
+        return Err(PacketError::BadHeader {
+            field: "magic",
+            found: magic.into(),
+            expected: STX_V2.into(),
+        });
     }
-    let def = def_by_msg_id(u32::from_le_bytes([h[7], h[8], h[9], 0]))
-        .ok_or(PacketError::UnknownMessage)?;
-    let plen = h[1] as usize;
+    if incompat != 0 {
+        return Err(PacketError::BadHeader {
+            field: "incompat flags",
+            found: incompat.into(),
+            expected: 0,
+        });
+    }
+    let id = u32::from_le_bytes([id0, id1, id2, 0]);
+    let def = def_by_msg_id(id).ok_or(PacketError::UnknownMessage {
+        kind: "MAVLink id",
+        id,
+    })?;
+    let plen = usize::from(plen);
     if plen == 0 || plen > def.wire_len {
-        return Err(PacketError::BadLength);
+        return Err(PacketError::BadLength {
+            expected: def.wire_len,
+            found: plen,
+        });
     }
     Ok((def, HEADER_LEN + plen + CHECKSUM_LEN))
+}
+
+/// Checks the checksum at the end of the whole frame `frame` of message `def`.
+pub(crate) fn check_checksum(frame: &[u8], def: &MessageDef) -> Result<(), PacketError> {
+    let too_short = PacketError::TooShort {
+        needed: HEADER_LEN + CHECKSUM_LEN,
+        available: frame.len(),
+    };
+    let (signed, crc) = frame.split_last_chunk::<CHECKSUM_LEN>().ok_or(too_short)?;
+    let (_, after_magic) = signed.split_first().ok_or(too_short)?;
+    let found = u16::from_le_bytes(*crc);
+    let computed = frame_checksum(after_magic, def.crc_extra);
+    if found == computed {
+        Ok(())
+    } else {
+        Err(PacketError::BadCrc { found, computed })
+    }
 }
 
 /// Checks and decodes one whole frame (exactly the frame's bytes).
@@ -133,27 +190,37 @@ pub fn parse_frame(frame: &[u8]) -> Result<MavFrame, PacketError> {
     let (def, len) = frame_layout(frame)?;
     if frame.len() != len {
         return Err(if frame.len() < len {
-            PacketError::TooShort
+            PacketError::TooShort {
+                needed: len,
+                available: frame.len(),
+            }
         } else {
-            PacketError::BadLength
+            PacketError::BadLength {
+                expected: len,
+                found: frame.len(),
+            }
         });
     }
-    let end = len - CHECKSUM_LEN;
-    let crc = frame_checksum(&frame[1..end], def.crc_extra);
-    if crc.to_le_bytes() != frame[end..] {
-        return Err(PacketError::BadCrc);
-    }
+    check_checksum(frame, def)?;
+    let too_short = PacketError::TooShort {
+        needed: len,
+        available: frame.len(),
+    };
+    let (&[_, plen, _, _, seq, system_id, component_id, ..], rest) =
+        frame.split_first_chunk::<HEADER_LEN>().ok_or(too_short)?;
     // Restore the truncated zeros before decoding the fixed layout.
     let mut payload = [0u8; MAX_PAYLOAD_LEN];
-    let plen = end - HEADER_LEN;
-    payload[..plen].copy_from_slice(&frame[HEADER_LEN..end]);
-    let message = TmMessage::decode_payload(def.apid, &payload[..def.wire_len])
-        .map_err(|_| PacketError::BadLength)?;
+    let sent = rest.get(..usize::from(plen)).ok_or(too_short)?;
+    for (dst, src) in payload.iter_mut().zip(sent) {
+        *dst = *src;
+    }
+    let layout = payload.get(..def.wire_len).ok_or(too_short)?;
+    let message = TmMessage::decode_payload(def.apid, layout).map_err(PacketError::Payload)?;
     Ok(MavFrame {
-        seq: frame[4],
-        system_id: frame[5],
-        component_id: frame[6],
-        payload_len: plen as u8,
+        seq,
+        system_id,
+        component_id,
+        payload_len: plen,
         message,
     })
 }

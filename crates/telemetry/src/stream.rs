@@ -11,7 +11,7 @@ use crate::catalog::def_by_apid;
 use crate::ccsds::{
     self, PacketType, PrimaryHeader, PRIMARY_HEADER_LEN, SEQ_FLAGS_UNSEGMENTED, TM_OVERHEAD,
 };
-use crate::mavlink::{self, CHECKSUM_LEN, HEADER_LEN, STX_V2};
+use crate::mavlink::{self, STX_V2};
 use crate::tc::{command_def, TC_OVERHEAD};
 
 /// Which framing the stream carries.
@@ -82,19 +82,14 @@ fn ccsds_candidate(b: &[u8], tc_apid: Option<u16>) -> Candidate {
 
 fn mavlink_candidate(b: &[u8]) -> Candidate {
     match mavlink::frame_layout(b) {
-        Err(ccsds::PacketError::TooShort) => Candidate::Partial,
+        Err(ccsds::PacketError::TooShort { .. }) => Candidate::Partial,
         Err(_) => Candidate::Invalid,
         Ok((def, len)) => match b.get(..len) {
             None => Candidate::Partial,
-            Some(f) => {
-                let end = len - CHECKSUM_LEN;
-                let crc = mavlink::frame_checksum(&f[1..end], def.crc_extra);
-                if crc.to_le_bytes() == f[end..] && end >= HEADER_LEN {
-                    Candidate::Valid(len)
-                } else {
-                    Candidate::BadCrc
-                }
-            }
+            Some(f) => match mavlink::check_checksum(f, def) {
+                Ok(()) => Candidate::Valid(len),
+                Err(_) => Candidate::BadCrc,
+            },
         },
     }
 }
@@ -108,12 +103,17 @@ pub fn scan(framing: Framing, buf: &[u8], tc_apid: Option<u16>, at_eof: bool) ->
     while i < buf.len() {
         if framing == Framing::Mavlink {
             // Jump straight to the next magic byte.
-            match buf[i..].iter().position(|&x| x == STX_V2) {
+            match buf
+                .get(i..)
+                .and_then(|rest| rest.iter().position(|&x| x == STX_V2))
+            {
                 Some(p) => i += p,
                 None => break,
             }
         }
-        let rest = &buf[i..];
+        let Some(rest) = buf.get(i..) else {
+            break;
+        };
         let c = match framing {
             Framing::Ccsds => ccsds_candidate(rest, tc_apid),
             Framing::Mavlink => mavlink_candidate(rest),

@@ -14,7 +14,8 @@
 
 use crate::catalog::{def_by_apid, CommandAck, CAL_CHUNK_LEN, MAX_BEACONS, MAX_SENSORS};
 use crate::ccsds::{
-    self, FrameError, PacketType, PrimaryHeader, CRC_LEN, PRIMARY_HEADER_LEN, SEQ_FLAGS_UNSEGMENTED,
+    self, FrameError, PacketError, PacketType, PrimaryHeader, CRC_LEN, PRIMARY_HEADER_LEN,
+    SEQ_FLAGS_UNSEGMENTED,
 };
 use crate::codes::Mode;
 use crate::wire::{self, Field, FixedWire};
@@ -31,20 +32,54 @@ pub const TC_OVERHEAD: usize = PRIMARY_HEADER_LEN + TC_SECONDARY_HEADER_LEN + CR
 pub const UNUSED_SLOT: u8 = 0xFF;
 
 /// Why a telecommand was rejected.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum TcError {
     /// Shorter than a TC can be, or not the length its header or command code implies.
-    BadLength,
+    #[error("telecommand of {found} bytes where {expected} are expected")]
+    BadLength {
+        /// The length expected, bytes (the header's, the command's, or the least a TC has).
+        expected: usize,
+        /// The length found, bytes.
+        found: usize,
+    },
     /// The CRC does not match.
-    BadCrc,
+    #[error("telecommand CRC {found:#06x}, bytes give {computed:#06x}")]
+    BadCrc {
+        /// The CRC the packet carries.
+        found: u16,
+        /// The CRC of its bytes.
+        computed: u16,
+    },
     /// Not a version-0, TC-type, unsegmented packet with a secondary header and a zero reserved byte.
-    BadHeader,
+    #[error("telecommand header {field} is {found:#x}, expected {expected:#x}")]
+    BadHeader {
+        /// The header field.
+        field: &'static str,
+        /// Its value.
+        found: u16,
+        /// The value a telecommand carries.
+        expected: u16,
+    },
     /// Addressed to another APID.
-    WrongApid,
+    #[error("telecommand addressed to APID {found:#05x}, this app listens on {expected:#05x}")]
+    WrongApid {
+        /// The packet's APID.
+        found: u16,
+        /// The app's APID.
+        expected: u16,
+    },
     /// The command code is not known.
-    UnknownCode,
+    #[error("telecommand code {code:#04x} is not in the command catalog")]
+    UnknownCode {
+        /// The code.
+        code: u8,
+    },
     /// An argument is out of range.
-    BadArgument,
+    #[error("an argument of {command} is out of range (see the command catalog)")]
+    BadArgument {
+        /// The command's name.
+        command: &'static str,
+    },
 }
 
 macro_rules! commands {
@@ -149,7 +184,15 @@ macro_rules! commands {
 
             fn encode_args(&self, out: &mut [u8]) -> Result<usize, FrameError> {
                 let n = match self {
-                    $(Telecommand::$name(c) => postcard::to_slice(c, out).map_err(|_| FrameError::BufferTooSmall)?.len(),)*
+                    $(Telecommand::$name(c) => {
+                        let available = out.len();
+                        postcard::to_slice(c, out)
+                            .map_err(|_| FrameError::BufferTooSmall {
+                                needed: $name::WIRE_LEN,
+                                available,
+                            })?
+                            .len()
+                    })*
                 };
                 Ok(n)
             }
@@ -159,14 +202,18 @@ macro_rules! commands {
             pub fn from_args(code: u8, args: &[u8]) -> Result<Telecommand, TcError> {
                 match code {
                     $($code => {
+                        let bad_length = TcError::BadLength {
+                            expected: $name::WIRE_LEN,
+                            found: args.len(),
+                        };
                         if args.len() != $name::WIRE_LEN {
-                            return Err(TcError::BadLength);
+                            return Err(bad_length);
                         }
                         postcard::from_bytes::<$name>(args)
                             .map(Telecommand::$name)
-                            .map_err(|_| TcError::BadLength)
+                            .map_err(|_| bad_length)
                     })*
-                    _ => Err(TcError::UnknownCode),
+                    _ => Err(TcError::UnknownCode { code }),
                 }
             }
         }
@@ -233,12 +280,12 @@ commands! {
 /// Largest argument block of any command.
 pub const MAX_TC_ARGS_LEN: usize = {
     let mut m = 0;
-    let mut i = 0;
-    while i < COMMANDS.len() {
-        if COMMANDS[i].wire_len > m {
-            m = COMMANDS[i].wire_len;
+    let mut rest = COMMANDS;
+    while let [def, tail @ ..] = rest {
+        if def.wire_len > m {
+            m = def.wire_len;
         }
-        i += 1;
+        rest = tail;
     }
     m
 };
@@ -255,17 +302,21 @@ impl Telecommand {
     /// [`MAX_SENSORS`]; the app checks against the sensors it actually has.
     pub fn validate(&self) -> Result<(), TcError> {
         let ok = match self {
-            Telecommand::SetSensitivity(c) => (c.sensor as usize) < MAX_SENSORS && c.level <= 4,
+            Telecommand::SetSensitivity(c) => usize::from(c.sensor) < MAX_SENSORS && c.level <= 4,
             Telecommand::SetBeaconSchedule(c) => beacon_schedule_ok(c),
             Telecommand::SetTelemetryRate(c) => def_by_apid(c.apid).is_some(),
             Telecommand::SetMode(c) => Mode::from_code(c.mode).is_some(),
             Telecommand::CalUploadBegin(c) => {
                 c.table_len > 0
-                    && u32::from(c.chunk_count) == c.table_len.div_ceil(CAL_CHUNK_LEN as u32)
+                    && u64::from(c.chunk_count)
+                        == u64::from(c.table_len).div_ceil(crate::calibration::CAL_CHUNK_LEN_U64)
             }
             Telecommand::CalUploadChunk(c) => {
-                let n = c.chunk_len as usize;
-                (1..=CAL_CHUNK_LEN).contains(&n) && c.data[n..].iter().all(|&b| b == 0)
+                let n = usize::from(c.chunk_len);
+                (1..=CAL_CHUNK_LEN).contains(&n)
+                    && c.data
+                        .get(n..)
+                        .is_some_and(|tail| tail.iter().all(|&b| b == 0))
             }
             Telecommand::Noop(_)
             | Telecommand::ResetFilter(_)
@@ -276,13 +327,15 @@ impl Telecommand {
         if ok {
             Ok(())
         } else {
-            Err(TcError::BadArgument)
+            Err(TcError::BadArgument {
+                command: self.name(),
+            })
         }
     }
 }
 
 fn beacon_schedule_ok(c: &SetBeaconSchedule) -> bool {
-    let n = c.count as usize;
+    let n = usize::from(c.count);
     if !(2..=MAX_BEACONS).contains(&n) {
         return false;
     }
@@ -291,9 +344,14 @@ fn beacon_schedule_ok(c: &SetBeaconSchedule) -> bool {
         1 => c.slot_us == 0,
         _ => false,
     };
-    let (used, unused) = c.frequency_id.split_at(n);
+    let Some((used, unused)) = c.frequency_id.split_at_checked(n) else {
+        return false;
+    };
     let valid = used.iter().all(|&f| FrequencyId::new(f).is_some());
-    let distinct = used.iter().enumerate().all(|(i, f)| !used[..i].contains(f));
+    let distinct = used
+        .iter()
+        .enumerate()
+        .all(|(i, f)| !used.iter().take(i).any(|g| g == f));
     timing_ok && valid && distinct && unused.iter().all(|&f| f == UNUSED_SLOT)
 }
 
@@ -304,9 +362,15 @@ pub fn encode_tc(
     seq_count: u16,
     buf: &mut [u8],
 ) -> Result<usize, FrameError> {
-    let def = command_def(cmd.code()).ok_or(FrameError::BufferTooSmall)?;
+    let def = command_def(cmd.code()).ok_or(FrameError::UnknownMessage {
+        code: cmd.code().into(),
+    })?;
     let len = TC_OVERHEAD + def.wire_len;
-    let out = buf.get_mut(..len).ok_or(FrameError::BufferTooSmall)?;
+    let too_small = FrameError::BufferTooSmall {
+        needed: len,
+        available: buf.len(),
+    };
+    let out = buf.get_mut(..len).ok_or(too_small)?;
     let header = PrimaryHeader {
         version: 0,
         packet_type: PacketType::Tc,
@@ -314,39 +378,72 @@ pub fn encode_tc(
         apid,
         seq_flags: SEQ_FLAGS_UNSEGMENTED,
         seq_count,
-        data_len: (len - PRIMARY_HEADER_LEN - 1) as u16,
+        data_len: ccsds::data_len_field(len)?,
     };
-    out[..PRIMARY_HEADER_LEN].copy_from_slice(&header.to_bytes());
-    out[PRIMARY_HEADER_LEN] = cmd.code();
-    out[PRIMARY_HEADER_LEN + 1] = 0;
-    let start = PRIMARY_HEADER_LEN + TC_SECONDARY_HEADER_LEN;
-    cmd.encode_args(&mut out[start..len - CRC_LEN])?;
+    {
+        let (head, rest) = out
+            .split_first_chunk_mut::<PRIMARY_HEADER_LEN>()
+            .ok_or(too_small)?;
+        let (secondary, rest) = rest
+            .split_first_chunk_mut::<TC_SECONDARY_HEADER_LEN>()
+            .ok_or(too_small)?;
+        *head = header.to_bytes();
+        *secondary = [cmd.code(), 0];
+        cmd.encode_args(rest.get_mut(..def.wire_len).ok_or(too_small)?)?;
+    }
     ccsds::seal(out, len);
     Ok(len)
 }
 
 /// Checks and decodes one whole TC packet addressed to `expected_apid`.
 pub fn decode_tc(bytes: &[u8], expected_apid: u16) -> Result<Telecommand, TcError> {
-    let header = PrimaryHeader::parse(bytes).ok_or(TcError::BadLength)?;
-    if bytes.len() < TC_OVERHEAD || header.packet_len() != bytes.len() {
-        return Err(TcError::BadLength);
+    let short = TcError::BadLength {
+        expected: TC_OVERHEAD,
+        found: bytes.len(),
+    };
+    let header = PrimaryHeader::parse(bytes).ok_or(short)?;
+    if bytes.len() < TC_OVERHEAD {
+        return Err(short);
     }
-    if !ccsds::crc_ok(bytes) {
-        return Err(TcError::BadCrc);
+    if header.packet_len() != bytes.len() {
+        return Err(TcError::BadLength {
+            expected: header.packet_len(),
+            found: bytes.len(),
+        });
     }
-    if header.version != 0
-        || header.packet_type != PacketType::Tc
-        || !header.secondary_header
-        || header.seq_flags != SEQ_FLAGS_UNSEGMENTED
-        || bytes[PRIMARY_HEADER_LEN + 1] != 0
-    {
-        return Err(TcError::BadHeader);
+    match ccsds::check_crc(bytes) {
+        Ok(()) => {}
+        Err(PacketError::BadCrc { found, computed }) => {
+            return Err(TcError::BadCrc { found, computed })
+        }
+        Err(_) => return Err(short),
+    }
+    let (_, rest) = bytes
+        .split_first_chunk::<PRIMARY_HEADER_LEN>()
+        .ok_or(short)?;
+    let (&[code, reserved], rest) = rest
+        .split_first_chunk::<TC_SECONDARY_HEADER_LEN>()
+        .ok_or(short)?;
+    let mismatch = ccsds::header_mismatch(&header, PacketType::Tc).or((reserved != 0).then_some((
+        "reserved byte",
+        reserved.into(),
+        0,
+    )));
+    if let Some((field, found, expected)) = mismatch {
+        return Err(TcError::BadHeader {
+            field,
+            found,
+            expected,
+        });
     }
     if header.apid != expected_apid {
-        return Err(TcError::WrongApid);
+        return Err(TcError::WrongApid {
+            found: header.apid,
+            expected: expected_apid,
+        });
     }
-    let args = &bytes[PRIMARY_HEADER_LEN + TC_SECONDARY_HEADER_LEN..bytes.len() - CRC_LEN];
-    let cmd = Telecommand::from_args(bytes[PRIMARY_HEADER_LEN], args)?;
+    let (args, _crc) = rest.split_last_chunk::<CRC_LEN>().ok_or(short)?;
+    let cmd = Telecommand::from_args(code, args)?;
     cmd.validate()?;
     Ok(cmd)
 }
@@ -423,12 +520,12 @@ impl NackReason {
 impl From<TcError> for NackReason {
     fn from(e: TcError) -> Self {
         match e {
-            TcError::BadLength => NackReason::BadLength,
-            TcError::BadCrc => NackReason::BadCrc,
-            TcError::BadHeader => NackReason::BadHeader,
-            TcError::WrongApid => NackReason::WrongApid,
-            TcError::UnknownCode => NackReason::UnknownCode,
-            TcError::BadArgument => NackReason::BadArgument,
+            TcError::BadLength { .. } => NackReason::BadLength,
+            TcError::BadCrc { .. } => NackReason::BadCrc,
+            TcError::BadHeader { .. } => NackReason::BadHeader,
+            TcError::WrongApid { .. } => NackReason::WrongApid,
+            TcError::UnknownCode { .. } => NackReason::UnknownCode,
+            TcError::BadArgument { .. } => NackReason::BadArgument,
         }
     }
 }
@@ -556,17 +653,36 @@ mod tests {
         let ok = &b[..n];
         assert_eq!(
             decode_tc(&ok[..n - 1], DEFAULT_TC_APID),
-            Err(TcError::BadLength)
+            Err(TcError::BadLength {
+                expected: n,
+                found: n - 1
+            })
         );
         assert_eq!(
             decode_tc(&ok[..3], DEFAULT_TC_APID),
-            Err(TcError::BadLength)
+            Err(TcError::BadLength {
+                expected: TC_OVERHEAD,
+                found: 3
+            })
         );
         let mut bad = [0u8; 16];
         bad[..n].copy_from_slice(ok);
         bad[8] ^= 0x01;
-        assert_eq!(decode_tc(&bad[..n], DEFAULT_TC_APID), Err(TcError::BadCrc));
-        assert_eq!(decode_tc(ok, 0x081), Err(TcError::WrongApid));
+        let stored = u16::from_be_bytes([ok[n - 2], ok[n - 1]]);
+        assert_eq!(
+            decode_tc(&bad[..n], DEFAULT_TC_APID),
+            Err(TcError::BadCrc {
+                found: stored,
+                computed: ccsds::CRC16.checksum(&bad[..n - 2])
+            })
+        );
+        assert_eq!(
+            decode_tc(ok, 0x081),
+            Err(TcError::WrongApid {
+                found: 0x080,
+                expected: 0x081
+            })
+        );
         // Unknown code, bad argument, wrong type: re-sealed so only that one thing is wrong.
         let reseal = |f: &dyn Fn(&mut [u8])| {
             let mut p = [0u8; 16];
@@ -575,19 +691,45 @@ mod tests {
             ccsds::seal(&mut p, n);
             decode_tc(&p[..n], DEFAULT_TC_APID)
         };
-        assert_eq!(reseal(&|p| p[6] = 0x7F), Err(TcError::UnknownCode));
-        assert_eq!(reseal(&|p| p[8] = 9), Err(TcError::BadArgument));
-        assert_eq!(reseal(&|p| p[0] &= !0x10), Err(TcError::BadHeader));
-        assert_eq!(reseal(&|p| p[7] = 1), Err(TcError::BadHeader));
+        assert_eq!(
+            reseal(&|p| p[6] = 0x7F),
+            Err(TcError::UnknownCode { code: 0x7F })
+        );
+        assert_eq!(
+            reseal(&|p| p[8] = 9),
+            Err(TcError::BadArgument { command: "SetMode" })
+        );
+        assert_eq!(
+            reseal(&|p| p[0] &= !0x10),
+            Err(TcError::BadHeader {
+                field: "packet type",
+                found: 0,
+                expected: 1
+            })
+        );
+        assert_eq!(
+            reseal(&|p| p[7] = 1),
+            Err(TcError::BadHeader {
+                field: "reserved byte",
+                found: 1,
+                expected: 0
+            })
+        );
         // A known code with the wrong argument length.
-        assert_eq!(reseal(&|p| p[6] = Noop::CODE), Err(TcError::BadLength));
+        assert_eq!(
+            reseal(&|p| p[6] = Noop::CODE),
+            Err(TcError::BadLength {
+                expected: 0,
+                found: 1
+            })
+        );
     }
 
     #[test]
     fn argument_validation() {
-        let bad = |c: Telecommand| c.validate() == Err(TcError::BadArgument);
+        let bad = |c: Telecommand| c.validate() == Err(TcError::BadArgument { command: c.name() });
         assert!(bad(SetSensitivity {
-            sensor: MAX_SENSORS as u8,
+            sensor: u8::try_from(MAX_SENSORS).unwrap(),
             level: 1
         }
         .into()));
@@ -660,7 +802,7 @@ mod tests {
         let ack = CommandAck::for_decode(5, &b[..n], &r);
         assert_eq!((ack.status, ack.reason), (0, 0));
         for (i, r) in NackReason::ALL.iter().enumerate() {
-            assert_eq!(NackReason::from_code(i as u8), Some(*r));
+            assert_eq!(NackReason::from_code(u8::try_from(i).unwrap()), Some(*r));
         }
         assert_eq!(NackReason::from_code(13), None);
     }

@@ -100,10 +100,10 @@ impl Field {
 /// Sum of the field sizes: the fixed payload length.
 pub const fn wire_len(fields: &[Field]) -> usize {
     let mut n = 0;
-    let mut i = 0;
-    while i < fields.len() {
-        n += fields[i].size();
-        i += 1;
+    let mut rest = fields;
+    while let [f, tail @ ..] = rest {
+        n += f.size();
+        rest = tail;
     }
     n
 }
@@ -111,12 +111,14 @@ pub const fn wire_len(fields: &[Field]) -> usize {
 /// Whether the fields are declared largest element type first (non-increasing), which makes
 /// the declared order the MAVLink wire order (MAVLink sorts fields by element size, stably).
 pub const fn largest_first(fields: &[Field]) -> bool {
-    let mut i = 1;
-    while i < fields.len() {
-        if fields[i].ty.size() > fields[i - 1].ty.size() {
-            return false;
+    let mut rest = fields;
+    while let [a, tail @ ..] = rest {
+        if let [b, ..] = tail {
+            if b.ty.size() > a.ty.size() {
+                return false;
+            }
         }
-        i += 1;
+        rest = tail;
     }
     true
 }
@@ -130,20 +132,23 @@ pub const fn crc_extra(name: &str, fields: &[Field]) -> u8 {
     let mut d = crc.digest();
     d.update(name.as_bytes());
     d.update(b" ");
-    let mut i = 0;
-    while i < fields.len() {
-        let f = &fields[i];
+    let mut rest = fields;
+    while let [f, tail @ ..] = rest {
         d.update(f.ty.mavlink_name().as_bytes());
         d.update(b" ");
         d.update(f.name.as_bytes());
         d.update(b" ");
         if f.is_array {
-            d.update(&[f.count as u8]);
+            // The array length as one byte: the low byte, which is the length itself
+            // because the catalog asserts every payload (so every array) below 256 bytes.
+            let [count, ..] = f.count.to_le_bytes();
+            d.update(&[count]);
         }
-        i += 1;
+        rest = tail;
     }
-    let c = d.finalize();
-    ((c & 0xFF) ^ (c >> 8)) as u8
+    // (crc & 0xFF) ^ (crc >> 8): the two bytes folded.
+    let [lo, hi] = d.finalize().to_le_bytes();
+    lo ^ hi
 }
 
 /// A type with a fixed little-endian wire layout. Implemented for the ten primitive types and
@@ -298,16 +303,20 @@ impl Value {
     /// Decodes `b` (exactly `ty.size()` bytes, little-endian) as `ty`.
     pub fn from_le(ty: WireType, b: &[u8]) -> Value {
         let mut a = [0u8; 8];
-        let n = b.len().min(8);
-        a[..n].copy_from_slice(&b[..n]);
+        for (dst, src) in a.iter_mut().zip(b) {
+            *dst = *src;
+        }
         let u = u64::from_le_bytes(a);
+        // The narrow types are the low bytes, sign-extended for the signed ones.
+        let [b0, b1, b2, b3, ..] = a;
+        let low32 = [b0, b1, b2, b3];
         match ty {
             WireType::U8 | WireType::U16 | WireType::U32 | WireType::U64 => Value::U(u),
-            WireType::I8 => Value::I(u as u8 as i8 as i64),
-            WireType::I16 => Value::I(u as u16 as i16 as i64),
-            WireType::I32 => Value::I(u as u32 as i32 as i64),
+            WireType::I8 => Value::I(i64::from(i8::from_le_bytes([b0]))),
+            WireType::I16 => Value::I(i64::from(i16::from_le_bytes([b0, b1]))),
+            WireType::I32 => Value::I(i64::from(i32::from_le_bytes(low32))),
             WireType::I64 => Value::I(u as i64),
-            WireType::F32 => Value::F32(f32::from_bits(u as u32)),
+            WireType::F32 => Value::F32(f32::from_bits(u32::from_le_bytes(low32))),
             WireType::F64 => Value::F64(f64::from_bits(u)),
         }
     }

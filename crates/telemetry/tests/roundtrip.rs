@@ -1,5 +1,13 @@
 //! Round trips of every message in both framings, the layout invariants, and golden bytes
 //! checked against independent bit-by-bit CRC implementations.
+// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
 
 mod common;
 
@@ -38,16 +46,25 @@ fn payload_layout_is_a_bijection_of_the_declared_fields() {
         let zeros = [0u8; 256];
         assert_eq!(
             TmMessage::decode_payload(def.apid, &zeros[..def.wire_len + 1]),
-            Err(PayloadError::BadLength)
+            Err(PayloadError::BadLength {
+                expected: def.wire_len,
+                found: def.wire_len + 1
+            })
         );
         assert_eq!(
             TmMessage::decode_payload(def.apid, &zeros[..def.wire_len - 1]),
-            Err(PayloadError::BadLength)
+            Err(PayloadError::BadLength {
+                expected: def.wire_len,
+                found: def.wire_len - 1
+            })
         );
         let mut small = [0u8; 8];
         assert_eq!(
             common::sample(def, 1).encode_payload(&mut small),
-            Err(PayloadError::BufferTooSmall)
+            Err(PayloadError::BufferTooSmall {
+                needed: def.wire_len,
+                available: 8
+            })
         );
     }
     // APIDs and MAVLink ids are unique.
@@ -141,7 +158,10 @@ fn ccsds_sequence_counts_wrap_at_14_bits() {
     let mut small = [0u8; 10];
     assert_eq!(
         ccsds.frame_tm(&m, Cuc::default(), &mut small),
-        Err(FrameError::BufferTooSmall)
+        Err(FrameError::BufferTooSmall {
+            needed: TM_OVERHEAD + m.def().wire_len,
+            available: 10
+        })
     );
     assert_eq!(
         ccsds.next_seq(0x106),
