@@ -58,14 +58,22 @@ pub enum LedAxis {
 }
 
 /// Why a correction could not be computed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum FeedbackError {
     /// Sensor or beacon index out of range, or a missing calibration table.
-    InvalidIndex,
+    #[error("sensor {sensor} or beacon {beacon} is not in the geometry, or the sensor has no calibration table")]
+    InvalidIndex {
+        /// The sensor index.
+        sensor: u8,
+        /// The beacon index.
+        beacon: u8,
+    },
     /// Non-finite pose or measurement.
+    #[error("pose or measurement is not finite")]
     NonFinite,
     /// The detailed or simplified model has no output at the predicted position.
-    Model(ModelError),
+    #[error("the sensor model has no output at the predicted beacon position: {0}")]
+    Model(#[source] ModelError),
 }
 
 /// The near-field correction of one measurement (eq 6.15).
@@ -88,12 +96,12 @@ fn beacon_in_sensor_m(
     let mount = geometry
         .sensors
         .get(sensor as usize)
-        .ok_or(FeedbackError::InvalidIndex)?;
+        .ok_or(FeedbackError::InvalidIndex { sensor, beacon })?;
     let r = geometry
         .target
         .beacons_m
         .get(beacon as usize)
-        .ok_or(FeedbackError::InvalidIndex)?;
+        .ok_or(FeedbackError::InvalidIndex { sensor, beacon })?;
     let b = mount.attitude_chaser_to_sensor * (pose.beacon_in_chaser_m(r) - mount.position_m);
     if b.iter().all(|v| v.is_finite()) {
         Ok(b)
@@ -147,7 +155,7 @@ fn correction_with(
             let mount = geometry
                 .sensors
                 .get(sensor as usize)
-                .ok_or(FeedbackError::InvalidIndex)?;
+                .ok_or(FeedbackError::InvalidIndex { sensor, beacon })?;
             mount.attitude_chaser_to_sensor * (pose.attitude.to_dcm().transpose() * a_t)
         }
     };
@@ -267,7 +275,10 @@ fn corrections_at(
     for r in raw.iter().take(MAX_OBS) {
         let d = models
             .get(r.sensor as usize)
-            .ok_or(FeedbackError::InvalidIndex)
+            .ok_or(FeedbackError::InvalidIndex {
+                sensor: r.sensor,
+                beacon: r.beacon,
+            })
             .and_then(|m| correction_with(geometry, pose, r.sensor, r.beacon, m, r.xy_raw, led))
             .map(|c| c.delta_raw)
             .unwrap_or([0.0; 2]);

@@ -115,8 +115,7 @@ fn prepare(
         // Symmetric positive definite covariance.
         let sym = 0.5 * (p + p.transpose());
         let det = sym.determinant();
-        if !(sym[(0, 0)] > 0.0 && det > 0.0)
-            || (p - p.transpose()).abs().max() > 1e-9 * sym.abs().max()
+        if !(sym.m11 > 0.0 && det > 0.0) || (p - p.transpose()).abs().max() > 1e-9 * sym.abs().max()
         {
             return Err(SolveStatus::InvalidInput);
         }
@@ -317,14 +316,14 @@ fn linearize(geometry: &Geometry, prepared: &[Prepared], pose: &Pose) -> Option<
 /// `(min L_jj / max L_jj)²` of the scaled matrix.
 fn factor(normal: &Matrix6<f64>) -> Option<(Cholesky<f64, nalgebra::Const<6>>, Vector6<f64>, f64)> {
     let mut s = Vector6::zeros();
-    for j in 0..6 {
+    for (j, sj) in s.iter_mut().enumerate() {
         let njj = normal[(j, j)];
         if !(njj > 0.0) || !njj.is_finite() {
             return None;
         }
-        s[j] = 1.0 / libm::sqrt(njj);
+        *sj = 1.0 / libm::sqrt(njj);
     }
-    let scaled = Matrix6::from_fn(|i, j| normal[(i, j)] * s[i] * s[j]);
+    let scaled = scale_both_sides(normal, &s);
     let chol = Cholesky::new(scaled)?;
     let l = chol.l_dirty();
     let mut lo = f64::INFINITY;
@@ -338,14 +337,32 @@ fn factor(normal: &Matrix6<f64>) -> Option<(Cholesky<f64, nalgebra::Const<6>>, V
     Some((chol, s, rcond))
 }
 
+/// `S M S` for the diagonal `S = diag(s)`: entry `(i, j)` is `m_ij s_i s_j`, multiplied in
+/// that order.
+fn scale_both_sides(m: &Matrix6<f64>, s: &Vector6<f64>) -> Matrix6<f64> {
+    let mut out = *m;
+    for (mut column, sj) in out.column_iter_mut().zip(s.iter()) {
+        for (x, si) in column.iter_mut().zip(s.iter()) {
+            *x = *x * si * sj;
+        }
+    }
+    out
+}
+
 fn covariance_from(chol: &Cholesky<f64, nalgebra::Const<6>>, s: &Vector6<f64>) -> Matrix6<f64> {
-    let inv = chol.inverse();
-    Matrix6::from_fn(|i, j| inv[(i, j)] * s[i] * s[j])
+    scale_both_sides(&chol.inverse(), s)
+}
+
+/// The position and MRP parts of a `[X_r; σ]` step.
+fn split_step(dx: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let [p0, p1, p2, s0, s1, s2]: [f64; 6] = (*dx).into();
+    (Vector3::new(p0, p1, p2), Vector3::new(s0, s1, s2))
 }
 
 fn apply_step(pose: &Pose, dx: &Vector6<f64>, alpha: f64) -> Pose {
-    let dp = Vector3::new(dx[0], dx[1], dx[2]) * alpha;
-    let ds = Vector3::new(dx[3], dx[4], dx[5]) * alpha;
+    let (dp, ds) = split_step(dx);
+    let dp = dp * alpha;
+    let ds = ds * alpha;
     // Shadow-set switch: keep |σ| ≤ 1 so the MRP stays far from its 360° singularity.
     Pose::new(
         pose.position_m + dp,
@@ -427,74 +444,23 @@ pub fn solve(
     let Some(mut lin) = linearize(geometry, &prepared, &start) else {
         return failed(start, SolveStatus::NonFinite, 0, f64::INFINITY);
     };
+    let problem = Problem {
+        geometry,
+        prepared: &prepared,
+        config,
+    };
     let mut pose = start;
     let mut status = SolveStatus::MaxIterations;
     let mut iterations = 0u8;
     while iterations < config.max_iterations {
         iterations += 1;
-        let Some((chol, s, rcond)) = factor(&lin.normal) else {
-            return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
-        };
-        if !(rcond >= config.min_rcond) {
-            return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
-        }
-        // eq 5.39: Δx = (HᵀR⁻¹H)⁻¹ HᵀR⁻¹ Δy, solved in the scaled variables.
-        let scaled_g = lin.gradient.component_mul(&s);
-        let dx = chol.solve(&scaled_g).component_mul(&s);
-        if !dx.iter().all(|x| x.is_finite()) {
-            return failed(pose, SolveStatus::NonFinite, iterations, lin.cost);
-        }
-        let dp = Vector3::new(dx[0], dx[1], dx[2]).norm();
-        let ds = Vector3::new(dx[3], dx[4], dx[5]).norm();
-        let range = pose.position_m.norm();
-        // Δxᵀ N Δx = Δxᵀ g (Δx = N⁻¹ g): the squared step length in standard deviations of
-        // the solution's own covariance (section V.C).
-        let step_sigma_sq = lin.gradient.dot(&dx);
-        let converged = (ds <= config.tolerance && dp <= config.tolerance * range.max(1e-3))
-            || step_sigma_sq <= config.step_sigma_tolerance * config.step_sigma_tolerance;
-        // At the floor of floating-point resolution the cost stops falling before the step
-        // meets a tight tolerance; a step this small is then accepted as converged.
-        let near = ds <= STAGNATION_STEP && dp <= STAGNATION_STEP * range.max(1e-3);
-        // Step guard, part 1: limit the step length.
-        let mut alpha = 1.0f64;
-        if ds > config.max_mrp_step {
-            alpha = alpha.min(config.max_mrp_step / ds);
-        }
-        let max_dp = config.max_position_step_ratio * range.max(1e-2);
-        if dp > max_dp {
-            alpha = alpha.min(max_dp / dp);
-        }
-        // Step guard, part 2: halve until the cost does not increase.
-        let mut accepted = None;
-        for _ in 0..=config.max_halvings {
-            let trial = apply_step(&pose, &dx, alpha);
-            if let Some(l) = linearize(geometry, &prepared, &trial) {
-                if l.cost <= lin.cost {
-                    accepted = Some((trial, l));
-                    break;
-                }
-            }
-            alpha *= 0.5;
-        }
-        let stagnated = match accepted {
-            Some((trial, l)) => {
-                let stalled = near && lin.cost - l.cost <= 1e-14 * lin.cost;
-                pose = trial;
-                lin = l;
-                stalled
-            }
-            None if converged || near => {
+        match problem.step(&mut pose, &mut lin) {
+            Ok(false) => {}
+            Ok(true) => {
                 status = SolveStatus::Converged;
                 break;
             }
-            None => return failed(pose, SolveStatus::Diverged, iterations, lin.cost),
-        };
-        if !(pose.position_m.norm() <= config.max_range_m) {
-            return failed(pose, SolveStatus::Diverged, iterations, lin.cost);
-        }
-        if converged || stagnated {
-            status = SolveStatus::Converged;
-            break;
+            Err(failure) => return failed(pose, failure, iterations, lin.cost),
         }
     }
     // Covariance (HᵀR⁻¹H)⁻¹ at the final iterate (section V.C).
@@ -516,6 +482,95 @@ pub fn solve(
         cost: lin.cost,
         rcond,
         residuals,
+    }
+}
+
+/// What the iteration holds fixed: the geometry, the reduced observations, the limits.
+struct Problem<'a> {
+    geometry: &'a Geometry,
+    prepared: &'a [Prepared],
+    config: &'a SolverConfig,
+}
+
+impl Problem<'_> {
+    /// One guarded Gauss-Newton step (eq 5.39) from `pose`, whose linearisation is `lin`;
+    /// both move to the accepted iterate. `Ok(true)` when the solve has converged, `Err`
+    /// with the status to report when it cannot go on (`pose` and `lin` are then the
+    /// iterate to report with it).
+    fn step(&self, pose: &mut Pose, lin: &mut Linearization) -> Result<bool, SolveStatus> {
+        let config = self.config;
+        let (chol, s, rcond) = factor(&lin.normal).ok_or(SolveStatus::IllConditioned)?;
+        if !(rcond >= config.min_rcond) {
+            return Err(SolveStatus::IllConditioned);
+        }
+        // eq 5.39: Δx = (HᵀR⁻¹H)⁻¹ HᵀR⁻¹ Δy, solved in the scaled variables.
+        let scaled_g = lin.gradient.component_mul(&s);
+        let dx = chol.solve(&scaled_g).component_mul(&s);
+        if !dx.iter().all(|x| x.is_finite()) {
+            return Err(SolveStatus::NonFinite);
+        }
+        let (dp, ds) = split_step(&dx);
+        let (dp, ds) = (dp.norm(), ds.norm());
+        let range = pose.position_m.norm();
+        // Δxᵀ N Δx = Δxᵀ g (Δx = N⁻¹ g): the squared step length in standard deviations of
+        // the solution's own covariance (section V.C).
+        let step_sigma_sq = lin.gradient.dot(&dx);
+        let converged = (ds <= config.tolerance && dp <= config.tolerance * range.max(1e-3))
+            || step_sigma_sq <= config.step_sigma_tolerance * config.step_sigma_tolerance;
+        // At the floor of floating-point resolution the cost stops falling before the step
+        // meets a tight tolerance; a step this small is then accepted as converged.
+        let near = ds <= STAGNATION_STEP && dp <= STAGNATION_STEP * range.max(1e-3);
+        let alpha = self.step_limit(dp, ds, range);
+        let stagnated = match self.halve_until_descent(pose, lin, &dx, alpha) {
+            Some((trial, l)) => {
+                let stalled = near && lin.cost - l.cost <= 1e-14 * lin.cost;
+                *pose = trial;
+                *lin = l;
+                stalled
+            }
+            None if converged || near => return Ok(true),
+            None => return Err(SolveStatus::Diverged),
+        };
+        if !(pose.position_m.norm() <= config.max_range_m) {
+            return Err(SolveStatus::Diverged);
+        }
+        Ok(converged || stagnated)
+    }
+
+    /// Step guard, part 1: the fraction of the step that keeps the MRP step and the
+    /// position step (relative to the range) within their limits.
+    fn step_limit(&self, dp: f64, ds: f64, range: f64) -> f64 {
+        let config = self.config;
+        let mut alpha = 1.0f64;
+        if ds > config.max_mrp_step {
+            alpha = alpha.min(config.max_mrp_step / ds);
+        }
+        let max_dp = config.max_position_step_ratio * range.max(1e-2);
+        if dp > max_dp {
+            alpha = alpha.min(max_dp / dp);
+        }
+        alpha
+    }
+
+    /// Step guard, part 2: halve the step from `alpha` until the cost does not increase;
+    /// the accepted iterate and its linearisation, or `None` after `max_halvings`.
+    fn halve_until_descent(
+        &self,
+        pose: &Pose,
+        lin: &Linearization,
+        dx: &Vector6<f64>,
+        mut alpha: f64,
+    ) -> Option<(Pose, Linearization)> {
+        for _ in 0..=self.config.max_halvings {
+            let trial = apply_step(pose, dx, alpha);
+            if let Some(l) = linearize(self.geometry, self.prepared, &trial) {
+                if l.cost <= lin.cost {
+                    return Some((trial, l));
+                }
+            }
+            alpha *= 0.5;
+        }
+        None
     }
 }
 

@@ -6,17 +6,49 @@ use nalgebra::{Matrix3, Matrix6, Vector2, Vector3};
 use nav_types::Mrp;
 use serde::{Deserialize, Serialize};
 
+/// Largest departure of a sensor attitude from a proper rotation: `|A Aᵀ − I|` per entry
+/// and `|det A − 1|`.
+pub const ROTATION_TOLERANCE: f64 = 1e-9;
+
 /// Why a geometry or configuration was rejected.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     /// A number is NaN or infinite.
-    NonFinite,
+    #[error("{field} is not finite")]
+    NonFinite {
+        /// The field (or group of fields) holding the number.
+        field: &'static str,
+    },
     /// A sensor attitude matrix is not a proper rotation (orthonormal, det +1, to 1e-9).
-    NotARotation,
+    #[error(
+        "sensor attitude is not a proper rotation: |A Aᵀ − I| reaches {orthogonality_error:e} and det A is {determinant}, allowed {ROTATION_TOLERANCE:e} from the identity and from 1"
+    )]
+    NotARotation {
+        /// Largest entry of `|A Aᵀ − I|`.
+        orthogonality_error: f64,
+        /// `det A`.
+        determinant: f64,
+    },
     /// More sensors or beacons than the compile-time capacity.
-    Capacity,
+    #[error("{found} {what} where at most {max} fit")]
+    Capacity {
+        /// "sensors" or "beacons".
+        what: &'static str,
+        /// How many were given.
+        found: usize,
+        /// The compile-time capacity.
+        max: usize,
+    },
     /// A configuration value is outside its allowed range (named).
-    OutOfRange(&'static str),
+    #[error("{field} is {value}, outside the allowed {allowed}")]
+    OutOfRange {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The allowed range, in words.
+        allowed: &'static str,
+    },
 }
 
 /// One Northstar sensor on the chaser.
@@ -80,15 +112,26 @@ impl SensorMount {
             && self.head_offset_m.iter().all(|v| v.is_finite())
             && self.pinhole_h_raw.is_finite();
         if !finite {
-            return Err(ConfigError::NonFinite);
+            return Err(ConfigError::NonFinite {
+                field: "sensor mount (position, attitude, head offset or pin-hole H)",
+            });
         }
-        if (a * a.transpose() - Matrix3::identity()).abs().max() > 1e-9
-            || (a.determinant() - 1.0).abs() > 1e-9
+        let orthogonality_error = (a * a.transpose() - Matrix3::identity()).abs().max();
+        let determinant = a.determinant();
+        if orthogonality_error > ROTATION_TOLERANCE
+            || (determinant - 1.0).abs() > ROTATION_TOLERANCE
         {
-            return Err(ConfigError::NotARotation);
+            return Err(ConfigError::NotARotation {
+                orthogonality_error,
+                determinant,
+            });
         }
         if self.pinhole_h_raw <= 0.0 {
-            return Err(ConfigError::OutOfRange("pinhole_h_raw"));
+            return Err(ConfigError::OutOfRange {
+                field: "pinhole_h_raw",
+                value: self.pinhole_h_raw,
+                allowed: "above 0 raw units",
+            });
         }
         Ok(())
     }
@@ -113,9 +156,15 @@ impl Target {
         let mut v = Vec::new();
         for b in beacons_m {
             if !b.iter().all(|x| x.is_finite()) {
-                return Err(ConfigError::NonFinite);
+                return Err(ConfigError::NonFinite {
+                    field: "beacon position",
+                });
             }
-            v.push(*b).map_err(|_| ConfigError::Capacity)?;
+            v.push(*b).map_err(|_| ConfigError::Capacity {
+                what: "beacons",
+                found: beacons_m.len(),
+                max: MAX_BEACONS,
+            })?;
         }
         Ok(Self { beacons_m: v })
     }
@@ -136,7 +185,11 @@ impl Geometry {
         let mut v = Vec::new();
         for s in sensors {
             s.validate()?;
-            v.push(*s).map_err(|_| ConfigError::Capacity)?;
+            v.push(*s).map_err(|_| ConfigError::Capacity {
+                what: "sensors",
+                found: sensors.len(),
+                max: MAX_SENSORS,
+            })?;
         }
         Ok(Self { sensors: v, target })
     }
@@ -240,28 +293,39 @@ impl SolverConfig {
             self.min_rcond,
         ];
         if !f.iter().all(|v| v.is_finite()) {
-            return Err(ConfigError::NonFinite);
+            return Err(ConfigError::NonFinite {
+                field: "solver tolerance, step limit, range or rcond",
+            });
         }
+        let out = |field, value, allowed| {
+            Err(ConfigError::OutOfRange {
+                field,
+                value,
+                allowed,
+            })
+        };
         if self.max_iterations == 0 {
-            return Err(ConfigError::OutOfRange("max_iterations"));
+            return out("max_iterations", 0.0, "at least 1");
         }
         if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
-            return Err(ConfigError::OutOfRange("tolerance"));
+            return out("tolerance", self.tolerance, "above 0 and below 1");
         }
         if !(self.step_sigma_tolerance >= 0.0 && self.step_sigma_tolerance < 1.0) {
-            return Err(ConfigError::OutOfRange("step_sigma_tolerance"));
+            let v = self.step_sigma_tolerance;
+            return out("step_sigma_tolerance", v, "0 or above and below 1");
         }
         if self.max_mrp_step <= 0.0 {
-            return Err(ConfigError::OutOfRange("max_mrp_step"));
+            return out("max_mrp_step", self.max_mrp_step, "above 0");
         }
         if self.max_position_step_ratio <= 0.0 {
-            return Err(ConfigError::OutOfRange("max_position_step_ratio"));
+            let v = self.max_position_step_ratio;
+            return out("max_position_step_ratio", v, "above 0");
         }
         if self.max_range_m <= 0.0 {
-            return Err(ConfigError::OutOfRange("max_range_m"));
+            return out("max_range_m", self.max_range_m, "above 0 m");
         }
         if !(self.min_rcond > 0.0 && self.min_rcond < 1.0) {
-            return Err(ConfigError::OutOfRange("min_rcond"));
+            return out("min_rcond", self.min_rcond, "above 0 and below 1");
         }
         Ok(())
     }

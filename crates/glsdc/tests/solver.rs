@@ -1,5 +1,13 @@
 //! Solver behaviour on the case-study geometry with synthetic lines of sight of known noise:
 //! noise-free convergence, Cramér-Rao covariance, Monte Carlo NEES, degenerate geometry.
+// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
 
 mod common;
 
@@ -394,4 +402,48 @@ fn geometry_constructors_reject_bad_input() {
     );
     assert!(Target::new(&[Vector3::zeros(); 6]).is_err());
     assert!(Target::new(&[Vector3::new(f64::INFINITY, 0.0, 0.0)]).is_err());
+}
+
+#[test]
+fn config_errors_name_the_field_the_value_and_the_range() {
+    let c = SolverConfig {
+        tolerance: 2.0,
+        ..SolverConfig::default()
+    };
+    let e = c.validate().unwrap_err();
+    assert_eq!(
+        e,
+        glsdc::ConfigError::OutOfRange {
+            field: "tolerance",
+            value: 2.0,
+            allowed: "above 0 and below 1"
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        "tolerance is 2, outside the allowed above 0 and below 1"
+    );
+    // 2 I: A Aᵀ − I = 3 I, det = 8.
+    let m = SensorMount::new(
+        Vector3::zeros(),
+        Matrix3::identity() * 2.0,
+        Vector3::zeros(),
+        17645.0,
+    );
+    assert_eq!(
+        m,
+        Err(glsdc::ConfigError::NotARotation {
+            orthogonality_error: 3.0,
+            determinant: 8.0
+        })
+    );
+    let too_many = [Vector3::zeros(); glsdc::MAX_BEACONS + 1];
+    assert_eq!(
+        Target::new(&too_many),
+        Err(glsdc::ConfigError::Capacity {
+            what: "beacons",
+            found: glsdc::MAX_BEACONS + 1,
+            max: glsdc::MAX_BEACONS
+        })
+    );
 }
