@@ -133,27 +133,79 @@ impl Default for FilterConfig {
     }
 }
 
-/// Why a configuration was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Why a configuration was refused: the field, the value found and (in the message) the
+/// range allowed.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     /// `step_us` is zero or above one second.
-    Step,
+    #[error("filter step_us is {step_us} us, outside 1 to 1000000 us")]
+    Step {
+        /// The step found.
+        step_us: u64,
+    },
     /// The mean motion is negative, not finite, or above 0.01 rad/s (below a 10 min orbit).
-    MeanMotion,
+    #[error("mean_motion_rad_s is {rad_s} rad/s, outside 0 to 0.01 rad/s")]
+    MeanMotion {
+        /// The mean motion found.
+        rad_s: f64,
+    },
     /// The two LVLH axes are not perpendicular.
-    LvlhAxes,
+    #[error(
+        "LVLH radial axis {radial:?} and along-track axis {along_track:?} are not perpendicular"
+    )]
+    LvlhAxes {
+        /// The radial axis found.
+        radial: SignedAxis,
+        /// The along-track axis found.
+        along_track: SignedAxis,
+    },
     /// A process noise density is negative or not finite.
-    ProcessNoise,
+    #[error("process noise {field} is {value}; it must be finite and 0 or above")]
+    ProcessNoise {
+        /// The field.
+        field: &'static str,
+        /// The value found.
+        value: f64,
+    },
     /// The gate probability is not inside (0, 1).
-    GateProbability,
+    #[error("gate_probability is {value}, outside the open interval 0 to 1")]
+    GateProbability {
+        /// The value found.
+        value: f64,
+    },
     /// An initial sigma is not positive and finite.
-    InitialSigma,
+    #[error("initial sigma {field} is {value}; it must be finite and above 0")]
+    InitialSigma {
+        /// The field.
+        field: &'static str,
+        /// The value found.
+        value: f64,
+    },
     /// `max_fix_age_us` is zero.
+    #[error("max_fix_age_us is 0; it must be at least 1 us")]
     FixAge,
     /// The gyro limit is not positive and finite.
-    GyroLimit,
+    #[error("max_gyro_rate_rad_s is {value} rad/s; it must be finite and above 0")]
+    GyroLimit {
+        /// The value found.
+        value: f64,
+    },
     /// A quality threshold is not positive and finite, or `coast_after_us` is zero.
-    Quality,
+    #[error("quality threshold {field} is {value}; it must be finite and above 0")]
+    Quality {
+        /// The field.
+        field: &'static str,
+        /// The value found (`coast_after_us` in microseconds).
+        value: f64,
+    },
+}
+
+/// The first of `fields` whose value fails `ok`: its name and value.
+fn first_failing(
+    fields: &[(&'static str, f64)],
+    ok: fn(f64) -> bool,
+) -> Option<(&'static str, f64)> {
+    fields.iter().copied().find(|&(_, v)| !ok(v))
 }
 
 fn positive_finite(x: f64) -> bool {
@@ -173,41 +225,63 @@ impl FilterConfig {
     /// Checks every field; the filter is only built from a configuration that passes.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.step_us == 0 || self.step_us > 1_000_000 {
-            return Err(ConfigError::Step);
+            return Err(ConfigError::Step {
+                step_us: self.step_us,
+            });
         }
         if !non_negative_finite(self.mean_motion_rad_s) || self.mean_motion_rad_s > 0.01 {
-            return Err(ConfigError::MeanMotion);
+            return Err(ConfigError::MeanMotion {
+                rad_s: self.mean_motion_rad_s,
+            });
         }
         if self.lvlh_axes.chaser_to_lvlh().is_none() {
-            return Err(ConfigError::LvlhAxes);
+            return Err(ConfigError::LvlhAxes {
+                radial: self.lvlh_axes.radial,
+                along_track: self.lvlh_axes.along_track,
+            });
         }
-        if !non_negative_finite(self.accel_psd_m2_s3)
-            || !non_negative_finite(self.angular_accel_psd_rad2_s3)
-            || !non_negative_finite(self.gyro_noise_psd_rad2_s)
-        {
-            return Err(ConfigError::ProcessNoise);
+        let noise = [
+            ("accel_psd_m2_s3", self.accel_psd_m2_s3),
+            ("angular_accel_psd_rad2_s3", self.angular_accel_psd_rad2_s3),
+            ("gyro_noise_psd_rad2_s", self.gyro_noise_psd_rad2_s),
+        ];
+        if let Some((field, value)) = first_failing(&noise, non_negative_finite) {
+            return Err(ConfigError::ProcessNoise { field, value });
         }
         // Also refuses NaN.
         if !(self.gate_probability > 0.0 && self.gate_probability < 1.0) {
-            return Err(ConfigError::GateProbability);
+            return Err(ConfigError::GateProbability {
+                value: self.gate_probability,
+            });
         }
-        if !positive_finite(self.init_velocity_sigma_m_s)
-            || !positive_finite(self.init_rate_sigma_rad_s)
-        {
-            return Err(ConfigError::InitialSigma);
+        let sigmas = [
+            ("init_velocity_sigma_m_s", self.init_velocity_sigma_m_s),
+            ("init_rate_sigma_rad_s", self.init_rate_sigma_rad_s),
+        ];
+        if let Some((field, value)) = first_failing(&sigmas, positive_finite) {
+            return Err(ConfigError::InitialSigma { field, value });
         }
         if self.max_fix_age_us == 0 {
             return Err(ConfigError::FixAge);
         }
         if !positive_finite(self.max_gyro_rate_rad_s) {
-            return Err(ConfigError::GyroLimit);
+            return Err(ConfigError::GyroLimit {
+                value: self.max_gyro_rate_rad_s,
+            });
         }
-        if self.coast_after_us == 0
-            || !positive_finite(self.good_position_sigma_m)
-            || !positive_finite(self.good_velocity_sigma_m_s)
-            || !positive_finite(self.good_attitude_sigma_rad)
-        {
-            return Err(ConfigError::Quality);
+        if self.coast_after_us == 0 {
+            return Err(ConfigError::Quality {
+                field: "coast_after_us",
+                value: 0.0,
+            });
+        }
+        let quality = [
+            ("good_position_sigma_m", self.good_position_sigma_m),
+            ("good_velocity_sigma_m_s", self.good_velocity_sigma_m_s),
+            ("good_attitude_sigma_rad", self.good_attitude_sigma_rad),
+        ];
+        if let Some((field, value)) = first_failing(&quality, positive_finite) {
+            return Err(ConfigError::Quality { field, value });
         }
         Ok(())
     }
@@ -216,6 +290,7 @@ impl FilterConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::string::ToString;
 
     #[test]
     fn default_is_valid() {
@@ -225,21 +300,17 @@ mod tests {
     #[test]
     fn each_bad_field_is_refused() {
         let good = FilterConfig::default();
-        let cases: [(FilterConfig, ConfigError); 10] = [
-            (FilterConfig { step_us: 0, ..good }, ConfigError::Step),
+        let cases: [(FilterConfig, ConfigError); 9] = [
+            (
+                FilterConfig { step_us: 0, ..good },
+                ConfigError::Step { step_us: 0 },
+            ),
             (
                 FilterConfig {
                     mean_motion_rad_s: -1e-3,
                     ..good
                 },
-                ConfigError::MeanMotion,
-            ),
-            (
-                FilterConfig {
-                    mean_motion_rad_s: f64::NAN,
-                    ..good
-                },
-                ConfigError::MeanMotion,
+                ConfigError::MeanMotion { rad_s: -1e-3 },
             ),
             (
                 FilterConfig {
@@ -249,28 +320,37 @@ mod tests {
                     },
                     ..good
                 },
-                ConfigError::LvlhAxes,
+                ConfigError::LvlhAxes {
+                    radial: SignedAxis::PlusX,
+                    along_track: SignedAxis::MinusX,
+                },
             ),
             (
                 FilterConfig {
-                    accel_psd_m2_s3: f64::INFINITY,
+                    angular_accel_psd_rad2_s3: f64::INFINITY,
                     ..good
                 },
-                ConfigError::ProcessNoise,
+                ConfigError::ProcessNoise {
+                    field: "angular_accel_psd_rad2_s3",
+                    value: f64::INFINITY,
+                },
             ),
             (
                 FilterConfig {
                     gate_probability: 1.0,
                     ..good
                 },
-                ConfigError::GateProbability,
+                ConfigError::GateProbability { value: 1.0 },
             ),
             (
                 FilterConfig {
                     init_rate_sigma_rad_s: 0.0,
                     ..good
                 },
-                ConfigError::InitialSigma,
+                ConfigError::InitialSigma {
+                    field: "init_rate_sigma_rad_s",
+                    value: 0.0,
+                },
             ),
             (
                 FilterConfig {
@@ -281,22 +361,49 @@ mod tests {
             ),
             (
                 FilterConfig {
-                    max_gyro_rate_rad_s: f64::NAN,
+                    coast_after_us: 0,
                     ..good
                 },
-                ConfigError::GyroLimit,
+                ConfigError::Quality {
+                    field: "coast_after_us",
+                    value: 0.0,
+                },
             ),
             (
                 FilterConfig {
                     good_position_sigma_m: -1.0,
                     ..good
                 },
-                ConfigError::Quality,
+                ConfigError::Quality {
+                    field: "good_position_sigma_m",
+                    value: -1.0,
+                },
             ),
         ];
         for (cfg, err) in cases {
             assert_eq!(cfg.validate(), Err(err));
         }
+        // NaN values are refused too (compared by kind: NaN is not equal to itself).
+        let nan_motion = FilterConfig {
+            mean_motion_rad_s: f64::NAN,
+            ..good
+        };
+        assert!(matches!(
+            nan_motion.validate(),
+            Err(ConfigError::MeanMotion { rad_s }) if rad_s.is_nan()
+        ));
+        let nan_gyro = FilterConfig {
+            max_gyro_rate_rad_s: f64::NAN,
+            ..good
+        };
+        assert!(matches!(
+            nan_gyro.validate(),
+            Err(ConfigError::GyroLimit { value }) if value.is_nan()
+        ));
+        assert_eq!(
+            ConfigError::Step { step_us: 0 }.to_string(),
+            "filter step_us is 0 us, outside 1 to 1000000 us"
+        );
     }
 
     #[test]

@@ -212,7 +212,7 @@ impl Estimate {
             && self.q.qv.iter().all(|x| x.is_finite())
             && self.w.iter().all(|x| x.is_finite())
             && self.p.iter().all(|x| x.is_finite())
-            && (0..12).all(|i| self.p[(i, i)] > 0.0)
+            && self.p.diagonal().iter().all(|&d| d > 0.0)
     }
 }
 
@@ -292,9 +292,14 @@ impl NavFilter {
         let c_lc = cfg
             .lvlh_axes
             .chaser_to_lvlh()
-            .ok_or(ConfigError::LvlhAxes)?;
+            .ok_or(ConfigError::LvlhAxes {
+                radial: cfg.lvlh_axes.radial,
+                along_track: cfg.lvlh_axes.along_track,
+            })?;
         let gate_nis =
-            chi_square_quantile(cfg.gate_probability, 6).ok_or(ConfigError::GateProbability)?;
+            chi_square_quantile(cfg.gate_probability, 6).ok_or(ConfigError::GateProbability {
+                value: cfg.gate_probability,
+            })?;
         let step_s = cfg.step_s();
         let n = cfg.mean_motion_rad_s;
         // The LVLH frame turns at +n about the orbit normal (row 3 of C_LC in chaser axes).
@@ -560,10 +565,10 @@ impl NavFilter {
             .copy_from(&r_cov.fixed_view::<3, 3>(3, 3));
         let sv = self.cfg.init_velocity_sigma_m_s;
         let sw = self.cfg.init_rate_sigma_rad_s;
-        for i in 0..3 {
-            p[(3 + i, 3 + i)] = sv * sv;
-            p[(9 + i, 9 + i)] = sw * sw;
-        }
+        p.fixed_view_mut::<3, 3>(3, 3)
+            .set_diagonal(&Vector3::repeat(sv * sv));
+        p.fixed_view_mut::<3, 3>(9, 9)
+            .set_diagonal(&Vector3::repeat(sw * sw));
         let est = Estimate {
             r: fix.position_m,
             v: Vector3::zeros(),
@@ -593,8 +598,14 @@ impl NavFilter {
         if since > self.cfg.coast_after_us {
             return Quality::Coasting;
         }
-        let below =
-            |start: usize, limit: f64| (start..start + 3).all(|i| est.p[(i, i)] <= limit * limit);
+        let diagonal = est.p.diagonal();
+        let below = |start: usize, limit: f64| {
+            diagonal
+                .iter()
+                .skip(start)
+                .take(3)
+                .all(|&d| d <= limit * limit)
+        };
         if below(0, self.cfg.good_position_sigma_m)
             && below(3, self.cfg.good_velocity_sigma_m_s)
             && below(6, self.cfg.good_attitude_sigma_rad)
@@ -610,10 +621,7 @@ impl NavFilter {
         let (position_m, velocity_m_s, attitude, rate_rad_s, rate_wrt_chaser_rad_s, diag) =
             match &self.estimate {
                 Some(e) => {
-                    let mut d = [0.0; 12];
-                    for (i, x) in d.iter_mut().enumerate() {
-                        *x = e.p[(i, i)];
-                    }
+                    let d: [f64; 12] = e.p.diagonal().into();
                     let rel = e.w - e.q.to_dcm() * self.chaser_rate_rad_s;
                     (e.r, e.v, e.q, e.w, rel, d)
                 }

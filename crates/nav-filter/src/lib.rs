@@ -16,6 +16,10 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+// Tests check the errors' messages, which needs `String`.
+#[cfg(test)]
+extern crate std;
+
 pub mod chi2;
 pub mod config;
 pub mod filter;

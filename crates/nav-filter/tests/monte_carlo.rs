@@ -13,6 +13,14 @@
 //! epoch after a 10 s warm-up, the 1 cm / 1 cm/s / 1 deg requirement of section II.D holds at
 //! 1 m range in every run, the gate fires at about its nominal 0.1 % rate, and the
 //! covariance stays symmetric positive definite.
+// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
+#![allow(
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic,
+    clippy::cast_possible_truncation
+)]
 
 mod common;
 
