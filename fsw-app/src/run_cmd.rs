@@ -27,7 +27,7 @@
 use crate::link::{TelemetryOut, UdpCommands};
 use crate::serial::TtyPort;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoTelecommands, NoWatchdog, TelecommandSource};
-use fsw_core::{App, AppConfig, AppConfigError, BootError, Io, SensorSetup, TmFraming};
+use fsw_core::{App, AppConfig, Io, SensorSetup, TmFraming};
 use nav_types::units::inches_to_metres;
 use std::net::IpAddr;
 use std::path::PathBuf;
@@ -163,39 +163,8 @@ pub fn default_config(sensors: usize, framing: TmFraming) -> Result<AppConfig, S
     }
     cfg.health.sensor_count = sensors as u8;
     cfg.telemetry.framing = framing;
-    cfg.validate().map_err(|e| explain_config_error(&e))?;
+    cfg.validate().map_err(|e| e.to_string())?;
     Ok(cfg)
-}
-
-/// A one-line explanation of a configuration the app refuses.
-pub fn explain_config_error(e: &AppConfigError) -> String {
-    match e {
-        AppConfigError::Rates(r) => format!("rates: {r:?}"),
-        AppConfigError::NoSensors => "sensors: none configured".into(),
-        AppConfigError::Sensor { index, error } => format!("sensors[{index}].driver: {error:?}"),
-        AppConfigError::Mount { index } => format!(
-            "sensors[{index}]: position_m not finite or attitude_chaser_to_sensor not a unit quaternion"
-        ),
-        AppConfigError::UnknownBeacon { sensor, frequency } => format!(
-            "sensors[{sensor}].driver.beacons: frequency id {} is not one of the target's beacons",
-            frequency.index()
-        ),
-        AppConfigError::Beacons => {
-            "beacons: fewer than three, a repeated frequency, or a non-finite position".into()
-        }
-        AppConfigError::Nav(field) => format!("nav.{field}: out of range"),
-        AppConfigError::Solver(s) => format!("nav.solver: {s:?}"),
-        AppConfigError::Filter(f) => format!("filter: {f:?}"),
-        AppConfigError::FilterStep => {
-            "filter.step_us: must equal the navigation period (1e6 / base_rate_hz * nav_divisor)"
-                .into()
-        }
-        AppConfigError::Health(h) => format!("health: {h:?}"),
-        AppConfigError::Bias(b) => format!("bias: {b}"),
-        AppConfigError::HealthSensorCount => {
-            "health.sensor_count: must equal the number of sensors".into()
-        }
-    }
 }
 
 /// Keys present in `input` that deserialising into the configuration ignored (typos),
@@ -283,8 +252,7 @@ pub fn parse_config(text: &str, origin: &str, base: &AppConfig) -> Result<AppCon
     if !unknown.is_empty() {
         return Err(format!("{origin}: unknown key(s) {}", unknown.join(", ")));
     }
-    cfg.validate()
-        .map_err(|e| format!("{origin}: {}", explain_config_error(&e)))?;
+    cfg.validate().map_err(|e| format!("{origin}: {e}"))?;
     // Frequency ids are checked against Table XXV as they are deserialised (nav-types).
     Ok(cfg)
 }
@@ -386,18 +354,6 @@ impl Commands {
     }
 }
 
-fn boot_error(e: &BootError) -> String {
-    match e {
-        BootError::Config(c) => format!("configuration: {}", explain_config_error(c)),
-        BootError::Calibration { sensor } => {
-            format!("sensor {sensor}: its calibration table is invalid")
-        }
-        BootError::Geometry => {
-            "configuration: the GLSDC geometry refuses these sensor mounts and beacons".into()
-        }
-    }
-}
-
 /// `fsw-app run`.
 pub fn run(args: &[String]) -> Result<(), String> {
     if args.first().map(String::as_str) == Some("--print-config") {
@@ -439,7 +395,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         None => Commands::None(NoTelecommands),
     };
     let period_us = cfg.rates.base_period_us();
-    let mut app = App::new(cfg, &[]).map_err(|e| boot_error(&e))?;
+    let mut app = App::new(cfg, &[]).map_err(|e| e.to_string())?;
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -628,7 +584,7 @@ mod tests {
         assert!(e.contains("nav_divis"), "{e}");
         let bad_baud = text.replacen("baud = 115200", "baud = 300", 1);
         let e = parse_config(&bad_baud, "x.toml", &c).unwrap_err();
-        assert!(e.contains("sensors[0].driver: UnsupportedBaud(300)"), "{e}");
+        assert!(e.contains("sensors[0].driver: baud rate 300 is not one of Table XI"), "{e}");
         let extra = format!("{text}\n[surprise]\nx = 1\n");
         let e = parse_config(&extra, "x.toml", &c).unwrap_err();
         assert!(e.contains("unknown key(s) surprise"), "{e}");

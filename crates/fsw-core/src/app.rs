@@ -24,6 +24,7 @@
 //! Time comes only from the clock, so the same inputs give the same telemetry bytes.
 
 use crate::commanding::Commanding;
+pub use crate::config::BootError;
 use crate::config::{AppConfig, AppConfigError};
 use crate::downlink::{Downlink, Periodic};
 use crate::events;
@@ -31,7 +32,7 @@ use crate::executive::{CycleStats, RateGroups};
 use crate::hal::{ChaserRateSource, MonotonicClock, TelecommandSource, TelemetrySink, Watchdog};
 use crate::modes::ModeManager;
 use crate::navigation::{NavCycle, NavPipeline};
-use crate::sensors::{SensorBootError, SensorManager};
+use crate::sensors::SensorManager;
 use crate::MAX_BEACONS;
 use glsdc::{Geometry, SensorMount};
 use health::{HealthMonitor, HealthOutput};
@@ -63,30 +64,6 @@ pub struct Io<'a, P: SensorPort> {
     pub gyro: &'a mut dyn ChaserRateSource,
     /// Watchdog.
     pub watchdog: &'a mut dyn Watchdog,
-}
-
-/// Why the app did not start.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum BootError {
-    /// The configuration is invalid.
-    Config(AppConfigError),
-    /// A calibration table for a sensor is invalid.
-    Calibration {
-        /// Sensor index.
-        sensor: u8,
-    },
-    /// The GLSDC geometry could not be built (a mount or beacon set it refuses).
-    Geometry,
-}
-
-impl From<SensorBootError> for BootError {
-    fn from(e: SensorBootError) -> Self {
-        match e {
-            SensorBootError::Config(c) => Self::Config(c),
-            SensorBootError::Calibration { sensor, .. } => Self::Calibration { sensor },
-            SensorBootError::TooManySensors { .. } => Self::Config(AppConfigError::NoSensors),
-        }
-    }
 }
 
 /// Counters of the telemetry and telecommand paths.
@@ -140,16 +117,18 @@ fn geometry(cfg: &AppConfig, sensors: &SensorManager) -> Result<Geometry, BootEr
             s.attitude().to_dcm(),
             table,
         )
-        .map_err(|_| BootError::Geometry)?;
-        mounts.push(mount).map_err(|_| BootError::Geometry)?;
+        .map_err(BootError::Geometry)?;
+        mounts.push(mount).map_err(|_| BootError::TooManySensors {
+            found: cfg.sensors.len(),
+        })?;
     }
     let beacons: Vec<Vector3<f64>, MAX_BEACONS> = cfg
         .beacons
         .iter()
         .map(|b| Vector3::from(b.position_m))
         .collect();
-    let target = glsdc::Target::new(&beacons).map_err(|_| BootError::Geometry)?;
-    Geometry::new(&mounts, target).map_err(|_| BootError::Geometry)
+    let target = glsdc::Target::new(&beacons).map_err(BootError::Geometry)?;
+    Geometry::new(&mounts, target).map_err(BootError::Geometry)
 }
 
 impl App {
@@ -162,12 +141,9 @@ impl App {
         cfg.validate().map_err(BootError::Config)?;
         let sensors = SensorManager::new(&cfg, calibrations)?;
         let geometry = geometry(&cfg, &sensors)?;
-        let groups =
-            RateGroups::new(cfg.rates).map_err(|e| BootError::Config(AppConfigError::Rates(e)))?;
-        let nav = NavPipeline::new(&cfg, geometry)
-            .map_err(|e| BootError::Config(AppConfigError::Filter(e)))?;
-        let monitor = HealthMonitor::new(cfg.health)
-            .map_err(|e| BootError::Config(AppConfigError::Health(e)))?;
+        let groups = RateGroups::new(cfg.rates).map_err(AppConfigError::Rates)?;
+        let nav = NavPipeline::new(&cfg, geometry).map_err(AppConfigError::Filter)?;
+        let monitor = HealthMonitor::new(cfg.health).map_err(AppConfigError::Health)?;
         let mut modes = ModeManager::new(monitor);
         for (sensor, mode) in sensors.sensitivity_modes() {
             modes.set_sensitivity_mode(sensor, mode);

@@ -125,6 +125,28 @@ impl Default for NavTuning {
     }
 }
 
+impl NavTuning {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), interface::field::FieldError> {
+        use interface::field::{
+            check_at_least, check_finite, check_finite_positive, check_not_below, check_positive,
+        };
+        check_finite_positive(self.noise_sigma_scale, "noise_sigma_scale")?;
+        check_not_below(
+            self.frequency_division_sigma_factor,
+            1.0,
+            "frequency_division_sigma_factor",
+        )?;
+        check_at_least(self.max_report_age_us, 1, "max_report_age_us")?;
+        check_positive(self.feedback_relaxation, 1.0, "feedback_relaxation")?;
+        if let Some(a) = self.led_axis_target {
+            let norm2: f64 = a.iter().map(|x| x * x).sum();
+            check_finite_positive(norm2, "led_axis_target (squared norm)")?;
+        }
+        check_finite(&self.cold_start_position_m, "cold_start_position_m")
+    }
+}
+
 /// The whole application configuration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AppConfig {
@@ -147,48 +169,125 @@ pub struct AppConfig {
     pub telemetry: TelemetryPlan,
 }
 
-/// Which part of the configuration is wrong.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Which part of the configuration is wrong, and how (field names as the configuration
+/// file spells them).
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum AppConfigError {
     /// Rate groups.
-    Rates(RateConfigError),
+    #[error(transparent)]
+    Rates(#[from] RateConfigError),
     /// No sensor configured.
+    #[error("sensors: none configured (allowed 1 to {max})", max = MAX_SENSORS)]
     NoSensors,
     /// A sensor's driver configuration.
+    #[error("sensors[{index}].driver: {error}")]
     Sensor {
         /// Index.
         index: u8,
         /// Why.
+        #[source]
         error: northstar_driver::ConfigError,
     },
     /// A sensor's mount: non-finite position or a quaternion far from unit norm.
+    #[error(
+        "sensors[{index}]: position_m is not finite or attitude_chaser_to_sensor is not a unit quaternion (norm squared {norm2}, allowed 1 +- 1e-6)"
+    )]
     Mount {
         /// Index.
         index: u8,
+        /// The quaternion's squared norm.
+        norm2: f64,
     },
     /// A sensor is configured for a frequency no beacon of the target uses.
+    #[error(
+        "sensors[{sensor}].driver.beacons: frequency id {id} is not one of the target's beacons",
+        id = frequency.index()
+    )]
     UnknownBeacon {
         /// Sensor index.
         sensor: u8,
         /// The frequency.
         frequency: FrequencyId,
     },
-    /// Fewer than three beacons, two with one frequency, or a non-finite position.
-    Beacons,
+    /// Fewer than three beacons.
+    #[error("beacons: {found} configured, allowed 3 to {max} (GLSDC needs three for a pose)", max = MAX_BEACONS)]
+    TooFewBeacons {
+        /// Beacons configured.
+        found: usize,
+    },
+    /// Two beacons on one frequency.
+    #[error("beacons[{index}].frequency: id {id} is used by an earlier beacon too", id = frequency.index())]
+    DuplicateBeacon {
+        /// The later beacon's index.
+        index: u8,
+        /// The frequency.
+        frequency: FrequencyId,
+    },
+    /// A beacon position that is not finite.
+    #[error("beacons[{index}].position_m: not finite")]
+    BeaconPosition {
+        /// Index.
+        index: u8,
+    },
     /// Navigation tuning out of range.
-    Nav(&'static str),
+    #[error("nav.{0}")]
+    Nav(interface::field::FieldError),
     /// The GLSDC solver configuration.
-    Solver(glsdc::ConfigError),
+    #[error("nav.solver: {0}")]
+    Solver(#[source] glsdc::ConfigError),
     /// The filter configuration.
-    Filter(nav_filter::ConfigError),
+    #[error("filter: {0}")]
+    Filter(#[source] nav_filter::ConfigError),
     /// The filter step differs from the navigation period.
-    FilterStep,
+    #[error(
+        "filter.step_us is {found} us, allowed only the navigation period {expected} us (1e6 / rates.base_rate_hz * rates.nav_divisor)"
+    )]
+    FilterStep {
+        /// The step configured.
+        found: u64,
+        /// The navigation period.
+        expected: u64,
+    },
     /// The health configuration.
-    Health(health::ConfigError),
+    #[error("health.{0}")]
+    Health(#[source] health::ConfigError),
     /// The power-cycle bias configuration.
-    Bias(interface::field::FieldError),
+    #[error("{0}")]
+    Bias(#[source] interface::field::FieldError),
     /// Health `sensor_count` differs from the number of sensors.
-    HealthSensorCount,
+    #[error("health.sensor_count is {found}, allowed only the number of sensors ({expected})")]
+    HealthSensorCount {
+        /// The count configured.
+        found: u8,
+        /// Sensors configured.
+        expected: usize,
+    },
+}
+
+/// Why the app did not start.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum BootError {
+    /// The configuration is invalid.
+    #[error("configuration: {0}")]
+    Config(#[from] AppConfigError),
+    /// A calibration table for a sensor is invalid.
+    #[error("sensors[{sensor}] calibration table: {error}")]
+    Calibration {
+        /// Sensor index.
+        sensor: u8,
+        /// Why.
+        #[source]
+        error: northstar_model::CalibrationError,
+    },
+    /// The GLSDC geometry could not be built (a mount or beacon set it refuses).
+    #[error("GLSDC geometry: {0}")]
+    Geometry(#[source] glsdc::ConfigError),
+    /// More sensors than the app holds.
+    #[error("sensors: {found} configured, the app holds at most {max}", max = MAX_SENSORS)]
+    TooManySensors {
+        /// Sensors configured.
+        found: usize,
+    },
 }
 
 fn finite3(v: &[f64; 3]) -> bool {
@@ -299,75 +398,82 @@ impl AppConfig {
 
     /// Checks every part; the first problem found is returned.
     pub fn validate(&self) -> Result<(), AppConfigError> {
-        self.rates.validate().map_err(AppConfigError::Rates)?;
+        self.rates.validate()?;
         if self.sensors.is_empty() {
             return Err(AppConfigError::NoSensors);
         }
-        if self.beacons.len() < 3
-            || !self.beacons.iter().all(|b| finite3(&b.position_m))
-            || self.beacons.iter().enumerate().any(|(i, b)| {
-                self.beacons
-                    .iter()
-                    .take(i)
-                    .any(|o| o.frequency == b.frequency)
-            })
-        {
-            return Err(AppConfigError::Beacons);
-        }
+        self.validate_beacons()?;
         for (i, s) in self.sensors.iter().enumerate() {
-            let index = interface::wire::index_u8(i);
-            s.driver
-                .validate()
-                .map_err(|error| AppConfigError::Sensor { index, error })?;
-            let q = s.attitude_chaser_to_sensor;
-            let n2: f64 = q.iter().map(|x| x * x).sum();
-            if !finite3(&s.position_m) || !n2.is_finite() || (n2 - 1.0).abs() > 1e-6 {
-                return Err(AppConfigError::Mount { index });
-            }
-            for f in &s.driver.beacons {
-                if !self.beacons.iter().any(|b| b.frequency == *f) {
-                    return Err(AppConfigError::UnknownBeacon {
-                        sensor: index,
-                        frequency: *f,
-                    });
-                }
-            }
+            self.validate_sensor(interface::wire::index_u8(i), s)?;
         }
-        let n = &self.nav;
-        if !(n.noise_sigma_scale.is_finite() && n.noise_sigma_scale > 0.0) {
-            return Err(AppConfigError::Nav("noise_sigma_scale"));
-        }
-        if !(n.frequency_division_sigma_factor.is_finite()
-            && n.frequency_division_sigma_factor >= 1.0)
-        {
-            return Err(AppConfigError::Nav("frequency_division_sigma_factor"));
-        }
-        if n.max_report_age_us == 0 {
-            return Err(AppConfigError::Nav("max_report_age_us"));
-        }
-        if !(n.feedback_relaxation > 0.0 && n.feedback_relaxation <= 1.0) {
-            return Err(AppConfigError::Nav("feedback_relaxation"));
-        }
-        if let Some(a) = n.led_axis_target {
-            let norm2: f64 = a.iter().map(|x| x * x).sum();
-            if !(norm2.is_finite() && norm2 > 0.0) {
-                return Err(AppConfigError::Nav("led_axis_target"));
-            }
-        }
-        if !finite3(&n.cold_start_position_m) {
-            return Err(AppConfigError::Nav("cold_start_position_m"));
-        }
-        n.solver.validate().map_err(AppConfigError::Solver)?;
+        self.nav.validate().map_err(AppConfigError::Nav)?;
+        self.nav.solver.validate().map_err(AppConfigError::Solver)?;
         self.filter.validate().map_err(AppConfigError::Filter)?;
-        if self.filter.step_us != self.rates.nav_period_us() {
-            return Err(AppConfigError::FilterStep);
+        let expected = self.rates.nav_period_us();
+        if self.filter.step_us != expected {
+            return Err(AppConfigError::FilterStep {
+                found: self.filter.step_us,
+                expected,
+            });
         }
         self.health.validate().map_err(AppConfigError::Health)?;
         self.bias.validate().map_err(AppConfigError::Bias)?;
         if usize::from(self.health.sensor_count) != self.sensors.len() {
-            return Err(AppConfigError::HealthSensorCount);
+            return Err(AppConfigError::HealthSensorCount {
+                found: self.health.sensor_count,
+                expected: self.sensors.len(),
+            });
         }
         Ok(())
+    }
+
+    fn validate_beacons(&self) -> Result<(), AppConfigError> {
+        if self.beacons.len() < 3 {
+            return Err(AppConfigError::TooFewBeacons {
+                found: self.beacons.len(),
+            });
+        }
+        for (i, b) in self.beacons.iter().enumerate() {
+            let index = interface::wire::index_u8(i);
+            if !finite3(&b.position_m) {
+                return Err(AppConfigError::BeaconPosition { index });
+            }
+            if self
+                .beacons
+                .iter()
+                .take(i)
+                .any(|o| o.frequency == b.frequency)
+            {
+                return Err(AppConfigError::DuplicateBeacon {
+                    index,
+                    frequency: b.frequency,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_sensor(&self, index: u8, s: &SensorSetup) -> Result<(), AppConfigError> {
+        s.driver
+            .validate()
+            .map_err(|error| AppConfigError::Sensor { index, error })?;
+        let q = s.attitude_chaser_to_sensor;
+        let norm2: f64 = q.iter().map(|x| x * x).sum();
+        if !finite3(&s.position_m) || !norm2.is_finite() || (norm2 - 1.0).abs() > 1e-6 {
+            return Err(AppConfigError::Mount { index, norm2 });
+        }
+        match s
+            .driver
+            .beacons
+            .iter()
+            .find(|f| !self.beacons.iter().any(|b| b.frequency == **f))
+        {
+            Some(&frequency) => Err(AppConfigError::UnknownBeacon {
+                sensor: index,
+                frequency,
+            }),
+            None => Ok(()),
+        }
     }
 
     /// The index of the beacon with frequency `f`.

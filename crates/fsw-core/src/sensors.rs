@@ -9,7 +9,7 @@
 //! residuals and puts its correction in force for the next cycle. It owns the
 //! `SetSensitivity` and `SetBeaconSchedule` telecommands and applies uploaded tables.
 
-use crate::config::{AppConfig, AppConfigError, BeaconDivision, NavTuning, SensorSetup};
+use crate::config::{AppConfig, AppConfigError, BeaconDivision, BootError, NavTuning, SensorSetup};
 use crate::downlink::Downlink;
 use crate::events;
 use crate::hal::TelemetrySink;
@@ -110,18 +110,16 @@ impl SensorManager {
     /// Appendix B tables when absent). Automatic sensitivity is the health monitor's
     /// (hysteresis, dwell, matching calibration table), so each sensor itself is always held
     /// at a fixed level; it starts at the most sensitive one, which far targets need.
-    pub fn new(cfg: &AppConfig, calibrations: &[UnitCalibration]) -> Result<Self, SensorBootError> {
+    pub fn new(cfg: &AppConfig, calibrations: &[UnitCalibration]) -> Result<Self, BootError> {
         let mut slots = Vec::new();
         for (i, s) in cfg.sensors.iter().enumerate() {
             let slot = Self::slot(i, s, calibrations.get(i).copied())?;
-            slots
-                .push(slot)
-                .map_err(|_| SensorBootError::TooManySensors {
-                    found: cfg.sensors.len(),
-                })?;
+            slots.push(slot).map_err(|_| BootError::TooManySensors {
+                found: cfg.sensors.len(),
+            })?;
         }
-        let bias = BiasBank::new(cfg.bias)
-            .map_err(|e| SensorBootError::Config(AppConfigError::Bias(e)))?;
+        let bias =
+            BiasBank::new(cfg.bias).map_err(|e| BootError::Config(AppConfigError::Bias(e)))?;
         Ok(Self {
             slots,
             division: cfg.nav.division,
@@ -134,12 +132,12 @@ impl SensorManager {
         i: usize,
         s: &SensorSetup,
         calibration: Option<UnitCalibration>,
-    ) -> Result<SensorSlot, SensorBootError> {
+    ) -> Result<SensorSlot, BootError> {
         let sensor = index_u8(i);
         let calibration = calibration.unwrap_or_else(UnitCalibration::appendix_b);
         calibration
             .validate()
-            .map_err(|error| SensorBootError::Calibration { sensor, error })?;
+            .map_err(|error| BootError::Calibration { sensor, error })?;
         let (level, auto_sensitivity) = match s.driver.sensitivity {
             Sensitivity::Fixed(l) => (l, false),
             Sensitivity::Auto => (SensitivityLevel::L1, true),
@@ -147,7 +145,7 @@ impl SensorManager {
         let mut driver_cfg = s.driver.clone();
         driver_cfg.sensitivity = Sensitivity::Fixed(level);
         let driver = Driver::new(SensorId(sensor), driver_cfg).map_err(|error| {
-            SensorBootError::Config(AppConfigError::Sensor {
+            BootError::Config(AppConfigError::Sensor {
                 index: sensor,
                 error,
             })
@@ -623,23 +621,4 @@ fn sensor_state(s: &DriverState) -> SensorState {
         DriverState::Silent => SensorState::Silent,
         DriverState::Failed { .. } => SensorState::Failed,
     }
-}
-
-/// Why the sensors could not be set up at boot.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum SensorBootError {
-    /// A sensor's configuration.
-    Config(AppConfigError),
-    /// A sensor's calibration table is invalid.
-    Calibration {
-        /// Sensor index.
-        sensor: u8,
-        /// Why.
-        error: northstar_model::CalibrationError,
-    },
-    /// More sensors than the app holds.
-    TooManySensors {
-        /// Sensors configured.
-        found: usize,
-    },
 }

@@ -157,19 +157,50 @@ fn case_study_configuration_is_valid_and_bad_parts_are_named() {
     assert_eq!(good.validate(), Ok(()));
     let mut c = good.clone();
     c.filter.step_us = 123;
-    assert_eq!(c.validate(), Err(AppConfigError::FilterStep));
+    assert_eq!(
+        c.validate(),
+        Err(AppConfigError::FilterStep {
+            found: 123,
+            expected: 200_000
+        })
+    );
     let mut c = good.clone();
     c.sensors[0].attitude_chaser_to_sensor = [2.0, 0.0, 0.0, 0.0];
-    assert_eq!(c.validate(), Err(AppConfigError::Mount { index: 0 }));
+    assert_eq!(
+        c.validate(),
+        Err(AppConfigError::Mount {
+            index: 0,
+            norm2: 4.0
+        })
+    );
     let mut c = good.clone();
     c.beacons[1].frequency = c.beacons[0].frequency;
-    assert_eq!(c.validate(), Err(AppConfigError::Beacons));
+    let dup = c.validate().unwrap_err();
+    assert!(matches!(
+        dup,
+        AppConfigError::DuplicateBeacon { index: 1, .. }
+    ));
+    assert_eq!(
+        dup.to_string(),
+        "beacons[1].frequency: id 0 is used by an earlier beacon too"
+    );
     let mut c = good.clone();
     c.nav.noise_sigma_scale = f64::NAN;
-    assert_eq!(c.validate(), Err(AppConfigError::Nav("noise_sigma_scale")));
+    let nav = c.validate().unwrap_err();
+    assert!(matches!(nav, AppConfigError::Nav(f) if f.field == "noise_sigma_scale"));
+    assert_eq!(
+        nav.to_string(),
+        "nav.noise_sigma_scale is NaN, allowed finite and above 0"
+    );
     let mut c = good.clone();
     c.health.sensor_count = 1;
-    assert_eq!(c.validate(), Err(AppConfigError::HealthSensorCount));
+    assert_eq!(
+        c.validate(),
+        Err(AppConfigError::HealthSensorCount {
+            found: 1,
+            expected: 2
+        })
+    );
     let mut c = good.clone();
     c.sensors[1].driver.beacons[0] = FrequencyId::new(30).unwrap();
     assert!(matches!(

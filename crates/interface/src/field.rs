@@ -21,6 +21,10 @@ pub enum Allowed {
         /// Smallest allowed.
         min: f64,
     },
+    /// Finite and `value > 0`, no upper bound (a scale, a vector's norm).
+    Positive,
+    /// Finite (every component of a vector).
+    Finite,
     /// `value > min` (another field's value, for an ordering between two fields).
     Above {
         /// The bound, not allowed itself.
@@ -39,6 +43,8 @@ impl core::fmt::Display for Allowed {
             Self::Between { min, max } => write!(f, "from {min} to {max}"),
             Self::PositiveUpTo { max } => write!(f, "above 0 and at most {max}"),
             Self::AtLeast { min } => write!(f, "at least {min}"),
+            Self::Positive => f.write_str("finite and above 0"),
+            Self::Finite => f.write_str("finite"),
             Self::Above { min } => write!(f, "above {min}"),
             Self::Below { max } => write!(f, "below {max}"),
         }
@@ -47,7 +53,7 @@ impl core::fmt::Display for Allowed {
 
 /// A configuration field outside its range (or not finite).
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
-#[error("`{field}` is {found}, allowed {allowed}")]
+#[error("{field} is {found}, allowed {allowed}")]
 pub struct FieldError {
     /// The field, as the configuration file spells it (`bias.cusum_k`).
     pub field: &'static str,
@@ -99,6 +105,44 @@ pub fn check_at_least(v: u64, min: u64, field: &'static str) -> Result<(), Field
     }
 }
 
+/// `Ok` if `v` is finite and at least `min`.
+pub fn check_not_below(v: f64, min: f64, field: &'static str) -> Result<(), FieldError> {
+    if v.is_finite() && v >= min {
+        Ok(())
+    } else {
+        Err(FieldError {
+            field,
+            found: v,
+            allowed: Allowed::AtLeast { min },
+        })
+    }
+}
+
+/// `Ok` if `v` is finite and strictly positive.
+pub fn check_finite_positive(v: f64, field: &'static str) -> Result<(), FieldError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(FieldError {
+            field,
+            found: v,
+            allowed: Allowed::Positive,
+        })
+    }
+}
+
+/// `Ok` if every component of `v` is finite; the error carries the first that is not.
+pub fn check_finite(v: &[f64], field: &'static str) -> Result<(), FieldError> {
+    match v.iter().find(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(&found) => Err(FieldError {
+            field,
+            found,
+            allowed: Allowed::Finite,
+        }),
+    }
+}
+
 /// `Ok` if `v > min` (`min` another field's value).
 pub fn check_above(v: f64, min: f64, field: &'static str) -> Result<(), FieldError> {
     if v > min {
@@ -134,22 +178,26 @@ mod tests {
     #[test]
     fn errors_name_the_field_the_value_and_the_range() {
         let e = check_between(12.0, 0.0, 10.0, "bias.cusum_k").unwrap_err();
-        assert_eq!(e.to_string(), "`bias.cusum_k` is 12, allowed from 0 to 10");
+        assert_eq!(e.to_string(), "bias.cusum_k is 12, allowed from 0 to 10");
         let e = check_positive(f64::NAN, 1.0, "bias.residual_gain").unwrap_err();
         assert_eq!(
             e.to_string(),
-            "`bias.residual_gain` is NaN, allowed above 0 and at most 1"
+            "bias.residual_gain is NaN, allowed above 0 and at most 1"
         );
         let e = check_at_least(0, 1, "bias.min_residuals").unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            "`bias.min_residuals` is 0, allowed at least 1"
-        );
+        assert_eq!(e.to_string(), "bias.min_residuals is 0, allowed at least 1");
         assert!(check_between(10.0, 0.0, 10.0, "x").is_ok());
         assert!(check_positive(0.0, 1.0, "x").is_err());
         assert!(check_at_least(3, 3, "x").is_ok());
         let e = check_above(10.0, 30.0, "mode.lost_after_s").unwrap_err();
-        assert_eq!(e.to_string(), "`mode.lost_after_s` is 10, allowed above 30");
+        assert_eq!(e.to_string(), "mode.lost_after_s is 10, allowed above 30");
         assert!(check_below(0.4, 0.5, "x").is_ok() && check_below(0.5, 0.5, "x").is_err());
+        let e = check_finite(&[0.0, f64::INFINITY], "cold_start_position_m").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "cold_start_position_m is inf, allowed finite"
+        );
+        assert!(check_finite_positive(1e300, "x").is_ok());
+        assert!(check_finite_positive(f64::INFINITY, "x").is_err());
     }
 }
