@@ -9,16 +9,11 @@
 //!
 //! See `docs/performance.md` (PIL) and `tests/pil/run.sh`.
 
-mod record;
-
-use fsw_core::hal::{NoWatchdog, TelemetrySink};
-use pil_replay::{BootFailure, Recording, ReplayPort, Replayer};
-use record::{Log, RecordingBackend};
-use sil::backend::FswBackend;
+use pil_host::record;
+use pil_host::{replay_recording, ReplayError};
 use sil::observe::{EventKind, Observation};
 use std::fmt;
 use std::process::ExitCode;
-use std::sync::{Arc, Mutex};
 
 const USAGE: &str = "usage:
   pil-host record --scenario FILE --seconds S --out RECORDING --telemetry FILE [--seed N]
@@ -120,13 +115,7 @@ fn record(args: &[String]) -> Result<(), PilError> {
             .map_err(|_| PilError::Usage("--seed takes an unsigned integer".into()))?,
         None => scenario.seed,
     };
-    let log = Arc::new(Mutex::new(Log::default()));
-    let backend = RecordingBackend {
-        inner: FswBackend::default(),
-        log: Arc::clone(&log),
-    };
-    let run = sil::run_scenario_with(&backend, &scenario, seed, sil::Framing::Ccsds)
-        .map_err(PilError::Sil)?;
+    let (bytes, run) = record::record(&scenario, seed).map_err(PilError::Recording)?;
     let gaps = coverage_gaps(&run.observations);
     if !gaps.is_empty() {
         return Err(PilError::Recording(format!(
@@ -134,30 +123,15 @@ fn record(args: &[String]) -> Result<(), PilError> {
             gaps.join(", ")
         )));
     }
-    let bytes = record::lock(&log)
-        .file_bytes()
-        .map_err(PilError::Recording)?;
     write_file(option(args, "--out")?, &bytes)?;
     write_file(option(args, "--telemetry")?, &run.telemetry)?;
-    let log = record::lock(&log);
     println!(
-        "recorded {} ticks of {path} (seed {seed}): {} bytes ({} of exchange), {} bytes of telemetry",
-        log.ticks,
+        "recorded {} s of {path} (seed {seed}): {} bytes, {} bytes of telemetry",
+        seconds,
         bytes.len(),
-        log.chunks.len(),
         run.telemetry.len()
     );
     Ok(())
-}
-
-/// Appends every packet (the SIL's and the image's telemetry are the concatenated packets).
-pub(crate) struct AppendSink<'a>(pub &'a mut Vec<u8>);
-
-impl TelemetrySink for AppendSink<'_> {
-    fn send(&mut self, packet: &[u8]) -> bool {
-        self.0.extend_from_slice(packet);
-        true
-    }
 }
 
 fn replay(args: &[String]) -> Result<(), PilError> {
@@ -168,27 +142,13 @@ fn replay(args: &[String]) -> Result<(), PilError> {
         path: path.clone(),
         error,
     })?;
-    let bad = |e: &dyn fmt::Display| PilError::Recording(format!("{path}: {e}"));
-    let rec = Recording::parse(&bytes).map_err(|e| bad(&e))?;
-    let cfg = rec.config().map_err(|e| bad(&e))?;
-    let mut app = fsw_core::App::new(cfg, &[]).map_err(|e| bad(&BootFailure(e)))?;
-    let mut ports = vec![ReplayPort::new(); usize::from(rec.ports)];
-    let mut telemetry = Vec::new();
-    let mut replayer = Replayer::new(rec);
-    while let Some((_, clock)) = replayer.next_tick(&mut ports) {
-        let sink = &mut AppendSink(&mut telemetry);
-        pil_replay::replay_tick(&mut app, &clock, &mut ports, sink, &mut NoWatchdog);
-    }
-    if let Some((port, p)) = ports.iter().enumerate().find(|(_, p)| p.divergence() > 0) {
-        return Err(PilError::Diverged {
-            port,
-            bytes: p.divergence(),
-        });
-    }
+    let (ticks, telemetry) = replay_recording(&bytes).map_err(|e| match e {
+        ReplayError::Diverged { port, bytes } => PilError::Diverged { port, bytes },
+        other => PilError::Recording(format!("{path}: {other}")),
+    })?;
     write_file(option(args, "--out")?, &telemetry)?;
     println!(
-        "host replay of {path}: {} ticks, {} bytes of telemetry, no divergence",
-        rec.ticks,
+        "host replay of {path}: {ticks} ticks, {} bytes of telemetry, no divergence",
         telemetry.len()
     );
     Ok(())

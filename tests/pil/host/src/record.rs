@@ -223,3 +223,17 @@ pub fn lock(log: &Mutex<Log>) -> std::sync::MutexGuard<'_, Log> {
     log.lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
+
+/// Runs `scenario` with `seed` on the SIL with the app's ports tapped: the recording file
+/// and the run (its telemetry is what a faithful replay reproduces).
+pub fn record(scenario: &sil::Scenario, seed: u64) -> Result<(Vec<u8>, sil::RunOutput), String> {
+    let log = Arc::new(Mutex::new(Log::default()));
+    let backend = RecordingBackend {
+        inner: FswBackend::default(),
+        log: Arc::clone(&log),
+    };
+    let run = sil::run_scenario_with(&backend, scenario, seed, Framing::Ccsds)
+        .map_err(|e| e.to_string())?;
+    let bytes = lock(&log).file_bytes()?;
+    Ok((bytes, run))
+}
