@@ -4,7 +4,8 @@
 //! - [`board`]: every hardware seam on this board (the one module a port replaces,
 //!   docs/port.md);
 //! - [`stack`]: stack painting and the high-water mark;
-//! - [`figures`]: per-tick instruction counts of the PIL run.
+//! - [`figures`]: per-tick instruction counts of the PIL run;
+//! - `profile` (feature `profile`): sampled program counters, the instruction mix.
 //!
 //! Binaries: `flight` (the app on the sensor UARTs, paced by the base tick) and `pil` (the
 //! app on a recorded sensor exchange, tests/pil/run.sh).
@@ -14,4 +15,6 @@
 
 pub mod board;
 pub mod figures;
+#[cfg(feature = "profile")]
+pub mod profile;
 pub mod stack;

@@ -75,9 +75,13 @@ fn main() -> ! {
     let mut ports = [ReplayPort::new(); MAX_SENSORS];
     let ports = &mut ports[..usize::from(rec.ports)];
     b.base_tick.start(app.config().rates.base_rate_hz);
+    #[cfg(feature = "profile")]
+    fsw_mps2_an386::profile::start();
     run(&mut b, app, Replayer::new(rec), ports, &mut figures);
     figures.tick_stack_bytes = stack::high_water_bytes();
     figures.divergence = ports.iter().map(|p| p.divergence()).sum();
+    #[cfg(feature = "profile")]
+    fsw_mps2_an386::profile::dump(&mut b.console);
     let _ = writeln!(b.console, "{figures}");
     board::exit(figures.divergence == 0)
 }
@@ -95,9 +99,13 @@ fn run<'a>(
         b.base_tick.wait();
         // Sorted by the mode the tick starts in: a warm solve is one begun in Track.
         let mode = app.mode();
+        #[cfg(feature = "profile")]
+        fsw_mps2_an386::profile::set_sampling(true);
         let start = b.clock.ticks();
         pil_replay::replay_tick(app, &clock, ports, &mut b.telemetry, &mut b.watchdog);
         let counts = b.clock.ticks() - start;
+        #[cfg(feature = "profile")]
+        fsw_mps2_an386::profile::set_sampling(false);
         let kind = match (
             pil_replay::is_nav_tick(app.config(), tick),
             app.snapshot().solved,
