@@ -22,7 +22,7 @@ cargo test --release -q -p fsw-app --test pty_bench --no-run
 BENCH_SECONDS=$((RUN_S + 15)) cargo test --release -q -p fsw-app --test pty_bench -- \
     --ignored --nocapture >"$OUT/bench.log" 2>&1 &
 bench=$!
-trap 'kill "$bench" 2>/dev/null || true' EXIT
+trap 'pkill -P "$bench" 2>/dev/null; kill "$bench" 2>/dev/null || true' EXIT
 for _ in $(seq 60); do
     grep -q '^emulated sensors on' "$OUT/bench.log" && break
     sleep 1

@@ -414,9 +414,17 @@ pub fn exit(success: bool) -> ! {
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
     // No panic is expected (the flight crates never panic on input); if one comes, say
-    // where on the console and stop.
+    // where on the console and stop. The location only: formatting the message would
+    // link core's float formatting, 23 KB of flash.
     cortex_m::interrupt::disable();
     use fmt::Write as _;
-    let _ = writeln!(console(), "PANIC {info}");
+    match info.location() {
+        Some(l) => {
+            let _ = writeln!(console(), "PANIC at {}:{}", l.file(), l.line());
+        }
+        None => {
+            let _ = writeln!(console(), "PANIC");
+        }
+    }
     exit(false)
 }
