@@ -584,40 +584,12 @@ pub fn is_nav_tick(cfg: &AppConfig, tick: u32) -> bool {
     tick.is_multiple_of(u32::from(cfg.rates.nav_divisor.max(1)))
 }
 
-/// Why the recorded configuration did not boot, in words (`fsw_core::BootError` has no
-/// `Display` of its own).
+/// Why the recorded configuration did not boot.
 #[derive(Clone, Copy, Debug)]
 pub struct BootFailure(pub fsw_core::BootError);
 
 impl fmt::Display for BootFailure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        use fsw_core::{AppConfigError as C, BootError as B};
-        let what = match self.0 {
-            B::Calibration { sensor } => {
-                return write!(f, "sensor {sensor}'s calibration table is invalid")
-            }
-            B::Geometry => "the GLSDC geometry (mounts, beacons) is refused",
-            B::Config(C::Sensor { index, .. }) => {
-                return write!(f, "sensor {index}'s driver configuration is invalid")
-            }
-            B::Config(C::Mount { index }) => return write!(f, "sensor {index}'s mount is invalid"),
-            B::Config(C::UnknownBeacon { sensor, frequency }) => {
-                return write!(
-                    f,
-                    "sensor {sensor} uses frequency id {} that no beacon has",
-                    frequency.index()
-                )
-            }
-            B::Config(C::Nav(field)) => return write!(f, "navigation tuning {field} out of range"),
-            B::Config(C::Rates(_)) => "the rate groups are invalid",
-            B::Config(C::NoSensors) => "no sensor is configured",
-            B::Config(C::Beacons) => "the beacon set is invalid",
-            B::Config(C::Solver(_)) => "the GLSDC configuration is invalid",
-            B::Config(C::Filter(_)) => "the filter configuration is invalid",
-            B::Config(C::FilterStep) => "the filter step differs from the navigation period",
-            B::Config(C::Health(_)) => "the health configuration is invalid",
-            B::Config(C::HealthSensorCount) => "health sensor count differs from the sensors",
-        };
-        write!(f, "the recorded configuration does not boot: {what}")
+        write!(f, "the recorded configuration does not boot: {}", self.0)
     }
 }
