@@ -1,14 +1,9 @@
 //! One GLSDC solve for the case study (2 sensors x 5 beacons at 10 in, 0.3° lines of sight):
 //! warm-started from the previous pose (target <= 10 us) and cold from the case-study start
 //! [0.1 0.1 0.1] in (target <= 50 us).
-// Bench code runs on the host only: indexing and unwrap are how it reports a broken setup.
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Bench code runs on the host only: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::cast_possible_truncation, clippy::unwrap_used)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use glsdc::{solve, Geometry, LineOfSight, Observation, Pose, SensorMount, SolverConfig, Target};

@@ -3,14 +3,9 @@
 //! hold at 10 in then recede at 0.5 in/s, GLSDC warm-started from the previous epoch with
 //! near-field pose feedback. Reports the accuracy at 10 in and the range at which the
 //! solution fails (defined in docs/glsdc.md), against the dissertation's 15 baselines.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::cast_possible_truncation)]
 
 mod common;
 

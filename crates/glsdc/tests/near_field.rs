@@ -1,12 +1,12 @@
 //! Near-field pose feedback (section V.D, eq 6.15): the far-field inverse leaves degrees of
 //! pose error at 5-10 in (Fig 55); feedback from the pose removes it.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
 #![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
+    clippy::cast_possible_truncation,
     clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
+    clippy::indexing_slicing,
+    clippy::unwrap_used
 )]
 
 mod common;

@@ -1,13 +1,8 @@
 //! Solver behaviour on the case-study geometry with synthetic lines of sight of known noise:
 //! noise-free convergence, Cramér-Rao covariance, Monte Carlo NEES, degenerate geometry.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::indexing_slicing)]
 
 mod common;
 

@@ -1,12 +1,7 @@
 //! One propagate plus one update of the nav filter (issue target: at most 5 µs on one core).
-// Bench code runs on the host only: indexing and unwrap are how it reports a broken setup.
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Bench code runs on the host only: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::expect_used, clippy::indexing_slicing)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Matrix6, Vector3};

@@ -1,13 +1,8 @@
 //! Filter behaviour: initialisation, gating, input validation, coasting, reset, MRP
 //! covariance mapping.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::unwrap_used)]
 
 mod common;
 

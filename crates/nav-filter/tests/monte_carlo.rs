@@ -13,13 +13,14 @@
 //! epoch after a 10 s warm-up, the 1 cm / 1 cm/s / 1 deg requirement of section II.D holds at
 //! 1 m range in every run, the gate fires at about its nominal 0.1 % rate, and the
 //! covariance stays symmetric positive definite.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
 #![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
+    clippy::cast_possible_truncation,
     clippy::expect_used,
+    clippy::indexing_slicing,
     clippy::panic,
-    clippy::cast_possible_truncation
+    clippy::unwrap_used
 )]
 
 mod common;

@@ -1,13 +1,5 @@
 //! Propagation invariants: CW closed form against numerical integration of the CW ODE,
 //! n = 0 constant velocity, closed-form attitude rotation, chaser-rotation kinematics.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use nav_filter::propagation::{

@@ -1,12 +1,11 @@
 //! Parser throughput on a stream of 5-beacon report frames (target >= 50 MB/s on one
 //! core) and the driver's memory (target <= 1 KiB per sensor, also asserted by a test).
-// Bench code runs on the host only: an unwrap or index is how it reports a broken setup.
+// Bench code runs on the host only: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
 #![allow(
+    clippy::cast_possible_truncation,
     clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
+    clippy::unwrap_used
 )]
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};

@@ -1,13 +1,8 @@
 //! Arbitrary sensor output, in arbitrary chunks at arbitrary times: the driver never
 //! panics, its state stays one of the enum's, and every received byte is accounted.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::indexing_slicing)]
 
 use nav_types::{FrequencyId, SensorId};
 use northstar_driver::{Driver, DriverOutput, SensorConfig};

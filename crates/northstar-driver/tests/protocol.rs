@@ -1,14 +1,9 @@
 //! Golden bytes of every frame type (the same arrays are in docs/northstar-protocol.md,
 //! computed there independently of this crate's CRC), round trips, and the parser's
 //! recovery and fault accounting under proptest.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::indexing_slicing, clippy::unwrap_used)]
 
 use heapless::Vec as HVec;
 use nav_types::{FrequencyId, SensitivityLevel};

@@ -1,12 +1,7 @@
 //! Model-level checks against the dissertation's numbers (issue 2).
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::panic, clippy::unwrap_used)]
 
 use nalgebra::{Matrix2, Matrix3, Vector3};
 use northstar_model::inverse::inverse_frozen_king;

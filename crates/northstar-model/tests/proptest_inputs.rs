@@ -1,12 +1,7 @@
 //! Random finite and non-finite inputs never panic and never give NaN in an `Ok`.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::unwrap_used)]
 
 use nalgebra::{Matrix2, Vector3};
 use northstar_model::{

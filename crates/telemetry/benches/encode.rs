@@ -1,12 +1,7 @@
 //! Encoding a navigation packet (target: at most 1 microsecond), in both framings.
-// Bench code runs on the host only: indexing and unwrap are how it reports a broken setup.
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Bench code runs on the host only: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::unwrap_used)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;

@@ -337,21 +337,29 @@ impl CcsdsFramer {
             seq_count: *seq,
             data_len: data_len_field(len)?,
         };
-        {
-            let (head, rest) = out
-                .split_first_chunk_mut::<PRIMARY_HEADER_LEN>()
-                .ok_or(too_small)?;
-            let (secondary, rest) = rest
-                .split_first_chunk_mut::<TM_SECONDARY_HEADER_LEN>()
-                .ok_or(too_small)?;
-            *head = header.to_bytes();
-            *secondary = time.to_bytes();
-            msg.encode_payload(rest.get_mut(..def.wire_len).ok_or(too_small)?)?;
-        }
+        let payload =
+            write_headers(out, &header, time.to_bytes(), def.wire_len).ok_or(too_small)?;
+        msg.encode_payload(payload)?;
         seal(out, len);
         *seq = (*seq + 1) & SEQ_COUNT_MASK;
         Ok(len)
     }
+}
+
+/// Writes the primary header and an `N`-byte secondary header at the front of `packet`,
+/// returning the `data_len` bytes after them for the payload (`None` if `packet` is shorter).
+pub(crate) fn write_headers<'a, const N: usize>(
+    packet: &'a mut [u8],
+    header: &PrimaryHeader,
+    secondary: [u8; N],
+    data_len: usize,
+) -> Option<&'a mut [u8]> {
+    let (head, rest) = packet.split_first_chunk_mut::<PRIMARY_HEADER_LEN>()?;
+    let (second, rest) = rest.split_first_chunk_mut::<N>()?;
+    let data = rest.get_mut(..data_len)?;
+    *head = header.to_bytes();
+    *second = secondary;
+    Some(data)
 }
 
 /// The packet data length field for a packet of `len` bytes (bytes after the primary

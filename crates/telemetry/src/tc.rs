@@ -380,17 +380,9 @@ pub fn encode_tc(
         seq_count,
         data_len: ccsds::data_len_field(len)?,
     };
-    {
-        let (head, rest) = out
-            .split_first_chunk_mut::<PRIMARY_HEADER_LEN>()
-            .ok_or(too_small)?;
-        let (secondary, rest) = rest
-            .split_first_chunk_mut::<TC_SECONDARY_HEADER_LEN>()
-            .ok_or(too_small)?;
-        *head = header.to_bytes();
-        *secondary = [cmd.code(), 0];
-        cmd.encode_args(rest.get_mut(..def.wire_len).ok_or(too_small)?)?;
-    }
+    let secondary: [u8; TC_SECONDARY_HEADER_LEN] = [cmd.code(), 0];
+    let args = ccsds::write_headers(out, &header, secondary, def.wire_len).ok_or(too_small)?;
+    cmd.encode_args(args)?;
     ccsds::seal(out, len);
     Ok(len)
 }

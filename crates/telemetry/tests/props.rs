@@ -1,13 +1,5 @@
 //! Property tests: arbitrary input never panics; valid packets interleaved with garbage are
 //! all recovered; any flipped bit is caught.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
 
 mod common;
 

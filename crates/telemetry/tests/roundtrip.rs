@@ -1,13 +1,8 @@
 //! Round trips of every message in both framings, the layout invariants, and golden bytes
 //! checked against independent bit-by-bit CRC implementations.
-// Test code: a failed unwrap or index is how a test reports (the flight lint policy is for library code).
-#![allow(
-    clippy::indexing_slicing,
-    clippy::unwrap_used,
-    clippy::expect_used,
-    clippy::panic,
-    clippy::cast_possible_truncation
-)]
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::cast_possible_truncation)]
 
 mod common;
 

@@ -1,5 +1,12 @@
 //! Shared test fixtures: the case-study geometry (section VI.B, SPEC.md section 4), synthetic
 //! lines of sight with known noise, a tiny deterministic normal generator, error metrics.
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(
+    clippy::cast_possible_truncation,
+    clippy::indexing_slicing,
+    clippy::unwrap_used
+)]
 #![allow(dead_code)]
 
 use glsdc::{Geometry, LineOfSight, Observation, Pose, SensorMount, Target};

@@ -1,4 +1,7 @@
 //! Shared test helpers: seeded Gaussian sampling and synthetic pose fixes.
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(clippy::expect_used, clippy::indexing_slicing)]
 #![allow(dead_code)]
 
 use nalgebra::{Matrix6, Vector3, Vector6};

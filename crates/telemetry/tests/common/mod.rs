@@ -1,4 +1,11 @@
 //! Helpers shared by the integration tests.
+// Test code: a failed unwrap, index or cast is how it reports a broken setup (the
+// flight lint policy is for library code).
+#![allow(
+    clippy::cast_possible_truncation,
+    clippy::indexing_slicing,
+    clippy::unwrap_used
+)]
 #![allow(dead_code)]
 
 use telemetry::{Framing, MessageDef, TmMessage, CATALOG, MAX_PACKET_LEN};
