@@ -58,7 +58,7 @@ pub enum LedAxis {
 }
 
 /// Why a correction could not be computed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum FeedbackError {
     /// Sensor or beacon index out of range, or a missing calibration table.
     #[error("sensor {sensor} or beacon {beacon} is not in the geometry, or the sensor has no calibration table")]

@@ -24,14 +24,19 @@ pub const I_RAW_PER_MODEL: f64 = 65536.0;
 pub const MIN_RANGE_IN: f64 = 0.05;
 
 /// Why the forward model could not produce an output.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum ModelError {
     /// A position, direction, power or axis was NaN or infinite.
     #[error("beacon position, LED power or LED axis is not finite")]
     NonFinite,
     /// The beacon is closer than [`MIN_RANGE_IN`] to a cell.
-    #[error("beacon closer than {MIN_RANGE_IN} inches to a cell of the sensor")]
-    TooClose,
+    #[error("beacon {range_in} inches from cell {cell}, closer than the {MIN_RANGE_IN} inches the model allows")]
+    TooClose {
+        /// The cell (0-3).
+        cell: usize,
+        /// The beacon's distance from that cell's centre, inches.
+        range_in: f64,
+    },
     /// The LED power is negative or its axis has zero length.
     #[error("LED power is negative or its axis has zero length")]
     InvalidEmitter,
@@ -125,7 +130,7 @@ pub fn forward_in_with_normals(
         let r = r_vec.norm();
         if !(r >= MIN_RANGE_IN) {
             return Err(if r.is_finite() {
-                ModelError::TooClose
+                ModelError::TooClose { cell, range_in: r }
             } else {
                 ModelError::NonFinite
             });
@@ -346,7 +351,10 @@ mod tests {
         );
         assert_eq!(
             forward_in(&t, &t.cell_position_vec_in(0), &led),
-            Err(ModelError::TooClose)
+            Err(ModelError::TooClose {
+                cell: 0,
+                range_in: 0.0
+            })
         );
         let dark = LedEmitter {
             power: -1.0,

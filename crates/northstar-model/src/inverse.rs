@@ -38,18 +38,50 @@ pub const XY_LIMIT_RAW: f64 = 32768.0;
 /// residual means no direction produces it.
 pub const MAX_RESIDUAL_RAW: f64 = 0.5;
 
+/// Which limit an out-of-range measurement broke.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum RangeCause {
+    /// |X| or |Y| beyond the sensor's signed 16-bit output.
+    #[error("X {x_raw} or Y {y_raw} raw is beyond the sensor's output of ±{XY_LIMIT_RAW} raw")]
+    BeyondOutput {
+        /// X, raw.
+        x_raw: f64,
+        /// Y, raw.
+        y_raw: f64,
+    },
+    /// The Gauss-Newton step has no finite solution (past the fold at the edge of the field
+    /// of view).
+    #[error("the Gauss-Newton step has no finite solution (past the edge of the field of view)")]
+    NoStep,
+    /// No direction fits the measurement: the residual at convergence is too large.
+    #[error("no direction fits it: residual {residual_raw} raw at convergence, at most {MAX_RESIDUAL_RAW} raw allowed")]
+    Residual {
+        /// The residual at convergence, raw.
+        residual_raw: f64,
+    },
+    /// The solution lies outside the field of view.
+    #[error(
+        "the solution is {off_axis_deg} degrees off the boresight, at most {FOV_LIMIT_DEG} allowed"
+    )]
+    OutsideFieldOfView {
+        /// The solution's angle from the boresight, degrees.
+        off_axis_deg: f64,
+    },
+}
+
 /// Why a measurement could not be inverted.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum InverseError {
     /// X, Y or the covariance contain NaN or infinity.
     #[error("measurement X, Y or its covariance is not finite")]
     NonFinite,
     /// |X| or |Y| beyond what the field of view can produce, or a solution outside
     /// [`FOV_LIMIT_DEG`].
-    #[error(
-        "measurement outside the field of view (|X|, |Y| above {XY_LIMIT_RAW} raw, no direction within {FOV_LIMIT_DEG} degrees of the boresight fits it to {MAX_RESIDUAL_RAW} raw)"
-    )]
-    OutOfRange,
+    #[error("measurement outside the field of view: {cause}")]
+    OutOfRange {
+        /// The limit it broke.
+        cause: RangeCause,
+    },
     /// Gauss-Newton or the King re-evaluation did not converge in the allowed iterations.
     #[error("inverse did not converge in the allowed iterations and King passes")]
     NoConvergence,
@@ -316,7 +348,9 @@ fn checked_measurement(
         return Err(InverseError::NonFinite);
     }
     if libm::fabs(x) > XY_LIMIT_RAW || libm::fabs(y) > XY_LIMIT_RAW {
-        return Err(InverseError::OutOfRange);
+        return Err(InverseError::OutOfRange {
+            cause: RangeCause::BeyondOutput { x_raw: x, y_raw: y },
+        });
     }
     if opts.max_iterations == 0 || opts.king_passes == 0 || !(opts.tolerance_rad > 0.0) {
         return Err(InverseError::InvalidOptions);
@@ -425,7 +459,9 @@ impl<P: Fn(&Vector2<f64>) -> Option<Prediction>> LineSearch<'_, P> {
                 .try_inverse()
                 .map(|n_inv| n_inv * (jt_w * (self.objective.meas - pred)))
                 .filter(|s| s.iter().all(|v| v.is_finite()))
-                .ok_or(InverseError::OutOfRange)?;
+                .ok_or(InverseError::OutOfRange {
+                    cause: RangeCause::NoStep,
+                })?;
             // Trust region: never jump more than one unit of gnomonic coordinate at once.
             let len = step.norm();
             let step = if len > 1.0 { step / len } else { step };
@@ -479,11 +515,19 @@ fn line_of_sight(
     iterations: u32,
 ) -> Result<LineOfSight, InverseError> {
     let (r, n) = direction_of(p);
-    if (objective.meas - pred).norm() > MAX_RESIDUAL_RAW {
-        return Err(InverseError::OutOfRange);
+    let residual_raw = (objective.meas - pred).norm();
+    if residual_raw > MAX_RESIDUAL_RAW {
+        return Err(InverseError::OutOfRange {
+            cause: RangeCause::Residual { residual_raw },
+        });
     }
-    if angle_between(&r, &Vector3::z()) > FOV_LIMIT_DEG.to_radians() {
-        return Err(InverseError::OutOfRange);
+    let off_axis = angle_between(&r, &Vector3::z());
+    if off_axis > FOV_LIMIT_DEG.to_radians() {
+        return Err(InverseError::OutOfRange {
+            cause: RangeCause::OutsideFieldOfView {
+                off_axis_deg: off_axis.to_degrees(),
+            },
+        });
     }
     let p_uv = (jac.transpose() * objective.w * jac)
         .try_inverse()
@@ -519,6 +563,7 @@ mod tests {
     use super::*;
     use crate::{forward_in, simplified_xy, LedEmitter};
     use nav_types::SensitivityLevel;
+    use std::string::ToString;
 
     #[test]
     fn inverse_with_precomputed_normals_is_bit_identical() {
@@ -603,9 +648,19 @@ mod tests {
             inverse(&t, [f64::NAN, 0.0], &r_unit(), &o),
             Err(InverseError::NonFinite)
         );
+        let e = inverse(&t, [40000.0, 0.0], &r_unit(), &o).unwrap_err();
         assert_eq!(
-            inverse(&t, [40000.0, 0.0], &r_unit(), &o),
-            Err(InverseError::OutOfRange)
+            e,
+            InverseError::OutOfRange {
+                cause: RangeCause::BeyondOutput {
+                    x_raw: 40000.0,
+                    y_raw: 0.0
+                }
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "measurement outside the field of view: X 40000 or Y 0 raw is beyond the sensor's output of ±32768 raw"
         );
         assert_eq!(
             inverse(&t, [0.0, 0.0], &Matrix2::zeros(), &o),
@@ -616,7 +671,10 @@ mod tests {
             Err(InverseError::SingularCovariance)
         );
         // Beyond what the field of view produces (~21,500 at 60 deg).
-        assert!(inverse(&t, [30000.0, 30000.0], &r_unit(), &o).is_err());
+        assert!(matches!(
+            inverse(&t, [30000.0, 30000.0], &r_unit(), &o),
+            Err(InverseError::OutOfRange { .. })
+        ));
         let few = InverseOptions {
             max_iterations: 1,
             king_passes: 1,

@@ -38,7 +38,9 @@ pub use forward::{
     forward_in, forward_in_with_normals, forward_m, forward_m_with_normals, simplified_xy,
     simplified_xy_with_normals, ModelError, SimplifiedModel,
 };
-pub use inverse::{inverse, inverse_with_normals, InverseError, InverseOptions, LineOfSight};
+pub use inverse::{
+    inverse, inverse_with_normals, InverseError, InverseOptions, LineOfSight, RangeCause,
+};
 /// The linear-algebra crate of the public API, for callers that do not depend on it.
 pub use nalgebra;
 pub use nav_types::SensitivityLevel;
