@@ -383,7 +383,12 @@ mod tests {
         for (cfg, err) in cases {
             assert_eq!(cfg.validate(), Err(err));
         }
-        // NaN values are refused too (compared by kind: NaN is not equal to itself).
+    }
+
+    #[test]
+    fn nan_fields_are_refused_and_messages_state_the_range() {
+        let good = FilterConfig::default();
+        // Compared by kind: NaN is not equal to itself.
         let nan_motion = FilterConfig {
             mean_motion_rad_s: f64::NAN,
             ..good
