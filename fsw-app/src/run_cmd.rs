@@ -584,7 +584,10 @@ mod tests {
         assert!(e.contains("nav_divis"), "{e}");
         let bad_baud = text.replacen("baud = 115200", "baud = 300", 1);
         let e = parse_config(&bad_baud, "x.toml", &c).unwrap_err();
-        assert!(e.contains("sensors[0].driver: baud rate 300 is not one of Table XI"), "{e}");
+        assert!(
+            e.contains("sensors[0].driver: baud rate 300 is not one of Table XI"),
+            "{e}"
+        );
         let extra = format!("{text}\n[surprise]\nx = 1\n");
         let e = parse_config(&extra, "x.toml", &c).unwrap_err();
         assert!(e.contains("unknown key(s) surprise"), "{e}");

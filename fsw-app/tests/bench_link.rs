@@ -246,6 +246,9 @@ fn startup_errors_are_one_line_and_exit_code_1() {
         "--config",
         bad.to_str().unwrap(),
     ]);
-    assert!(e.contains("rates.base_rate_hz is 5000 Hz, allowed 1 to 1000 Hz"), "{e}");
+    assert!(
+        e.contains("rates.base_rate_hz is 5000 Hz, allowed 1 to 1000 Hz"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

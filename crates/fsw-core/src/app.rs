@@ -485,7 +485,7 @@ impl App {
             .sensors
             .apply_table(&file, now, &mut self.downlink, sink);
         if applied == 0 {
-            return Err(NackReason::TableRejected);
+            return Err(NackReason::UnknownUnit);
         }
         self.commanding.count_tables(applied);
         self.nav.restart();

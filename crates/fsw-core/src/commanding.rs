@@ -130,7 +130,7 @@ impl Commanding {
             return;
         };
         let table = bytes.get(..len).unwrap_or(&[]);
-        let mut chunks = telemetry::calibration::dump_chunks(table, now);
+        let mut chunks = telemetry::calibration::dump_chunks(table, at.sensor, now);
         let count = u16::try_from(len.div_ceil(telemetry::CAL_CHUNK_LEN)).unwrap_or(u16::MAX);
         if let Some(msg) = chunks.nth(usize::from(at.chunk)) {
             downlink.send(&TmMessage::CalibrationDump(msg), now, sink);

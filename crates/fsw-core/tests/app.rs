@@ -341,13 +341,25 @@ fn calibration_upload_is_atomic() {
     );
     assert_eq!(app.calibration(1), Some(&UnitCalibration::appendix_b()));
 
-    // A valid table for another unit id: parsed, but applied to no sensor.
+    // A valid table for another unit id: parsed, but applied to no sensor, and the nack
+    // says so (not "could not parse").
     let mut other = [0u8; table_file::MAX_FILE_LEN];
     let m = table_file::encode(&table_file::UnitTableFile::unfitted(77, unit), &mut other).unwrap();
     let msgs = run_dead(&mut app, 1_000_000, 20, upload(&other[..m], None, 200));
     assert_eq!(
         acks(&msgs).last(),
-        Some(&(0x09, 1, telemetry::NackReason::TableRejected.code()))
+        Some(&(0x09, 1, telemetry::NackReason::UnknownUnit.code()))
+    );
+    // The two tables' identifiers tell them apart and are their files' own stored CRCs
+    // (the CRC-32 over a whole file is the same residue for every valid file).
+    let id = |t: &[u8]| telemetry::calibration::table_identifier(t);
+    let stored = |t: &[u8]| u32::from_le_bytes(t[t.len() - 4..].try_into().unwrap());
+    assert_ne!(id(&file), id(&other[..m]));
+    assert_eq!(id(&file), stored(&file));
+    assert_eq!(id(&other[..m]), stored(&other[..m]));
+    assert_eq!(
+        telemetry::TABLE_CRC32.checksum(&file),
+        telemetry::TABLE_CRC32.checksum(&other[..m])
     );
     assert_eq!(app.calibration(1), Some(&UnitCalibration::appendix_b()));
 
@@ -482,4 +494,47 @@ fn same_inputs_give_identical_telemetry_and_the_pose_is_right() {
     let err = (out.position_m - nalgebra::Vector3::new(0.0, 0.0, 0.254)).norm();
     assert!(err < 1e-3, "position error {err} m");
     assert!(out.counters.accepted > 20);
+}
+
+#[test]
+fn calibration_dump_downlinks_every_sensor_table_identified_and_tagged() {
+    let mut app = App::new(AppConfig::case_study(), &[]).unwrap();
+    let dump = tc(
+        &Telecommand::RequestCalDump(telemetry::tc::RequestCalDump {}),
+        1,
+    );
+    let msgs = run_dead(&mut app, 0, 40, vec![dump.clone(), dump]);
+    // The second request while the first is under way is refused; nothing else is.
+    let a = acks(&msgs);
+    assert_eq!(a.len(), 2);
+    assert_eq!(a[0].1, 0);
+    assert_eq!(a[1].2, telemetry::NackReason::BadState.code());
+    for sensor in 0..2u8 {
+        let chunks: Vec<_> = msgs
+            .iter()
+            .filter_map(|m| match m {
+                TmMessage::CalibrationDump(d) if d.sensor == sensor => Some(*d),
+                _ => None,
+            })
+            .collect();
+        let first = chunks.first().expect("each sensor's table is dumped");
+        assert_eq!(chunks.len(), usize::from(first.chunk_count));
+        let mut table = Vec::new();
+        for (k, c) in chunks.iter().enumerate() {
+            assert_eq!(usize::from(c.chunk_index), k);
+            table.extend_from_slice(&c.data[..usize::from(c.chunk_len)]);
+        }
+        assert_eq!(table.len(), first.table_len as usize);
+        let file = table_file::decode(&table).unwrap();
+        assert_eq!(
+            file.unit_id,
+            app.config().sensors[usize::from(sensor)].unit_id
+        );
+        assert_eq!(
+            &file.calibration,
+            app.calibration(usize::from(sensor)).unwrap()
+        );
+        let stored = u32::from_le_bytes(table[table.len() - 4..].try_into().unwrap());
+        assert_eq!(first.table_crc32, stored);
+    }
 }

@@ -13,6 +13,24 @@ use crate::tc::{CalUploadBegin, CalUploadChunk, NackReason};
 /// The whole-table check: CRC-32/ISO-HDLC (the zlib/Ethernet CRC-32).
 pub static TABLE_CRC32: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 
+/// Bytes of a table's trailing CRC, left out of its identifier.
+const TRAILER_LEN: usize = 4;
+
+/// The identifier of a table (`table_crc32` of an upload and a dump): the CRC-32/ISO-HDLC of
+/// the table without its last 4 bytes. A unit table file ends in the CRC-32 of what precedes
+/// it, so this is the file's own stored CRC and tells tables apart; the CRC-32 over the whole
+/// file would be the same constant residue for every valid file. A corrupted trailer is not
+/// caught here but by the table file's own CRC check at commit (`TableRejected`).
+pub fn table_identifier(table: &[u8]) -> u32 {
+    let table = table.get(..MAX_TABLE_LEN).unwrap_or(table);
+    let body = table
+        .len()
+        .checked_sub(TRAILER_LEN)
+        .and_then(|n| table.get(..n))
+        .unwrap_or(table);
+    TABLE_CRC32.checksum(body)
+}
+
 /// Chunks the received-set bitmap can track.
 pub const MAX_CHUNKS: usize = 64 * BITMAP_WORDS;
 const BITMAP_WORDS: usize = 8;
@@ -274,7 +292,7 @@ impl<const MAX_LEN: usize> CalibrationUpload<MAX_LEN> {
         // begin refused any length beyond the buffer, so the whole prefix is there.
         let len = usize::try_from(table_len).unwrap_or(MAX_LEN).min(MAX_LEN);
         let table = self.buf.get(..len).unwrap_or(&self.buf);
-        let computed = TABLE_CRC32.checksum(table);
+        let computed = table_identifier(table);
         if computed != table_crc32 {
             return Err(CalError::TableCrc {
                 computed,
@@ -329,9 +347,13 @@ fn wire_chunks(table: &[u8]) -> (u32, u16, impl Iterator<Item = WireChunk> + '_)
     (len, count, chunks)
 }
 
-/// The chunks of a table dump, as `CalibrationDump` messages stamped `time_us`.
-pub fn dump_chunks(table: &[u8], time_us: u64) -> impl Iterator<Item = CalibrationDump> + '_ {
-    let crc = TABLE_CRC32.checksum(table.get(..MAX_TABLE_LEN).unwrap_or(table));
+/// The chunks of `sensor`'s table dump, as `CalibrationDump` messages stamped `time_us`.
+pub fn dump_chunks(
+    table: &[u8],
+    sensor: u8,
+    time_us: u64,
+) -> impl Iterator<Item = CalibrationDump> + '_ {
+    let crc = table_identifier(table);
     let (table_len, count, chunks) = wire_chunks(table);
     chunks.map(move |c| CalibrationDump {
         time_us,
@@ -341,6 +363,7 @@ pub fn dump_chunks(table: &[u8], time_us: u64) -> impl Iterator<Item = Calibrati
         chunk_count: count,
         chunk_len: c.len,
         data: c.data,
+        sensor,
     })
 }
 
@@ -349,7 +372,7 @@ pub fn upload_chunks(table: &[u8]) -> (CalUploadBegin, impl Iterator<Item = CalU
     let (table_len, chunk_count, chunks) = wire_chunks(table);
     let begin = CalUploadBegin {
         table_len,
-        table_crc32: TABLE_CRC32.checksum(table.get(..MAX_TABLE_LEN).unwrap_or(table)),
+        table_crc32: table_identifier(table),
         chunk_count,
     };
     let chunks = chunks.map(|c| CalUploadChunk {
@@ -501,9 +524,9 @@ mod tests {
         let t = &t[..401];
         let mut out = [0u8; 401];
         let mut n = 0;
-        for d in dump_chunks(t, 9) {
-            assert_eq!((d.table_len, d.chunk_count), (401, 3));
-            assert_eq!(d.table_crc32, TABLE_CRC32.checksum(t));
+        for d in dump_chunks(t, 1, 9) {
+            assert_eq!((d.table_len, d.chunk_count, d.sensor), (401, 3, 1));
+            assert_eq!(d.table_crc32, TABLE_CRC32.checksum(&t[..397]));
             let s = d.chunk_index as usize * CAL_CHUNK_LEN;
             out[s..s + d.chunk_len as usize].copy_from_slice(&d.data[..d.chunk_len as usize]);
             n += 1;

@@ -334,11 +334,12 @@ catalog! {
     CalibrationDump [apid 0x108, msg 42008, "RELNAV_CALIBRATION_DUMP"] {
         time_us: u64, "us", "App time";
         table_len: u32, "B", "Length of the whole table";
-        table_crc32: u32, "", "CRC-32/ISO-HDLC of the whole table";
+        table_crc32: u32, "", "Table identifier: CRC-32/ISO-HDLC of the table without its last 4 bytes (a unit table file's own stored CRC)";
         chunk_index: u16, "", "Index of this chunk";
         chunk_count: u16, "", "Chunks in the dump";
         chunk_len: u8, "B", "Bytes of data used in this chunk";
         data: [u8; CAL_CHUNK_LEN], "", "Table bytes (zero after chunk_len)";
+        sensor: u8, "", "Sensor whose active table this is";
     }
 
     /// Covariance blocks of the navigation solution and of the GLSDC fix, and the filter's

@@ -256,7 +256,7 @@ commands! {
     /// Start a calibration table upload.
     CalUploadBegin [0x07] {
         table_len: u32, "B", "Length of the whole table";
-        table_crc32: u32, "", "CRC-32/ISO-HDLC of the whole table";
+        table_crc32: u32, "", "Table identifier: CRC-32/ISO-HDLC of the table without its last 4 bytes";
         chunk_count: u16, "", "Chunks that will follow: ceil(table_len / 200)";
     }
 
@@ -478,11 +478,13 @@ pub enum NackReason {
     BadChunk = 11,
     /// The app could not use the table (it did not parse as a calibration table).
     TableRejected = 12,
+    /// A valid table for a unit id that no configured sensor has.
+    UnknownUnit = 13,
 }
 
 impl NackReason {
     /// Every reason, in code order.
-    pub const ALL: [NackReason; 13] = [
+    pub const ALL: [NackReason; 14] = [
         Self::None,
         Self::BadCrc,
         Self::WrongApid,
@@ -496,6 +498,7 @@ impl NackReason {
         Self::TooLarge,
         Self::BadChunk,
         Self::TableRejected,
+        Self::UnknownUnit,
     ];
 
     /// Wire code.
@@ -796,6 +799,6 @@ mod tests {
         for (i, r) in NackReason::ALL.iter().enumerate() {
             assert_eq!(NackReason::from_code(u8::try_from(i).unwrap()), Some(*r));
         }
-        assert_eq!(NackReason::from_code(13), None);
+        assert_eq!(NackReason::from_code(14), None);
     }
 }
