@@ -43,13 +43,17 @@ if ! command -v readelf >/dev/null; then
 fi
 
 mkdir -p "$OUT"
+# The host tools in the test profile's build (`cargo test --workspace` in .ci/run has built
+# nearly all of it): the host replay is then a third build of the same code, unoptimised
+# where the target's is LTO'd, and must still give the same bytes.
+HOST=target/debug
 echo "== host tools (pil-host, ground)"
-cargo build --release -q -p pil-host -p ground
+cargo build -q -p pil-host -p ground
 echo "== record $SCENARIO, $SIM_SECONDS s"
-target/release/pil-host record --scenario "$SCENARIO" --seconds "$SIM_SECONDS" \
+"$HOST/pil-host" record --scenario "$SCENARIO" --seconds "$SIM_SECONDS" \
     --out "$OUT/recording.bin" --telemetry "$OUT/sil.tm"
 echo "== host replay"
-target/release/pil-host replay "$OUT/recording.bin" --out "$OUT/host.tm"
+"$HOST/pil-host" replay "$OUT/recording.bin" --out "$OUT/host.tm"
 echo "== flight image (thumbv7em-none-eabihf)"
 (cd "$IMAGE_DIR" && PIL_RECORDING="$OUT/recording.bin" cargo build --release -q --bin pil)
 
@@ -83,7 +87,7 @@ STATIC_RAM=$(section_bytes .data .bss .uninit)
 echo "== decode (ground) and compare"
 status=0
 for side in host target; do
-    target/release/ground decode "$OUT/$side.tm" --format csv --out "$OUT/$side.csv" --strict \
+    "$HOST/ground" decode "$OUT/$side.tm" --format csv --out "$OUT/$side.csv" --strict \
         2>"$OUT/$side.decode.txt" || { echo "ground decode of $side telemetry failed:"; status=1; }
     echo "$side: $(head -n 1 "$OUT/$side.decode.txt" | sed "s/^summary: //"), $(grep -c "" "$OUT/$side.csv") CSV rows"
 done

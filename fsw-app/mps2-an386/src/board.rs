@@ -36,6 +36,8 @@ const UART2: usize = 0x4000_6000;
 const UART3: usize = 0x4000_7000;
 const UART4: usize = 0x4000_9000;
 const TIMER0: usize = 0x4000_0000;
+#[cfg(feature = "profile")]
+const TIMER1: usize = 0x4000_1000;
 const WATCHDOG: usize = 0x4000_8000;
 
 // CMSDK APB UART registers and bits.
@@ -54,7 +56,11 @@ const MIN_BAUDDIV: u32 = 16;
 const TIMER_CTRL: usize = 0x00;
 const TIMER_VALUE: usize = 0x04;
 const TIMER_RELOAD: usize = 0x08;
+#[cfg(feature = "profile")]
+const TIMER_INTCLEAR: usize = 0x0C;
 const TIMER_ENABLE: u32 = 1 << 0;
+#[cfg(feature = "profile")]
+const TIMER_IRQ_ENABLE: u32 = 1 << 3;
 
 // CMSDK APB watchdog registers.
 const WDOG_LOAD: usize = 0x000;
@@ -294,20 +300,43 @@ unsafe fn NonMaskableInt() {
     let _ = writeln!(console(), "watchdog: no kick for 1 s, reset follows");
 }
 
+/// A base rate SysTick cannot produce at [`SYSCLK_HZ`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BaseRateError {
+    /// The rate asked for, Hz.
+    pub rate_hz: u16,
+}
+
+impl fmt::Display for BaseRateError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "base rate {} Hz: SysTick's 24-bit reload at {} MHz allows {} Hz and above",
+            self.rate_hz,
+            SYSCLK_HZ / 1_000_000,
+            SYSCLK_HZ.div_ceil(0x0100_0000),
+        )
+    }
+}
+
 /// The base tick: SysTick at the base rate; [`BaseTick::wait`] sleeps until it fires.
 pub struct BaseTick {
     syst: cortex_m::peripheral::SYST,
 }
 
 impl BaseTick {
-    /// Starts the tick at `rate_hz` (1..=1000; SysTick's 24-bit reload holds 0.67 s).
-    pub fn start(&mut self, rate_hz: u16) {
-        let reload = SYSCLK_HZ / u32::from(rate_hz.clamp(1, 1000)) - 1;
+    /// Starts the tick at `rate_hz`, if SysTick's 24-bit reload can count its period.
+    pub fn start(&mut self, rate_hz: u16) -> Result<(), BaseRateError> {
+        let reload = match SYSCLK_HZ.checked_div(u32::from(rate_hz)) {
+            Some(period) if (2..=0x0100_0000).contains(&period) => period - 1,
+            _ => return Err(BaseRateError { rate_hz }),
+        };
         self.syst.set_clock_source(SystClkSource::Core);
-        self.syst.set_reload(reload.min(0x00FF_FFFF));
+        self.syst.set_reload(reload);
         self.syst.clear_current();
         self.syst.enable_interrupt();
         self.syst.enable_counter();
+        Ok(())
     }
 
     /// Sleeps until the next tick (returns at once if one came while the app ran: an
@@ -353,14 +382,48 @@ const LINK_BAUD: u32 = 115_200;
 /// The Northstar's power-on baud, before the driver's handshake (section IV.C).
 const SENSOR_BOOT_BAUD: u32 = 1_200;
 
+/// (Re)starts a CMSDK timer counting down from `reload` with control bits `ctrl`.
+fn start_timer(base: usize, reload: u32, ctrl: u32) {
+    write(base, TIMER_CTRL, 0);
+    write(base, TIMER_RELOAD, reload);
+    write(base, TIMER_VALUE, reload);
+    write(base, TIMER_CTRL, ctrl);
+}
+
+/// TIMER1's interrupt line (QEMU hw/arm/mps2.c).
+#[cfg(feature = "profile")]
+#[derive(Clone, Copy)]
+struct Timer1Irq;
+
+// SAFETY: 9 is TIMER1's interrupt number on mps2-an386.
+#[cfg(feature = "profile")]
+unsafe impl cortex_m::interrupt::InterruptNumber for Timer1Irq {
+    fn number(self) -> u16 {
+        9
+    }
+}
+
+/// TIMER1 interrupting every `counts` timer counts (the profiler's sampler); its
+/// interrupt reaches `DefaultHandler`.
+#[cfg(feature = "profile")]
+pub fn start_sample_timer(counts: u32) {
+    start_timer(TIMER1, counts.max(2) - 1, TIMER_ENABLE | TIMER_IRQ_ENABLE);
+    // SAFETY: unmasking TIMER1's line only lets its interrupt run DefaultHandler, which
+    // the profiler defines and which shares no state with interrupted code but atomics.
+    unsafe { cortex_m::peripheral::NVIC::unmask(Timer1Irq) };
+}
+
+/// Acknowledges TIMER1's interrupt.
+#[cfg(feature = "profile")]
+pub fn ack_sample_timer() {
+    write(TIMER1, TIMER_INTCLEAR, 1);
+}
+
 impl Board {
     /// The board, once; `None` on a second call.
     pub fn take() -> Option<Self> {
         let cp = cortex_m::Peripherals::take()?;
-        write(TIMER0, TIMER_CTRL, 0);
-        write(TIMER0, TIMER_RELOAD, u32::MAX);
-        write(TIMER0, TIMER_VALUE, u32::MAX);
-        write(TIMER0, TIMER_CTRL, TIMER_ENABLE);
+        start_timer(TIMER0, u32::MAX, TIMER_ENABLE);
         write(WATCHDOG, WDOG_LOCK, WDOG_UNLOCK_KEY);
         write(WATCHDOG, WDOG_LOAD, SYSCLK_HZ);
         write(WATCHDOG, WDOG_CTRL, WDOG_INTEN_RESEN);

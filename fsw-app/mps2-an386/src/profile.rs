@@ -3,35 +3,16 @@
 //! interrupted program counter from the exception frame. Under `-icount shift=0` the
 //! samples are evenly spaced in instructions, so their shares are the instruction mix by
 //! function (the function executing, not its callers: that would need a stack walk).
-//! `tests/pil/profile.py` maps them to symbols. The interrupt adds about 30 instructions a
-//! sample (0.1 %); the figures of record come from the build without this feature.
+//! `tests/pil/profile.py` maps them to symbols. The sampling adds 0.15 % to the measured
+//! instructions; the figures of record come from the build without this feature.
 
+use crate::board;
 use core::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use cortex_m::interrupt::InterruptNumber;
-use cortex_m::peripheral::NVIC;
 
 /// Timer counts between samples (40 instructions a count: 20,000 instructions).
 pub const PERIOD_COUNTS: u32 = 500;
 /// Samples kept (the rest are counted as dropped).
 pub const MAX_SAMPLES: usize = 200_000;
-
-const TIMER1: usize = 0x4000_1000;
-const TIMER_CTRL: usize = 0x00;
-const TIMER_VALUE: usize = 0x04;
-const TIMER_RELOAD: usize = 0x08;
-const TIMER_INTCLEAR: usize = 0x0C;
-/// Enable and interrupt enable.
-const TIMER_RUN_IRQ: u32 = 0b1001;
-
-#[derive(Clone, Copy)]
-struct Timer1Irq;
-
-// SAFETY: 9 is TIMER1's interrupt line on mps2-an386 (QEMU hw/arm/mps2.c).
-unsafe impl InterruptNumber for Timer1Irq {
-    fn number(self) -> u16 {
-        9
-    }
-}
 
 static ON: AtomicBool = AtomicBool::new(false);
 static COUNT: AtomicUsize = AtomicUsize::new(0);
@@ -51,8 +32,7 @@ core::arch::global_asm!(
 
 #[no_mangle]
 extern "C" fn pil_profile_sample(frame: *const u32) {
-    // SAFETY: TIMER1's interrupt-clear register; the write only acknowledges it.
-    unsafe { core::ptr::write_volatile((TIMER1 + TIMER_INTCLEAR) as *mut u32, 1) };
+    board::ack_sample_timer();
     if !ON.load(Ordering::Relaxed) {
         return;
     }
@@ -68,14 +48,7 @@ extern "C" fn pil_profile_sample(frame: *const u32) {
 
 /// Starts TIMER1; samples are kept only while [`set_sampling`] is on.
 pub fn start() {
-    // SAFETY: TIMER1 registers; the timer is used by nothing else in the image.
-    unsafe {
-        core::ptr::write_volatile((TIMER1 + TIMER_CTRL) as *mut u32, 0);
-        core::ptr::write_volatile((TIMER1 + TIMER_RELOAD) as *mut u32, PERIOD_COUNTS - 1);
-        core::ptr::write_volatile((TIMER1 + TIMER_VALUE) as *mut u32, PERIOD_COUNTS - 1);
-        core::ptr::write_volatile((TIMER1 + TIMER_CTRL) as *mut u32, TIMER_RUN_IRQ);
-        NVIC::unmask(Timer1Irq);
-    }
+    board::start_sample_timer(PERIOD_COUNTS);
 }
 
 /// Keeps samples (around `App::tick` only: the idle wait is not the app's).

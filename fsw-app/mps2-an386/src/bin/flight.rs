@@ -39,7 +39,10 @@ fn main() -> ! {
         "flight: {sensors} sensors, base tick {base_rate_hz} Hz, fpu {}",
         if board::fpu_enabled() { "on" } else { "off" }
     );
-    b.base_tick.start(base_rate_hz);
+    if let Err(e) = b.base_tick.start(base_rate_hz) {
+        let _ = writeln!(b.console, "flight: {e}");
+        board::exit(false);
+    }
     loop {
         b.base_tick.wait();
         let mut io = Io {

@@ -74,7 +74,9 @@ fn main() -> ! {
     );
     let mut ports = [ReplayPort::new(); MAX_SENSORS];
     let ports = &mut ports[..usize::from(rec.ports)];
-    b.base_tick.start(app.config().rates.base_rate_hz);
+    if let Err(e) = b.base_tick.start(app.config().rates.base_rate_hz) {
+        fail(&mut b, &e);
+    }
     #[cfg(feature = "profile")]
     fsw_mps2_an386::profile::start();
     run(&mut b, app, Replayer::new(rec), ports, &mut figures);
