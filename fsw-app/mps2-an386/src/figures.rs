@@ -11,23 +11,27 @@ use core::fmt;
 /// Instructions per timer count under `-icount shift=0` (1 ns per instruction).
 pub const INSNS_PER_COUNT: u64 = 1_000_000_000 / SYSCLK_HZ as u64;
 
-/// Count, sum, least and most of one kind of tick, instructions.
+/// Count, sum, least and most of one kind of tick, instructions, and the tick of the most.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Spread {
     count: u32,
     sum: u64,
     min: u64,
     max: u64,
+    max_tick: u32,
 }
 
 impl Spread {
-    fn add(&mut self, insns: u64) {
+    fn add(&mut self, tick: u32, insns: u64) {
         self.min = if self.count == 0 {
             insns
         } else {
             self.min.min(insns)
         };
-        self.max = self.max.max(insns);
+        if insns > self.max {
+            self.max = insns;
+            self.max_tick = tick;
+        }
         self.sum += insns;
         self.count += 1;
     }
@@ -39,11 +43,12 @@ impl Spread {
     fn write(&self, f: &mut fmt::Formatter<'_>, name: &str) -> fmt::Result {
         write!(
             f,
-            " {name}_count={} {name}_mean_insns={} {name}_min_insns={} {name}_max_insns={}",
+            " {name}_count={} {name}_mean_insns={} {name}_min_insns={} {name}_max_insns={} {name}_max_tick={}",
             self.count,
             self.mean(),
             self.min,
-            self.max
+            self.max,
+            self.max_tick
         )
     }
 }
@@ -84,9 +89,9 @@ impl Figures {
     pub fn add(&mut self, tick: u32, kind: TickKind, mode: u8, counts: u64) {
         let insns = counts * INSNS_PER_COUNT;
         match kind {
-            TickKind::TrackNav => self.track_nav.add(insns),
-            TickKind::OtherNav => self.other_nav.add(insns),
-            TickKind::Other => self.other.add(insns),
+            TickKind::TrackNav => self.track_nav.add(tick, insns),
+            TickKind::OtherNav => self.other_nav.add(tick, insns),
+            TickKind::Other => self.other.add(tick, insns),
         }
         if insns > self.worst_insns {
             self.worst_insns = insns;
