@@ -70,7 +70,8 @@ cat "$OUT/console.txt" 2>/dev/null || true
 
 # One figure from the image's `PIL-FIGURES key=value ...` console line (empty if absent).
 figure() {
-    grep '^PIL-FIGURES' "$OUT/console.txt" 2>/dev/null | tr ' ' '\n' | sed -n "s/^$1=//p" | head -1
+    { grep '^PIL-FIGURES' "$OUT/console.txt" 2>/dev/null || true; } | tr ' ' '\n' |
+        sed -n "s/^$1=//p" | head -1
 }
 # Sum of the sizes of the named ELF sections.
 section_bytes() {
