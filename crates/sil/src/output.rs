@@ -7,15 +7,17 @@
 //! transient (Figs 72-73), velocity and rate errors, and errors against range.
 
 use crate::observe::{NavSample, Observation};
-use crate::report::{nav_errors, RunReport};
-use crate::run::{run_scenario_with, Framing, RunOutput, SilBackend, SilError};
+use crate::report::{build_report, nav_errors, RunReport};
+use crate::run::{
+    run_scenario_with, Framing, RunOutput, SilBackend, SilError, Sim, TelemetryDecoder,
+};
 use crate::scenario::Scenario;
 use crate::stats::{Chi2Stats, ErrorStats};
-use crate::truth::Truth;
+use crate::truth::{Truth, TruthState};
 use plot::{LineChart, Stroke};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 fn sigma3(c: &Option<[[f64; 3]; 3]>, k: usize) -> f64 {
@@ -33,92 +35,152 @@ pub fn write_run(
     let mut files = Vec::new();
     let mut put = |name: &str, bytes: &[u8]| -> Result<(), SilError> {
         let p = dir.join(name);
-        std::fs::write(&p, bytes)?;
+        std::fs::write(&p, bytes).map_err(|e| io_error(&p, e))?;
         files.push(p);
         Ok(())
     };
     put("telemetry.bin", &out.telemetry)?;
     put("truth.csv", truth_csv(out).as_bytes())?;
     put("telemetry.csv", nav_csv(out).as_bytes())?;
-    let json =
-        serde_json::to_string_pretty(&out.report).map_err(|e| SilError::Setup(e.to_string()))?;
-    put("report.json", json.as_bytes())?;
+    put("report.json", report_json(&out.report)?.as_bytes())?;
     files.extend(write_plots(dir, scenario, out)?);
     Ok(files)
 }
 
+fn report_json(r: &RunReport) -> Result<String, SilError> {
+    serde_json::to_string_pretty(r)
+        .map_err(|e| SilError::Setup(format!("report.json could not be written: {e}")))
+}
+
+fn io_error(path: &Path, e: std::io::Error) -> SilError {
+    SilError::Output {
+        path: path.to_path_buf(),
+        error: e,
+    }
+}
+
+const TRUTH_HEADER: &str =
+    "t_s,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,mrp1,mrp2,mrp3,wx_rad_s,wy_rad_s,wz_rad_s,range_m\n";
+const NAV_HEADER: &str = "t_s,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,mrp1,mrp2,mrp3,wx_rad_s,wy_rad_s,wz_rad_s,x_3sigma_m,y_3sigma_m,z_3sigma_m,att1_3sigma_rad,att2_3sigma_rad,att3_3sigma_rad\n";
+
+/// One `truth.csv` row.
+fn write_truth_row(w: &mut impl std::io::Write, t: &TruthState) -> std::io::Result<()> {
+    let p = t.position_m;
+    let v = t.velocity_m_s;
+    let a = t.attitude.0;
+    let r = t.rate_rad_s;
+    writeln!(
+        w,
+        "{:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
+        t.t_s,
+        p.x,
+        p.y,
+        p.z,
+        v.x,
+        v.y,
+        v.z,
+        a.x,
+        a.y,
+        a.z,
+        r.x,
+        r.y,
+        r.z,
+        t.range_m()
+    )
+}
+
+/// One `telemetry.csv` row.
+fn write_nav_row(w: &mut impl std::io::Write, n: &NavSample) -> std::io::Result<()> {
+    let p = n.position_m;
+    let v = n.velocity_m_s;
+    let a = n.attitude_mrp;
+    let r = n.rate_rad_s;
+    writeln!(
+        w,
+        "{:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
+        n.t_us as f64 * 1e-6,
+        p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2], r[0], r[1], r[2],
+        sigma3(&n.position_cov_m2, 0), sigma3(&n.position_cov_m2, 1), sigma3(&n.position_cov_m2, 2),
+        sigma3(&n.attitude_cov_rad2, 0), sigma3(&n.attitude_cov_rad2, 1), sigma3(&n.attitude_cov_rad2, 2),
+    )
+}
+
+fn csv_string<T>(header: &str, rows: impl Iterator<Item = T>, row: fn(&mut Vec<u8>, T)) -> String {
+    let mut buf = header.as_bytes().to_vec();
+    for r in rows {
+        row(&mut buf, r);
+    }
+    // Every row is ASCII from `format!` of numbers.
+    String::from_utf8_lossy(&buf).into_owned()
+}
+
 /// Truth at the navigation rate: `t_s, x_m.., vx_m_s.., mrp.., wx_rad_s.., range_m`.
 pub fn truth_csv(out: &RunOutput) -> String {
-    let mut s = String::from(
-        "t_s,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,mrp1,mrp2,mrp3,wx_rad_s,wy_rad_s,wz_rad_s,range_m\n",
-    );
-    for t in &out.truth {
-        let p = t.position_m;
-        let v = t.velocity_m_s;
-        let a = t.attitude.0;
-        let w = t.rate_rad_s;
-        let _ =
-            writeln!(
-            s,
-            "{:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
-            t.t_s, p.x, p.y, p.z, v.x, v.y, v.z, a.x, a.y, a.z, w.x, w.y, w.z, t.range_m()
-        );
-    }
-    s
+    csv_string(TRUTH_HEADER, out.truth.iter(), |b, t| {
+        let _ = write_truth_row(b, t);
+    })
 }
 
 fn nav_samples(out: &RunOutput) -> impl Iterator<Item = &NavSample> {
-    out.observations.iter().filter_map(|o| match o {
+    out.observations.iter().filter_map(nav_of)
+}
+
+fn nav_of(o: &Observation) -> Option<&NavSample> {
+    match o {
         Observation::Nav(n) => Some(n),
         _ => None,
-    })
+    }
 }
 
 /// Decoded filter samples with their 3σ.
 pub fn nav_csv(out: &RunOutput) -> String {
-    let mut s = String::from(
-        "t_s,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,mrp1,mrp2,mrp3,wx_rad_s,wy_rad_s,wz_rad_s,x_3sigma_m,y_3sigma_m,z_3sigma_m,att1_3sigma_rad,att2_3sigma_rad,att3_3sigma_rad\n",
-    );
-    for n in nav_samples(out) {
-        let p = n.position_m;
-        let v = n.velocity_m_s;
-        let a = n.attitude_mrp;
-        let w = n.rate_rad_s;
-        let _ = writeln!(
-            s,
-            "{:.6},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
-            n.t_us as f64 * 1e-6,
-            p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2], w[0], w[1], w[2],
-            sigma3(&n.position_cov_m2, 0), sigma3(&n.position_cov_m2, 1), sigma3(&n.position_cov_m2, 2),
-            sigma3(&n.attitude_cov_rad2, 0), sigma3(&n.attitude_cov_rad2, 1), sigma3(&n.attitude_cov_rad2, 2),
-        );
-    }
-    s
+    csv_string(NAV_HEADER, nav_samples(out), |b, n| {
+        let _ = write_nav_row(b, n);
+    })
 }
 
+/// Most points a plot series keeps: a longer run's samples are thinned to every k-th
+/// (the same k for every series), so plotting stays bounded in memory; the shipped
+/// scenarios (at most a few thousand samples) are plotted whole.
+pub const MAX_PLOT_POINTS: u64 = 20_000;
+
 /// Error component series of one state block: `(t or range, error)` per axis and the ±3σ.
+#[derive(Default)]
 struct Block {
     axes: [Vec<(f64, f64)>; 3],
     bands: [Vec<(f64, f64, f64)>; 3],
     norm_vs_range: Vec<(f64, f64)>,
 }
 
-fn blocks(scenario: &Scenario, out: &RunOutput) -> Result<[Block; 4], SilError> {
-    let truth = Truth::new(scenario, &crate::run::run_randomness(scenario, out.seed).1)?;
-    let mk = || Block {
-        axes: Default::default(),
-        bands: Default::default(),
-        norm_vs_range: Vec::new(),
-    };
-    let mut b = [mk(), mk(), mk(), mk()];
-    // Units for plotting: m, m/s, deg, deg/s.
-    let scale = [
-        1.0,
-        1.0,
-        180.0 / std::f64::consts::PI,
-        180.0 / std::f64::consts::PI,
-    ];
-    for n in nav_samples(out) {
+/// The plotted error series, gathered one navigation sample at a time.
+struct PlotSeries {
+    blocks: [Block; 4],
+    stride: u64,
+    seen: u64,
+}
+
+impl PlotSeries {
+    fn new(scenario: &Scenario) -> Self {
+        let expected = (scenario.duration_s * scenario.app.nav_rate_hz).ceil() as u64;
+        Self {
+            blocks: Default::default(),
+            stride: expected.div_ceil(MAX_PLOT_POINTS).max(1),
+            seen: 0,
+        }
+    }
+
+    fn add(&mut self, n: &NavSample, truth: &Truth) {
+        self.seen += 1;
+        if !(self.seen - 1).is_multiple_of(self.stride) {
+            return;
+        }
+        // Units for plotting: m, m/s, deg, deg/s.
+        let scale = [
+            1.0,
+            1.0,
+            180.0 / std::f64::consts::PI,
+            180.0 / std::f64::consts::PI,
+        ];
         let t_s = n.t_us as f64 * 1e-6;
         let st = truth.state(t_s);
         let e = nav_errors(n, &st);
@@ -128,20 +190,17 @@ fn blocks(scenario: &Scenario, out: &RunOutput) -> Result<[Block; 4], SilError> 
             &n.attitude_cov_rad2,
             &n.rate_cov_rad2_s2,
         ];
-        for k in 0..4 {
-            #[allow(clippy::needless_range_loop)] // three parallel arrays per axis
+        for (k, b) in self.blocks.iter_mut().enumerate() {
             for a in 0..3 {
-                b[k].axes[a].push((t_s, e[k][a] * scale[k]));
+                b.axes[a].push((t_s, e[k][a] * scale[k]));
                 let s3 = sigma3(covs[k], a) * scale[k];
                 if s3.is_finite() {
-                    b[k].bands[a].push((t_s, -s3, s3));
+                    b.bands[a].push((t_s, -s3, s3));
                 }
             }
-            b[k].norm_vs_range
-                .push((st.range_m(), e[k].norm() * scale[k]));
+            b.norm_vs_range.push((st.range_m(), e[k].norm() * scale[k]));
         }
     }
-    Ok(b)
 }
 
 /// Writes the PNG plots; returns their paths.
@@ -150,7 +209,20 @@ pub fn write_plots(
     scenario: &Scenario,
     out: &RunOutput,
 ) -> Result<Vec<PathBuf>, SilError> {
-    let b = blocks(scenario, out)?;
+    let truth = Truth::new(scenario, &crate::run::run_randomness(scenario, out.seed).1)?;
+    let mut series = PlotSeries::new(scenario);
+    for n in nav_samples(out) {
+        series.add(n, &truth);
+    }
+    plot_series(dir, scenario, &series)
+}
+
+fn plot_series(
+    dir: &Path,
+    scenario: &Scenario,
+    series: &PlotSeries,
+) -> Result<Vec<PathBuf>, SilError> {
+    let b = &series.blocks;
     let names = [
         ("position", "position error [m]", "Fig. 70"),
         ("velocity", "velocity error [m/s]", ""),
@@ -159,14 +231,14 @@ pub fn write_plots(
     ];
     let transient = scenario.report.initial_transient_s;
     let axis = ["x", "y", "z"];
+    let name0 = &scenario.name;
     let mut files = Vec::new();
-    let to_err = |e: plot::PlotError| SilError::Setup(e.to_string());
     for (k, (name, ylabel, fig)) in names.iter().enumerate() {
         for (suffix, limit) in [("time", f64::INFINITY), ("transient", transient)] {
             let title = match (suffix, *fig) {
-                ("time", "") => format!("{}: {name} error vs time", out.scenario),
-                ("time", f) => format!("{}: {name} error vs time (cf. {f})", out.scenario),
-                _ => format!("{}: {name} error, first {transient} s", out.scenario),
+                ("time", "") => format!("{name0}: {name} error vs time"),
+                ("time", f) => format!("{name0}: {name} error vs time (cf. {f})"),
+                _ => format!("{name0}: {name} error, first {transient} s"),
             };
             let mut c = LineChart::new(title).x_label("time [s]").y_label(*ylabel);
             for (a, name) in axis.iter().enumerate() {
@@ -188,19 +260,162 @@ pub fn write_plots(
                 }
             }
             let p = dir.join(format!("{name}_{suffix}.png"));
-            c.write_png(&p).map_err(to_err)?;
+            c.write_png(&p).map_err(|e| plot_error(&p, e))?;
             files.push(p);
         }
         let p = dir.join(format!("{name}_vs_range.png"));
-        LineChart::new(format!("{}: |{name} error| vs range", out.scenario))
+        LineChart::new(format!("{name0}: |{name} error| vs range"))
             .x_label("range [m]")
             .y_label(*ylabel)
             .series(format!("|{name} error|"), &b[k].norm_vs_range)
             .write_png(&p)
-            .map_err(to_err)?;
+            .map_err(|e| plot_error(&p, e))?;
         files.push(p);
     }
     Ok(files)
+}
+
+fn plot_error(path: &Path, e: plot::PlotError) -> SilError {
+    SilError::Setup(format!("plot {} could not be drawn: {e}", path.display()))
+}
+
+/// Runs one scenario with one seed and streams its outputs into `dir` as the run goes
+/// (the same files as [`write_run`], byte for byte while a run's samples fit
+/// [`MAX_PLOT_POINTS`]): each tick's telemetry is appended to `telemetry.bin` and decoded
+/// on the spot, truth and decoded samples go straight to their CSV files, and the report
+/// is folded over the decoded samples as they come. Memory stays bounded whatever the
+/// duration (docs/sil.md, "Long runs").
+pub fn run_to_dir<B: SilBackend>(
+    backend: &B,
+    scenario: &Scenario,
+    seed: u64,
+    framing: Framing,
+    dir: &Path,
+) -> Result<(RunReport, Vec<PathBuf>), SilError> {
+    scenario.validate()?;
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let (sensor_seeds, offsets) = crate::run::run_randomness(scenario, seed);
+    let truth = Truth::new(scenario, &offsets)?;
+    let sim = Sim::new(backend, scenario, &truth, &sensor_seeds, framing)?;
+    let mut stream = Streamed {
+        sim,
+        decoder: backend.decoder(framing),
+        tick: Vec::with_capacity(4096),
+        decoded: Vec::new(),
+        pending: std::collections::VecDeque::new(),
+        telemetry: CsvFile::create(dir, "telemetry.bin", "")?,
+        truth_csv: CsvFile::create(dir, "truth.csv", TRUTH_HEADER)?,
+        nav_csv: CsvFile::create(dir, "telemetry.csv", NAV_HEADER)?,
+        plots: PlotSeries::new(scenario),
+        truth: &truth,
+        error: None,
+    };
+    let report = build_report(scenario, seed, &truth, &mut stream);
+    if let Some(e) = stream.error.take() {
+        return Err(e);
+    }
+    let mut files = Vec::new();
+    for f in [stream.telemetry, stream.truth_csv, stream.nav_csv] {
+        files.push(f.finish()?);
+    }
+    let p = dir.join("report.json");
+    std::fs::write(&p, report_json(&report)?).map_err(|e| io_error(&p, e))?;
+    files.push(p);
+    files.extend(plot_series(dir, scenario, &stream.plots)?);
+    Ok((report, files))
+}
+
+/// A buffered output file that remembers its path for error messages.
+struct CsvFile {
+    path: PathBuf,
+    w: std::io::BufWriter<std::fs::File>,
+}
+
+impl CsvFile {
+    fn create(dir: &Path, name: &str, header: &str) -> Result<Self, SilError> {
+        let path = dir.join(name);
+        let f = std::fs::File::create(&path).map_err(|e| io_error(&path, e))?;
+        let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
+        w.write_all(header.as_bytes())
+            .map_err(|e| io_error(&path, e))?;
+        Ok(Self { path, w })
+    }
+
+    fn finish(mut self) -> Result<PathBuf, SilError> {
+        self.w.flush().map_err(|e| io_error(&self.path, e))?;
+        Ok(self.path)
+    }
+}
+
+/// The decoded samples of a streaming run, produced by stepping the simulation as the
+/// report asks for them; every tick's outputs are written on the way.
+struct Streamed<'t, B: SilBackend> {
+    sim: Sim<'t, B>,
+    decoder: B::Decoder,
+    tick: Vec<u8>,
+    decoded: Vec<Observation>,
+    pending: std::collections::VecDeque<Observation>,
+    telemetry: CsvFile,
+    truth_csv: CsvFile,
+    nav_csv: CsvFile,
+    plots: PlotSeries,
+    truth: &'t Truth,
+    error: Option<SilError>,
+}
+
+impl<B: SilBackend> Streamed<'_, B> {
+    /// One tick: its telemetry and truth written, its packets decoded into `pending`.
+    /// `false` after the last tick or on the first write error (kept in `error`).
+    fn step(&mut self) -> bool {
+        if self.error.is_some() {
+            return false;
+        }
+        self.tick.clear();
+        let Some(nav) = self.sim.tick(&mut self.tick) else {
+            return false;
+        };
+        let mut wrote = self
+            .telemetry
+            .w
+            .write_all(&self.tick)
+            .map_err(|e| (&self.telemetry.path, e));
+        if let (Some(state), Ok(())) = (nav, &wrote) {
+            wrote = write_truth_row(&mut self.truth_csv.w, &state)
+                .map_err(|e| (&self.truth_csv.path, e));
+        }
+        if let Err((path, e)) = wrote {
+            self.error = Some(io_error(path, e));
+            return false;
+        }
+        // Each tick's telemetry is whole packets, and a solution's covariance packet
+        // follows it in the same tick, so decoding tick by tick pairs them as decoding the
+        // whole stream does (tests/run_to_dir.rs compares the two).
+        self.decoder.decode(&self.tick, &mut self.decoded);
+        self.pending.extend(self.decoded.drain(..));
+        true
+    }
+}
+
+impl<B: SilBackend> Iterator for Streamed<'_, B> {
+    type Item = Observation;
+
+    fn next(&mut self) -> Option<Observation> {
+        loop {
+            if let Some(o) = self.pending.pop_front() {
+                if let Observation::Nav(n) = &o {
+                    if let Err(e) = write_nav_row(&mut self.nav_csv.w, n) {
+                        self.error = Some(io_error(&self.nav_csv.path, e));
+                        return None;
+                    }
+                    self.plots.add(n, self.truth);
+                }
+                return Some(o);
+            }
+            if !self.step() {
+                return None;
+            }
+        }
+    }
 }
 
 /// One run's line in a campaign.

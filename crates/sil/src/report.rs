@@ -289,8 +289,14 @@ fn pose_errors(p: &PoseSample, t: &TruthState) -> (Vector3<f64>, Vector3<f64>) {
     )
 }
 
-/// Builds the report of one run.
-pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation]) -> RunReport {
+/// Builds the report of one run from its decoded samples in time order (a slice, or a
+/// stream of them: `output::run_to_dir` folds it over a long run's samples as they come).
+pub fn build_report<O: std::borrow::Borrow<Observation>>(
+    s: &Scenario,
+    seed: u64,
+    truth: &Truth,
+    obs: impl IntoIterator<Item = O>,
+) -> RunReport {
     let cfg = &s.report;
     let edges = &cfg.range_bands_m;
     let baseline = s.sensor_baseline_m();
@@ -347,7 +353,7 @@ pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation])
     let mut nav_series: Vec<(f64, f64, f64, bool)> = Vec::new(); // t, pos err, att err deg, meets req
 
     for o in obs {
-        match o {
+        match o.borrow() {
             Observation::Nav(n) => {
                 let t = truth.state(n.t_us as f64 * 1e-6);
                 let e = nav_errors(n, &t);

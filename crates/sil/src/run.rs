@@ -4,8 +4,10 @@
 //! The loop is free of wall-clock time and of randomness other than the run's seeded
 //! ChaCha stream, so one `(scenario, seed, framing)` gives byte-identical telemetry. The
 //! hot loop allocates nothing once its buffers have grown (beacon lists and serial queues
-//! are reused; telemetry is appended to one pre-reserved buffer) and does no file I/O:
-//! decoding and the report come after the last tick.
+//! are reused). [`run_scenario_with`] appends telemetry to one pre-reserved buffer and
+//! decodes it after the last tick; [`crate::output::run_to_dir`] steps the same [`Sim`]
+//! and streams each tick's telemetry, truth and decoded samples to files, so a long run's
+//! memory stays bounded.
 //!
 //! The parts that belong to other crates are behind three small traits so the loop can be
 //! tested with trivial implementations: [`FlightUnderTest`] (fsw-core),
@@ -57,6 +59,13 @@ pub enum SilError {
     Setup(String),
     /// Writing outputs failed.
     Io(std::io::Error),
+    /// Writing one output file failed.
+    Output {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What the system said.
+        error: std::io::Error,
+    },
 }
 
 impl fmt::Display for SilError {
@@ -65,6 +74,9 @@ impl fmt::Display for SilError {
             SilError::Scenario(e) => write!(f, "{e}"),
             SilError::Setup(e) => write!(f, "SIL setup: {e}"),
             SilError::Io(e) => write!(f, "SIL output: {e}"),
+            SilError::Output { path, error } => {
+                write!(f, "SIL output {}: {error}", path.display())
+            }
         }
     }
 }
@@ -441,7 +453,118 @@ pub fn fault_schedule(s: &Scenario) -> Vec<(u64, usize, SensorFault)> {
     out
 }
 
-/// Runs one scenario with one seed.
+/// One run's simulation, tick by tick: the truth, the fault schedule, the emulated sensors
+/// on their serial links and the flight software. Both the in-memory run
+/// ([`run_scenario_with`]) and the streaming one ([`crate::output::run_to_dir`]) step it,
+/// so the two emit the same telemetry bytes.
+pub(crate) struct Sim<'t, B: SilBackend> {
+    truth: &'t Truth,
+    flight: B::Flight,
+    sensors: Vec<B::Sensor>,
+    ports: Vec<SimSerialPort>,
+    schedule: Vec<(u64, usize, SensorFault)>,
+    next_fault: usize,
+    view: Vec<BeaconInView>,
+    step_us: u64,
+    steps: u64,
+    nav_every: u64,
+    k: u64,
+}
+
+impl<'t, B: SilBackend> Sim<'t, B> {
+    /// Sets up a validated scenario's run; `truth` is built from the same seed
+    /// ([`run_randomness`]).
+    pub(crate) fn new(
+        backend: &B,
+        scenario: &Scenario,
+        truth: &'t Truth,
+        sensor_seeds: &[u64],
+        framing: Framing,
+    ) -> Result<Self, SilError> {
+        let setup = FlightSetup::from_scenario(scenario)?;
+        let flight = backend.flight(&setup, framing)?;
+        let sensors = setup
+            .sensors
+            .iter()
+            .zip(sensor_seeds)
+            .map(|(s, seed)| backend.sensor(s, *seed))
+            .collect::<Result<Vec<_>, _>>()?;
+        let step_us = scenario.step_us();
+        let ports = setup
+            .sensors
+            .iter()
+            .map(|s| SimSerialPort::new(s.baud, step_us))
+            .collect();
+        Ok(Self {
+            truth,
+            flight,
+            sensors,
+            ports,
+            schedule: fault_schedule(scenario),
+            next_fault: 0,
+            view: Vec::with_capacity(8),
+            step_us,
+            steps: scenario.step_count(),
+            nav_every: (scenario.app.base_rate_hz / scenario.app.nav_rate_hz)
+                .round()
+                .max(1.0) as u64,
+            k: 0,
+        })
+    }
+
+    /// Base ticks per navigation tick.
+    pub(crate) fn nav_every(&self) -> u64 {
+        self.nav_every
+    }
+
+    /// Ticks in the run.
+    pub(crate) fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Runs the next base tick, appending the telemetry it emits; returns the truth at
+    /// that tick when it is a navigation tick (`Some(None)` otherwise), `None` after the
+    /// last tick.
+    pub(crate) fn tick(&mut self, telemetry: &mut Vec<u8>) -> Option<Option<TruthState>> {
+        if self.k >= self.steps {
+            return None;
+        }
+        let k = self.k;
+        self.k += 1;
+        let now_us = k * self.step_us;
+        let state = self.truth.state(now_us as f64 * 1e-6);
+        while let Some(&(t, i, f)) = self.schedule.get(self.next_fault) {
+            if t > now_us {
+                break;
+            }
+            if let Some(s) = self.sensors.get_mut(i) {
+                s.inject(now_us, f);
+            }
+            self.next_fault += 1;
+        }
+        for (i, (sensor, port)) in self
+            .sensors
+            .iter_mut()
+            .zip(self.ports.iter_mut())
+            .enumerate()
+        {
+            if sensor.needs_view(now_us) {
+                self.truth.beacons_in_view(i, &state, &mut self.view);
+            } else {
+                self.view.clear();
+            }
+            sensor.step(now_us, &self.view, port);
+        }
+        self.flight.step(now_us, &mut self.ports, telemetry);
+        for p in &mut self.ports {
+            p.end_tick();
+        }
+        Some(k.is_multiple_of(self.nav_every).then_some(state))
+    }
+}
+
+/// Runs one scenario with one seed, holding every output in memory (for a long run, use
+/// [`crate::output::run_to_dir`], which streams them to files).
 pub fn run_scenario_with<B: SilBackend>(
     backend: &B,
     scenario: &Scenario,
@@ -449,60 +572,14 @@ pub fn run_scenario_with<B: SilBackend>(
     framing: Framing,
 ) -> Result<RunOutput, SilError> {
     scenario.validate()?;
-    let setup = FlightSetup::from_scenario(scenario)?;
     let (sensor_seeds, offsets) = run_randomness(scenario, seed);
     let truth = Truth::new(scenario, &offsets)?;
-    let mut flight = backend.flight(&setup, framing)?;
-    let mut sensors = setup
-        .sensors
-        .iter()
-        .zip(&sensor_seeds)
-        .map(|(s, seed)| backend.sensor(s, *seed))
-        .collect::<Result<Vec<_>, _>>()?;
-    let step_us = scenario.step_us();
-    let mut ports: Vec<SimSerialPort> = setup
-        .sensors
-        .iter()
-        .map(|s| SimSerialPort::new(s.baud, step_us))
-        .collect();
-    let schedule = fault_schedule(scenario);
-    let steps = scenario.step_count();
-    let nav_every = (scenario.app.base_rate_hz / scenario.app.nav_rate_hz)
-        .round()
-        .max(1.0) as u64;
-
-    let mut telemetry = Vec::with_capacity((steps as usize / nav_every as usize + 16) * 512);
-    let mut truth_samples = Vec::with_capacity(steps as usize / nav_every as usize + 2);
-    let mut view: Vec<BeaconInView> = Vec::with_capacity(8);
-    let mut next_fault = 0usize;
-
-    for k in 0..steps {
-        let now_us = k * step_us;
-        let state = truth.state(now_us as f64 * 1e-6);
-        if k.is_multiple_of(nav_every) {
-            truth_samples.push(state);
-        }
-        while let Some(&(t, i, f)) = schedule.get(next_fault) {
-            if t > now_us {
-                break;
-            }
-            if let Some(s) = sensors.get_mut(i) {
-                s.inject(now_us, f);
-            }
-            next_fault += 1;
-        }
-        for (i, (sensor, port)) in sensors.iter_mut().zip(ports.iter_mut()).enumerate() {
-            if sensor.needs_view(now_us) {
-                truth.beacons_in_view(i, &state, &mut view);
-            } else {
-                view.clear();
-            }
-            sensor.step(now_us, &view, port);
-        }
-        flight.step(now_us, &mut ports, &mut telemetry);
-        for p in &mut ports {
-            p.end_tick();
-        }
+    let mut sim = Sim::new(backend, scenario, &truth, &sensor_seeds, framing)?;
+    let nav_ticks = sim.steps() as usize / sim.nav_every() as usize;
+    let mut telemetry = Vec::with_capacity((nav_ticks + 16) * 512);
+    let mut truth_samples = Vec::with_capacity(nav_ticks + 2);
+    while let Some(nav) = sim.tick(&mut telemetry) {
+        truth_samples.extend(nav);
     }
 
     let mut observations = Vec::new();

@@ -328,7 +328,7 @@ fn outputs_are_written_and_report_round_trips() {
 
 #[test]
 fn shards_merge_to_the_whole_campaign() {
-    let s = short(load("docking"), 10.0);
+    let s = short(load("docking"), 12.0);
     let all: Vec<u64> = sil::shard_seeds(100, 6, 0, 1);
     assert_eq!(all, vec![100, 101, 102, 103, 104, 105]);
     let whole = sil::run_campaign(&TestBackend, &s, &all, Framing::Ccsds, &|_, _| {}).unwrap();

@@ -26,8 +26,31 @@ pub const ALLOWED_BAUD: [u32; 8] = [1200, 2400, 4800, 9600, 19200, 38400, 57600,
 pub const SAMPLES_N_RANGE: (u32, u32) = (500, 10_000);
 /// Beacons one sensor can track at once (section IV.B, Table XII: 2-5).
 pub const BEACONS_PER_SENSOR: (usize, usize) = (2, 5);
-/// Most sensors a scenario may put on the chaser.
-pub const MAX_SENSORS: usize = 8;
+/// Most sensors a scenario may put on the chaser: what the app's configuration table
+/// holds (`fsw_core::MAX_SENSORS`, the GLSDC's sensor limit).
+pub const MAX_SENSORS: usize = fsw_core::MAX_SENSORS;
+/// Beacons a scenario may put on the target: at least the three a GLSDC pose needs
+/// (eqs 6.4-6.9 solve six unknowns from two angles per beacon), at most what the app's
+/// beacon table holds (`fsw_core::MAX_BEACONS`).
+pub const BEACON_COUNT: (usize, usize) = (3, fsw_core::MAX_BEACONS);
+/// Distinct beacons the sensors together must see at the start of the run for the first
+/// GLSDC pose (glsdc `solve`: three beacons at least).
+pub const MIN_BEACONS_IN_VIEW: usize = 3;
+/// Base tick rates the app's executive accepts, Hz (fsw-core `RateGroupConfig`: 1-1000
+/// Hz, a whole number of microseconds per tick).
+pub const BASE_RATE_HZ: (f64, f64) = (1.0, 1000.0);
+/// Largest rate-group divisor the app holds (a `u16`).
+pub const MAX_DIVISOR: f64 = 65_535.0;
+/// Shortest run, s: the app configures each sensor over the protocol (probe at 1200
+/// baud, configure, start) before the first report; the shipped scenarios' first
+/// navigation sample comes at 1.6 s, and a run shorter than this judges next to nothing.
+pub const MIN_DURATION_S: f64 = 10.0;
+/// Most navigation samples one run may produce: the report is built from every decoded
+/// sample, held in memory, so this bounds a run's resident memory (docs/sil.md,
+/// "Validation": measured bytes per sample).
+pub const MAX_NAV_SAMPLES: f64 = 5.0e5;
+/// Longest scenario name (it names the output directory).
+pub const MAX_NAME_LEN: usize = 64;
 
 /// A validation or parse error: where and why.
 #[derive(Clone, Debug, PartialEq)]
@@ -66,8 +89,8 @@ pub struct Scenario {
     pub description: String,
     /// Simulated time, seconds.
     pub duration_s: f64,
-    /// Base seed of the run (a campaign uses `seed + run index`).
-    #[serde(default)]
+    /// Base seed of the run (a campaign uses `seed + run index`). Required: a run that
+    /// silently used seed 0 could not be told apart from one that asked for it.
     pub seed: u64,
     /// Application rates.
     pub app: AppRates,

@@ -23,24 +23,9 @@ impl Scenario {
                 }
             }
         }
-        if self.name.trim().is_empty() {
-            return Err(ScenarioError::new("name", "must not be empty"));
-        }
-        if !self
-            .name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
-        {
-            return Err(ScenarioError::new(
-                "name",
-                "only ASCII letters, digits, '-' and '_' (it names the output directory)",
-            ));
-        }
-        positive("duration_s", self.duration_s)?;
-        if self.duration_s > 1.0e6 {
-            return Err(ScenarioError::new("duration_s", "longer than 1e6 s"));
-        }
+        self.validate_name()?;
         self.validate_rates()?;
+        self.validate_duration()?;
         positive_finite_at_least(
             "noise.frequency_division_inflation",
             self.noise.frequency_division_inflation,
@@ -53,47 +38,162 @@ impl Scenario {
         self.validate_faults()?;
         validate_dispersion(&self.dispersion)?;
         validate_report(&self.report)?;
+        self.validate_initial_view()
+    }
+
+    fn validate_name(&self) -> Result<(), ScenarioError> {
+        if self.name.trim().is_empty() {
+            return Err(ScenarioError::new("name", "must not be empty"));
+        }
+        if self.name.len() > MAX_NAME_LEN {
+            return Err(ScenarioError::new(
+                "name",
+                format!(
+                    "{} characters; at most {MAX_NAME_LEN} (it names the output directory)",
+                    self.name.len()
+                ),
+            ));
+        }
+        if !self
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(ScenarioError::new(
+                "name",
+                format!(
+                    "\"{}\": only ASCII letters, digits, '-' and '_' (it names the output directory)",
+                    self.name.escape_default()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Long enough for the app to configure its sensors and the report to judge a sample;
+    /// short enough that the decoded samples the report is built from fit in memory.
+    fn validate_duration(&self) -> Result<(), ScenarioError> {
+        positive("duration_s", self.duration_s)?;
+        let min = MIN_DURATION_S.max(self.report.settle_s);
+        if self.duration_s <= min {
+            return Err(ScenarioError::new(
+                "duration_s",
+                format!(
+                    "{} s is too short: allowed above {min} s (the app configures its sensors \
+                     before its first fix, so a run needs at least {MIN_DURATION_S} s, and more \
+                     than report.settle_s = {} s to judge any sample)",
+                    self.duration_s, self.report.settle_s
+                ),
+            ));
+        }
+        let max = MAX_NAV_SAMPLES / self.app.nav_rate_hz;
+        if self.duration_s > max {
+            return Err(ScenarioError::new(
+                "duration_s",
+                format!(
+                    "{} s at app.nav_rate_hz = {} Hz is more than {MAX_NAV_SAMPLES:e} navigation \
+                     samples; allowed up to {max} s (the report holds every sample in memory)",
+                    self.duration_s, self.app.nav_rate_hz
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// At t = 0, without dispersion or faults, the sensors together must see enough
+    /// beacons for a pose: a target behind the sensors or outside their fields of view
+    /// would run to a report of nothing but GLSDC failures.
+    fn validate_initial_view(&self) -> Result<(), ScenarioError> {
+        let clear = Scenario {
+            faults: Vec::new(),
+            ..self.clone()
+        };
+        let truth = crate::truth::Truth::new(&clear, &crate::truth::InitialOffsets::default())?;
+        let state = truth.state(0.0);
+        let mut view = Vec::new();
+        let mut seen: Vec<FrequencyId> = Vec::new();
+        for i in 0..self.sensors.len() {
+            truth.beacons_in_view(i, &state, &mut view);
+            for b in &view {
+                if !seen.contains(&b.frequency) {
+                    seen.push(b.frequency);
+                }
+            }
+        }
+        if seen.len() < MIN_BEACONS_IN_VIEW {
+            return Err(ScenarioError::new(
+                "trajectory",
+                format!(
+                    "at t = 0 the sensors see {} distinct beacon(s) (target at {:.3?} m, chaser \
+                     frame); a pose needs at least {MIN_BEACONS_IN_VIEW}: the target is behind \
+                     the sensors, outside their fields of view or its LEDs face away",
+                    seen.len(),
+                    [state.position_m.x, state.position_m.y, state.position_m.z]
+                ),
+            ));
+        }
         Ok(())
     }
 
     fn validate_rates(&self) -> Result<(), ScenarioError> {
         let a = &self.app;
-        positive("app.base_rate_hz", a.base_rate_hz)?;
-        if a.base_rate_hz > 10_000.0 {
-            return Err(ScenarioError::new("app.base_rate_hz", "above 10 kHz"));
+        let base = a.base_rate_hz;
+        positive("app.base_rate_hz", base)?;
+        let (lo, hi) = BASE_RATE_HZ;
+        if !(lo..=hi).contains(&base) || base.fract() != 0.0 || 1.0e6 % base != 0.0 {
+            return Err(ScenarioError::new(
+                "app.base_rate_hz",
+                format!(
+                    "{base} Hz: the app's executive runs at a whole number of Hz in {lo}-{hi} \
+                     that divides 1000000 (a whole number of microseconds per tick)"
+                ),
+            ));
         }
         for (name, r) in [
             ("app.nav_rate_hz", a.nav_rate_hz),
             ("app.housekeeping_rate_hz", a.housekeeping_rate_hz),
         ] {
             positive(name, r)?;
-            if r > a.base_rate_hz {
-                return Err(ScenarioError::new(name, "faster than app.base_rate_hz"));
+            if r > base {
+                return Err(ScenarioError::new(
+                    name,
+                    format!("{r} Hz is faster than app.base_rate_hz ({base} Hz)"),
+                ));
             }
-            let ratio = a.base_rate_hz / r;
-            if (ratio - ratio.round()).abs() > 1e-9 * ratio {
+            let ratio = base / r;
+            if (ratio - ratio.round()).abs() > 1e-9 * ratio || ratio.round() > MAX_DIVISOR {
                 return Err(ScenarioError::new(
                     name,
                     format!(
-                        "must divide app.base_rate_hz ({} / {r} = {ratio})",
-                        a.base_rate_hz
+                        "{r} Hz: must divide app.base_rate_hz by a whole number 1-{MAX_DIVISOR} \
+                         ({base} / {r} = {ratio})"
                     ),
                 ));
             }
         }
-        let step_us = 1.0e6 / a.base_rate_hz;
-        if (step_us - step_us.round()).abs() > 1e-6 {
+        if a.housekeeping_rate_hz > a.nav_rate_hz {
             return Err(ScenarioError::new(
-                "app.base_rate_hz",
-                format!("the base tick must be a whole number of microseconds ({step_us})"),
+                "app.housekeeping_rate_hz",
+                format!(
+                    "{} Hz is faster than app.nav_rate_hz ({} Hz); the app runs housekeeping \
+                     at most as often as navigation",
+                    a.housekeeping_rate_hz, a.nav_rate_hz
+                ),
             ));
         }
         Ok(())
     }
 
     fn validate_beacons(&self) -> Result<(), ScenarioError> {
-        if self.beacons.is_empty() {
-            return Err(ScenarioError::new("beacons", "at least one beacon"));
+        let (lo, hi) = BEACON_COUNT;
+        if !(lo..=hi).contains(&self.beacons.len()) {
+            return Err(ScenarioError::new(
+                "beacons",
+                format!(
+                    "{} given; allowed {lo}-{hi} (a pose needs {lo}, the app holds {hi})",
+                    self.beacons.len()
+                ),
+            ));
         }
         for (i, b) in self.beacons.iter().enumerate() {
             let p = format!("beacons[{i}]");
@@ -149,7 +249,10 @@ impl Scenario {
         if self.sensors.is_empty() || self.sensors.len() > MAX_SENSORS {
             return Err(ScenarioError::new(
                 "sensors",
-                format!("between 1 and {MAX_SENSORS} sensors"),
+                format!(
+                    "{} given; allowed 1-{MAX_SENSORS} (what the app's sensor table holds)",
+                    self.sensors.len()
+                ),
             ));
         }
         for (i, s) in self.sensors.iter().enumerate() {
