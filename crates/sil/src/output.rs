@@ -8,9 +8,7 @@
 
 use crate::observe::{NavSample, Observation};
 use crate::report::{build_report, nav_errors, RunReport};
-use crate::run::{
-    run_scenario_with, Framing, RunOutput, SilBackend, SilError, Sim, TelemetryDecoder,
-};
+use crate::run::{Framing, RunOutput, SilBackend, SilError, Sim, TelemetryDecoder};
 use crate::scenario::Scenario;
 use crate::stats::{Chi2Stats, ErrorStats};
 use crate::truth::{Truth, TruthState};
@@ -64,7 +62,7 @@ const TRUTH_HEADER: &str =
 const NAV_HEADER: &str = "t_s,x_m,y_m,z_m,vx_m_s,vy_m_s,vz_m_s,mrp1,mrp2,mrp3,wx_rad_s,wy_rad_s,wz_rad_s,x_3sigma_m,y_3sigma_m,z_3sigma_m,att1_3sigma_rad,att2_3sigma_rad,att3_3sigma_rad\n";
 
 /// One `truth.csv` row.
-fn write_truth_row(w: &mut impl std::io::Write, t: &TruthState) -> std::io::Result<()> {
+fn write_truth_row(w: &mut (impl std::io::Write + ?Sized), t: &TruthState) -> std::io::Result<()> {
     let p = t.position_m;
     let v = t.velocity_m_s;
     let a = t.attitude.0;
@@ -90,7 +88,7 @@ fn write_truth_row(w: &mut impl std::io::Write, t: &TruthState) -> std::io::Resu
 }
 
 /// One `telemetry.csv` row.
-fn write_nav_row(w: &mut impl std::io::Write, n: &NavSample) -> std::io::Result<()> {
+fn write_nav_row(w: &mut (impl std::io::Write + ?Sized), n: &NavSample) -> std::io::Result<()> {
     let p = n.position_m;
     let v = n.velocity_m_s;
     let a = n.attitude_mrp;
@@ -191,6 +189,7 @@ impl PlotSeries {
             &n.rate_cov_rad2_s2,
         ];
         for (k, b) in self.blocks.iter_mut().enumerate() {
+            #[allow(clippy::needless_range_loop)] // three parallel arrays per axis
             for a in 0..3 {
                 b.axes[a].push((t_s, e[k][a] * scale[k]));
                 let s3 = sigma3(covs[k], a) * scale[k];
@@ -292,8 +291,44 @@ pub fn run_to_dir<B: SilBackend>(
     framing: Framing,
     dir: &Path,
 ) -> Result<(RunReport, Vec<PathBuf>), SilError> {
-    scenario.validate()?;
     std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let mut f = RunFiles {
+        telemetry: OutFile::create(dir, "telemetry.bin", "")?,
+        truth_csv: OutFile::create(dir, "truth.csv", TRUTH_HEADER)?,
+        nav_csv: OutFile::create(dir, "telemetry.csv", NAV_HEADER)?,
+        plots: PlotSeries::new(scenario),
+    };
+    let report = stream_run(backend, scenario, seed, framing, Some(&mut f))?;
+    let mut written = Vec::new();
+    for out in [f.telemetry, f.truth_csv, f.nav_csv] {
+        written.push(out.finish()?);
+    }
+    let p = dir.join("report.json");
+    std::fs::write(&p, report_json(&report)?).map_err(|e| io_error(&p, e))?;
+    written.push(p);
+    written.extend(plot_series(dir, scenario, &f.plots)?);
+    Ok((report, written))
+}
+
+/// The report of one run, its samples folded as they are decoded and nothing kept
+/// (campaigns: memory per worker stays bounded whatever the duration).
+pub fn run_report<B: SilBackend>(
+    backend: &B,
+    scenario: &Scenario,
+    seed: u64,
+    framing: Framing,
+) -> Result<RunReport, SilError> {
+    stream_run(backend, scenario, seed, framing, None)
+}
+
+fn stream_run<B: SilBackend>(
+    backend: &B,
+    scenario: &Scenario,
+    seed: u64,
+    framing: Framing,
+    files: Option<&mut RunFiles>,
+) -> Result<RunReport, SilError> {
+    scenario.validate()?;
     let (sensor_seeds, offsets) = crate::run::run_randomness(scenario, seed);
     let truth = Truth::new(scenario, &offsets)?;
     let sim = Sim::new(backend, scenario, &truth, &sensor_seeds, framing)?;
@@ -303,35 +338,24 @@ pub fn run_to_dir<B: SilBackend>(
         tick: Vec::with_capacity(4096),
         decoded: Vec::new(),
         pending: std::collections::VecDeque::new(),
-        telemetry: CsvFile::create(dir, "telemetry.bin", "")?,
-        truth_csv: CsvFile::create(dir, "truth.csv", TRUTH_HEADER)?,
-        nav_csv: CsvFile::create(dir, "telemetry.csv", NAV_HEADER)?,
-        plots: PlotSeries::new(scenario),
+        files,
         truth: &truth,
         error: None,
     };
     let report = build_report(scenario, seed, &truth, &mut stream);
-    if let Some(e) = stream.error.take() {
-        return Err(e);
+    match stream.error.take() {
+        Some(e) => Err(e),
+        None => Ok(report),
     }
-    let mut files = Vec::new();
-    for f in [stream.telemetry, stream.truth_csv, stream.nav_csv] {
-        files.push(f.finish()?);
-    }
-    let p = dir.join("report.json");
-    std::fs::write(&p, report_json(&report)?).map_err(|e| io_error(&p, e))?;
-    files.push(p);
-    files.extend(plot_series(dir, scenario, &stream.plots)?);
-    Ok((report, files))
 }
 
 /// A buffered output file that remembers its path for error messages.
-struct CsvFile {
+struct OutFile {
     path: PathBuf,
     w: std::io::BufWriter<std::fs::File>,
 }
 
-impl CsvFile {
+impl OutFile {
     fn create(dir: &Path, name: &str, header: &str) -> Result<Self, SilError> {
         let path = dir.join(name);
         let f = std::fs::File::create(&path).map_err(|e| io_error(&path, e))?;
@@ -341,29 +365,41 @@ impl CsvFile {
         Ok(Self { path, w })
     }
 
+    fn write(
+        &mut self,
+        f: impl FnOnce(&mut dyn std::io::Write) -> std::io::Result<()>,
+    ) -> Result<(), SilError> {
+        f(&mut self.w).map_err(|e| io_error(&self.path, e))
+    }
+
     fn finish(mut self) -> Result<PathBuf, SilError> {
         self.w.flush().map_err(|e| io_error(&self.path, e))?;
         Ok(self.path)
     }
 }
 
+/// Where a streaming run's outputs go.
+struct RunFiles {
+    telemetry: OutFile,
+    truth_csv: OutFile,
+    nav_csv: OutFile,
+    plots: PlotSeries,
+}
+
 /// The decoded samples of a streaming run, produced by stepping the simulation as the
 /// report asks for them; every tick's outputs are written on the way.
-struct Streamed<'t, B: SilBackend> {
+struct Streamed<'t, 'f, B: SilBackend> {
     sim: Sim<'t, B>,
     decoder: B::Decoder,
     tick: Vec<u8>,
     decoded: Vec<Observation>,
     pending: std::collections::VecDeque<Observation>,
-    telemetry: CsvFile,
-    truth_csv: CsvFile,
-    nav_csv: CsvFile,
-    plots: PlotSeries,
+    files: Option<&'f mut RunFiles>,
     truth: &'t Truth,
     error: Option<SilError>,
 }
 
-impl<B: SilBackend> Streamed<'_, B> {
+impl<B: SilBackend> Streamed<'_, '_, B> {
     /// One tick: its telemetry and truth written, its packets decoded into `pending`.
     /// `false` after the last tick or on the first write error (kept in `error`).
     fn step(&mut self) -> bool {
@@ -374,18 +410,19 @@ impl<B: SilBackend> Streamed<'_, B> {
         let Some(nav) = self.sim.tick(&mut self.tick) else {
             return false;
         };
-        let mut wrote = self
-            .telemetry
-            .w
-            .write_all(&self.tick)
-            .map_err(|e| (&self.telemetry.path, e));
-        if let (Some(state), Ok(())) = (nav, &wrote) {
-            wrote = write_truth_row(&mut self.truth_csv.w, &state)
-                .map_err(|e| (&self.truth_csv.path, e));
-        }
-        if let Err((path, e)) = wrote {
-            self.error = Some(io_error(path, e));
-            return false;
+        if let Some(f) = self.files.as_deref_mut() {
+            let tick = &self.tick;
+            let wrote = f
+                .telemetry
+                .write(|w| w.write_all(tick))
+                .and_then(|()| match nav {
+                    Some(state) => f.truth_csv.write(|w| write_truth_row(w, &state)),
+                    None => Ok(()),
+                });
+            if let Err(e) = wrote {
+                self.error = Some(e);
+                return false;
+            }
         }
         // Each tick's telemetry is whole packets, and a solution's covariance packet
         // follows it in the same tick, so decoding tick by tick pairs them as decoding the
@@ -396,18 +433,18 @@ impl<B: SilBackend> Streamed<'_, B> {
     }
 }
 
-impl<B: SilBackend> Iterator for Streamed<'_, B> {
+impl<B: SilBackend> Iterator for Streamed<'_, '_, B> {
     type Item = Observation;
 
     fn next(&mut self) -> Option<Observation> {
         loop {
             if let Some(o) = self.pending.pop_front() {
-                if let Observation::Nav(n) = &o {
-                    if let Err(e) = write_nav_row(&mut self.nav_csv.w, n) {
-                        self.error = Some(io_error(&self.nav_csv.path, e));
+                if let (Observation::Nav(n), Some(f)) = (&o, self.files.as_deref_mut()) {
+                    if let Err(e) = f.nav_csv.write(|w| write_nav_row(w, n)) {
+                        self.error = Some(e);
                         return None;
                     }
-                    self.plots.add(n, self.truth);
+                    f.plots.add(n, self.truth);
                 }
                 return Some(o);
             }
@@ -534,7 +571,7 @@ pub fn run_campaign<B: SilBackend>(
     let reports: Vec<Result<RunReport, SilError>> = seeds
         .par_iter()
         .map(|seed| {
-            let r = run_scenario_with(backend, scenario, *seed, framing).map(|o| o.report);
+            let r = run_report(backend, scenario, *seed, framing);
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(d, seeds.len());
             r

@@ -66,9 +66,38 @@ fn base_rates_the_app_refuses() {
             &["1-1000", "divides 1000000"],
         );
     }
-    // 1 kHz, the fastest the executive runs, divides into 5 Hz navigation.
-    let text = case_study_text().replacen("base_rate_hz = 50.0", "base_rate_hz = 1000.0", 1);
+    // The app runs up to 1 kHz, but the SIL's serial links deliver nothing at 1200 baud
+    // above 120 Hz (the driver's probe never heard an answer: no pose in 13 s at 125 Hz).
+    for bad in ["125.0", "1000.0"] {
+        refused(
+            "base_rate_hz = 50.0",
+            &format!("base_rate_hz = {bad}"),
+            "app.base_rate_hz",
+            &["at most 120 Hz", "1200-baud"],
+        );
+    }
+    let text = case_study_text().replacen("base_rate_hz = 50.0", "base_rate_hz = 100.0", 1);
     Scenario::from_toml_str(&text).unwrap();
+    // Too slow for the driver's ack timeout (no fix in 60 s at 5 Hz).
+    let mut s = Scenario::from_toml_str(&case_study_text()).unwrap();
+    s.app = sil::scenario::AppRates {
+        base_rate_hz: 5.0,
+        nav_rate_hz: 5.0,
+        housekeeping_rate_hz: 1.0,
+    };
+    let e = s.validate().unwrap_err();
+    assert_eq!(e.path, "app.base_rate_hz");
+    assert!(e.reason.contains("at least 6.67 Hz"), "{e}");
+    assert_eq!(
+        northstar_driver::config::LinkTiming::default().ack_timeout_us as f64,
+        sil::scenario::DRIVER_ACK_TIMEOUT_US
+    );
+    refused(
+        "nav_rate_hz = 5.0",
+        "nav_rate_hz = 0.5",
+        "app.nav_rate_hz",
+        &["0.5 Hz: allowed from 1 Hz"],
+    );
     refused(
         "housekeeping_rate_hz = 1.0",
         "housekeeping_rate_hz = 10.0",

@@ -36,9 +36,29 @@ pub const BEACON_COUNT: (usize, usize) = (3, fsw_core::MAX_BEACONS);
 /// Distinct beacons the sensors together must see at the start of the run for the first
 /// GLSDC pose (glsdc `solve`: three beacons at least).
 pub const MIN_BEACONS_IN_VIEW: usize = 3;
+/// Least on-axis raw intensity a beacon must give at the start to count as seen: the
+/// sensor reports whole counts, and the app drops a beacon whose intensity reads 0
+/// (fsw-core `app.rs`).
+pub const MIN_INTENSITY_RAW: f64 = 1.0;
 /// Base tick rates the app's executive accepts, Hz (fsw-core `RateGroupConfig`: 1-1000
 /// Hz, a whole number of microseconds per tick).
 pub const BASE_RATE_HZ: (f64, f64) = (1.0, 1000.0);
+/// Fastest base tick the SIL runs, Hz: its serial link model ([`crate::run::SimSerialPort`])
+/// delivers whole bytes per tick with no carry-over, and at the sensor's 1200-baud
+/// power-on rate (`northstar_driver::config::POWER_ON_BAUD`, 10 bits a byte) a faster
+/// tick gets less than one byte, so the driver's probe would never hear an answer.
+pub const SIL_MAX_BASE_RATE_HZ: f64 = northstar_driver::config::POWER_ON_BAUD as f64 / 10.0;
+/// The driver's acknowledgement timeout, µs (`northstar_driver::config::LinkTiming`'s
+/// default; tests/validation_holes.rs checks the two agree).
+pub const DRIVER_ACK_TIMEOUT_US: f64 = 300_000.0;
+/// Slowest base tick the SIL runs, Hz: a command written on one tick reaches the emulated
+/// sensor on the next and its ack is read a tick later, so two ticks must fit in the
+/// driver's ack timeout, or every configuration step times out (measured: no fix in
+/// 60 s at 5 Hz, first fix at 3.3 s at 8 Hz).
+pub const SIL_MIN_BASE_RATE_HZ: f64 = 2.0e6 / DRIVER_ACK_TIMEOUT_US;
+/// Slowest navigation rate, Hz: the filter propagates at most one second per step
+/// (nav-filter `FilterConfig::validate`).
+pub const MIN_NAV_RATE_HZ: f64 = 1.0;
 /// Largest rate-group divisor the app holds (a `u16`).
 pub const MAX_DIVISOR: f64 = 65_535.0;
 /// Shortest run, s: the app configures each sensor over the protocol (probe at 1200

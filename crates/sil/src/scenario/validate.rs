@@ -101,8 +101,9 @@ impl Scenario {
     }
 
     /// At t = 0, without dispersion or faults, the sensors together must see enough
-    /// beacons for a pose: a target behind the sensors or outside their fields of view
-    /// would run to a report of nothing but GLSDC failures.
+    /// beacons, bright enough to read, for a pose: a target behind the sensors, outside
+    /// their fields of view, with its LEDs facing away or too dim would run to a report of
+    /// nothing but GLSDC failures.
     fn validate_initial_view(&self) -> Result<(), ScenarioError> {
         let clear = Scenario {
             faults: Vec::new(),
@@ -111,22 +112,39 @@ impl Scenario {
         let truth = crate::truth::Truth::new(&clear, &crate::truth::InitialOffsets::default())?;
         let state = truth.state(0.0);
         let mut view = Vec::new();
-        let mut seen: Vec<FrequencyId> = Vec::new();
+        let (mut seen, mut dim): (Vec<FrequencyId>, Vec<FrequencyId>) = (Vec::new(), Vec::new());
         for i in 0..self.sensors.len() {
+            let levels = match self.sensitivity(i) {
+                Some(SensitivitySetting::Fixed(l)) => vec![l],
+                _ => SensitivityLevel::ALL.to_vec(),
+            };
             truth.beacons_in_view(i, &state, &mut view);
             for b in &view {
-                if !seen.contains(&b.frequency) {
-                    seen.push(b.frequency);
+                let r = b.position_n_m.norm();
+                let brightest = levels
+                    .iter()
+                    .map(|l| crate::truth::intensity_for_power(b.led.power, r, *l))
+                    .fold(0.0, f64::max);
+                let list = if brightest >= MIN_INTENSITY_RAW {
+                    &mut seen
+                } else {
+                    &mut dim
+                };
+                if !list.contains(&b.frequency) {
+                    list.push(b.frequency);
                 }
             }
         }
         if seen.len() < MIN_BEACONS_IN_VIEW {
+            let dim = dim.iter().filter(|f| !seen.contains(f)).count();
             return Err(ScenarioError::new(
                 "trajectory",
                 format!(
-                    "at t = 0 the sensors see {} distinct beacon(s) (target at {:.3?} m, chaser \
+                    "at t = 0 the sensors see {} distinct beacon(s) bright enough to read, and {dim} \
+                     more below {MIN_INTENSITY_RAW} raw intensity (target at {:.3?} m, chaser \
                      frame); a pose needs at least {MIN_BEACONS_IN_VIEW}: the target is behind \
-                     the sensors, outside their fields of view or its LEDs face away",
+                     the sensors, outside their fields of view, its LEDs face away or are too \
+                     dim (beacons[].led_power)",
                     seen.len(),
                     [state.position_m.x, state.position_m.y, state.position_m.z]
                 ),
@@ -146,6 +164,26 @@ impl Scenario {
                 format!(
                     "{base} Hz: the app's executive runs at a whole number of Hz in {lo}-{hi} \
                      that divides 1000000 (a whole number of microseconds per tick)"
+                ),
+            ));
+        }
+        if base < SIL_MIN_BASE_RATE_HZ {
+            return Err(ScenarioError::new(
+                "app.base_rate_hz",
+                format!(
+                    "{base} Hz: the SIL runs at least {SIL_MIN_BASE_RATE_HZ:.2} Hz (a command and \
+                     its ack take two ticks, which must fit in the driver's {} ms ack timeout)",
+                    DRIVER_ACK_TIMEOUT_US / 1000.0
+                ),
+            ));
+        }
+        if base > SIL_MAX_BASE_RATE_HZ {
+            return Err(ScenarioError::new(
+                "app.base_rate_hz",
+                format!(
+                    "{base} Hz: the SIL runs at most {SIL_MAX_BASE_RATE_HZ} Hz (its serial links \
+                     deliver whole bytes per tick, and at the sensors' 1200-baud power-on rate a \
+                     faster tick gets none)"
                 ),
             ));
         }
@@ -170,6 +208,16 @@ impl Scenario {
                     ),
                 ));
             }
+        }
+        if a.nav_rate_hz < MIN_NAV_RATE_HZ {
+            return Err(ScenarioError::new(
+                "app.nav_rate_hz",
+                format!(
+                    "{} Hz: allowed from {MIN_NAV_RATE_HZ} Hz (the filter propagates at most 1 s \
+                     per step)",
+                    a.nav_rate_hz
+                ),
+            ));
         }
         if a.housekeeping_rate_hz > a.nav_rate_hz {
             return Err(ScenarioError::new(
