@@ -176,7 +176,9 @@ impl SimSerialPort {
         n
     }
 
-    fn end_tick(&mut self) {
+    /// Ends the app side's tick: the next tick's read budget starts afresh (the run loop
+    /// calls it; harnesses that step ports themselves, like the fuzz targets, too).
+    pub fn end_tick(&mut self) {
         // Unused budget does not accumulate beyond one tick (the UART FIFO is the queue).
         self.budget = self.bytes_per_tick;
     }

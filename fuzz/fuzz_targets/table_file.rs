@@ -1,0 +1,70 @@
+//! The calibration table file decoder: raw bytes, or a real file (the Appendix B unit) with
+//! fuzzer edits and its CRC recomputed, so the postcard body and the plausibility checks
+//! behind the CRC are reached. Whatever decodes passes `UnitCalibration::validate` and
+//! re-encodes to a file that decodes to the same table (not always to the same bytes:
+//! postcard accepts overlong varints, so one table has more than one valid file, found by
+//! this target; docs/fuzzing.md); the file unedited decodes to what was encoded.
+#![no_main]
+
+use arbitrary::Arbitrary;
+use libfuzzer_sys::fuzz_target;
+use northstar_model::table_file::{self, UnitTableFile, CRC32, CRC_LEN, MAX_FILE_LEN};
+use northstar_model::UnitCalibration;
+use std::sync::atomic::AtomicBool;
+
+static DECODED_EDITED: AtomicBool = AtomicBool::new(false);
+
+#[derive(Arbitrary, Debug)]
+enum Input {
+    Raw(Vec<u8>),
+    Edited {
+        unit_id: u32,
+        edits: Vec<(u16, u8)>,
+        reseal: bool,
+        cut: u8,
+    },
+}
+
+fuzz_target!(|input: Input| {
+    relnav_fuzz::exec();
+    let (bytes, original) = match input {
+        Input::Raw(b) => (b, None),
+        Input::Edited { unit_id, edits, reseal, cut } => {
+            let f = UnitTableFile::unfitted(unit_id, UnitCalibration::appendix_b());
+            let mut out = [0u8; MAX_FILE_LEN];
+            let n = table_file::encode(&f, &mut out).expect("the Appendix B file fits");
+            let mut b = out[..n].to_vec();
+            for (at, xor) in &edits {
+                let i = usize::from(*at) % (n - CRC_LEN);
+                b[i] ^= xor;
+            }
+            if reseal {
+                let crc = CRC32.checksum(&b[..n - CRC_LEN]);
+                b[n - CRC_LEN..].copy_from_slice(&crc.to_le_bytes());
+            }
+            if cut > 250 {
+                b.truncate(n - usize::from(cut - 250));
+            }
+            let unedited = edits.iter().all(|(_, x)| *x == 0) && b.len() == n;
+            (b, unedited.then_some(f))
+        }
+    };
+    match table_file::decode(&bytes) {
+        Ok(f) => {
+            f.calibration.validate().expect("a decoded table is valid");
+            let mut out = [0u8; MAX_FILE_LEN];
+            let n = table_file::encode(&f, &mut out).expect("re-encodes");
+            assert_eq!(table_file::decode(&out[..n]), Ok(f), "re-encoded file decodes differently");
+            assert!(n <= bytes.len(), "the canonical file is longer than an accepted one");
+            if let Some(o) = original {
+                assert_eq!(f, o);
+            } else {
+                relnav_fuzz::milestone("edited table decoded", &DECODED_EDITED);
+            }
+        }
+        Err(e) => {
+            assert!(original.is_none(), "the unedited file was refused: {e}");
+            assert!(!e.to_string().is_empty());
+        }
+    }
+});
