@@ -6,7 +6,7 @@
 //! this target; docs/fuzzing.md); the file unedited decodes to what was encoded.
 #![no_main]
 
-use arbitrary::Arbitrary;
+use arbitrary::{Arbitrary, Unstructured};
 use libfuzzer_sys::fuzz_target;
 use northstar_model::table_file::{self, UnitTableFile, CRC32, CRC_LEN, MAX_FILE_LEN};
 use northstar_model::UnitCalibration;
@@ -15,21 +15,26 @@ use std::sync::atomic::AtomicBool;
 static DECODED_EDITED: AtomicBool = AtomicBool::new(false);
 
 #[derive(Arbitrary, Debug)]
-enum Input {
-    Raw(Vec<u8>),
-    Edited {
-        unit_id: u32,
-        edits: Vec<(u16, u8)>,
-        reseal: bool,
-        cut: u8,
-    },
+struct Edited {
+    unit_id: u32,
+    edits: Vec<(u16, u8)>,
+    reseal: bool,
+    cut: u8,
 }
 
-fuzz_target!(|input: Input| {
+// First byte below 0x80: the rest is a raw file (the seeds are real files); otherwise the
+// rest chooses edits to a real file.
+fuzz_target!(|data: &[u8]| {
     relnav_fuzz::exec();
+    let Some((&mode, rest)) = data.split_first() else { return };
+    let input = if mode < 0x80 {
+        None
+    } else {
+        Some(Edited::arbitrary(&mut Unstructured::new(rest)).unwrap_or(Edited { unit_id: 0, edits: Vec::new(), reseal: false, cut: 0 }))
+    };
     let (bytes, original) = match input {
-        Input::Raw(b) => (b, None),
-        Input::Edited { unit_id, edits, reseal, cut } => {
+        None => (rest.to_vec(), None),
+        Some(Edited { unit_id, edits, reseal, cut }) => {
             let f = UnitTableFile::unfitted(unit_id, UnitCalibration::appendix_b());
             let mut out = [0u8; MAX_FILE_LEN];
             let n = table_file::encode(&f, &mut out).expect("the Appendix B file fits");

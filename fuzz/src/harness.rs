@@ -53,6 +53,9 @@ pub enum Action {
     DropCommands(u8),
     /// A telecommand arrives.
     Telecommand(crate::tc::TcSpec),
+    /// A whole calibration upload arrives (begin, chunks, commit): the Appendix B table
+    /// for the sensor with this unit id (modulo 2).
+    Upload(u8),
 }
 
 /// A whole run: the ticks after a clean start of `warmup` ticks.
@@ -93,6 +96,26 @@ fn fixture() -> &'static Fixture {
             setup,
             views,
         }
+    })
+}
+
+/// The packets of a whole upload of the Appendix B table for `unit_id`.
+pub fn upload_packets(unit_id: u32) -> impl Iterator<Item = Vec<u8>> {
+    use northstar_model::table_file::{encode, UnitTableFile, MAX_FILE_LEN};
+    use telemetry::tc::{CalUploadCommit, Telecommand};
+    let file = UnitTableFile::unfitted(unit_id, northstar_model::UnitCalibration::appendix_b());
+    let mut bytes = [0u8; MAX_FILE_LEN];
+    let n = encode(&file, &mut bytes).expect("the Appendix B file fits");
+    let (begin, chunks) = telemetry::calibration::upload_chunks(&bytes[..n]);
+    let cmds: Vec<Telecommand> = core::iter::once(Telecommand::CalUploadBegin(begin))
+        .chain(chunks.map(Telecommand::CalUploadChunk))
+        .chain(core::iter::once(Telecommand::CalUploadCommit(CalUploadCommit {})))
+        .collect();
+    cmds.into_iter().enumerate().map(|(seq, c)| {
+        let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
+        let n = telemetry::encode_tc(&c, telemetry::DEFAULT_TC_APID, seq as u16, &mut buf)
+            .expect("encodes");
+        buf[..n].to_vec()
     })
 }
 
@@ -159,8 +182,11 @@ pub fn run(script: &Script, keep_streams: bool) -> Outcome {
         .take(usize::from(script.warmup).saturating_add(400))
     {
         t += TICK_US;
-        if let Action::Telecommand(tc) = a {
-            plan.push((u64::from(script.warmup) * TICK_US + t, tc.packet.clone()));
+        let at = u64::from(script.warmup) * TICK_US + t;
+        match a {
+            Action::Telecommand(tc) => plan.push((at, tc.packet.clone())),
+            Action::Upload(unit) => plan.extend(upload_packets(u32::from(*unit % 2)).map(|p| (at, p))),
+            _ => {}
         }
     }
     let backend = FswBackend {
