@@ -41,8 +41,10 @@ for t in "${targets[@]}"; do
     echo "== $t: $runs executions from seeds/$t"
     start=$(date +%s)
     # The working corpus is a scratch copy: the committed seeds never change here.
+    dict=()
+    [ -f "dict/$t.dict" ] && dict=(-dict="dict/$t.dict")
     status=0
-    cargo +nightly fuzz run -O "$t" "$work/$t" "seeds/$t" -- \
+    cargo +nightly fuzz run -O "$t" "$work/$t" "seeds/$t" -- "${dict[@]}" \
         -runs="$runs" -seed=1 -timeout=10 -rss_limit_mb=2048 >"$work/$t.log" 2>&1 || status=$?
     grep -E '^MILESTONE|INITED|DONE|ERROR|panicked|SUMMARY|^ *(left|right)' "$work/$t.log" || true
     echo "   $t: exit $status in $(( $(date +%s) - start )) s"

@@ -31,11 +31,20 @@ fn telemetry() {
     let text = include_str!("../../scenarios/case-study.toml");
     let mut s = sil::Scenario::from_toml_str(text).expect("case study");
     s.duration_s = 30.0;
-    for (framing, name) in [(sil::Framing::Ccsds, "ccsds"), (sil::Framing::Mavlink, "mavlink")] {
+    for (framing, name) in [
+        (sil::Framing::Ccsds, "ccsds"),
+        (sil::Framing::Mavlink, "mavlink"),
+    ] {
         let out = sil::run_scenario_with(&sil::backend::FswBackend::default(), &s, s.seed, framing)
             .expect("SIL run");
         // Pieces from the start (boot, configuration, acquisition) and from steady state.
-        for (k, piece) in out.telemetry.chunks(4096).enumerate().filter(|(k, _)| k % 8 == 0).take(6) {
+        for (k, piece) in out
+            .telemetry
+            .chunks(4096)
+            .enumerate()
+            .filter(|(k, _)| k % 8 == 0)
+            .take(6)
+        {
             // The target's first four bytes are the ground decoder's chunk sizes.
             let mut seed = vec![61, 200, 7, 255];
             seed.extend_from_slice(piece);
@@ -64,7 +73,11 @@ fn sensor_links() {
         }
     }
     for (i, bytes) in out.command_bytes.iter().enumerate() {
-        write("parser", &format!("app-to-sensor{i}"), &bytes[..bytes.len().min(2048)]);
+        write(
+            "parser",
+            &format!("app-to-sensor{i}"),
+            &bytes[..bytes.len().min(2048)],
+        );
     }
 }
 
@@ -84,7 +97,11 @@ fn scenarios() {
     for entry in fs::read_dir("../scenarios").expect("scenarios") {
         let path = entry.expect("entry").path();
         if path.extension().is_some_and(|e| e == "toml") {
-            let name = path.file_name().expect("name").to_string_lossy().into_owned();
+            let name = path
+                .file_name()
+                .expect("name")
+                .to_string_lossy()
+                .into_owned();
             write("scenario", &name, &fs::read(&path).expect("scenario file"));
         }
     }
@@ -99,7 +116,11 @@ fn cta_csv() {
             height_in: 10.0 + f64::from(k),
             led_id: k * 37,
             led_n_in: [f64::from(k) - 2.5, 1.25, 10.0],
-            power: if k % 2 == 0 { LedPower::High } else { LedPower::Low },
+            power: if k % 2 == 0 {
+                LedPower::High
+            } else {
+                LedPower::Low
+            },
             led_p0: 6.5e5,
             frequency: nav_types::FrequencyId::new(k as u8).expect("id"),
             autocal: k == 1,

@@ -12,14 +12,24 @@ static MERGED: AtomicBool = AtomicBool::new(false);
 
 fuzz_target!(|data: &[u8]| {
     relnav_fuzz::exec();
-    let Ok(part) = serde_json::from_slice::<CampaignReport>(data) else { return };
-    let Ok(once) = CampaignReport::merge(std::slice::from_ref(&part)) else { return };
+    let Ok(part) = serde_json::from_slice::<CampaignReport>(data) else {
+        return;
+    };
+    let Ok(once) = CampaignReport::merge(std::slice::from_ref(&part)) else {
+        return;
+    };
     relnav_fuzz::milestone("campaign merged", &MERGED);
     let twice = CampaignReport::merge(&[part.clone(), part]).expect("same scenario");
-    assert_eq!(twice.runs, once.runs, "a report merged with itself gained runs");
+    assert_eq!(
+        twice.runs, once.runs,
+        "a report merged with itself gained runs"
+    );
     let again = CampaignReport::merge(std::slice::from_ref(&once)).expect("merges");
     assert_eq!(again.runs, once.runs);
-    assert!(once.runs.windows(2).all(|w| w[0].seed < w[1].seed), "runs not sorted and unique");
+    assert!(
+        once.runs.windows(2).all(|w| w[0].seed < w[1].seed),
+        "runs not sorted and unique"
+    );
     let passed = once.runs.iter().filter(|r| r.pass).count() as u64;
     assert_eq!(once.passed, passed);
     if once.runs.is_empty() {

@@ -12,7 +12,9 @@ static PARSED: AtomicBool = AtomicBool::new(false);
 
 fuzz_target!(|data: &[u8]| {
     relnav_fuzz::exec();
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     match parse_csv(text) {
         Ok(rows) => {
             if !rows.is_empty() {

@@ -27,7 +27,10 @@ fn whole(framing: Framing, data: &[u8]) -> Vec<(usize, usize)> {
         if is_tc {
             // The scanner checked the length and the CRC; the rest is the decoder's call.
             let r = decode_tc(p, DEFAULT_TC_APID);
-            assert!(!matches!(r, Err(TcError::BadCrc | TcError::BadLength)), "{r:?}");
+            assert!(
+                !matches!(r, Err(TcError::BadCrc | TcError::BadLength)),
+                "{r:?}"
+            );
         } else {
             let m = relnav_fuzz::tm::check(framing, p);
             relnav_fuzz::tm::assert_finite(&m, "scanned telemetry");
@@ -37,7 +40,11 @@ fn whole(framing: Framing, data: &[u8]) -> Vec<(usize, usize)> {
         i += len;
     }
     let in_packets: usize = out.iter().map(|p| p.1).sum();
-    assert_eq!(i, data.len(), "an end-of-stream scan leaves nothing undecided");
+    assert_eq!(
+        i,
+        data.len(),
+        "an end-of-stream scan leaves nothing undecided"
+    );
     assert_eq!(skipped + in_packets, data.len(), "byte accounting");
     out
 }
@@ -57,12 +64,19 @@ fuzz_target!(|data: &[u8]| {
         }
         d.push(rest, &mut |x| got.push(x.offset as usize));
         let summary = d.finish(&mut |x| got.push(x.offset as usize));
-        assert_eq!(summary.bytes as usize, data.len(), "ground decoder byte count");
+        assert_eq!(
+            summary.bytes as usize,
+            data.len(),
+            "ground decoder byte count"
+        );
         let expected_offsets: Vec<usize> = expected.iter().map(|e| e.0).collect();
         assert_eq!(got, expected_offsets, "streamed and whole decodes differ");
         assert_eq!(summary.total_packets() as usize, expected.len());
         let in_packets: usize = expected.iter().map(|e| e.1).sum();
-        assert_eq!(summary.bytes_skipped as usize + in_packets, data.len(), "ground summary");
+        assert_eq!(
+            summary.bytes_skipped as usize + in_packets,
+            data.len(),
+            "ground summary"
+        );
     }
 });
-

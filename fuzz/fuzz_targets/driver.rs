@@ -38,10 +38,27 @@ struct Input {
 /// Every counter, for the "only grows" check.
 fn all(c: &DriverCounters) -> [u32; 21] {
     [
-        c.frames_ok, c.bytes_skipped, c.bad_crc, c.oversize, c.unknown_type, c.bad_length,
-        c.bad_payload, c.reports, c.reports_lost, c.duplicate_reports, c.identical_reports,
-        c.sequence_errors, c.retries, c.timeouts, c.nacks, c.unexpected_frames, c.restarts,
-        c.silences, c.config_failures, c.port_errors, c.tx_overflows,
+        c.frames_ok,
+        c.bytes_skipped,
+        c.bad_crc,
+        c.oversize,
+        c.unknown_type,
+        c.bad_length,
+        c.bad_payload,
+        c.reports,
+        c.reports_lost,
+        c.duplicate_reports,
+        c.identical_reports,
+        c.sequence_errors,
+        c.retries,
+        c.timeouts,
+        c.nacks,
+        c.unexpected_frames,
+        c.restarts,
+        c.silences,
+        c.config_failures,
+        c.port_errors,
+        c.tx_overflows,
     ]
 }
 
@@ -51,14 +68,22 @@ const CLEAN_TAIL: usize = 200;
 fuzz_target!(|input: Input| {
     relnav_fuzz::exec();
     let ids: Vec<FrequencyId> = (0..5).filter_map(FrequencyId::new).collect();
-    let mut d = Driver::new(SensorId(0), SensorConfig::flight(&ids).expect("flight config")).expect("driver");
+    let mut d = Driver::new(
+        SensorId(0),
+        SensorConfig::flight(&ids).expect("flight config"),
+    )
+    .expect("driver");
     let mut emu = Emulator::new(EmulatorConfig::appendix_b(input.seed)).expect("emulator");
     let mut h = emu.host_port();
     let view = &relnav_fuzz::harness::case_study_views()[0];
     let mut port = MemPort::new(usize::from(input.read_chunk).max(1));
     let mut before = all(&d.counters());
     let mut now = 0u64;
-    let steps = input.steps.iter().take(400).chain(std::iter::repeat(&Step::Clean).take(CLEAN_TAIL));
+    let steps = input
+        .steps
+        .iter()
+        .take(400)
+        .chain(std::iter::repeat(&Step::Clean).take(CLEAN_TAIL));
     let mut buf = [0u8; 4096];
     for s in steps {
         now += match s {
@@ -98,7 +123,9 @@ fuzz_target!(|input: Input| {
                 from_sensor[i] ^= xor | 1;
             }
             Step::LoseToDriver => from_sensor.clear(),
-            Step::InjectToDriver(extra) => from_sensor.extend_from_slice(&extra[..extra.len().min(64)]),
+            Step::InjectToDriver(extra) => {
+                from_sensor.extend_from_slice(&extra[..extra.len().min(64)])
+            }
             _ => {}
         }
         port.rx.extend(from_sensor);
@@ -113,6 +140,10 @@ fuzz_target!(|input: Input| {
     }
     // Clean for the last 4 s: a failed configuration waits out a 2 s backoff, then the
     // sequence (probe, settings, start) takes about 1.5 s.
-    assert_eq!(d.state(), DriverState::Streaming, "not streaming after 4 s of clean link");
+    assert_eq!(
+        d.state(),
+        DriverState::Streaming,
+        "not streaming after 4 s of clean link"
+    );
     relnav_fuzz::milestone("driver streaming", &STREAMING);
 });

@@ -105,7 +105,9 @@ fuzz_target!(|input: (u64, Vec<Op>)| {
                 break;
             }
             parser.feed(&buf[..n], |p| match p {
-                Parsed::Frame(Response::Ack { .. }) => relnav_fuzz::milestone("emulator ack", &ACKED),
+                Parsed::Frame(Response::Ack { .. }) => {
+                    relnav_fuzz::milestone("emulator ack", &ACKED)
+                }
                 Parsed::Frame(_) => {}
                 Parsed::Fault(_) => faults += 1,
             });
@@ -113,7 +115,11 @@ fuzz_target!(|input: (u64, Vec<Op>)| {
         let s = emu.stats();
         assert!(s.commands >= before.commands && s.cycles >= before.cycles);
         assert!(s.reports_sent >= before.reports_sent && s.nacks >= before.nacks);
-        assert!(s.commands <= sent, "{} commands handled, {sent} sent", s.commands);
+        assert!(
+            s.commands <= sent,
+            "{} commands handled, {sent} sent",
+            s.commands
+        );
         before = s;
         if !baud_changed {
             assert_eq!(faults, 0, "the emulator sent a frame its parser refuses");

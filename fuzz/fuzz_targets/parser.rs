@@ -36,7 +36,10 @@ fn check<M: Message + core::fmt::Debug>(data: &[u8]) {
                 }
                 Parsed::Fault(FrameFault::BadPayload { .. }) => {
                     let rest = fed - in_frames - in_bad - p.bytes_skipped() as usize - p.buffered();
-                    assert!((HEADER_LEN + CRC_LEN..=MAX_FRAME).contains(&rest), "refused frame of {rest} bytes");
+                    assert!(
+                        (HEADER_LEN + CRC_LEN..=MAX_FRAME).contains(&rest),
+                        "refused frame of {rest} bytes"
+                    );
                     in_bad += rest;
                 }
                 Parsed::Fault(_) => {}

@@ -14,13 +14,18 @@ static ACCEPTED: AtomicBool = AtomicBool::new(false);
 
 fuzz_target!(|data: &[u8]| {
     relnav_fuzz::exec();
-    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
     let s = match Scenario::from_toml_str(text) {
         Ok(s) => s,
         Err(e) => {
             assert!(!e.path.is_empty() && !e.reason.is_empty(), "{e}");
             for dump in ["ScenarioError", "Some(", "{ "] {
-                assert!(!e.reason.contains(dump) || e.path == "<toml>", "Debug dump in: {e}");
+                assert!(
+                    !e.reason.contains(dump) || e.path == "<toml>",
+                    "Debug dump in: {e}"
+                );
             }
             return;
         }
@@ -29,10 +34,18 @@ fuzz_target!(|data: &[u8]| {
     let setup = FlightSetup::from_scenario(&s).expect("a validated scenario has a flight setup");
     let cfg = sil::backend::app_config(&setup, Framing::Ccsds)
         .unwrap_or_else(|e| panic!("accepted, but the app configuration is refused: {e}"));
-    fsw_core::App::new(cfg, &[]).unwrap_or_else(|e| panic!("accepted, but the app does not boot: {e:?}"));
+    fsw_core::App::new(cfg, &[])
+        .unwrap_or_else(|e| panic!("accepted, but the app does not boot: {e:?}"));
     let truth = sil::truth::Truth::new(&s, &Default::default()).expect("truth");
     let st = truth.state(s.duration_s);
-    assert!(st.position_m.iter().all(|v| v.is_finite()), "truth at the end: {st:?}");
+    assert!(
+        st.position_m.iter().all(|v| v.is_finite()),
+        "truth at the end: {st:?}"
+    );
     let again = toml::to_string(&s).expect("serialises");
-    assert_eq!(Scenario::from_toml_str(&again).as_ref(), Ok(&s), "TOML round trip");
+    assert_eq!(
+        Scenario::from_toml_str(&again).as_ref(),
+        Ok(&s),
+        "TOML round trip"
+    );
 });

@@ -26,15 +26,29 @@ struct Edited {
 // rest chooses edits to a real file.
 fuzz_target!(|data: &[u8]| {
     relnav_fuzz::exec();
-    let Some((&mode, rest)) = data.split_first() else { return };
+    let Some((&mode, rest)) = data.split_first() else {
+        return;
+    };
     let input = if mode < 0x80 {
         None
     } else {
-        Some(Edited::arbitrary(&mut Unstructured::new(rest)).unwrap_or(Edited { unit_id: 0, edits: Vec::new(), reseal: false, cut: 0 }))
+        Some(
+            Edited::arbitrary(&mut Unstructured::new(rest)).unwrap_or(Edited {
+                unit_id: 0,
+                edits: Vec::new(),
+                reseal: false,
+                cut: 0,
+            }),
+        )
     };
     let (bytes, original) = match input {
         None => (rest.to_vec(), None),
-        Some(Edited { unit_id, edits, reseal, cut }) => {
+        Some(Edited {
+            unit_id,
+            edits,
+            reseal,
+            cut,
+        }) => {
             let f = UnitTableFile::unfitted(unit_id, UnitCalibration::appendix_b());
             let mut out = [0u8; MAX_FILE_LEN];
             let n = table_file::encode(&f, &mut out).expect("the Appendix B file fits");
@@ -59,8 +73,15 @@ fuzz_target!(|data: &[u8]| {
             f.calibration.validate().expect("a decoded table is valid");
             let mut out = [0u8; MAX_FILE_LEN];
             let n = table_file::encode(&f, &mut out).expect("re-encodes");
-            assert_eq!(table_file::decode(&out[..n]), Ok(f), "re-encoded file decodes differently");
-            assert!(n <= bytes.len(), "the canonical file is longer than an accepted one");
+            assert_eq!(
+                table_file::decode(&out[..n]),
+                Ok(f),
+                "re-encoded file decodes differently"
+            );
+            assert!(
+                n <= bytes.len(),
+                "the canonical file is longer than an accepted one"
+            );
             if let Some(o) = original {
                 assert_eq!(f, o);
             } else {

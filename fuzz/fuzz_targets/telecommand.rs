@@ -36,12 +36,17 @@ fn upload(table: &[u8]) -> Vec<TcSpec> {
     let (begin, chunks) = telemetry::calibration::upload_chunks(table);
     let cmds = core::iter::once(Telecommand::CalUploadBegin(begin))
         .chain(chunks.map(Telecommand::CalUploadChunk))
-        .chain(core::iter::once(Telecommand::CalUploadCommit(telemetry::tc::CalUploadCommit {})));
+        .chain(core::iter::once(Telecommand::CalUploadCommit(
+            telemetry::tc::CalUploadCommit {},
+        )));
     cmds.enumerate()
         .map(|(seq, c)| {
             let mut buf = [0u8; MAX_PACKET_LEN];
             let n = encode_tc(&c, DEFAULT_TC_APID, seq as u16, &mut buf).expect("encodes");
-            TcSpec { packet: buf[..n].to_vec(), intact: Some(c) }
+            TcSpec {
+                packet: buf[..n].to_vec(),
+                intact: Some(c),
+            }
         })
         .collect()
 }
@@ -69,7 +74,11 @@ fuzz_target!(|input: (Vec<u8>, Vec<TcSpec>)| {
         let (seq, _) = peek_tc(p);
         let n = encode_tc(&cmd, DEFAULT_TC_APID, seq, &mut buf).expect("re-encodes");
         assert_eq!(&buf[..n], &p[..], "re-encoded bytes differ");
-        assert_eq!(ground_accepts(p), Some(Ok(cmd)), "the ground decoder disagrees");
+        assert_eq!(
+            ground_accepts(p),
+            Some(Ok(cmd)),
+            "the ground decoder disagrees"
+        );
         upload_step(&mut up, &cmd);
     }
 });
@@ -102,7 +111,10 @@ fn upload_step<const N: usize>(up: &mut CalibrationUpload<N>, cmd: &Telecommand)
         ..
     } = up.state()
     {
-        assert!(received <= chunk_count, "{received} of {chunk_count} chunks");
+        assert!(
+            received <= chunk_count,
+            "{received} of {chunk_count} chunks"
+        );
         assert!(table_len as usize <= N, "{table_len} bytes staged in {N}");
     }
 }

@@ -25,7 +25,11 @@ enum Op {
     /// A begin announcing another length (a multiple of the chunk length away).
     BeginOther(i8),
     Chunk(u8),
-    ChunkDamaged { index: u8, at: u8, xor: u8 },
+    ChunkDamaged {
+        index: u8,
+        at: u8,
+        xor: u8,
+    },
     ChunkShort(u8),
     AllChunks,
     Commit,
@@ -82,14 +86,17 @@ fuzz_target!(|input: Input| {
         let steps: Vec<Telecommand> = match op {
             Op::Begin => vec![Telecommand::CalUploadBegin(begin)],
             Op::BeginOther(d) => {
-                let len = (begin.table_len as i64 + i64::from(*d) * CAL_CHUNK_LEN as i64).clamp(1, 60_000) as u32;
+                let len = (begin.table_len as i64 + i64::from(*d) * CAL_CHUNK_LEN as i64)
+                    .clamp(1, 60_000) as u32;
                 vec![Telecommand::CalUploadBegin(CalUploadBegin {
                     table_len: len,
                     table_crc32: begin.table_crc32,
                     chunk_count: len.div_ceil(CAL_CHUNK_LEN as u32) as u16,
                 })]
             }
-            Op::Chunk(i) => vec![Telecommand::CalUploadChunk(chunks[usize::from(*i) % chunks.len()])],
+            Op::Chunk(i) => vec![Telecommand::CalUploadChunk(
+                chunks[usize::from(*i) % chunks.len()],
+            )],
             Op::ChunkDamaged { index, at, xor } => {
                 let mut c = chunks[usize::from(*index) % chunks.len()];
                 let n = usize::from(c.chunk_len);
@@ -105,9 +112,14 @@ fuzz_target!(|input: Input| {
                 c.data[usize::from(c.chunk_len)] = 0;
                 vec![Telecommand::CalUploadChunk(c)]
             }
-            Op::AllChunks => chunks.iter().map(|c| Telecommand::CalUploadChunk(*c)).collect(),
+            Op::AllChunks => chunks
+                .iter()
+                .map(|c| Telecommand::CalUploadChunk(*c))
+                .collect(),
             Op::Commit => vec![Telecommand::CalUploadCommit(CalUploadCommit {})],
-            Op::Abort => vec![Telecommand::CalUploadAbort(telemetry::tc::CalUploadAbort {})],
+            Op::Abort => vec![Telecommand::CalUploadAbort(
+                telemetry::tc::CalUploadAbort {},
+            )],
         };
         for cmd in steps {
             step(&mut up, &mut model, &through_tc(&cmd), &file);
@@ -115,7 +127,12 @@ fuzz_target!(|input: Input| {
     }
 });
 
-fn step<const N: usize>(up: &mut CalibrationUpload<N>, model: &mut Model, cmd: &Telecommand, file: &[u8]) {
+fn step<const N: usize>(
+    up: &mut CalibrationUpload<N>,
+    model: &mut Model,
+    cmd: &Telecommand,
+    file: &[u8],
+) {
     match cmd {
         Telecommand::CalUploadBegin(b) => {
             let expected = match model {
@@ -125,7 +142,10 @@ fn step<const N: usize>(up: &mut CalibrationUpload<N>, model: &mut Model, cmd: &
             };
             assert_eq!(up.begin(b), expected, "begin {b:?}");
             if expected.is_ok() {
-                *model = Model::Receiving { begin: *b, have: vec![None; usize::from(b.chunk_count)] };
+                *model = Model::Receiving {
+                    begin: *b,
+                    have: vec![None; usize::from(b.chunk_count)],
+                };
             }
         }
         Telecommand::CalUploadChunk(c) => {
@@ -147,7 +167,9 @@ fn model_chunk(model: &mut Model, c: &CalUploadChunk) -> Result<(), CalError> {
     };
     let i = usize::from(c.chunk_index);
     let start = i * CAL_CHUNK_LEN;
-    let expected_len = (begin.table_len as usize).saturating_sub(start).min(CAL_CHUNK_LEN);
+    let expected_len = (begin.table_len as usize)
+        .saturating_sub(start)
+        .min(CAL_CHUNK_LEN);
     let data = &c.data[..usize::from(c.chunk_len)];
     let Some(slot) = have.get_mut(i) else {
         return Err(CalError::BadChunk);
@@ -182,7 +204,11 @@ fn commit<const N: usize>(up: &mut CalibrationUpload<N>, model: &mut Model, file
         assert_eq!(r, Err(CalError::TableCrc));
         return;
     }
-    assert_eq!(r.as_deref(), Ok(bytes.as_slice()), "the committed bytes are not what was sent");
+    assert_eq!(
+        r.as_deref(),
+        Ok(bytes.as_slice()),
+        "the committed bytes are not what was sent"
+    );
     relnav_fuzz::milestone("committed upload", &COMMITTED);
     if bytes == file {
         let f = table_file::decode(&bytes).expect("the uploaded file decodes");

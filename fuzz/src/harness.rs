@@ -109,7 +109,9 @@ pub fn upload_packets(unit_id: u32) -> impl Iterator<Item = Vec<u8>> {
     let (begin, chunks) = telemetry::calibration::upload_chunks(&bytes[..n]);
     let cmds: Vec<Telecommand> = core::iter::once(Telecommand::CalUploadBegin(begin))
         .chain(chunks.map(Telecommand::CalUploadChunk))
-        .chain(core::iter::once(Telecommand::CalUploadCommit(CalUploadCommit {})))
+        .chain(core::iter::once(Telecommand::CalUploadCommit(
+            CalUploadCommit {},
+        )))
         .collect();
     cmds.into_iter().enumerate().map(|(seq, c)| {
         let mut buf = [0u8; telemetry::MAX_PACKET_LEN];
@@ -185,7 +187,9 @@ pub fn run(script: &Script, keep_streams: bool) -> Outcome {
         let at = u64::from(script.warmup) * TICK_US + t;
         match a {
             Action::Telecommand(tc) => plan.push((at, tc.packet.clone())),
-            Action::Upload(unit) => plan.extend(upload_packets(u32::from(*unit % 2)).map(|p| (at, p))),
+            Action::Upload(unit) => {
+                plan.extend(upload_packets(u32::from(*unit % 2)).map(|p| (at, p)))
+            }
             _ => {}
         }
     }
@@ -193,7 +197,9 @@ pub fn run(script: &Script, keep_streams: bool) -> Outcome {
         telecommands: plan.clone(),
         ..FswBackend::default()
     };
-    let flight = backend.flight(&fx.setup, framing).expect("the case study boots");
+    let flight = backend
+        .flight(&fx.setup, framing)
+        .expect("the case study boots");
     let sensors = fx
         .setup
         .sensors
@@ -311,16 +317,26 @@ impl Run {
             assert!(now >= before, "{name} went down: {before} -> {now}");
         }
         let answered = (c.tc_accepted + c.tc_rejected) - (l.tc_accepted + l.tc_rejected);
-        assert!(answered as usize <= MAX_TC_PER_TICK, "{answered} TCs in one tick");
+        assert!(
+            answered as usize <= MAX_TC_PER_TICK,
+            "{answered} TCs in one tick"
+        );
         let total = (c.tc_accepted + c.tc_rejected) as usize;
-        assert!(total <= self.tcs_due, "{total} TCs answered, {} delivered", self.tcs_due);
+        assert!(
+            total <= self.tcs_due,
+            "{total} TCs answered, {} delivered",
+            self.tcs_due
+        );
         let packets = self.check_packets(start);
         assert_eq!(
             packets as u32,
             c.tm_sent - l.tm_sent,
             "packets emitted and tm_sent disagree"
         );
-        assert!(packets <= MAX_PACKETS_PER_TICK, "{packets} packets in one tick");
+        assert!(
+            packets <= MAX_PACKETS_PER_TICK,
+            "{packets} packets in one tick"
+        );
         self.out.tc_accepted = c.tc_accepted;
         self.out.tables_applied = c.tables_applied;
         self.out.tracked |= app.mode() == health::Mode::Track;

@@ -4,8 +4,10 @@
 
 use arbitrary::{Arbitrary, Result, Unstructured};
 use telemetry::catalog::{CAL_CHUNK_LEN, CATALOG, MAX_BEACONS, MAX_SENSORS};
+use telemetry::ccsds::{
+    PacketType, PrimaryHeader, CRC16, PRIMARY_HEADER_LEN, SEQ_FLAGS_UNSEGMENTED,
+};
 use telemetry::codes::Mode;
-use telemetry::ccsds::{PacketType, PrimaryHeader, CRC16, PRIMARY_HEADER_LEN, SEQ_FLAGS_UNSEGMENTED};
 use telemetry::tc::{self, Telecommand, COMMANDS, TC_OVERHEAD, UNUSED_SLOT};
 use telemetry::{encode_tc, DEFAULT_TC_APID};
 
@@ -24,7 +26,9 @@ pub fn valid_command(u: &mut Unstructured) -> Result<Telecommand> {
         }),
         4 => Telecommand::ResetFilter(tc::ResetFilter {}),
         5 => {
-            let modes: Vec<u8> = (0..=u8::MAX).filter(|c| Mode::from_code(*c).is_some()).collect();
+            let modes: Vec<u8> = (0..=u8::MAX)
+                .filter(|c| Mode::from_code(*c).is_some())
+                .collect();
             Telecommand::SetMode(tc::SetMode {
                 mode: *u.choose(&modes)?,
             })
@@ -122,7 +126,8 @@ impl<'a> Arbitrary<'a> for TcSpec {
         let (mut packet, cmd) = if u.ratio(3, 4)? {
             let cmd = valid_command(u)?;
             let mut buf = [0u8; tc::MAX_TC_PACKET_LEN];
-            let n = encode_tc(&cmd, apid, seq, &mut buf).map_err(|_| arbitrary::Error::IncorrectFormat)?;
+            let n = encode_tc(&cmd, apid, seq, &mut buf)
+                .map_err(|_| arbitrary::Error::IncorrectFormat)?;
             (buf[..n].to_vec(), Some(cmd))
         } else {
             let def = u.choose(COMMANDS)?;

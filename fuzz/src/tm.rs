@@ -3,9 +3,7 @@
 //! bytes (CCSDS: header, time code, payload and CRC; MAVLink: the frame with its sequence
 //! byte, when it was sent with canonical zero truncation).
 
-use telemetry::ccsds::{
-    Cuc, PrimaryHeader, CRC16, PRIMARY_HEADER_LEN, TM_SECONDARY_HEADER_LEN,
-};
+use telemetry::ccsds::{Cuc, PrimaryHeader, CRC16, PRIMARY_HEADER_LEN, TM_SECONDARY_HEADER_LEN};
 use telemetry::mavlink::{frame_checksum, MavlinkFramer};
 use telemetry::wire::read_element;
 use telemetry::{parse_frame, parse_tm, Framing, TmMessage, MAX_PACKET_LEN};

@@ -29,7 +29,7 @@ pub fn write_run(
     scenario: &Scenario,
     out: &RunOutput,
 ) -> Result<Vec<PathBuf>, SilError> {
-    std::fs::create_dir_all(dir)?;
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
     let mut files = Vec::new();
     let mut put = |name: &str, bytes: &[u8]| -> Result<(), SilError> {
         let p = dir.join(name);

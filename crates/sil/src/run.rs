@@ -238,7 +238,7 @@ impl FlightSetup {
         for (i, c) in s.sensors.iter().enumerate() {
             let sensitivity = s.sensitivity(i).ok_or_else(|| ScenarioError {
                 path: format!("sensors[{i}].sensitivity"),
-                reason: "invalid".into(),
+                reason: "not \"auto\" or a level 1-4 (Table XI)".into(),
             })?;
             let frequencies = c
                 .frequency_ids
