@@ -56,7 +56,11 @@ fn parse(args: &[String]) -> Result<SilArgs, String> {
                         .map_err(|_| "--seed takes a whole number".to_string())?,
                 )
             }
-            "--framing" => a.framing = value(args, &mut i, "--framing")?.parse()?,
+            "--framing" => {
+                a.framing = value(args, &mut i, "--framing")?
+                    .parse()
+                    .map_err(|e| format!("--framing: {e}"))?
+            }
             "--runs" => {
                 let n: u64 = value(args, &mut i, "--runs")?
                     .parse()

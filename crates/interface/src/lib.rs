@@ -27,13 +27,36 @@ pub use limits::{MAX_BEACONS, MAX_OBSERVATIONS, MAX_SENSORS};
 
 use serde::{Deserialize, Serialize};
 
-/// How telemetry is framed on the downlink.
+/// How telemetry is framed on the downlink. Written in lower case (`"ccsds"`, as command
+/// lines and scenario files spell it); the capitalised names older app configurations used
+/// are read too.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Framing {
     /// CCSDS Space Packets (the downlink).
+    #[serde(alias = "Ccsds")]
     Ccsds,
     /// MAVLink v2 frames (bench serial links).
+    #[serde(alias = "Mavlink")]
     Mavlink,
+}
+
+/// A framing name that is neither `ccsds` nor `mavlink`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown framing (allowed: ccsds or mavlink)")]
+pub struct UnknownFraming;
+
+impl core::str::FromStr for Framing {
+    type Err = UnknownFraming;
+    fn from_str(s: &str) -> Result<Self, UnknownFraming> {
+        if s.eq_ignore_ascii_case("ccsds") {
+            Ok(Self::Ccsds)
+        } else if s.eq_ignore_ascii_case("mavlink") {
+            Ok(Self::Mavlink)
+        } else {
+            Err(UnknownFraming)
+        }
+    }
 }
 
 impl Framing {
@@ -53,11 +76,15 @@ impl core::fmt::Display for Framing {
 }
 
 /// Beacon schedule: one beacon lit at a time, or all at once on their own frequencies.
+/// Written in lower case, capitalised names read too (as [`Framing`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum BeaconDivision {
     /// Time division (the characterisation's mode, Tables XIII-XIV apply).
+    #[serde(alias = "Time")]
     Time,
     /// Frequency division: noisier and correlated (section V.C).
+    #[serde(alias = "Frequency")]
     Frequency,
 }
 

@@ -193,15 +193,19 @@ impl EmulatorConfig {
 }
 
 /// Why an emulator configuration was refused.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum EmulatorError {
     /// The calibration failed validation.
-    Calibration(northstar_model::CalibrationError),
+    #[error("the emulated unit's calibration: {0}")]
+    Calibration(#[source] northstar_model::CalibrationError),
     /// Noise scale negative or not finite.
+    #[error("noise scale is {0}, allowed finite and at least 0")]
     NoiseScale(f64),
     /// Inflation below 1 or correlation outside 0..1.
+    #[error("frequency division: inflation must be at least 1 and correlation from 0 to 1")]
     Division,
     /// A fault with a non-finite or non-positive parameter.
+    #[error("the fault scheduled at {} us has a non-finite or non-positive parameter", .0.at_us)]
     Fault(ScheduledFault),
 }
 

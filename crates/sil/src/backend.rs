@@ -18,12 +18,12 @@ use crate::run::{
     FlightSetup, FlightUnderTest, Framing, SensorFault, SensorSetup, SilBackend, SilError,
     SimSerialPort, TelemetryDecoder,
 };
-use crate::scenario::{Division, NoiseModelName, SensitivitySetting};
+use crate::scenario::{Division, NoiseModelName};
 use crate::truth::BeaconInView;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoWatchdog, TelemetrySink};
-use fsw_core::{AppConfig, BeaconDivision, BeaconSetup, Io, NavTuning, TelemetryPlan, TmFraming};
+use fsw_core::{AppConfig, BeaconDivision, BeaconSetup, Io, NavTuning, TelemetryPlan};
 use nav_types::{Mrp, Quaternion};
-use northstar_driver::{Sensitivity, SensorConfig};
+use northstar_driver::SensorConfig;
 use northstar_emulator::pipe::PipeEnd;
 use northstar_emulator::{Emulator, EmulatorConfig, Fault};
 use northstar_model::noise::NoiseLevel;
@@ -65,7 +65,9 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
     let r = &setup.rates;
     let base = r.base_rate_hz.round();
     if !(1.0..=1000.0).contains(&base) {
-        return Err(bad(format!("base rate {base} Hz")));
+        return Err(bad(format!(
+            "rates.base_rate_hz is {base} Hz, allowed 1 to 1000 Hz"
+        )));
     }
     let divisor = |rate: f64| (base / rate).round().clamp(1.0, 65535.0) as u16;
     let rates = fsw_core::executive::RateGroupConfig {
@@ -77,13 +79,10 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
     let mut frequency_division = false;
     for s in &setup.sensors {
         let mut driver = SensorConfig::flight(&s.frequencies)
-            .map_err(|e| bad(format!("sensor {}: {e:?}", s.id)))?;
+            .map_err(|e| bad(format!("sensor {}: {e}", s.id)))?;
         driver.baud = s.baud;
         driver.samples_per_measurement = u16::try_from(s.samples_n).unwrap_or(u16::MAX);
-        driver.sensitivity = match s.sensitivity {
-            SensitivitySetting::Auto => Sensitivity::Auto,
-            SensitivitySetting::Fixed(l) => Sensitivity::Fixed(l),
-        };
+        driver.sensitivity = s.sensitivity;
         frequency_division |= s.division == Division::Frequency;
         let q = Mrp(nalgebra::Vector3::from(s.attitude_mrp)).to_quaternion();
         sensors
@@ -123,10 +122,7 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
     }
     let health = fsw_core::config::health_tuning(sensors.len() as u8);
     let telemetry = TelemetryPlan {
-        framing: match framing {
-            Framing::Ccsds => TmFraming::Ccsds,
-            Framing::Mavlink => TmFraming::Mavlink,
-        },
+        framing,
         ..TelemetryPlan::default()
     };
     let cfg = AppConfig {
@@ -140,7 +136,7 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
         telemetry,
     };
     cfg.validate()
-        .map_err(|e| bad(format!("app configuration: {e:?}")))?;
+        .map_err(|e| bad(format!("the app configuration the scenario implies: {e}")))?;
     Ok(cfg)
 }
 
@@ -486,7 +482,7 @@ impl SilBackend for FswBackend {
             t(&mut cfg);
         }
         let app = fsw_core::App::new(cfg, &self.app_tables)
-            .map_err(|e| SilError::Setup(format!("app boot: {e:?}")))?;
+            .map_err(|e| SilError::Setup(format!("the app did not boot: {e}")))?;
         Ok(FswFlight {
             app,
             commands: TimedCommands {
@@ -509,7 +505,8 @@ impl SilBackend for FswBackend {
                 correlation: 0.5,
             },
         };
-        let emu = Emulator::new(cfg).map_err(|e| SilError::Setup(format!("emulator: {e:?}")))?;
+        let emu = Emulator::new(cfg)
+            .map_err(|e| SilError::Setup(format!("sensor {}'s emulator: {e}", setup.id)))?;
         let host = emu.host_port();
         Ok(EmuSensor {
             emu,

@@ -25,30 +25,10 @@ use crate::truth::{BeaconInView, InitialOffsets, Truth, TruthState};
 use nav_types::FrequencyId;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::fmt;
 
-/// Telemetry framing (crates/telemetry).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Framing {
-    /// CCSDS Space Packets.
-    Ccsds,
-    /// MAVLink v2.
-    Mavlink,
-}
-
-impl std::str::FromStr for Framing {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "ccsds" => Ok(Self::Ccsds),
-            "mavlink" => Ok(Self::Mavlink),
-            other => Err(format!("unknown framing `{other}` (ccsds or mavlink)")),
-        }
-    }
-}
+pub use interface::Framing;
 
 /// Errors of a run.
 #[derive(Debug)]

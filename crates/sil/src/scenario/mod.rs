@@ -220,24 +220,11 @@ pub enum SensitivityInput {
     Word(String),
 }
 
-/// Validated sensitivity setting (Table XI).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SensitivitySetting {
-    /// The sensor chooses.
-    Auto,
-    /// A fixed level.
-    Fixed(SensitivityLevel),
-}
+/// Validated sensitivity setting (Table XI): nav-types' one definition.
+pub use nav_types::Sensitivity as SensitivitySetting;
 
-/// Time or frequency division (section V.C).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Division {
-    /// One beacon lit at a time.
-    Time,
-    /// All beacons at once, noisier (see [`NoiseConfig::frequency_division_inflation`]).
-    Frequency,
-}
+/// Time or frequency division (section V.C): the interface vocabulary's one definition.
+pub use interface::BeaconDivision as Division;
 
 /// One sensor on the chaser.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
