@@ -91,11 +91,12 @@
       <description>One chunk of a calibration table dump (opaque bytes, CRC-32 over the whole table).</description>
       <field type="uint64_t" name="time_us" units="us">App time</field>
       <field type="uint32_t" name="table_len" units="bytes">Length of the whole table</field>
-      <field type="uint32_t" name="table_crc32">CRC-32/ISO-HDLC of the whole table</field>
+      <field type="uint32_t" name="table_crc32">Table identifier: CRC-32/ISO-HDLC of the table without its last 4 bytes (a unit table file's own stored CRC)</field>
       <field type="uint16_t" name="chunk_index">Index of this chunk</field>
       <field type="uint16_t" name="chunk_count">Chunks in the dump</field>
       <field type="uint8_t" name="chunk_len" units="bytes">Bytes of data used in this chunk</field>
       <field type="uint8_t[200]" name="data">Table bytes (zero after chunk_len)</field>
+      <field type="uint8_t" name="sensor">Sensor whose active table this is</field>
     </message>
     <message id="42010" name="RELNAV_NAV_COVARIANCE">
       <description>Covariance blocks of the navigation solution and of the GLSDC fix, and the filter's innovation test of that fix: what the SIL needs for NEES, NIS and the Cramer-Rao ratio. Each 3x3 block is its upper triangle `xx xy xz yy yz zz`.</description>

@@ -119,7 +119,7 @@ COMMAND_ACK = FixedLength([
     PacketField(name="crc", data_type="uint", bit_length=16),
 ])
 
-# APID 0x108: One chunk of a calibration table dump (opaque bytes, CRC-32 over the whole table). (235 bytes)
+# APID 0x108: One chunk of a calibration table dump (opaque bytes, CRC-32 over the whole table). (236 bytes)
 CALIBRATION_DUMP = FixedLength([
     PacketField(name="cuc_coarse", data_type="uint", bit_length=32),
     PacketField(name="cuc_fine", data_type="uint", bit_length=16),
@@ -130,6 +130,7 @@ CALIBRATION_DUMP = FixedLength([
     PacketField(name="chunk_count", data_type="uint", bit_length=16, byte_order="little"),
     PacketField(name="chunk_len", data_type="uint", bit_length=8),
     PacketArray(name="data", data_type="uint", bit_length=8, array_shape=200, byte_order="little"),
+    PacketField(name="sensor", data_type="uint", bit_length=8),
     PacketField(name="crc", data_type="uint", bit_length=16),
 ])
 

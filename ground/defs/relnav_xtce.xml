@@ -106,11 +106,12 @@
       <xtce:Parameter name="CommandAck.reason" parameterTypeRef="u8" shortDescription="Rejection reason (crate::tc::NackReason), 0 when accepted"/>
       <xtce:Parameter name="CalibrationDump.time_us" parameterTypeRef="u64_le" shortDescription="App time [us]"/>
       <xtce:Parameter name="CalibrationDump.table_len" parameterTypeRef="u32_le" shortDescription="Length of the whole table [B]"/>
-      <xtce:Parameter name="CalibrationDump.table_crc32" parameterTypeRef="u32_le" shortDescription="CRC-32/ISO-HDLC of the whole table"/>
+      <xtce:Parameter name="CalibrationDump.table_crc32" parameterTypeRef="u32_le" shortDescription="Table identifier: CRC-32/ISO-HDLC of the table without its last 4 bytes (a unit table file's own stored CRC)"/>
       <xtce:Parameter name="CalibrationDump.chunk_index" parameterTypeRef="u16_le" shortDescription="Index of this chunk"/>
       <xtce:Parameter name="CalibrationDump.chunk_count" parameterTypeRef="u16_le" shortDescription="Chunks in the dump"/>
       <xtce:Parameter name="CalibrationDump.chunk_len" parameterTypeRef="u8" shortDescription="Bytes of data used in this chunk [B]"/>
       <xtce:Parameter name="CalibrationDump.data" parameterTypeRef="u8_x200" shortDescription="Table bytes (zero after chunk_len)"/>
+      <xtce:Parameter name="CalibrationDump.sensor" parameterTypeRef="u8" shortDescription="Sensor whose active table this is"/>
       <xtce:Parameter name="NavCovariance.time_us" parameterTypeRef="u64_le" shortDescription="App time of the solution [us]"/>
       <xtce:Parameter name="NavCovariance.filter_blocks" parameterTypeRef="f32_le_x24" shortDescription="Filter covariance blocks: position m^2, velocity (m/s)^2, attitude rad^2, rate (rad/s)^2"/>
       <xtce:Parameter name="NavCovariance.glsdc_blocks" parameterTypeRef="f32_le_x12" shortDescription="GLSDC covariance (H^T R^-1 H)^-1 blocks: position m^2, attitude rad^2"/>
@@ -249,6 +250,7 @@
           <xtce:ParameterRefEntry parameterRef="CalibrationDump.chunk_count"/>
           <xtce:ParameterRefEntry parameterRef="CalibrationDump.chunk_len"/>
           <xtce:ParameterRefEntry parameterRef="CalibrationDump.data"/>
+          <xtce:ParameterRefEntry parameterRef="CalibrationDump.sensor"/>
           <xtce:ParameterRefEntry parameterRef="crc"/>
         </xtce:EntryList>
         <xtce:BaseContainer containerRef="CCSDSPacket"><xtce:RestrictionCriteria><xtce:ComparisonList><xtce:Comparison parameterRef="ccsds_apid" value="264"/><xtce:Comparison parameterRef="ccsds_type" value="0"/></xtce:ComparisonList></xtce:RestrictionCriteria></xtce:BaseContainer>
