@@ -35,101 +35,88 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Usage of the subcommand.
-pub const USAGE: &str = "\
-fsw-app run --sensor PATH [--sensor PATH ...] --telemetry udp://IP:PORT|FILE
-            [--framing ccsds|mavlink] [--commands udp://IP:PORT] [--allow-commands-from IP]
-            [--config FILE] [--duration-s S]
-    runs the app in real time against serial devices (UARTs or pseudo-terminals);
-    SIGINT stops it with a final housekeeping packet
-fsw-app run --print-config [--sensors N]
-    prints the default configuration for N sensors (2) as TOML, a start for --config";
-
 /// The case study's sensor baseline (X_d = [+-5 0 0] in), inches.
 pub const CASE_STUDY_BASELINE_IN: f64 = 10.0;
 
-/// The command line of `fsw-app run`.
-#[derive(Clone, Debug, PartialEq)]
+/// `fsw-app run`: runs the app in real time against serial devices (UARTs or
+/// pseudo-terminals); SIGINT stops it with a final housekeeping packet.
+#[derive(Clone, Debug, PartialEq, clap::Args)]
+pub struct RunCmd {
+    /// Print the default configuration for --sensors N sensors as TOML (a start for
+    /// --config) and exit.
+    #[arg(long, conflicts_with_all = ["sensor", "telemetry", "framing", "commands", "config", "duration_s"])]
+    pub print_config: bool,
+    /// Number of sensors of --print-config.
+    #[arg(
+        long = "sensors",
+        id = "sensor_count",
+        value_name = "N",
+        default_value_t = 2,
+        requires = "print_config"
+    )]
+    pub sensor_count: usize,
+    #[command(flatten)]
+    pub args: RunArgs,
+}
+
+/// The command line of a bench run.
+#[derive(Clone, Debug, PartialEq, clap::Args)]
 pub struct RunArgs {
-    /// Serial devices, in sensor order.
+    /// Serial device of a sensor, in sensor order (repeat for each sensor).
+    #[arg(
+        long = "sensor",
+        id = "sensor",
+        value_name = "PATH",
+        required_unless_present = "print_config"
+    )]
     pub sensors: Vec<String>,
-    /// `udp://IP:PORT` or a file path.
-    pub telemetry: String,
+    /// Where telemetry goes: udp://IP:PORT (one datagram per packet) or a file.
+    #[arg(
+        long,
+        value_name = "udp://IP:PORT|FILE",
+        required_unless_present = "print_config"
+    )]
+    pub telemetry: Option<String>,
     /// Framing override (the configuration's otherwise).
-    pub framing: Option<TmFraming>,
-    /// Telecommand address to bind.
+    #[arg(long, value_enum)]
+    pub framing: Option<FramingArg>,
+    /// Telecommand address to bind, udp://IP:PORT.
+    #[arg(long, value_name = "udp://IP:PORT")]
     pub commands: Option<String>,
-    /// The one source address allowed to command.
+    /// The one source address allowed to command (the loopback address by default).
+    #[arg(long, value_name = "IP", requires = "commands")]
     pub allow_commands_from: Option<IpAddr>,
-    /// Configuration file.
+    /// Configuration file (TOML, laid over the default).
+    #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Stop after this long (otherwise at SIGINT).
+    /// Stop after this many seconds (otherwise at SIGINT).
+    #[arg(long, value_name = "S", value_parser = positive_seconds, allow_hyphen_values = true)]
     pub duration_s: Option<f64>,
 }
 
-fn value<'a>(args: &'a [String], i: &mut usize, flag: &str) -> Result<&'a str, String> {
-    *i += 1;
-    args.get(*i)
-        .map(String::as_str)
-        .ok_or_else(|| format!("{flag} needs a value"))
+/// Telemetry framing on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FramingArg {
+    /// CCSDS Space Packets.
+    Ccsds,
+    /// MAVLink 2.
+    Mavlink,
 }
 
-fn parse_framing(s: &str) -> Result<TmFraming, String> {
-    match s {
-        "ccsds" => Ok(TmFraming::Ccsds),
-        "mavlink" => Ok(TmFraming::Mavlink),
-        other => Err(format!("--framing takes ccsds or mavlink, not '{other}'")),
-    }
-}
-
-/// Parses the arguments after `run`.
-pub fn parse_args(args: &[String]) -> Result<RunArgs, String> {
-    let mut a = RunArgs {
-        sensors: Vec::new(),
-        telemetry: String::new(),
-        framing: None,
-        commands: None,
-        allow_commands_from: None,
-        config: None,
-        duration_s: None,
-    };
-    let mut telemetry = None;
-    let mut i = 0;
-    while i < args.len() {
-        match args[i].as_str() {
-            "--sensor" => a.sensors.push(value(args, &mut i, "--sensor")?.to_string()),
-            "--telemetry" => telemetry = Some(value(args, &mut i, "--telemetry")?.to_string()),
-            "--framing" => a.framing = Some(parse_framing(value(args, &mut i, "--framing")?)?),
-            "--commands" => a.commands = Some(value(args, &mut i, "--commands")?.to_string()),
-            "--allow-commands-from" => {
-                let v = value(args, &mut i, "--allow-commands-from")?;
-                a.allow_commands_from =
-                    Some(v.parse().map_err(|_| {
-                        format!("--allow-commands-from: '{v}' is not an IP address")
-                    })?);
-            }
-            "--config" => a.config = Some(PathBuf::from(value(args, &mut i, "--config")?)),
-            "--duration-s" => {
-                let v = value(args, &mut i, "--duration-s")?;
-                let d: f64 = v
-                    .parse()
-                    .ok()
-                    .filter(|d: &f64| d.is_finite() && *d > 0.0)
-                    .ok_or_else(|| format!("--duration-s takes a positive number, not '{v}'"))?;
-                a.duration_s = Some(d);
-            }
-            other => return Err(format!("unknown argument '{other}'\n{USAGE}")),
+impl From<FramingArg> for TmFraming {
+    fn from(f: FramingArg) -> Self {
+        match f {
+            FramingArg::Ccsds => TmFraming::Ccsds,
+            FramingArg::Mavlink => TmFraming::Mavlink,
         }
-        i += 1;
     }
-    if a.sensors.is_empty() {
-        return Err(format!("at least one --sensor PATH is needed\n{USAGE}"));
-    }
-    a.telemetry = telemetry.ok_or_else(|| format!("--telemetry is needed\n{USAGE}"))?;
-    if a.allow_commands_from.is_some() && a.commands.is_none() {
-        return Err("--allow-commands-from needs --commands".into());
-    }
-    Ok(a)
+}
+
+fn positive_seconds(v: &str) -> Result<f64, String> {
+    v.parse()
+        .ok()
+        .filter(|d: &f64| d.is_finite() && *d > 0.0)
+        .ok_or_else(|| format!("'{v}' is not a duration: allowed a finite number of seconds > 0"))
 }
 
 /// The default configuration for `sensors` sensors: [`AppConfig::case_study`] (section
@@ -312,7 +299,7 @@ fn load_config(args: &RunArgs) -> Result<AppConfig, String> {
         }
         None => default_config(args.sensors.len(), TmFraming::Ccsds)?,
     };
-    if let Some(f) = args.framing {
+    if let Some(f) = args.framing.map(TmFraming::from) {
         cfg.telemetry.framing = f;
     }
     Ok(cfg)
@@ -398,20 +385,15 @@ fn boot_error(e: &BootError) -> String {
 }
 
 /// `fsw-app run`.
-pub fn run(args: &[String]) -> Result<(), String> {
-    if args.first().map(String::as_str) == Some("--print-config") {
-        let n = match args.get(1..) {
-            Some([flag, n]) if flag == "--sensors" => n
-                .parse()
-                .map_err(|_| format!("--sensors takes a whole number, not '{n}'"))?,
-            Some([]) => 2,
-            _ => return Err(format!("unexpected arguments\n{USAGE}")),
-        };
-        print!("{}", config_to_toml(&default_config(n, TmFraming::Ccsds)?)?);
-        return Ok(());
+pub fn run(cmd: &RunCmd) -> Result<(), String> {
+    if cmd.print_config {
+        let toml = config_to_toml(&default_config(cmd.sensor_count, TmFraming::Ccsds)?)?;
+        return crate::print(&toml);
     }
-    let args = parse_args(args)?;
-    let cfg = load_config(&args)?;
+    let args = &cmd.args;
+    // clap makes --telemetry required unless --print-config.
+    let tm_url = args.telemetry.as_deref().ok_or("--telemetry is needed")?;
+    let cfg = load_config(args)?;
 
     // Everything outside is opened before the app boots, so a bad device or address is
     // reported before anything runs.
@@ -419,7 +401,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     for (path, s) in args.sensors.iter().zip(cfg.sensors.iter()) {
         ports.push(TtyPort::open(path, s.driver.baud)?);
     }
-    let mut telemetry = TelemetryOut::open(&args.telemetry)?;
+    let mut telemetry = TelemetryOut::open(tm_url)?;
     let mut commands = match &args.commands {
         Some(url) => {
             let allowed = args.allow_commands_from.unwrap_or_else(|| {
@@ -453,7 +435,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     eprintln!(
         "fsw-app: running {} sensor(s), base tick {period_us} us, telemetry to {}",
         ports.len(),
-        args.telemetry
+        tm_url
     );
 
     let mut due_us = 0u64;
@@ -518,19 +500,26 @@ pub fn run(args: &[String]) -> Result<(), String> {
 mod tests {
     use super::*;
 
-    fn args(s: &str) -> Vec<String> {
-        s.split_whitespace().map(String::from).collect()
+    #[derive(Debug, clap::Parser)]
+    struct Top {
+        #[command(flatten)]
+        run: RunCmd,
+    }
+
+    fn parse_args(s: &str) -> Result<RunArgs, clap::Error> {
+        let words = std::iter::once("run").chain(s.split_whitespace());
+        Ok(<Top as clap::Parser>::try_parse_from(words)?.run.args)
     }
 
     #[test]
     fn arguments_parse_and_bad_ones_are_refused() {
-        let a = parse_args(&args(
+        let a = parse_args(
             "--sensor /dev/a --sensor /dev/b --telemetry udp://127.0.0.1:5000 --framing mavlink \
              --commands udp://127.0.0.1:5001 --allow-commands-from 127.0.0.2 --duration-s 2.5",
-        ))
+        )
         .unwrap();
         assert_eq!(a.sensors, vec!["/dev/a", "/dev/b"]);
-        assert_eq!(a.framing, Some(TmFraming::Mavlink));
+        assert_eq!(a.framing, Some(FramingArg::Mavlink));
         assert_eq!(a.allow_commands_from, Some("127.0.0.2".parse().unwrap()));
         assert_eq!(a.duration_s, Some(2.5));
         for bad in [
@@ -542,7 +531,7 @@ mod tests {
             "--sensor /dev/a --telemetry x --allow-commands-from nobody --commands udp://127.0.0.1:1",
             "--sensor /dev/a --telemetry x --bogus",
         ] {
-            assert!(parse_args(&args(bad)).is_err(), "{bad}");
+            assert!(parse_args(bad).is_err(), "{bad}");
         }
     }
 

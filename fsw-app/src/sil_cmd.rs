@@ -5,92 +5,91 @@ use sil::backend::FswBackend;
 use sil::{
     run_campaign, run_scenario_with, shard_seeds, write_run, CampaignReport, Framing, Scenario,
 };
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The built-in scenario (section VI.B), so the front door works from any directory.
 pub const CASE_STUDY_TOML: &str = include_str!("../../scenarios/case-study.toml");
 
-/// Usage of the subcommand.
-pub const USAGE: &str = "\
-fsw-app sil SCENARIO.toml [--out DIR] [--seed N] [--framing ccsds|mavlink] [--runs N] [--shard I/N]
-    one run writes DIR/telemetry.bin, the decoded CSV, truth.csv, report.json and PNG plots;
-    --runs N runs a Monte Carlo campaign over seeds N..N+runs (all cores), --shard I/N runs
-    only shard I of N of it (for a batch scheduler) and writes DIR/campaign.json
-fsw-app sil merge DIR... [--out DIR]
-    merges the campaign.json of shards into one";
+/// `fsw-app sil ...`.
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct SilCmd {
+    #[command(subcommand)]
+    merge: Option<SilSub>,
+    #[command(flatten)]
+    run: SilArgs,
+}
 
+#[derive(Debug, clap::Subcommand)]
+enum SilSub {
+    /// Merge the campaign.json of shards into one.
+    Merge {
+        /// Shard output directories (each holding a campaign.json).
+        #[arg(required = true, value_name = "DIR")]
+        dirs: Vec<PathBuf>,
+        /// Directory for the merged campaign.json (default out/SCENARIO-merged).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
+}
+
+/// One run writes DIR/telemetry.bin, the decoded CSV, truth.csv, report.json and PNG
+/// plots; --runs N runs a Monte Carlo campaign over seeds N..N+runs (all cores) and writes
+/// DIR/campaign.json.
+#[derive(Debug, clap::Args)]
 struct SilArgs {
+    /// Scenario file (the built-in case study when not given).
+    #[arg(value_name = "SCENARIO.toml")]
     scenario: Option<PathBuf>,
+    /// Output directory (default out/SCENARIO_NAME).
+    #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Seed (the scenario's when not given).
+    #[arg(long, value_name = "N")]
     seed: Option<u64>,
+    /// Telemetry framing.
+    #[arg(long, value_name = "ccsds|mavlink", default_value = "ccsds", value_parser = framing)]
     framing: Framing,
+    /// Run a Monte Carlo campaign of N runs.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     runs: Option<u64>,
-    shard: (u64, u64),
+    /// Run only shard I of N of the campaign (for a batch scheduler).
+    #[arg(long, value_name = "I/N", value_parser = shard, requires = "runs")]
+    shard: Option<(u64, u64)>,
 }
 
-fn value<'a>(args: &'a [String], i: &mut usize, flag: &str) -> Result<&'a str, String> {
-    *i += 1;
-    args.get(*i)
-        .map(String::as_str)
-        .ok_or_else(|| format!("{flag} needs a value"))
-}
-
-fn parse(args: &[String]) -> Result<SilArgs, String> {
-    let mut a = SilArgs {
-        scenario: None,
-        out: None,
-        seed: None,
-        framing: Framing::Ccsds,
-        runs: None,
-        shard: (0, 1),
-    };
-    let mut i = 0;
-    while i < args.len() {
-        match args[i].as_str() {
-            "--out" => a.out = Some(PathBuf::from(value(args, &mut i, "--out")?)),
-            "--seed" => {
-                a.seed = Some(
-                    value(args, &mut i, "--seed")?
-                        .parse()
-                        .map_err(|_| "--seed takes a whole number".to_string())?,
-                )
-            }
-            "--framing" => a.framing = value(args, &mut i, "--framing")?.parse()?,
-            "--runs" => {
-                let n: u64 = value(args, &mut i, "--runs")?
-                    .parse()
-                    .map_err(|_| "--runs takes a whole number".to_string())?;
-                if n == 0 {
-                    return Err("--runs must be at least 1".into());
-                }
-                a.runs = Some(n);
-            }
-            "--shard" => {
-                let v = value(args, &mut i, "--shard")?;
-                let (x, y) = v
-                    .split_once('/')
-                    .ok_or_else(|| format!("--shard takes I/N, not '{v}'"))?;
-                let (x, y): (u64, u64) = (
-                    x.parse().map_err(|_| format!("bad shard index '{x}'"))?,
-                    y.parse().map_err(|_| format!("bad shard count '{y}'"))?,
-                );
-                if y == 0 || x >= y {
-                    return Err(format!("--shard {v}: need 0 <= I < N"));
-                }
-                a.shard = (x, y);
-            }
-            s if s.starts_with("--") => return Err(format!("unknown option {s}")),
-            s => {
-                if a.scenario.is_some() {
-                    return Err(format!("unexpected argument '{s}'"));
-                }
-                a.scenario = Some(PathBuf::from(s));
-            }
+impl Default for SilArgs {
+    /// The no-argument run: the built-in case study with its own seed, CCSDS.
+    fn default() -> Self {
+        Self {
+            scenario: None,
+            out: None,
+            seed: None,
+            framing: Framing::Ccsds,
+            runs: None,
+            shard: None,
         }
-        i += 1;
     }
-    Ok(a)
+}
+
+fn framing(s: &str) -> Result<Framing, String> {
+    s.parse()
+}
+
+fn shard(v: &str) -> Result<(u64, u64), String> {
+    let (x, y) = v
+        .split_once('/')
+        .ok_or_else(|| format!("'{v}' is not I/N"))?;
+    let (x, y): (u64, u64) = (
+        x.parse().map_err(|_| format!("bad shard index '{x}'"))?,
+        y.parse().map_err(|_| format!("bad shard count '{y}'"))?,
+    );
+    if y == 0 || x >= y {
+        return Err(format!("{v}: need 0 <= I < N"));
+    }
+    Ok((x, y))
 }
 
 fn load(path: Option<&Path>) -> Result<Scenario, String> {
@@ -101,9 +100,11 @@ fn load(path: Option<&Path>) -> Result<Scenario, String> {
     }
 }
 
-fn print_summary(out: &sil::RunOutput, wall_s: f64, dir: &Path) {
+fn summary_text(out: &sil::RunOutput, wall_s: f64, dir: &Path) -> String {
+    let mut s = String::new();
     let r = &out.report;
-    println!(
+    let _ = writeln!(
+        s,
         "scenario {} (seed {}), {:.0} s simulated in {:.2} s ({:.0}x real time)",
         r.scenario,
         r.seed,
@@ -111,12 +112,14 @@ fn print_summary(out: &sil::RunOutput, wall_s: f64, dir: &Path) {
         wall_s,
         r.duration_s / wall_s.max(1e-9)
     );
-    println!(
+    let _ = writeln!(
+        s,
         "GLSDC fixes converged/failed: {}/{}; navigation samples: {}",
         r.glsdc_fixes.0, r.glsdc_fixes.1, r.nav_samples
     );
-    println!();
-    println!(
+    s.push('\n');
+    let _ = writeln!(
+        s,
         "{:>9} {:>9} | {:>10} {:>10} {:>10} | {:>10} {:>10} | {:>8}",
         "range m", "to m", "pos rms m", "vel rms", "att rms d", "glsdc pos", "glsdc att", "in 3sig"
     );
@@ -136,7 +139,8 @@ fn print_summary(out: &sil::RunOutput, wall_s: f64, dir: &Path) {
         } else {
             "-".into()
         };
-        println!(
+        let _ = writeln!(
+            s,
             "{:>9.3} {:>9.3} | {:>10.4} {:>10.4} {:>10.3} | {:>10.4} {:>10.3} | {:>8}",
             b.range_min_m,
             b.range_max_m,
@@ -148,24 +152,28 @@ fn print_summary(out: &sil::RunOutput, wall_s: f64, dir: &Path) {
             cont
         );
     }
-    println!();
+    s.push('\n');
     if let Some(f) = &r.glsdc_first_failure {
-        println!(
+        let _ = writeln!(
+            s,
             "GLSDC first fails at t = {:.1} s, range {:.3} m = {:.1} sensor baselines",
             f.t_s, f.range_m, f.baselines
         );
     } else {
-        println!("GLSDC never failed");
+        let _ = writeln!(s, "GLSDC never failed");
     }
-    println!(
+    let _ = writeln!(
+        s,
         "NEES position: {}; NIS: {}",
         r.nees.position.verdict, r.nis.verdict
     );
     let q = &r.requirement;
-    println!("requirement (1 cm, 1 cm/s, 1 deg, II.D) over {} samples: {} (max {:.4} m, {:.4} m/s, {:.3} deg)",
+    let _ = writeln!(
+        s,"requirement (1 cm, 1 cm/s, 1 deg, II.D) over {} samples: {} (max {:.4} m, {:.4} m/s, {:.3} deg)",
         q.samples, if q.pass { "PASS" } else { "FAIL" }, q.max_position_error_m, q.max_velocity_error_m_s, q.max_attitude_error_deg);
     for f in &r.faults {
-        println!(
+        let _ = writeln!(
+            s,
             "fault {} sensor {:?} at {:.1} s: detected after {}",
             f.kind,
             f.sensor,
@@ -174,15 +182,24 @@ fn print_summary(out: &sil::RunOutput, wall_s: f64, dir: &Path) {
                 .map_or("never".into(), |d| format!("{d:.2} s"))
         );
     }
-    println!("outputs in {}", dir.display());
+    let _ = writeln!(s, "outputs in {}", dir.display());
+    s
 }
 
-/// Runs the SIL subcommand (`args` after `sil`), or the built-in case study for `[]`.
-pub fn run(args: &[String]) -> Result<(), String> {
-    if args.first().map(String::as_str) == Some("merge") {
-        return merge(&args[1..]);
+/// The no-argument default: the built-in case study, one run.
+pub fn run_case_study() -> Result<(), String> {
+    run_sil(&SilArgs::default())
+}
+
+/// Runs `fsw-app sil ...`.
+pub fn run(cmd: &SilCmd) -> Result<(), String> {
+    match &cmd.merge {
+        Some(SilSub::Merge { dirs, out }) => merge(dirs, out.as_deref()),
+        None => run_sil(&cmd.run),
     }
-    let a = parse(args)?;
+}
+
+fn run_sil(a: &SilArgs) -> Result<(), String> {
     let scenario = load(a.scenario.as_deref())?;
     let out_dir = a
         .out
@@ -197,10 +214,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 .map_err(|e| e.to_string())?;
             let wall = t0.elapsed().as_secs_f64();
             write_run(&out_dir, &scenario, &out).map_err(|e| e.to_string())?;
-            print_summary(&out, wall, &out_dir);
+            crate::print(&summary_text(&out, wall, &out_dir))?;
         }
         Some(runs) => {
-            let seeds = shard_seeds(base_seed, runs, a.shard.0, a.shard.1);
+            let (index, shards) = a.shard.unwrap_or((0, 1));
+            let seeds = shard_seeds(base_seed, runs, index, shards);
             let t0 = Instant::now();
             let total = seeds.len();
             let progress = move |done: usize, total: usize| {
@@ -221,41 +239,37 @@ pub fn run(args: &[String]) -> Result<(), String> {
             let path = out_dir.join("campaign.json");
             let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
             std::fs::write(&path, json).map_err(|e| format!("{}: {e}", path.display()))?;
-            println!(
-                "{} runs of {} in {:.1} s: {} passed ({:.1} %); {}",
+            crate::print(&format!(
+                "{} runs of {} in {:.1} s: {} passed ({:.1} %); {}\n",
                 total,
                 scenario.name,
                 t0.elapsed().as_secs_f64(),
                 report.passed,
                 100.0 * report.pass_fraction,
                 path.display()
-            );
+            ))?;
         }
     }
     Ok(())
 }
 
-fn merge(args: &[String]) -> Result<(), String> {
-    let mut out: Option<PathBuf> = None;
+fn merge(dirs: &[PathBuf], out: Option<&Path>) -> Result<(), String> {
     let mut parts = Vec::new();
-    let mut i = 0;
-    while i < args.len() {
-        if args[i] == "--out" {
-            out = Some(PathBuf::from(value(args, &mut i, "--out")?));
-        } else {
-            let p = Path::new(&args[i]).join("campaign.json");
-            let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-            let c: CampaignReport =
-                serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
-            parts.push(c);
-        }
-        i += 1;
+    for d in dirs {
+        let p = d.join("campaign.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let c: CampaignReport =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+        parts.push(c);
     }
     if parts.is_empty() {
         return Err("merge needs at least one shard directory".into());
     }
     let m = CampaignReport::merge(&parts).map_err(|e| e.to_string())?;
-    let dir = out.unwrap_or_else(|| PathBuf::from("out").join(format!("{}-merged", m.scenario)));
+    let dir = out.map_or_else(
+        || PathBuf::from("out").join(format!("{}-merged", m.scenario)),
+        Path::to_path_buf,
+    );
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let path = dir.join("campaign.json");
     std::fs::write(
@@ -263,12 +277,11 @@ fn merge(args: &[String]) -> Result<(), String> {
         serde_json::to_string_pretty(&m).map_err(|e| e.to_string())?,
     )
     .map_err(|e| format!("{}: {e}", path.display()))?;
-    println!(
-        "{} runs merged: {} passed ({:.1} %); {}",
+    crate::print(&format!(
+        "{} runs merged: {} passed ({:.1} %); {}\n",
         m.runs.len(),
         m.passed,
         100.0 * m.pass_fraction,
         path.display()
-    );
-    Ok(())
+    ))
 }

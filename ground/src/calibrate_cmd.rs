@@ -11,6 +11,8 @@
 use std::fs;
 use std::io::{BufWriter, Write};
 
+use ground::args::print;
+
 use calibration_fit::apparatus::{perturbed_unit, simulate, Apparatus};
 use calibration_fit::csv::{read_points, write_csv};
 use calibration_fit::report;
@@ -19,97 +21,130 @@ use calibration_fit::unit_fit::{fit_unit, UnitFitOptions};
 use nav_types::SensitivityLevel;
 use northstar_model::UnitCalibration;
 
-/// Usage text shown by `ground --help`.
-pub const USAGE: &str = "\
-ground calibrate simulate --out cta.csv [--sensitivity 1-4|all] [--seed N] [--raw]
-                          [--unit appendix-b|perturbed:SEED:SCALE|FILE.cal] [--truth-out truth.cal]
-                          [--led-step K] [--height-step K] [--no-power-cycle] [--noise-scale F]
-    Simulated CTA (section IV.D): 400 LEDs, 18 heights, 100 samples per LED, eq 5.9 shifts
-    per session. Default: all levels, seed 1, Appendix B unit, one mean row per LED
-    (--raw: one row per sample, 720,000 rows per level).
-ground calibrate fit cta.csv --out unit.cal [--unit-id N] [--start appendix-b|FILE.cal]
-                     [--sensitivity 1-4|all] [--no-offsets] [--reference FILE.cal] [--h-csv FILE]
-    Stage 1 (pin-hole per height, Table XVI, Fig 48) and stage 2 (detailed model with
-    per-session offsets, Table XVII); prints the tables beside the dissertation's and the
-    coefficients beside the reference (default Appendix B).
-ground calibrate show unit.cal
-    Check (magic, version, CRC, ranges) and print a unit table file.";
+/// `ground calibrate ...`.
+#[derive(Debug, clap::Subcommand)]
+pub enum CalibrateCmd {
+    /// Simulated CTA (section IV.D): 400 LEDs, 18 heights, 100 samples per LED, eq 5.9
+    /// shifts per session, written as the CTA CSV.
+    ///
+    /// Default: all levels, seed 1, Appendix B unit, one mean row per LED (--raw: one row
+    /// per sample, 720,000 rows per level).
+    Simulate(SimulateArgs),
+    /// Stage 1 (pin-hole per height, Table XVI, Fig 48) and stage 2 (detailed model with
+    /// per-session offsets, Table XVII) fits of a CTA CSV, written as a unit table file.
+    ///
+    /// Prints the tables beside the dissertation's and the coefficients beside the
+    /// reference (default Appendix B).
+    Fit(FitArgs),
+    /// Check (magic, version, CRC, ranges) and print a unit table file.
+    Show {
+        /// The unit table file (.cal).
+        table: String,
+    },
+}
+
+/// `ground calibrate simulate`.
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// CTA CSV to write.
+    #[arg(long, value_name = "FILE")]
+    out: String,
+    /// Sensitivity level 1-4, or all.
+    #[arg(long, value_name = "1-4|all", value_parser = levels)]
+    sensitivity: Option<Levels>,
+    /// Seed of the simulated noise and shifts.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// One row per sample instead of one mean row per LED.
+    #[arg(long)]
+    raw: bool,
+    /// The simulated unit: appendix-b, perturbed:SEED:SCALE or a .cal file.
+    #[arg(long, value_name = "UNIT")]
+    unit: Option<String>,
+    /// Also write the simulated unit's tables here (.cal).
+    #[arg(long, value_name = "FILE")]
+    truth_out: Option<String>,
+    /// Use every K-th LED.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    led_step: u16,
+    /// Use every K-th height.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = step)]
+    height_step: usize,
+    /// No eq 5.9 power-cycle shifts between sessions.
+    #[arg(long)]
+    no_power_cycle: bool,
+    /// Scale of the measurement noise (0 for none).
+    #[arg(long, value_name = "F", default_value_t = 1.0, value_parser = noise_scale)]
+    noise_scale: f64,
+}
+
+/// `ground calibrate fit`.
+#[derive(Debug, clap::Args)]
+pub struct FitArgs {
+    /// CTA CSV to fit.
+    input: String,
+    /// Unit table file to write (.cal).
+    #[arg(long, value_name = "FILE")]
+    out: String,
+    /// Unit id written into the table.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    unit_id: u32,
+    /// Starting point: appendix-b or a .cal file.
+    #[arg(long, value_name = "UNIT")]
+    start: Option<String>,
+    /// Sensitivity level 1-4, or all.
+    #[arg(long, value_name = "1-4|all", value_parser = levels)]
+    sensitivity: Option<Levels>,
+    /// Fit without per-session offsets.
+    #[arg(long)]
+    no_offsets: bool,
+    /// Reference to compare the coefficients with (default Appendix B).
+    #[arg(long, value_name = "FILE")]
+    reference: Option<String>,
+    /// Write the Fig 48 data (H against height) here instead of printing it.
+    #[arg(long, value_name = "FILE")]
+    h_csv: Option<String>,
+}
 
 /// Entry point.
-pub fn run(args: &[String]) -> Result<(), String> {
-    match args.first().map(String::as_str) {
-        Some("simulate") => simulate_cmd(&args[1..]),
-        Some("fit") => fit_cmd(&args[1..]),
-        Some("show") => show_cmd(&args[1..]),
-        Some(other) => Err(format!("unknown action '{other}'\n{USAGE}")),
-        None => Err(format!("missing action\n{USAGE}")),
+pub fn run(cmd: &CalibrateCmd) -> Result<(), String> {
+    match cmd {
+        CalibrateCmd::Simulate(a) => simulate_cmd(a),
+        CalibrateCmd::Fit(a) => fit_cmd(a),
+        CalibrateCmd::Show { table } => show_cmd(table),
     }
 }
 
-/// Minimal flag parser: `--name value` pairs, `--flag` switches, and positionals.
-struct Args {
-    positional: Vec<String>,
-    options: Vec<(String, Option<String>)>,
+/// The levels of `--sensitivity` (`None`: all).
+#[derive(Clone, Debug)]
+pub struct Levels(Option<Vec<SensitivityLevel>>);
+
+fn levels(s: &str) -> Result<Levels, String> {
+    if s == "all" {
+        return Ok(Levels(None));
+    }
+    s.parse::<u8>()
+        .ok()
+        .and_then(SensitivityLevel::from_number)
+        .map(|l| Levels(Some(vec![l])))
+        .ok_or_else(|| format!("'{s}' is not a sensitivity level: allowed 1-4 or all"))
 }
 
-impl Args {
-    fn parse(args: &[String], switches: &[&str], valued: &[&str]) -> Result<Self, String> {
-        let mut positional = Vec::new();
-        let mut options = Vec::new();
-        let mut it = args.iter();
-        while let Some(a) = it.next() {
-            if let Some(name) = a.strip_prefix("--") {
-                if switches.contains(&name) {
-                    options.push((name.to_string(), None));
-                } else if valued.contains(&name) {
-                    let v = it.next().ok_or(format!("--{name} needs a value"))?;
-                    options.push((name.to_string(), Some(v.clone())));
-                } else {
-                    return Err(format!("unknown option --{name}"));
-                }
-            } else {
-                positional.push(a.clone());
-            }
-        }
-        Ok(Self {
-            positional,
-            options,
-        })
-    }
-
-    fn get(&self, name: &str) -> Option<&str> {
-        self.options
-            .iter()
-            .rev()
-            .find(|(n, _)| n == name)
-            .and_then(|(_, v)| v.as_deref())
-    }
-
-    fn has(&self, name: &str) -> bool {
-        self.options.iter().any(|(n, _)| n == name)
-    }
-
-    fn parsed<T: std::str::FromStr>(&self, name: &str, default: T) -> Result<T, String> {
-        match self.get(name) {
-            None => Ok(default),
-            Some(v) => v
-                .parse()
-                .map_err(|_| format!("--{name}: '{v}' is not a valid value")),
-        }
+fn step(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(k) if k >= 1 => Ok(k),
+        _ => Err(format!(
+            "'{s}' is not a step: allowed a whole number of 1 or more"
+        )),
     }
 }
 
-fn levels_arg(v: Option<&str>) -> Result<Option<Vec<SensitivityLevel>>, String> {
-    match v {
-        None | Some("all") => Ok(None),
-        Some(s) => {
-            let n: u8 = s
-                .parse()
-                .map_err(|_| format!("--sensitivity: '{s}' is not 1-4 or all"))?;
-            let l =
-                SensitivityLevel::from_number(n).ok_or(format!("--sensitivity: {n} is not 1-4"))?;
-            Ok(Some(vec![l]))
-        }
+fn noise_scale(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(f) if f.is_finite() && f >= 0.0 => Ok(f),
+        _ => Err(format!(
+            "'{s}' is not a noise scale: allowed a finite number >= 0"
+        )),
     }
 }
 
@@ -148,126 +183,97 @@ fn unit_arg(v: Option<&str>) -> Result<UnitCalibration, String> {
     }
 }
 
-fn simulate_cmd(args: &[String]) -> Result<(), String> {
-    let a = Args::parse(
-        args,
-        &["raw", "no-power-cycle"],
-        &[
-            "out",
-            "sensitivity",
-            "seed",
-            "unit",
-            "truth-out",
-            "led-step",
-            "height-step",
-            "noise-scale",
-        ],
-    )?;
-    let out = a.get("out").ok_or("simulate needs --out FILE")?;
-    let unit = unit_arg(a.get("unit"))?;
-    let seed: u64 = a.parsed("seed", 1)?;
-    let led_step: u16 = a.parsed("led-step", 1)?;
-    let height_step: usize = a.parsed("height-step", 1)?;
-    let mut app = Apparatus::subsampled(led_step, height_step);
-    if let Some(levels) = levels_arg(a.get("sensitivity"))? {
-        app.levels = levels;
+fn simulate_cmd(a: &SimulateArgs) -> Result<(), String> {
+    let out = &a.out;
+    let unit = unit_arg(a.unit.as_deref())?;
+    let mut app = Apparatus::subsampled(a.led_step, a.height_step);
+    if let Some(Levels(Some(levels))) = &a.sensitivity {
+        app.levels = levels.clone();
     }
-    app.power_cycle_shifts = !a.has("no-power-cycle");
-    app.noise_scale = a.parsed("noise-scale", 1.0)?;
-    if !(app.noise_scale.is_finite() && app.noise_scale >= 0.0) {
-        return Err("--noise-scale must be a non-negative number".into());
-    }
-    let sim = simulate(&unit, &app, seed, a.has("raw"));
+    app.power_cycle_shifts = !a.no_power_cycle;
+    app.noise_scale = a.noise_scale;
+    let sim = simulate(&unit, &app, a.seed, a.raw);
     let f = fs::File::create(out).map_err(|e| format!("{out}: {e}"))?;
     let mut w = BufWriter::new(f);
     write_csv(&mut w, &sim.rows).map_err(|e| format!("{out}: {e}"))?;
     w.flush().map_err(|e| format!("{out}: {e}"))?;
-    println!(
-        "wrote {} rows to {out} ({} sessions, {} LED points not recorded: saturated, too dim or outside the i16 range)",
+    print(&format!(
+        "wrote {} rows to {out} ({} sessions, {} LED points not recorded: saturated, too dim or outside the i16 range)\n",
         sim.rows.len(),
         sim.shifts.len(),
         sim.skipped
-    );
-    if let Some(t) = a.get("truth-out") {
+    ))?;
+    if let Some(t) = &a.truth_out {
         let file = UnitTableFile::unfitted(0, unit);
         let n = write_table_file(t, &file)?;
-        println!("wrote the simulated unit's tables ({n} bytes) to {t}");
+        print(&format!(
+            "wrote the simulated unit's tables ({n} bytes) to {t}\n"
+        ))?;
     }
     Ok(())
 }
 
-fn fit_cmd(args: &[String]) -> Result<(), String> {
-    let a = Args::parse(
-        args,
-        &["no-offsets"],
-        &[
-            "out",
-            "unit-id",
-            "start",
-            "sensitivity",
-            "reference",
-            "h-csv",
-        ],
-    )?;
-    let [input] = a.positional.as_slice() else {
-        return Err("fit needs exactly one input CSV".into());
-    };
-    let out = a.get("out").ok_or("fit needs --out FILE")?;
-    let unit_id: u32 = a.parsed("unit-id", 0)?;
-    let start = unit_arg(a.get("start"))?;
+fn fit_cmd(a: &FitArgs) -> Result<(), String> {
+    let (input, out) = (&a.input, &a.out);
+    let start = unit_arg(a.start.as_deref())?;
     let text = fs::read_to_string(input).map_err(|e| format!("{input}: {e}"))?;
     let points = read_points(&text).map_err(|e| format!("{input}: {e}"))?;
     let mut opts = UnitFitOptions {
-        levels: levels_arg(a.get("sensitivity"))?,
+        levels: a.sensitivity.clone().and_then(|l| l.0),
         ..UnitFitOptions::default()
     };
-    opts.stage2.estimate_offsets = !a.has("no-offsets");
+    opts.stage2.estimate_offsets = !a.no_offsets;
     let fit = fit_unit(&points, &start, &opts)?;
-    let reference = match a.get("reference") {
-        Some(p) => read_table_file(p)?.calibration,
-        None => UnitCalibration::appendix_b(),
+    let (reference, ref_name) = match &a.reference {
+        Some(p) => (read_table_file(p)?.calibration, "reference"),
+        None => (UnitCalibration::appendix_b(), "Appendix B"),
     };
-    let ref_name = if a.get("reference").is_some() {
-        "reference"
-    } else {
-        "Appendix B"
-    };
-    println!("{}", report::table_xvi(&fit));
-    println!("{}", report::pinhole_per_height(&fit));
+    let mut text = format!(
+        "{}\n{}\n",
+        report::table_xvi(&fit),
+        report::pinhole_per_height(&fit)
+    );
     let fig48 = report::h_vs_height(&fit);
-    match a.get("h-csv") {
+    match &a.h_csv {
         Some(p) => {
             let body: String = fig48.lines().skip(1).map(|l| format!("{l}\n")).collect();
             fs::write(p, body).map_err(|e| format!("{p}: {e}"))?;
-            println!("Fig 48 data (H against height) written to {p}\n");
+            text += &format!("Fig 48 data (H against height) written to {p}\n\n");
         }
-        None => println!("{fig48}"),
+        None => text += &format!("{fig48}\n"),
     }
-    println!("{}", report::table_xvii(&fit));
-    println!("{}", report::parameters(&fit, &reference, ref_name));
-    let file = fit.table_file(unit_id);
+    text += &format!(
+        "{}\n{}\n",
+        report::table_xvii(&fit),
+        report::parameters(&fit, &reference, ref_name)
+    );
+    print(&text)?;
+    let file = fit.table_file(a.unit_id);
     let n = write_table_file(out, &file)?;
-    println!("wrote {out}: {n} bytes, unit id {unit_id}");
-    Ok(())
+    print(&format!("wrote {out}: {n} bytes, unit id {}\n", a.unit_id))
 }
 
-fn show_cmd(args: &[String]) -> Result<(), String> {
-    let a = Args::parse(args, &[], &[])?;
-    let [path] = a.positional.as_slice() else {
-        return Err("show needs exactly one table file".into());
-    };
+fn show_cmd(path: &str) -> Result<(), String> {
     let bytes = fs::read(path).map_err(|e| format!("{path}: {e}"))?;
     let file = table_file::decode(&bytes).map_err(|e| format!("{path}: {e}"))?;
-    print!("{}", report::show_file(&file, bytes.len()));
-    Ok(())
+    print(&report::show_file(&file, bytes.len()))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn s(v: &[&str]) -> Vec<String> {
-        v.iter().map(|x| x.to_string()).collect()
+    #[derive(Debug, clap::Parser)]
+    struct Top {
+        #[command(subcommand)]
+        cmd: CalibrateCmd,
+    }
+
+    /// Parses and runs `ground calibrate ARGS`; usage errors come back as their text.
+    fn run_words(v: &[&str]) -> Result<(), String> {
+        let top = <Top as clap::Parser>::try_parse_from(std::iter::once(&"calibrate").chain(v))
+            .map_err(|e| e.to_string())?;
+        run(&top.cmd)
     }
 
     /// simulate -> fit -> show through files, on a small apparatus (every 4th LED, every
@@ -279,7 +285,7 @@ mod tests {
         let csv = dir.join("cta.csv").to_string_lossy().into_owned();
         let cal = dir.join("unit.cal").to_string_lossy().into_owned();
         let truth = dir.join("truth.cal").to_string_lossy().into_owned();
-        run(&s(&[
+        run_words(&[
             "simulate",
             "--out",
             &csv,
@@ -295,9 +301,9 @@ mod tests {
             "perturbed:2:0.5",
             "--truth-out",
             &truth,
-        ]))
+        ])
         .unwrap();
-        run(&s(&[
+        run_words(&[
             "fit",
             &csv,
             "--out",
@@ -306,25 +312,25 @@ mod tests {
             "9",
             "--reference",
             &truth,
-        ]))
+        ])
         .unwrap();
-        run(&s(&["show", &cal])).unwrap();
+        run_words(&["show", &cal]).unwrap();
         let file = read_table_file(&cal).unwrap();
         assert_eq!(file.unit_id, 9);
         assert!(file.fits[2].fitted && !file.fits[0].fitted);
         assert!((file.fits[2].reduced_chi2 - 1.0).abs() < 0.3);
 
         // Errors name what is wrong.
-        let e = run(&s(&["show", &csv])).unwrap_err();
+        let e = run_words(&["show", &csv]).unwrap_err();
         assert!(e.contains("bad magic"), "{e}");
-        let e = run(&s(&["fit", &csv])).unwrap_err();
+        let e = run_words(&["fit", &csv]).unwrap_err();
         assert!(e.contains("--out"), "{e}");
-        let e = run(&s(&["simulate", "--out", &csv, "--sensitivity", "5"])).unwrap_err();
+        let e = run_words(&["simulate", "--out", &csv, "--sensitivity", "5"]).unwrap_err();
         assert!(e.contains("1-4"), "{e}");
-        let e = run(&s(&["simulate", "--out", &csv, "--unit", "perturbed:1"])).unwrap_err();
+        let e = run_words(&["simulate", "--out", &csv, "--unit", "perturbed:1"]).unwrap_err();
         assert!(e.contains("perturbed:SEED:SCALE"), "{e}");
-        let e = run(&s(&["frobnicate"])).unwrap_err();
-        assert!(e.contains("unknown action"), "{e}");
+        let e = run_words(&["frobnicate"]).unwrap_err();
+        assert!(e.contains("unrecognized subcommand"), "{e}");
         fs::remove_dir_all(&dir).ok();
     }
 }

@@ -6,110 +6,148 @@ use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use telemetry::tc::COMMANDS;
+use clap::{Args as _, FromArgMatches as _};
+use telemetry::tc::{CommandDef, COMMANDS};
 use telemetry::wire::WireType;
 use telemetry::{encode_tc, Framing, Telecommand, TmMessage, DEFAULT_TC_APID, MAX_PACKET_LEN};
 
+use crate::args;
 use crate::decode::{Decoded, Decoder, Item, Summary};
 use crate::export::Format;
 use crate::format::{OutFormat, PacketWriter};
 
-/// Usage of `ground decode`.
-pub const DECODE_USAGE: &str = "ground decode FILE|- [--framing ccsds|mavlink] [--format csv|jsonl] [--apid N] [--tc-apid N] [--out FILE] [--strict]
-    Decodes a byte stream; writes packets to stdout (or --out) and the summary to stderr.
-    --strict fails when anything was lost (bad CRC, skipped bytes, sequence gaps).";
-/// Usage of `ground listen`.
-pub const LISTEN_USAGE: &str = "ground listen udp://ADDR:PORT [--framing ccsds|mavlink] [--format csv|jsonl] [--apid N] [--count N] [--timeout-s S]
-    Decodes datagrams live; stops after --count packets or --timeout-s seconds (else runs until killed).";
-/// Usage of `ground export`.
-pub const EXPORT_USAGE: &str = "ground export --format ccsdspy|xtce|mavlink-xml [--out FILE]
-    Packet definitions generated from the telemetry catalog.";
-/// Usage of `ground command`.
-pub const COMMAND_USAGE: &str = "ground command NAME [FIELD=VALUE ...] [--apid N] [--seq N] [--out FILE [--append] | --udp udp://ADDR:PORT] [--force]
-ground command cal-upload TABLE_FILE [--apid N] [--seq N] [--out FILE | --udp ...]
-    Builds telecommand packets. Arrays are comma-separated (frequency_id=0,1,2,255,255).
-    A command the flight side would reject is refused unless --force. `ground command list` lists commands.";
-/// Usage of `ground plot`.
-pub const PLOT_USAGE: &str = "ground plot FILE --out DIR [--framing ccsds|mavlink]
-    PNG plots of the navigation solution, GLSDC, sensor health and housekeeping over time.";
-
-/// Parsed `--key value` options and positional arguments.
-struct Args {
-    positional: Vec<String>,
-    options: Vec<(String, Option<String>)>,
+/// Framing of a stream.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FramingArg {
+    /// CCSDS Space Packets.
+    Ccsds,
+    /// MAVLink 2 frames.
+    Mavlink,
 }
 
-const FLAGS: &[&str] = &["--strict", "--append", "--force"];
-
-fn parse_args(args: &[String]) -> Result<Args, String> {
-    let mut positional = Vec::new();
-    let mut options = Vec::new();
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        if a.starts_with("--") {
-            if FLAGS.contains(&a.as_str()) {
-                options.push((a.clone(), None));
-            } else {
-                let v = it.next().ok_or(format!("{a} needs a value"))?;
-                options.push((a.clone(), Some(v.clone())));
-            }
-        } else {
-            positional.push(a.clone());
-        }
-    }
-    Ok(Args {
-        positional,
-        options,
-    })
-}
-
-impl Args {
-    fn get(&self, key: &str) -> Option<&str> {
-        self.options
-            .iter()
-            .rev()
-            .find(|(k, _)| k == key)
-            .and_then(|(_, v)| v.as_deref())
-    }
-    fn flag(&self, key: &str) -> bool {
-        self.options.iter().any(|(k, _)| k == key)
-    }
-    fn check(&self, allowed: &[&str]) -> Result<(), String> {
-        match self
-            .options
-            .iter()
-            .find(|(k, _)| !allowed.contains(&k.as_str()))
-        {
-            Some((k, _)) => Err(format!("unknown option {k}")),
-            None => Ok(()),
+impl From<FramingArg> for Framing {
+    fn from(f: FramingArg) -> Self {
+        match f {
+            FramingArg::Ccsds => Framing::Ccsds,
+            FramingArg::Mavlink => Framing::Mavlink,
         }
     }
 }
 
-/// Parses a decimal or `0x` hexadecimal number.
-pub fn parse_number(s: &str) -> Result<u64, String> {
-    let r = match s.strip_prefix("0x").or_else(|| s.strip_prefix("0X")) {
-        Some(h) => u64::from_str_radix(h, 16),
-        None => s.parse(),
-    };
-    r.map_err(|_| format!("not a number: {s}"))
+/// Options of every command that decodes a stream.
+#[derive(Clone, Debug, clap::Args)]
+pub struct StreamOpts {
+    /// Framing of the input (CCSDS when not given).
+    #[arg(long, value_enum)]
+    pub framing: Option<FramingArg>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = OutFormat::Jsonl)]
+    pub format: OutFormat,
+    /// Only packets of this APID (CSV: one row per packet, a column per field).
+    #[arg(long, value_name = "N", value_parser = args::apid)]
+    pub apid: Option<u16>,
+    /// Also decode telecommands sent to this APID.
+    #[arg(long, value_name = "N", value_parser = args::apid, default_value_t = DEFAULT_TC_APID)]
+    pub tc_apid: u16,
+    /// Write packets here instead of stdout.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Fail (exit 1) when anything was lost: bad CRC, skipped bytes, sequence gaps.
+    #[arg(long)]
+    pub strict: bool,
 }
 
-fn parse_u16(s: &str, what: &str) -> Result<u16, String> {
-    u16::try_from(parse_number(s)?).map_err(|_| format!("{what} out of range: {s}"))
+/// `ground decode`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct DecodeArgs {
+    /// Telemetry file, or - for stdin.
+    pub input: String,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub stream: StreamOpts,
 }
 
-fn framing(a: &Args) -> Result<Framing, String> {
-    match a.get("--framing").unwrap_or("ccsds") {
-        "ccsds" => Ok(Framing::Ccsds),
-        "mavlink" => Ok(Framing::Mavlink),
-        f => Err(format!("unknown framing {f}")),
-    }
+/// `ground listen`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ListenArgs {
+    /// Address to listen on, udp://ADDR:PORT.
+    #[arg(value_name = "udp://ADDR:PORT", value_parser = args::udp_url)]
+    pub url: String,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub stream: StreamOpts,
+    /// Stop after this many packets.
+    #[arg(long, value_name = "N", value_parser = args::count)]
+    pub count: Option<u64>,
+    /// Stop after this many seconds (else runs until killed).
+    #[arg(long, value_name = "S", value_parser = args::timeout_s, allow_hyphen_values = true)]
+    pub timeout_s: Option<f64>,
 }
 
-fn udp_addr(url: &str) -> Result<&str, String> {
-    url.strip_prefix("udp://")
-        .ok_or(format!("expected udp://ADDR:PORT, got {url}"))
+/// `ground export`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ExportArgs {
+    /// Which definitions.
+    #[arg(long, value_enum)]
+    pub format: Format,
+    /// Write here instead of stdout.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+}
+
+/// `ground plot`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct PlotArgs {
+    /// Telemetry file.
+    pub input: String,
+    /// Directory for the PNG files.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Framing of the input (CCSDS when not given).
+    #[arg(long, value_enum)]
+    pub framing: Option<FramingArg>,
+}
+
+/// `ground command ...`.
+#[derive(Clone, Debug, clap::Subcommand)]
+pub enum CommandCmd {
+    /// List the telecommands, their arguments and codes.
+    List,
+    /// Upload a unit calibration table (.cal) as CalUploadBegin, chunks and CalUploadCommit.
+    CalUpload {
+        /// The unit table file.
+        table: PathBuf,
+        #[command(flatten)]
+        #[allow(missing_docs)]
+        opts: TcOpts,
+    },
+    /// Any telecommand by name: ground command NAME [FIELD=VALUE ...] [OPTIONS]
+    /// (`ground command NAME --help` describes its fields).
+    #[command(external_subcommand)]
+    Named(Vec<String>),
+}
+
+/// Where and how telecommand packets go.
+#[derive(Clone, Debug, clap::Args)]
+pub struct TcOpts {
+    /// APID of the packets.
+    #[arg(long, value_name = "N", value_parser = args::apid, default_value_t = DEFAULT_TC_APID)]
+    pub apid: u16,
+    /// Sequence count of the first packet (the next ones count up, modulo 2^14).
+    #[arg(long, value_name = "N", value_parser = args::seq_count, default_value_t = 0)]
+    pub seq: u16,
+    /// Write the packets to this file (else hexadecimal, one packet a line, on stdout).
+    #[arg(long, value_name = "FILE", conflicts_with = "udp")]
+    pub out: Option<PathBuf>,
+    /// Append to --out instead of replacing it.
+    #[arg(long, requires = "out")]
+    pub append: bool,
+    /// Send the packets as datagrams to udp://ADDR:PORT.
+    #[arg(long, value_name = "udp://ADDR:PORT", value_parser = args::udp_url)]
+    pub udp: Option<String>,
+    /// Build a command the flight side would reject.
+    #[arg(long)]
+    pub force: bool,
 }
 
 struct Sink {
@@ -120,19 +158,16 @@ struct Sink {
 }
 
 impl Sink {
-    fn new(a: &Args) -> Result<Self, String> {
-        let format = OutFormat::parse(a.get("--format").unwrap_or("jsonl"))
-            .ok_or("unknown --format (csv|jsonl)")?;
-        let apid = a.get("--apid").map(|s| parse_u16(s, "APID")).transpose()?;
-        let out: Box<dyn Write> = match a.get("--out") {
+    fn new(o: &StreamOpts) -> Result<Self, String> {
+        let out: Box<dyn Write> = match &o.out {
             Some(p) => Box::new(BufWriter::new(
-                File::create(p).map_err(|e| format!("{p}: {e}"))?,
+                File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
             )),
             None => Box::new(BufWriter::new(io::stdout())),
         };
         Ok(Self {
-            writer: PacketWriter::new(out, format, apid.is_some()),
-            apid,
+            writer: PacketWriter::new(out, o.format, o.apid.is_some()),
+            apid: o.apid,
             error: None,
             written: 0,
         })
@@ -154,35 +189,18 @@ impl Sink {
 
     fn close(mut self) -> Result<(), String> {
         if let Some(e) = self.error.take() {
-            return Err(format!("writing output: {e}"));
+            return Err(args::output_error(e));
         }
-        self.writer
-            .flush()
-            .map_err(|e| format!("writing output: {e}"))
+        self.writer.flush().map_err(args::output_error)
     }
 }
 
 /// `ground decode`.
-pub fn decode(args: &[String]) -> Result<(), String> {
-    let a = parse_args(args)?;
-    a.check(&[
-        "--framing",
-        "--format",
-        "--apid",
-        "--tc-apid",
-        "--out",
-        "--strict",
-    ])?;
-    let [input] = a.positional.as_slice() else {
-        return Err(format!("expected one input\n{DECODE_USAGE}"));
-    };
-    let mut sink = Sink::new(&a)?;
-    let tc = a
-        .get("--tc-apid")
-        .map(|s| parse_u16(s, "APID"))
-        .transpose()?
-        .unwrap_or(DEFAULT_TC_APID);
-    let mut dec = Decoder::new(framing(&a)?, Some(tc));
+pub fn decode(a: &DecodeArgs) -> Result<(), String> {
+    let input = &a.input;
+    let mut sink = Sink::new(&a.stream)?;
+    let framing = a.stream.framing.map_or(Framing::Ccsds, Framing::from);
+    let mut dec = Decoder::new(framing, Some(a.stream.tc_apid));
     let mut reader: Box<dyn Read> = if input == "-" {
         Box::new(io::stdin().lock())
     } else {
@@ -199,51 +217,29 @@ pub fn decode(args: &[String]) -> Result<(), String> {
     let summary = dec.finish(&mut |d| sink.accept(d)).clone();
     sink.close()?;
     eprint!("{summary}");
-    strict_check(&a, &summary)
+    strict_check(a.stream.strict, &summary)
 }
 
-fn strict_check(a: &Args, s: &Summary) -> Result<(), String> {
-    if a.flag("--strict") && (s.bad_crc > 0 || s.bytes_skipped > 0 || !s.gaps.is_empty()) {
+fn strict_check(strict: bool, s: &Summary) -> Result<(), String> {
+    if strict && (s.bad_crc > 0 || s.bytes_skipped > 0 || !s.gaps.is_empty()) {
         return Err("data lost (see summary)".into());
     }
     Ok(())
 }
 
 /// `ground listen`.
-pub fn listen(args: &[String]) -> Result<(), String> {
-    let a = parse_args(args)?;
-    a.check(&[
-        "--framing",
-        "--format",
-        "--apid",
-        "--tc-apid",
-        "--out",
-        "--count",
-        "--timeout-s",
-        "--strict",
-    ])?;
-    let [url] = a.positional.as_slice() else {
-        return Err(format!("expected udp://ADDR:PORT\n{LISTEN_USAGE}"));
-    };
-    let sock = UdpSocket::bind(udp_addr(url)?).map_err(|e| format!("bind {url}: {e}"))?;
-    let count = a.get("--count").map(parse_number).transpose()?;
-    let timeout = a
-        .get("--timeout-s")
-        .map(|s| s.parse::<f64>().map_err(|_| format!("bad --timeout-s {s}")))
-        .transpose()?
-        .map(Duration::from_secs_f64);
-    let mut sink = Sink::new(&a)?;
-    let tc = a
-        .get("--tc-apid")
-        .map(|s| parse_u16(s, "APID"))
-        .transpose()?
-        .unwrap_or(DEFAULT_TC_APID);
-    let mut dec = Decoder::new(framing(&a)?, Some(tc));
-    eprintln!("listening on {url}");
+pub fn listen(a: &ListenArgs) -> Result<(), String> {
+    let url = &a.url;
+    let sock = UdpSocket::bind(url).map_err(|e| format!("bind udp://{url}: {e}"))?;
+    let timeout = a.timeout_s.map(Duration::from_secs_f64);
+    let mut sink = Sink::new(&a.stream)?;
+    let framing = a.stream.framing.map_or(Framing::Ccsds, Framing::from);
+    let mut dec = Decoder::new(framing, Some(a.stream.tc_apid));
+    eprintln!("listening on udp://{url}");
     let start = Instant::now();
     let mut buf = vec![0u8; 65536];
     loop {
-        if count.is_some_and(|c| dec.summary.total_packets() >= c) {
+        if a.count.is_some_and(|c| dec.summary.total_packets() >= c) {
             break;
         }
         let wait = match timeout {
@@ -268,33 +264,21 @@ pub fn listen(args: &[String]) -> Result<(), String> {
     let summary = dec.finish(&mut |d| sink.accept(d)).clone();
     sink.close()?;
     eprint!("{summary}");
-    strict_check(&a, &summary)
+    strict_check(a.stream.strict, &summary)
 }
 
 /// `ground export`.
-pub fn export(args: &[String]) -> Result<(), String> {
-    let a = parse_args(args)?;
-    a.check(&["--format", "--out"])?;
-    let f = a.get("--format").and_then(Format::parse).ok_or(format!(
-        "--format ccsdspy|xtce|mavlink-xml needed\n{EXPORT_USAGE}"
-    ))?;
-    let text = f.generate();
-    match a.get("--out") {
-        Some(p) => std::fs::write(p, text).map_err(|e| format!("{p}: {e}")),
-        None => io::stdout()
-            .write_all(text.as_bytes())
-            .map_err(|e| e.to_string()),
+pub fn export(a: &ExportArgs) -> Result<(), String> {
+    let text = a.format.generate();
+    match &a.out {
+        Some(p) => std::fs::write(p, text).map_err(|e| format!("{}: {e}", p.display())),
+        None => args::print(&text),
     }
 }
 
 /// Builds the command `name` from `FIELD=VALUE` arguments.
 pub fn build_command(name: &str, assignments: &[String]) -> Result<Telecommand, String> {
-    let def = COMMANDS
-        .iter()
-        .find(|c| c.name.eq_ignore_ascii_case(name) || kebab(c.name) == name)
-        .ok_or(format!(
-            "unknown command {name} (try `ground command list`)"
-        ))?;
+    let def = find_command(name)?;
     let mut args = vec![0u8; def.wire_len];
     let mut seen = vec![false; def.fields.len()];
     for asg in assignments {
@@ -317,7 +301,8 @@ pub fn build_command(name: &str, assignments: &[String]) -> Result<Telecommand, 
         }
         let offset: usize = def.fields[..i].iter().map(|f| f.size()).sum();
         for (e, s) in vals.iter().enumerate() {
-            let bytes = encode_value(f.ty, s).ok_or(format!("{k}: bad value {s}"))?;
+            let bytes = encode_value(f.ty, s)
+                .ok_or(format!("{k}: '{s}' is not a {} value", f.ty.mavlink_name()))?;
             let at = offset + e * f.ty.size();
             args[at..at + bytes.len()].copy_from_slice(&bytes);
         }
@@ -327,6 +312,15 @@ pub fn build_command(name: &str, assignments: &[String]) -> Result<Telecommand, 
         return Err(format!("missing {}=...", def.fields[i].name));
     }
     Telecommand::from_args(def.code, &args).map_err(|e| format!("{e:?}"))
+}
+
+fn find_command(name: &str) -> Result<&'static CommandDef, String> {
+    COMMANDS
+        .iter()
+        .find(|c| c.name.eq_ignore_ascii_case(name) || kebab(c.name) == name)
+        .ok_or(format!(
+            "unknown telecommand '{name}' (`ground command list` lists them)"
+        ))
 }
 
 fn kebab(name: &str) -> String {
@@ -361,65 +355,114 @@ fn encode_value(ty: WireType, s: &str) -> Option<Vec<u8>> {
     })
 }
 
-/// `ground command`.
-pub fn command(args: &[String]) -> Result<(), String> {
-    let a = parse_args(args)?;
-    a.check(&["--apid", "--seq", "--out", "--append", "--udp", "--force"])?;
-    let Some((name, rest)) = a.positional.split_first() else {
-        return Err(format!("expected a command name\n{COMMAND_USAGE}"));
-    };
-    if name == "list" {
-        for c in COMMANDS {
-            let fields: Vec<String> = c
-                .fields
-                .iter()
-                .map(|f| {
-                    if f.is_array {
-                        format!("{}=v,..x{}", f.name, f.count)
-                    } else {
-                        format!("{}=V", f.name)
-                    }
-                })
-                .collect();
-            println!(
-                "{:<18} 0x{:02X}  {}  {}",
-                kebab(c.name),
-                c.code,
-                fields.join(" "),
-                c.description.trim()
-            );
-        }
-        return Ok(());
-    }
-    let apid = a
-        .get("--apid")
-        .map_or(Ok(DEFAULT_TC_APID), |s| parse_u16(s, "APID"))?;
-    let seq0 = a
-        .get("--seq")
-        .map_or(Ok(0), |s| parse_u16(s, "sequence count"))?;
-    let cmds: Vec<Telecommand> = if name == "cal-upload" {
-        let [path] = rest else {
-            return Err("cal-upload takes one TABLE_FILE".into());
+/// The command line of one telecommand (`ground command NAME ...`), built from its catalog
+/// entry so its `--help` lists the fields.
+fn telecommand_cli(def: &CommandDef) -> clap::Command {
+    let name = kebab(def.name);
+    let mut fields = String::from("Fields (arrays comma-separated):\n");
+    for f in def.fields {
+        let ty = if f.is_array {
+            format!("{}[{}]", f.ty.mavlink_name(), f.count)
+        } else {
+            f.ty.mavlink_name().to_string()
         };
-        let table = std::fs::read(path).map_err(|e| format!("{path}: {e}"))?;
-        if table.is_empty() || table.len() > u16::MAX as usize * telemetry::CAL_CHUNK_LEN {
-            return Err(format!(
-                "{path}: table of {} bytes cannot be uploaded",
-                table.len()
-            ));
+        let unit = if f.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" [{}]", f.unit)
+        };
+        fields += &format!("  {}={ty}{unit}  {}\n", f.name, f.description);
+    }
+    if def.fields.is_empty() {
+        fields = "No fields.\n".into();
+    }
+    let cmd = TcOpts::augment_args(clap::Command::new(name.clone()));
+    // After the options, so the command's own text replaces TcOpts' doc comment.
+    cmd.bin_name(format!("ground command {name}"))
+        .about(format!(
+            "{} (code 0x{:02X})",
+            def.description.trim(),
+            def.code
+        ))
+        .arg(
+            clap::Arg::new("fields")
+                .value_name("FIELD=VALUE")
+                .num_args(0..)
+                .help("The command's fields"),
+        )
+        .after_help(fields)
+}
+
+/// `ground command`.
+pub fn command(cmd: &CommandCmd) -> Result<(), String> {
+    match cmd {
+        CommandCmd::List => list_commands(),
+        CommandCmd::CalUpload { table, opts } => {
+            let table = std::fs::read(table).map_err(|e| format!("{}: {e}", table.display()))?;
+            if table.is_empty() || table.len() > u16::MAX as usize * telemetry::CAL_CHUNK_LEN {
+                return Err(format!("table of {} bytes cannot be uploaded", table.len()));
+            }
+            let (begin, chunks) = telemetry::calibration::upload_chunks(&table);
+            let mut v = vec![Telecommand::from(begin)];
+            v.extend(chunks.map(Telecommand::from));
+            v.push(telemetry::tc::CalUploadCommit {}.into());
+            send(&v, opts)
         }
-        let (begin, chunks) = telemetry::calibration::upload_chunks(&table);
-        let mut v = vec![Telecommand::from(begin)];
-        v.extend(chunks.map(Telecommand::from));
-        v.push(telemetry::tc::CalUploadCommit {}.into());
-        v
-    } else {
-        vec![build_command(name, rest)?]
-    };
+        CommandCmd::Named(words) => {
+            let Some(name) = words.first() else {
+                return Err("expected a telecommand name".into());
+            };
+            // A name or field the catalog does not know is a usage error (exit 2).
+            let def = find_command(name).unwrap_or_else(|e| args::exit_message(&e));
+            let m = telecommand_cli(def)
+                .try_get_matches_from(words)
+                .unwrap_or_else(|e| args::exit_usage(&e));
+            let opts = TcOpts::from_arg_matches(&m).unwrap_or_else(|e| args::exit_usage(&e));
+            let fields: Vec<String> = m
+                .get_many::<String>("fields")
+                .map(|v| v.cloned().collect())
+                .unwrap_or_default();
+            let tc = build_command(def.name, &fields).unwrap_or_else(|e| {
+                args::exit_message(&format!(
+                    "{e} (`ground command {name} --help` lists its fields)"
+                ))
+            });
+            send(&[tc], &opts)
+        }
+    }
+}
+
+fn list_commands() -> Result<(), String> {
+    let mut text = String::new();
+    for c in COMMANDS {
+        let fields: Vec<String> = c
+            .fields
+            .iter()
+            .map(|f| {
+                if f.is_array {
+                    format!("{}=v,..x{}", f.name, f.count)
+                } else {
+                    format!("{}=V", f.name)
+                }
+            })
+            .collect();
+        text += &format!(
+            "{:<18} 0x{:02X}  {}  {}\n",
+            kebab(c.name),
+            c.code,
+            fields.join(" "),
+            c.description.trim()
+        );
+    }
+    args::print(&text)
+}
+
+/// Encodes `cmds` with consecutive sequence counts and sends them where `o` says.
+fn send(cmds: &[Telecommand], o: &TcOpts) -> Result<(), String> {
     let mut bytes = Vec::new();
     for (i, c) in cmds.iter().enumerate() {
         if let Err(e) = c.validate() {
-            if !a.flag("--force") {
+            if !o.force {
                 return Err(format!(
                     "the flight side would reject {}: {e:?} (use --force to send anyway)",
                     c.name()
@@ -427,58 +470,58 @@ pub fn command(args: &[String]) -> Result<(), String> {
             }
         }
         let mut buf = [0u8; MAX_PACKET_LEN];
-        let seq = (seq0 as usize + i) as u16 & telemetry::ccsds::SEQ_COUNT_MASK;
-        let n = encode_tc(c, apid, seq, &mut buf).map_err(|e| format!("{e:?}"))?;
+        let seq = (o.seq as usize + i) as u16 & telemetry::ccsds::SEQ_COUNT_MASK;
+        let n = encode_tc(c, o.apid, seq, &mut buf).map_err(|e| format!("{e:?}"))?;
         bytes.push(buf[..n].to_vec());
     }
-    if let Some(url) = a.get("--udp") {
+    if let Some(addr) = &o.udp {
         let sock = UdpSocket::bind("0.0.0.0:0").map_err(|e| e.to_string())?;
         for p in &bytes {
-            sock.send_to(p, udp_addr(url)?)
-                .map_err(|e| format!("send {url}: {e}"))?;
+            sock.send_to(p, addr)
+                .map_err(|e| format!("send udp://{addr}: {e}"))?;
         }
-    } else if let Some(path) = a.get("--out") {
+    } else if let Some(path) = &o.out {
         let mut f = std::fs::OpenOptions::new()
             .create(true)
             .write(true)
-            .append(a.flag("--append"))
-            .truncate(!a.flag("--append"))
+            .append(o.append)
+            .truncate(!o.append)
             .open(path)
-            .map_err(|e| format!("{path}: {e}"))?;
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         for p in &bytes {
-            f.write_all(p).map_err(|e| format!("{path}: {e}"))?;
+            f.write_all(p)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
         }
     } else {
-        for p in &bytes {
-            let hex: Vec<String> = p.iter().map(|b| format!("{b:02x}")).collect();
-            println!("{}", hex.join(""));
-        }
+        let text: String = bytes
+            .iter()
+            .map(|p| p.iter().map(|b| format!("{b:02x}")).collect::<String>() + "\n")
+            .collect();
+        args::print(&text)?;
     }
     eprintln!("{} telecommand packet(s) built", bytes.len());
     Ok(())
 }
 
 /// `ground plot`.
-pub fn plot(args: &[String]) -> Result<(), String> {
-    let a = parse_args(args)?;
-    a.check(&["--out", "--framing"])?;
-    let [input] = a.positional.as_slice() else {
-        return Err(format!("expected one input file\n{PLOT_USAGE}"));
-    };
-    let out = PathBuf::from(a.get("--out").ok_or("--out DIR needed")?);
-    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+pub fn plot(a: &PlotArgs) -> Result<(), String> {
+    let (input, out) = (&a.input, &a.out);
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let data = std::fs::read(input).map_err(|e| format!("{input}: {e}"))?;
     let mut msgs: Vec<TmMessage> = Vec::new();
-    let summary = crate::decode::decode_all(framing(&a)?, None, &data, &mut |d| {
+    let framing = a.framing.map_or(Framing::Ccsds, Framing::from);
+    let summary = crate::decode::decode_all(framing, None, &data, &mut |d| {
         if let Item::Tm { message, .. } = d.item {
             msgs.push(message)
         }
     });
     eprint!("{summary}");
-    let written = crate::plots::write_all(&msgs, &out)?;
-    for p in &written {
-        println!("{}", p.display());
-    }
+    let written = crate::plots::write_all(&msgs, out)?;
+    let list: String = written
+        .iter()
+        .map(|p| format!("{}\n", p.display()))
+        .collect();
+    args::print(&list)?;
     if written.is_empty() {
         return Err(
             "nothing to plot (no navigation, GLSDC, health or housekeeping packets)".into(),

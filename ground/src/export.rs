@@ -10,7 +10,7 @@ use telemetry::wire::{Field, WireType};
 use telemetry::{MessageDef, CATALOG};
 
 /// The export formats.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
     /// ccsdspy Python module.
     Ccsdspy,
@@ -21,16 +21,6 @@ pub enum Format {
 }
 
 impl Format {
-    /// From the command-line name.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "ccsdspy" => Some(Self::Ccsdspy),
-            "xtce" => Some(Self::Xtce),
-            "mavlink-xml" => Some(Self::MavlinkXml),
-            _ => None,
-        }
-    }
-
     /// The file name of the committed copy in `ground/defs/`.
     pub fn file_name(self) -> &'static str {
         match self {

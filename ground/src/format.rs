@@ -15,23 +15,12 @@ use telemetry::wire::{read_element, Field, Value};
 use crate::decode::{Decoded, Item};
 
 /// Output format.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum OutFormat {
     /// Comma-separated values.
     Csv,
     /// One JSON object per line.
     Jsonl,
-}
-
-impl OutFormat {
-    /// From the command-line name.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "csv" => Some(Self::Csv),
-            "jsonl" => Some(Self::Jsonl),
-            _ => None,
-        }
-    }
 }
 
 fn json_value(v: Value) -> String {

@@ -1,9 +1,11 @@
-//! Ground-side library of the relative-navigation system: the telemetry decoding core
+//! Ground-side library of the relative-navigation system: command-line plumbing
+//! ([`args`]), the telemetry decoding core
 //! ([`decode`]), output formats ([`format`]), packet-definition exports ([`export`]), plots
 //! ([`plots`]) and the telemetry subcommands ([`cli`]) the `ground` binary dispatches to.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod args;
 pub mod cli;
 pub mod decode;
 pub mod export;

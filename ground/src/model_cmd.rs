@@ -10,21 +10,55 @@
 //!   The weighting uses eq 5.8 at `--intensity` (default 5000); it does not move the
 //!   solution, which fits X and Y exactly.
 
+use ground::args::{finite_list, print};
 use northstar_model::nalgebra::Vector3;
 use northstar_model::{
     forward_in, inverse, noise, CalibrationTable, InverseOptions, LedEmitter, RawXyi,
     SensitivityLevel,
 };
 
-/// Usage text shown by `ground --help`.
-pub const USAGE: &str = "\
-ground model northstar --sensitivity S (--beacon X,Y,Z | --inverse X_RAW,Y_RAW [--intensity I])
-  Northstar II model with the Appendix B calibration of sensitivity level S (1-4).
-  --beacon X,Y,Z         beacon at X,Y,Z inches in the sensor N frame, P0 = 1, LED along -Z;
-                         prints `X_raw Y_raw I_raw` (detailed model, eqs 5.10-5.18, B.2-B.4)
-  --inverse X_RAW,Y_RAW  prints the unit line of sight `ux uy uz` from the sensor head d_N
-                         (inverse, eqs 5.35-5.40); --intensity I (default 5000) sets the
-                         eq 5.8 weighting";
+/// `ground model ...`: which model to evaluate.
+#[derive(Debug, clap::Subcommand)]
+pub enum ModelCmd {
+    /// Northstar II model with the Appendix B calibration of a sensitivity level.
+    Northstar(NorthstarArgs),
+}
+
+/// `ground model northstar`.
+#[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("evaluate").required(true).args(["beacon", "inverse"])))]
+pub struct NorthstarArgs {
+    /// Sensitivity level (1-4) whose Appendix B table is used.
+    #[arg(long, value_name = "S", value_parser = level)]
+    sensitivity: SensitivityLevel,
+    /// Beacon at X,Y,Z inches in the sensor N frame, P0 = 1, LED along -Z; prints
+    /// `X_raw Y_raw I_raw` (detailed model, eqs 5.10-5.18, B.2-B.4).
+    #[arg(long, value_name = "X,Y,Z", value_parser = finite_list::<3>, allow_hyphen_values = true)]
+    beacon: Option<[f64; 3]>,
+    /// Raw X,Y; prints the unit line of sight `ux uy uz` from the sensor head d_N
+    /// (inverse, eqs 5.35-5.40).
+    #[arg(long, value_name = "X_RAW,Y_RAW", value_parser = finite_list::<2>, allow_hyphen_values = true)]
+    inverse: Option<[f64; 2]>,
+    /// Intensity for the eq 5.8 weighting of --inverse (does not move the solution).
+    #[arg(long, value_name = "I", default_value_t = 5000.0, value_parser = positive, requires = "inverse")]
+    intensity: f64,
+}
+
+fn level(s: &str) -> Result<SensitivityLevel, String> {
+    s.parse::<u8>()
+        .ok()
+        .and_then(SensitivityLevel::from_number)
+        .ok_or_else(|| format!("'{s}' is not a sensitivity level: allowed 1-4"))
+}
+
+fn positive(s: &str) -> Result<f64, String> {
+    let [v] = finite_list::<1>(s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{s} is out of range: allowed more than 0"))
+    }
+}
 
 /// What the command line asks for.
 #[derive(Debug, PartialEq)]
@@ -33,66 +67,15 @@ enum Request {
     Inverse(SensitivityLevel, [f64; 2], f64),
 }
 
-fn parse_list<const N: usize>(flag: &str, text: &str) -> Result<[f64; N], String> {
-    let parts: Vec<&str> = text.split(',').collect();
-    if parts.len() != N {
-        return Err(format!(
-            "{flag} needs {N} comma-separated numbers, got '{text}'"
-        ));
-    }
-    let mut out = [0.0; N];
-    for (slot, part) in out.iter_mut().zip(parts) {
-        let v: f64 = part
-            .trim()
-            .parse()
-            .map_err(|_| format!("{flag}: '{part}' is not a number"))?;
-        if !v.is_finite() {
-            return Err(format!("{flag}: '{part}' is not finite"));
-        }
-        *slot = v;
-    }
-    Ok(out)
-}
-
-fn parse(args: &[String]) -> Result<Request, String> {
-    let mut it = args.iter();
-    match it.next().map(String::as_str) {
-        Some("northstar") => {}
-        Some(other) => return Err(format!("unknown model '{other}' (only 'northstar')")),
-        None => return Err(format!("missing model name\n{USAGE}")),
-    }
-    let (mut level, mut beacon, mut inv, mut intensity) = (None, None, None, 5000.0);
-    while let Some(flag) = it.next() {
-        let value = it.next().ok_or_else(|| format!("{flag} needs a value"))?;
-        match flag.as_str() {
-            "--sensitivity" => {
-                let n: u8 = value
-                    .parse()
-                    .map_err(|_| format!("--sensitivity: '{value}' is not 1-4"))?;
-                level = Some(
-                    SensitivityLevel::from_number(n)
-                        .ok_or_else(|| format!("--sensitivity: '{value}' is not 1-4"))?,
-                );
+impl NorthstarArgs {
+    fn request(&self) -> Request {
+        match (self.beacon, self.inverse) {
+            (Some(b), _) => Request::Forward(self.sensitivity, b),
+            (None, xy) => {
+                // The argument group makes one of the two present.
+                Request::Inverse(self.sensitivity, xy.unwrap_or_default(), self.intensity)
             }
-            "--beacon" => beacon = Some(parse_list::<3>("--beacon", value)?),
-            "--inverse" => inv = Some(parse_list::<2>("--inverse", value)?),
-            "--intensity" => {
-                let [i] = parse_list::<1>("--intensity", value)?;
-                if i <= 0.0 {
-                    return Err("--intensity must be positive".into());
-                }
-                intensity = i;
-            }
-            other => return Err(format!("unknown option '{other}'\n{USAGE}")),
         }
-    }
-    let level = level.ok_or("--sensitivity S is required")?;
-    match (beacon, inv) {
-        (Some(b), None) => Ok(Request::Forward(level, b)),
-        (None, Some(xy)) => Ok(Request::Inverse(level, xy, intensity)),
-        _ => Err(format!(
-            "give exactly one of --beacon or --inverse\n{USAGE}"
-        )),
     }
 }
 
@@ -126,33 +109,42 @@ fn evaluate(request: &Request) -> Result<String, String> {
 }
 
 /// Entry point.
-pub fn run(args: &[String]) -> Result<(), String> {
-    let line = evaluate(&parse(args)?)?;
-    println!("{line}");
-    Ok(())
+pub fn run(cmd: &ModelCmd) -> Result<(), String> {
+    let ModelCmd::Northstar(a) = cmd;
+    let line = evaluate(&a.request())?;
+    print(&format!("{line}\n"))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn args(s: &str) -> Vec<String> {
-        s.split_whitespace().map(String::from).collect()
+    #[derive(Debug, clap::Parser)]
+    struct Top {
+        #[command(subcommand)]
+        model: ModelCmd,
+    }
+
+    fn parse(s: &str) -> Result<Request, clap::Error> {
+        let words = std::iter::once("model").chain(s.split_whitespace());
+        let top = <Top as clap::Parser>::try_parse_from(words)?;
+        let ModelCmd::Northstar(a) = top.model;
+        Ok(a.request())
     }
 
     #[test]
     fn parses_both_forms_and_rejects_bad_input() {
         assert_eq!(
-            parse(&args("northstar --sensitivity 2 --beacon 1,2,10")),
-            Ok(Request::Forward(SensitivityLevel::L2, [1.0, 2.0, 10.0]))
+            parse("northstar --sensitivity 2 --beacon 1,2,10").unwrap(),
+            Request::Forward(SensitivityLevel::L2, [1.0, 2.0, 10.0])
         );
         assert_eq!(
-            parse(&args("northstar --inverse 100,-50 --sensitivity 1")),
-            Ok(Request::Inverse(
-                SensitivityLevel::L1,
-                [100.0, -50.0],
-                5000.0
-            ))
+            parse("northstar --inverse 100,-50 --sensitivity 1").unwrap(),
+            Request::Inverse(SensitivityLevel::L1, [100.0, -50.0], 5000.0)
+        );
+        assert_eq!(
+            parse("northstar --sensitivity 1 --beacon -1,0,9").unwrap(),
+            Request::Forward(SensitivityLevel::L1, [-1.0, 0.0, 9.0])
         );
         for bad in [
             "",
@@ -165,7 +157,7 @@ mod tests {
             "northstar --sensitivity 1 --inverse 0,0 --intensity -3",
             "northstar --sensitivity",
         ] {
-            assert!(parse(&args(bad)).is_err(), "{bad}");
+            assert!(parse(bad).is_err(), "{bad}");
         }
     }
 
