@@ -9,10 +9,12 @@ use std::time::{Duration, Instant};
 use clap::{Args as _, FromArgMatches as _};
 use telemetry::tc::{CommandDef, COMMANDS};
 use telemetry::wire::WireType;
-use telemetry::{encode_tc, Framing, Telecommand, TmMessage, DEFAULT_TC_APID, MAX_PACKET_LEN};
+use telemetry::{
+    def_by_apid, encode_tc, Framing, Telecommand, TmMessage, DEFAULT_TC_APID, MAX_PACKET_LEN,
+};
 
 use crate::args;
-use crate::decode::{Decoded, Decoder, Item, Summary};
+use crate::decode::{decode_all, detect_framing, Decoded, Decoder, Item, Summary, DETECT_LEN};
 use crate::export::Format;
 use crate::format::{OutFormat, PacketWriter};
 
@@ -37,7 +39,7 @@ impl From<FramingArg> for Framing {
 /// Options of every command that decodes a stream.
 #[derive(Clone, Debug, clap::Args)]
 pub struct StreamOpts {
-    /// Framing of the input (CCSDS when not given).
+    /// Framing of the input (detected from the first packets when not given).
     #[arg(long, value_enum)]
     pub framing: Option<FramingArg>,
     /// Output format.
@@ -82,6 +84,9 @@ pub struct ListenArgs {
     /// Stop after this many seconds (else runs until killed).
     #[arg(long, value_name = "S", value_parser = args::timeout_s, allow_hyphen_values = true)]
     pub timeout_s: Option<f64>,
+    /// Also write every datagram's raw bytes, as received, to this file.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
 }
 
 /// `ground export`.
@@ -103,7 +108,7 @@ pub struct PlotArgs {
     /// Directory for the PNG files.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Framing of the input (CCSDS when not given).
+    /// Framing of the input (detected when not given).
     #[arg(long, value_enum)]
     pub framing: Option<FramingArg>,
 }
@@ -195,18 +200,99 @@ impl Sink {
     }
 }
 
+fn framing_name(f: Framing) -> &'static str {
+    match f {
+        Framing::Ccsds => "CCSDS",
+        Framing::Mavlink => "MAVLink",
+    }
+}
+
+/// The framing asked for, or the one that fits `sample` (said on stderr).
+fn choose_framing(o: &StreamOpts, sample: &[u8]) -> Framing {
+    o.framing.map_or_else(
+        || {
+            let f = detect_framing(sample, Some(o.tc_apid));
+            eprintln!("framing: {} (detected; --framing sets it)", framing_name(f));
+            f
+        },
+        Framing::from,
+    )
+}
+
+/// Refuses an `--apid` no packet can have (exit 2).
+fn check_apid_filter(o: &StreamOpts) {
+    if let Some(a) = o.apid {
+        if def_by_apid(a).is_none() && a != o.tc_apid {
+            let known: Vec<String> = telemetry::CATALOG
+                .iter()
+                .map(|d| format!("0x{:03X} {}", d.apid, d.name))
+                .collect();
+            args::exit_message(&format!(
+                "--apid 0x{a:03X} is neither a telemetry APID ({}) nor the --tc-apid 0x{:03X}",
+                known.join(", "),
+                o.tc_apid
+            ));
+        }
+    }
+}
+
+/// The end of a decode: the summary on stderr, and failure when nothing was decoded, the
+/// `--apid` filter kept nothing, or (`--strict`) something was lost.
+fn conclude(o: &StreamOpts, framing: Framing, sink: Sink, summary: &Summary) -> Result<(), String> {
+    let written = sink.written;
+    sink.close()?;
+    eprint!("{summary}");
+    if summary.is_empty() {
+        return Err(format!(
+            "no packets decoded from {} bytes with {} framing (is it telemetry? try --framing {})",
+            summary.bytes,
+            framing_name(framing),
+            match framing {
+                Framing::Ccsds => "mavlink",
+                Framing::Mavlink => "ccsds",
+            }
+        ));
+    }
+    if let (Some(a), 0) = (o.apid, written) {
+        return Err(format!(
+            "none of the {} packets has APID 0x{a:03X}",
+            summary.total_packets()
+        ));
+    }
+    if o.strict && (summary.bad_crc > 0 || summary.bytes_skipped > 0 || !summary.gaps.is_empty()) {
+        return Err("data lost (see summary)".into());
+    }
+    Ok(())
+}
+
+/// Reads until `buf` is full or the input ends; returns the bytes read.
+fn read_up_to(reader: &mut dyn Read, buf: &mut [u8]) -> io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match reader.read(&mut buf[n..])? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    Ok(n)
+}
+
 /// `ground decode`.
 pub fn decode(a: &DecodeArgs) -> Result<(), String> {
     let input = &a.input;
-    let mut sink = Sink::new(&a.stream)?;
-    let framing = a.stream.framing.map_or(Framing::Ccsds, Framing::from);
-    let mut dec = Decoder::new(framing, Some(a.stream.tc_apid));
+    check_apid_filter(&a.stream);
     let mut reader: Box<dyn Read> = if input == "-" {
         Box::new(io::stdin().lock())
     } else {
         Box::new(File::open(input).map_err(|e| format!("{input}: {e}"))?)
     };
     let mut buf = vec![0u8; 1 << 20];
+    let first =
+        read_up_to(&mut reader, &mut buf[..DETECT_LEN]).map_err(|e| format!("{input}: {e}"))?;
+    let framing = choose_framing(&a.stream, &buf[..first]);
+    let mut sink = Sink::new(&a.stream)?;
+    let mut dec = Decoder::new(framing, Some(a.stream.tc_apid));
+    dec.push(&buf[..first], &mut |d| sink.accept(d));
     loop {
         let n = reader.read(&mut buf).map_err(|e| format!("{input}: {e}"))?;
         if n == 0 {
@@ -215,31 +301,80 @@ pub fn decode(a: &DecodeArgs) -> Result<(), String> {
         dec.push(&buf[..n], &mut |d| sink.accept(d));
     }
     let summary = dec.finish(&mut |d| sink.accept(d)).clone();
-    sink.close()?;
-    eprint!("{summary}");
-    strict_check(a.stream.strict, &summary)
+    conclude(&a.stream, framing, sink, &summary)
 }
 
-fn strict_check(strict: bool, s: &Summary) -> Result<(), String> {
-    if strict && (s.bad_crc > 0 || s.bytes_skipped > 0 || !s.gaps.is_empty()) {
-        return Err("data lost (see summary)".into());
+/// The decoder of a live stream: without `--framing`, datagrams are held until the first
+/// packet shows which framing they use (or [`DETECT_LEN`] bytes came without one).
+struct LiveDecoder {
+    decoder: Option<Decoder>,
+    held: Vec<u8>,
+}
+
+impl LiveDecoder {
+    fn push(&mut self, o: &StreamOpts, data: &[u8], sink: &mut Sink) {
+        if self.decoder.is_none() {
+            self.held.extend_from_slice(data);
+            let tc = Some(o.tc_apid);
+            let found = |f| decode_all(f, tc, &self.held, &mut |_| {}).total_packets() > 0;
+            let decided = o.framing.is_some()
+                || found(Framing::Ccsds)
+                || found(Framing::Mavlink)
+                || self.held.len() >= DETECT_LEN;
+            if !decided {
+                return;
+            }
+            let framing = choose_framing(o, &self.held);
+            let mut d = Decoder::new(framing, tc);
+            d.push(&std::mem::take(&mut self.held), &mut |p| sink.accept(p));
+            self.decoder = Some(d);
+        } else if let Some(d) = &mut self.decoder {
+            d.push(data, &mut |p| sink.accept(p));
+        }
     }
-    Ok(())
+
+    fn packets(&self) -> u64 {
+        self.decoder
+            .as_ref()
+            .map_or(0, |d| d.summary.total_packets())
+    }
+
+    fn finish(self, o: &StreamOpts, sink: &mut Sink) -> (Framing, Summary) {
+        let framing = self
+            .decoder
+            .as_ref()
+            .map_or_else(|| choose_framing(o, &self.held), Decoder::framing);
+        let mut d = self
+            .decoder
+            .unwrap_or_else(|| Decoder::new(framing, Some(o.tc_apid)));
+        d.push(&self.held, &mut |p| sink.accept(p));
+        let summary = d.finish(&mut |p| sink.accept(p)).clone();
+        (framing, summary)
+    }
 }
 
 /// `ground listen`.
 pub fn listen(a: &ListenArgs) -> Result<(), String> {
     let url = &a.url;
+    check_apid_filter(&a.stream);
     let sock = UdpSocket::bind(url).map_err(|e| format!("bind udp://{url}: {e}"))?;
     let timeout = a.timeout_s.map(Duration::from_secs_f64);
+    let mut record = match &a.record {
+        Some(p) => Some(BufWriter::new(
+            File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
+        )),
+        None => None,
+    };
     let mut sink = Sink::new(&a.stream)?;
-    let framing = a.stream.framing.map_or(Framing::Ccsds, Framing::from);
-    let mut dec = Decoder::new(framing, Some(a.stream.tc_apid));
+    let mut live = LiveDecoder {
+        decoder: None,
+        held: Vec::new(),
+    };
     eprintln!("listening on udp://{url}");
     let start = Instant::now();
     let mut buf = vec![0u8; 65536];
     loop {
-        if a.count.is_some_and(|c| dec.summary.total_packets() >= c) {
+        if a.count.is_some_and(|c| live.packets() >= c) {
             break;
         }
         let wait = match timeout {
@@ -252,7 +387,13 @@ pub fn listen(a: &ListenArgs) -> Result<(), String> {
         sock.set_read_timeout(Some(wait))
             .map_err(|e| e.to_string())?;
         match sock.recv(&mut buf) {
-            Ok(n) => dec.push(&buf[..n], &mut |d| sink.accept(d)),
+            Ok(n) => {
+                if let Some(r) = &mut record {
+                    r.write_all(&buf[..n])
+                        .map_err(|e| format!("--record: {e}"))?;
+                }
+                live.push(&a.stream, &buf[..n], &mut sink);
+            }
             Err(e)
                 if matches!(
                     e.kind(),
@@ -261,10 +402,11 @@ pub fn listen(a: &ListenArgs) -> Result<(), String> {
             Err(e) => return Err(format!("recv: {e}")),
         }
     }
-    let summary = dec.finish(&mut |d| sink.accept(d)).clone();
-    sink.close()?;
-    eprint!("{summary}");
-    strict_check(a.stream.strict, &summary)
+    if let Some(mut r) = record {
+        r.flush().map_err(|e| format!("--record: {e}"))?;
+    }
+    let (framing, summary) = live.finish(&a.stream, &mut sink);
+    conclude(&a.stream, framing, sink, &summary)
 }
 
 /// `ground export`.
@@ -509,8 +651,11 @@ pub fn plot(a: &PlotArgs) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let data = std::fs::read(input).map_err(|e| format!("{input}: {e}"))?;
     let mut msgs: Vec<TmMessage> = Vec::new();
-    let framing = a.framing.map_or(Framing::Ccsds, Framing::from);
-    let summary = crate::decode::decode_all(framing, None, &data, &mut |d| {
+    let sample = &data[..data.len().min(DETECT_LEN)];
+    let framing = a
+        .framing
+        .map_or_else(|| detect_framing(sample, None), Framing::from);
+    let summary = decode_all(framing, None, &data, &mut |d| {
         if let Item::Tm { message, .. } = d.item {
             msgs.push(message)
         }

@@ -66,8 +66,135 @@ pub struct Summary {
     pub telecommands: u64,
     /// Telecommands that fail argument checks.
     pub telecommands_rejected: u64,
-    /// Every gap, in stream order.
+    /// Every gap still open (packets later found out of order close theirs), in stream
+    /// order.
     pub gaps: Vec<Gap>,
+    /// Packets whose sequence count was seen already (a repeated packet).
+    pub duplicates: u64,
+    /// Packets that arrived after a later one of their counter (out of order, not lost).
+    pub reordered: u64,
+    /// Counter restarts (a new run in a concatenated file, a reboot): the count jumped back
+    /// beyond the reordering window or the packet time went back.
+    pub resets: Vec<Reset>,
+    /// What the telemetry said: events, mode changes, telecommand verdicts.
+    pub activity: Activity,
+}
+
+/// A counter restart.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Reset {
+    /// Which counter.
+    pub key: SeqKey,
+    /// Stream offset of the first packet after the restart.
+    pub offset: u64,
+    /// Count before.
+    pub from: u16,
+    /// Count after.
+    pub to: u16,
+}
+
+/// A mode change reported by an event.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModeChange {
+    /// Event time, s.
+    pub time_s: f64,
+    /// Mode code before.
+    pub from: u8,
+    /// Mode code after.
+    pub to: u8,
+}
+
+/// Events, mode changes and telecommand verdicts seen in the telemetry.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Activity {
+    /// Events by `Event::code`.
+    pub events: BTreeMap<u16, u64>,
+    /// Mode changes in stream order.
+    pub mode_changes: Vec<ModeChange>,
+    /// `CommandAck`s that accepted.
+    pub acks: u64,
+    /// `CommandAck`s that rejected, by (command code, reason code).
+    pub nacks: BTreeMap<(u8, u8), u64>,
+}
+
+impl Activity {
+    fn note(&mut self, m: &TmMessage, time_s: f64) {
+        match m {
+            TmMessage::Event(e) => {
+                *self.events.entry(e.code).or_insert(0) += 1;
+                if let Some((from, to)) = crate::names::mode_change(e.code, e.arg[1]) {
+                    self.mode_changes.push(ModeChange { time_s, from, to });
+                }
+            }
+            TmMessage::CommandAck(a) if a.status == 0 => self.acks += 1,
+            TmMessage::CommandAck(a) => *self.nacks.entry((a.command, a.reason)).or_insert(0) += 1,
+            _ => {}
+        }
+    }
+}
+
+impl fmt::Display for Activity {
+    fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        use crate::names::{event_name, nack_reason_name};
+        let or_code = |n: Option<String>, c: u32| n.unwrap_or(format!("code 0x{c:04X}"));
+        if !self.events.is_empty() {
+            let list: Vec<String> = self
+                .events
+                .iter()
+                .map(|(c, n)| format!("{} {n}", or_code(event_name(*c), u32::from(*c))))
+                .collect();
+            let total: u64 = self.events.values().sum();
+            writeln!(f, "  events: {total}: {}", list.join(", "))?;
+        }
+        if !self.mode_changes.is_empty() {
+            const SHOWN: usize = 12;
+            let mode = |c: u8| {
+                telemetry::codes::Mode::from_code(c)
+                    .map_or(format!("mode {c}"), |m| m.name().into())
+            };
+            let list: Vec<String> = self
+                .mode_changes
+                .iter()
+                .take(SHOWN)
+                .map(|m| format!("{}->{} at {:.1} s", mode(m.from), mode(m.to), m.time_s))
+                .collect();
+            let more = self.mode_changes.len().saturating_sub(SHOWN);
+            let more = if more > 0 {
+                format!(" and {more} more")
+            } else {
+                String::new()
+            };
+            writeln!(
+                f,
+                "  mode changes: {}: {}{more}",
+                self.mode_changes.len(),
+                list.join(", ")
+            )?;
+        }
+        if self.acks > 0 || !self.nacks.is_empty() {
+            let rejected: u64 = self.nacks.values().sum();
+            write!(
+                f,
+                "  telecommand acks: {} accepted, {rejected} rejected",
+                self.acks
+            )?;
+            let list: Vec<String> = self
+                .nacks
+                .iter()
+                .map(|((c, r), n)| {
+                    let cmd = telemetry::tc::command_def(*c)
+                        .map_or(format!("code 0x{c:02X}"), |d| d.name.into());
+                    format!("{cmd} {} {n}", or_code(nack_reason_name(*r), u32::from(*r)))
+                })
+                .collect();
+            if list.is_empty() {
+                writeln!(f)?;
+            } else {
+                writeln!(f, ": {}", list.join(", "))?;
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Summary {
@@ -79,6 +206,11 @@ impl Summary {
     /// Total packets missing according to the sequence counters.
     pub fn total_missing(&self) -> u64 {
         self.gaps.iter().map(|g| u64::from(g.missing)).sum()
+    }
+
+    /// True when the stream held no packet at all.
+    pub fn is_empty(&self) -> bool {
+        self.total_packets() == 0
     }
 }
 
@@ -125,7 +257,21 @@ impl fmt::Display for Summary {
                 g.key, g.offset, g.expected, g.got, g.missing
             )?;
         }
-        Ok(())
+        writeln!(
+            f,
+            "  duplicates: {}; out of order: {}; counter resets: {}",
+            self.duplicates,
+            self.reordered,
+            self.resets.len()
+        )?;
+        for r in &self.resets {
+            writeln!(
+                f,
+                "    {} at byte {}: restarted from {} at {}",
+                r.key, r.offset, r.from, r.to
+            )?;
+        }
+        write!(f, "{}", self.activity)
     }
 }
 
@@ -176,7 +322,7 @@ pub struct Decoder {
     tc_apid: Option<u16>,
     pending: Vec<u8>,
     offset: u64,
-    last_seq: BTreeMap<SeqKey, u16>,
+    counters: BTreeMap<SeqKey, Counter>,
     /// What has been seen so far.
     pub summary: Summary,
 }
@@ -189,7 +335,7 @@ impl Decoder {
             tc_apid,
             pending: Vec::new(),
             offset: 0,
-            last_seq: BTreeMap::new(),
+            counters: BTreeMap::new(),
             summary: Summary::default(),
         }
     }
@@ -213,6 +359,11 @@ impl Decoder {
         i
     }
 
+    /// The framing decoded.
+    pub fn framing(&self) -> Framing {
+        self.framing
+    }
+
     /// Feeds more bytes of a stream (buffering an incomplete tail).
     pub fn push(&mut self, data: &[u8], out: &mut dyn FnMut(&Decoded)) {
         if self.pending.is_empty() {
@@ -234,19 +385,46 @@ impl Decoder {
         &self.summary
     }
 
-    fn track(&mut self, key: SeqKey, seq: u16, modulus: u32, offset: u64) {
-        if let Some(last) = self.last_seq.insert(key, seq) {
-            let expected = ((u32::from(last) + 1) % modulus) as u16;
-            if seq != expected {
-                let missing = (u32::from(seq) + modulus - u32::from(expected)) % modulus;
-                self.summary.gaps.push(Gap {
+    /// Classifies packet `seq` of counter `key` (range `modulus`) at packet time `time_s`
+    /// (`None` for telecommands, which carry none): next in line, after a gap, a duplicate,
+    /// out of order (late, closing the gap it left), or a counter restart.
+    fn track(&mut self, key: SeqKey, seq: u16, modulus: u32, time_s: Option<f64>, offset: u64) {
+        let Some(c) = self.counters.get_mut(&key) else {
+            self.counters.insert(key, Counter::new(seq, time_s));
+            return;
+        };
+        let s = &mut self.summary;
+        let fwd = (u32::from(seq) + modulus - u32::from(c.last)) % modulus;
+        let back = (modulus - fwd) % modulus;
+        // A packet time that went back by more than a second means a new run, whatever the
+        // counter says (a reordered packet is late by a few packets, not seconds).
+        let time_back = matches!((time_s, c.time_s), (Some(t), Some(l)) if t < l - 1.0);
+        if fwd == 0 {
+            s.duplicates += 1;
+        } else if fwd < modulus / 2 && !time_back {
+            if fwd > 1 {
+                s.gaps.push(Gap {
                     key,
                     offset,
-                    expected,
+                    expected: ((u32::from(c.last) + 1) % modulus) as u16,
                     got: seq,
-                    missing,
+                    missing: fwd - 1,
                 });
             }
+            c.advance(seq, fwd, time_s);
+        } else if !time_back && back < Counter::WINDOW && c.seen(back) {
+            s.duplicates += 1;
+        } else if !time_back && close_gap(&mut s.gaps, key, seq, modulus) {
+            s.reordered += 1;
+            c.mark(back);
+        } else {
+            s.resets.push(Reset {
+                key,
+                offset,
+                from: c.last,
+                to: seq,
+            });
+            *c = Counter::new(seq, time_s);
         }
     }
 
@@ -275,18 +453,21 @@ impl Decoder {
                 t.copy_from_slice(&p[PRIMARY_HEADER_LEN..PRIMARY_HEADER_LEN + 6]);
                 debug_assert_eq!(p.len(), TM_OVERHEAD + def.wire_len);
                 *self.summary.packets.entry(h.apid).or_insert(0) += 1;
+                let time_s = Cuc::from_bytes(t).seconds();
                 self.track(
                     SeqKey::Apid(h.apid),
                     h.seq_count,
                     u32::from(SEQ_COUNT_MASK) + 1,
+                    Some(time_s),
                     offset,
                 );
+                self.summary.activity.note(&message, time_s);
                 out(&Decoded {
                     offset,
                     item: Item::Tm {
                         def,
                         seq: h.seq_count,
-                        time_s: Cuc::from_bytes(t).seconds(),
+                        time_s,
                         message,
                         payload,
                     },
@@ -302,6 +483,7 @@ impl Decoder {
                     SeqKey::Apid(h.apid),
                     h.seq_count,
                     u32::from(SEQ_COUNT_MASK) + 1,
+                    None,
                     offset,
                 );
                 out(&Decoded {
@@ -330,17 +512,100 @@ impl Decoder {
             return;
         };
         *self.summary.packets.entry(def.apid).or_insert(0) += 1;
-        self.track(SeqKey::Link(p[5], p[6]), u16::from(p[4]), 256, offset);
+        let time_s = message.time_us() as f64 * 1e-6;
+        self.track(
+            SeqKey::Link(p[5], p[6]),
+            u16::from(p[4]),
+            256,
+            Some(time_s),
+            offset,
+        );
+        self.summary.activity.note(&message, time_s);
         out(&Decoded {
             offset,
             item: Item::Tm {
                 def,
                 seq: u16::from(p[4]),
-                time_s: message.time_us() as f64 * 1e-6,
+                time_s,
                 message,
                 payload,
             },
         });
+    }
+}
+
+/// The state of one sequence counter.
+#[derive(Clone, Copy, Debug)]
+struct Counter {
+    /// The furthest count seen.
+    last: u16,
+    /// Bit `i` set: count `last - i` was seen (`i < WINDOW`).
+    seen: u64,
+    /// Packet time of `last`.
+    time_s: Option<f64>,
+}
+
+impl Counter {
+    /// How far back duplicates are recognised by their count.
+    const WINDOW: u32 = 64;
+
+    fn new(seq: u16, time_s: Option<f64>) -> Self {
+        Self {
+            last: seq,
+            seen: 1,
+            time_s,
+        }
+    }
+
+    fn advance(&mut self, seq: u16, fwd: u32, time_s: Option<f64>) {
+        self.seen = if fwd >= Self::WINDOW {
+            1
+        } else {
+            self.seen << fwd | 1
+        };
+        self.last = seq;
+        self.time_s = time_s.or(self.time_s);
+    }
+
+    fn seen(&self, back: u32) -> bool {
+        back < Self::WINDOW && self.seen >> back & 1 == 1
+    }
+
+    fn mark(&mut self, back: u32) {
+        if back < Self::WINDOW {
+            self.seen |= 1 << back;
+        }
+    }
+}
+
+/// Closes the gap of `key` that `seq` fell into, if there is one: one packet fewer missing,
+/// and a gap with none left is removed (it was reordering, not loss).
+fn close_gap(gaps: &mut Vec<Gap>, key: SeqKey, seq: u16, modulus: u32) -> bool {
+    let dist = |a: u16, b: u16| (u32::from(b) + modulus - u32::from(a)) % modulus;
+    let Some(i) = gaps
+        .iter()
+        .rposition(|g| g.key == key && dist(g.expected, seq) < dist(g.expected, g.got))
+    else {
+        return false;
+    };
+    gaps[i].missing -= 1;
+    if gaps[i].missing == 0 {
+        gaps.remove(i);
+    }
+    true
+}
+
+/// How many bytes [`detect_framing`] wants to look at.
+pub const DETECT_LEN: usize = 64 * 1024;
+
+/// The framing that recovers more packets from `sample` (CCSDS on a tie, and for a sample
+/// in which neither finds any).
+pub fn detect_framing(sample: &[u8], tc_apid: Option<u16>) -> Framing {
+    let count = |f| decode_all(f, tc_apid, sample, &mut |_| {}).total_packets();
+    if count(Framing::Mavlink) > count(Framing::Ccsds) {
+        Framing::Mavlink
+    } else {
+        Framing::Ccsds
     }
 }
 
@@ -476,5 +741,162 @@ mod tests {
             (5, 6, 1)
         );
         assert_eq!(sum.bytes_skipped, 0);
+    }
+
+    /// Nav packets framed with the given sequence counts and times (seconds).
+    fn with_counts(counts: &[(u16, u64)]) -> Vec<u8> {
+        let mut s = Vec::new();
+        for &(seq, t) in counts {
+            let mut b = [0u8; MAX_PACKET_LEN];
+            let mut f = CcsdsFramer::new();
+            for _ in 0..seq {
+                f.frame_tm(&nav(0), Cuc::from_us(0), &mut b).unwrap();
+            }
+            let n = f
+                .frame_tm(&nav(t * 1_000_000), Cuc::from_us(t * 1_000_000), &mut b)
+                .unwrap();
+            s.extend_from_slice(&b[..n]);
+        }
+        s
+    }
+
+    #[test]
+    fn duplicates_reordering_and_resets_are_not_counted_as_loss() {
+        // One duplicate: not 16383 missing.
+        let sum = decode_all(
+            Framing::Ccsds,
+            None,
+            &with_counts(&[(0, 0), (1, 1), (1, 1), (2, 2)]),
+            &mut |_| {},
+        );
+        assert_eq!(
+            (sum.duplicates, sum.total_missing(), sum.gaps.len()),
+            (1, 0, 0)
+        );
+        // Swapped pair: out of order, the gap it opened closes.
+        let sum = decode_all(
+            Framing::Ccsds,
+            None,
+            &with_counts(&[(0, 0), (2, 2), (1, 1), (3, 3)]),
+            &mut |_| {},
+        );
+        assert_eq!(
+            (sum.reordered, sum.total_missing(), sum.gaps.len()),
+            (1, 0, 0)
+        );
+        // Real loss next to a late packet: 1..5 sent, 2 late, 4 lost.
+        let sum = decode_all(
+            Framing::Ccsds,
+            None,
+            &with_counts(&[(1, 1), (3, 3), (2, 2), (5, 5)]),
+            &mut |_| {},
+        );
+        assert_eq!((sum.reordered, sum.total_missing()), (1, 1));
+        // A second run appended: the counter and the time restart; nothing is missing.
+        let sum = decode_all(
+            Framing::Ccsds,
+            None,
+            &with_counts(&[(700, 140), (701, 141), (0, 0), (1, 1)]),
+            &mut |_| {},
+        );
+        assert_eq!((sum.resets.len(), sum.total_missing()), (1, 0));
+        assert_eq!((sum.resets[0].from, sum.resets[0].to), (701, 0));
+        // ... also when the new run's count lies "ahead" of the old one.
+        let sum = decode_all(
+            Framing::Ccsds,
+            None,
+            &with_counts(&[(10, 100), (11, 101), (2000, 0), (2001, 1)]),
+            &mut |_| {},
+        );
+        assert_eq!((sum.resets.len(), sum.total_missing()), (1, 0));
+        // A real jump forward in time is a gap.
+        let sum = decode_all(
+            Framing::Ccsds,
+            None,
+            &with_counts(&[(10, 1), (20, 3)]),
+            &mut |_| {},
+        );
+        assert_eq!((sum.resets.len(), sum.total_missing()), (0, 9));
+        let text = sum.to_string();
+        assert!(
+            text.contains("duplicates: 0; out of order: 0; counter resets: 0"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn events_mode_changes_and_nacks_are_summarised_by_name() {
+        use telemetry::CommandAck;
+        let mut f = CcsdsFramer::new();
+        let mut s = Vec::new();
+        let mut b = [0u8; MAX_PACKET_LEN];
+        let msgs: Vec<TmMessage> = vec![
+            Event {
+                time_us: 1,
+                arg: [0xFF, 1 << 8 | 2],
+                code: 0x101,
+                severity: 0,
+            }
+            .into(),
+            Event {
+                time_us: 2,
+                arg: [0, 0],
+                code: 0x105,
+                severity: 1,
+            }
+            .into(),
+            Event {
+                time_us: 3,
+                arg: [0, 0],
+                code: 0x105,
+                severity: 1,
+            }
+            .into(),
+            Event {
+                time_us: 4,
+                arg: [0, 0],
+                code: 0x0999,
+                severity: 1,
+            }
+            .into(),
+            CommandAck::accepted(5, 1, 1).into(),
+            CommandAck::rejected(6, 2, 6, telemetry::NackReason::BadArgument).into(),
+        ];
+        for (i, m) in msgs.iter().enumerate() {
+            let n = f
+                .frame_tm(m, Cuc::from_us(i as u64 * 1_000_000), &mut b)
+                .unwrap();
+            s.extend_from_slice(&b[..n]);
+        }
+        let sum = decode_all(Framing::Ccsds, None, &s, &mut |_| {});
+        assert_eq!(sum.activity.events.get(&0x105), Some(&2));
+        assert_eq!(sum.activity.mode_changes.len(), 1);
+        assert_eq!(
+            (sum.activity.acks, sum.activity.nacks.get(&(6, 5))),
+            (1, Some(&1))
+        );
+        let text = sum.to_string();
+        assert!(text.contains("health.SensorSilent 2"), "{text}");
+        assert!(text.contains("code 0x0999 1"), "{text}");
+        assert!(text.contains("Acquire->Track at 0.0 s"), "{text}");
+        assert!(
+            text.contains("1 accepted, 1 rejected: SetMode BadArgument 1"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn framing_is_detected_from_the_bytes() {
+        let (ccsds, _) = ccsds_stream(10, &[], &[]);
+        assert_eq!(detect_framing(&ccsds, None), Framing::Ccsds);
+        let mut m = MavlinkFramer::new(1, 191);
+        let mut s = b"junk".to_vec();
+        let mut b = [0u8; MAX_PACKET_LEN];
+        for i in 0..5 {
+            let n = m.frame(&nav(i), &mut b).unwrap();
+            s.extend_from_slice(&b[..n]);
+        }
+        assert_eq!(detect_framing(&s, None), Framing::Mavlink);
+        assert_eq!(detect_framing(b"nothing at all", None), Framing::Ccsds);
     }
 }

@@ -10,4 +10,5 @@ pub mod cli;
 pub mod decode;
 pub mod export;
 pub mod format;
+pub mod names;
 pub mod plots;

@@ -122,6 +122,81 @@ codes! {
     }
 }
 
+codes! {
+    /// Health-monitor events: the low byte of `Event::code` in `0x0100..0x01FF` (the app
+    /// adds the 0x0100 base, docs/fsw-core.md). Mirrors `health::HealthEvent::code()`; the
+    /// ground names decoded events from this list.
+    HealthEventCode: u8 {
+        /// The mode changed (`arg[1]` = from << 8 | to).
+        ModeChanged = 1,
+        /// A sensor restart armed the bias re-estimation (eq 5.9).
+        RestartArmed = 2,
+        /// The residual CUSUM detected a whole-field shift (section V.A.2).
+        ShiftDetected = 3,
+        /// The bias estimate converged.
+        BiasConverged = 4,
+        /// A sensor went silent.
+        SensorSilent = 5,
+        /// A sensor reports again.
+        SensorRecovered = 6,
+        /// Identical reports repeated: sensor stuck.
+        SensorStuck = 7,
+        /// Driver fault counters over threshold.
+        FaultCountersHigh = 8,
+        /// Intensity at saturation for the level in force.
+        Saturated = 9,
+        /// A sensitivity level command was issued.
+        SensitivityCommanded = 10,
+        /// A beacon-power request was issued.
+        BeaconPowerRequested = 11,
+        /// GLSDC failed although data were present.
+        GlsdcFailed = 12,
+        /// The filter gated out a fix.
+        FixRejected = 13,
+        /// A non-finite value was discarded.
+        NonFinite = 14,
+        /// A mode command was rejected.
+        CommandRejected = 15,
+        /// Input named an unknown sensor.
+        InputRejected = 16,
+    }
+}
+
+codes! {
+    /// Sensor-driver events: the low byte of `Event::code` in `0x0200..0x02FF` (the app
+    /// adds the 0x0200 base, docs/fsw-core.md).
+    DriverEventCode: u8 {
+        /// The sensor was configured.
+        Configured = 1,
+        /// A configuration setting failed (`arg[1]` = the setting).
+        ConfigFailed = 2,
+        /// The sensor restarted (`arg[1]` = the cause).
+        Restarted = 3,
+        /// No reports within the timeout.
+        Silent = 4,
+        /// Reports again.
+        Recovered = 5,
+        /// Reports lost (`arg[1]` = how many).
+        ReportsLost = 6,
+        /// Identical reports repeated (`arg[1]` = how many).
+        StuckSuspected = 7,
+    }
+}
+
+codes! {
+    /// What the filter made of this cycle's GLSDC fix (`NavCovariance::fix_outcome`).
+    FixOutcome: u8 {
+        /// No fix this cycle.
+        NoFix = 0,
+        /// The fix initialised the filter.
+        Initialised = 1,
+        /// The fix passed the gate and was fused.
+        Accepted = 2,
+        /// The fix was gated out.
+        Rejected = 3,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,5 +212,14 @@ mod tests {
         assert_eq!(Mode::from_code(6), None);
         assert_eq!(EventCode::from_code(0), None);
         assert_eq!(Quality::Nominal.name(), "Nominal");
+        assert_eq!(
+            HealthEventCode::from_code(16),
+            Some(HealthEventCode::InputRejected)
+        );
+        assert_eq!(DriverEventCode::ALL.len(), 7);
+        assert_eq!(
+            FixOutcome::from_code(3).map(FixOutcome::name),
+            Some("Rejected")
+        );
     }
 }
