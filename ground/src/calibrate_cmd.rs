@@ -41,6 +41,31 @@ pub enum CalibrateCmd {
         /// The unit table file (.cal).
         table: String,
     },
+    /// Rebuild unit table files (.cal) from the CalibrationDump packets of a telemetry
+    /// file (the answer to RequestCalDump).
+    ///
+    /// With one table in the file it is written to --out; with several, choose one with
+    /// --unit-id (or --sensor, when the packets carry it).
+    FromDump(FromDumpArgs),
+}
+
+/// `ground calibrate from-dump`.
+#[derive(Debug, clap::Args)]
+pub struct FromDumpArgs {
+    /// Telemetry file holding CalibrationDump packets.
+    input: String,
+    /// Unit table file to write (.cal).
+    #[arg(long, value_name = "FILE")]
+    out: String,
+    /// The table of this unit id.
+    #[arg(long, value_name = "N")]
+    unit_id: Option<u32>,
+    /// The table of this sensor index (packets with a sensor field only).
+    #[arg(long, value_name = "N")]
+    sensor: Option<u64>,
+    /// Framing of the input (detected when not given).
+    #[arg(long, value_enum)]
+    framing: Option<ground::cli::FramingArg>,
 }
 
 /// `ground calibrate simulate`.
@@ -112,6 +137,7 @@ pub fn run(cmd: &CalibrateCmd) -> Result<(), String> {
         CalibrateCmd::Simulate(a) => simulate_cmd(a),
         CalibrateCmd::Fit(a) => fit_cmd(a),
         CalibrateCmd::Show { table } => show_cmd(table),
+        CalibrateCmd::FromDump(a) => from_dump_cmd(a),
     }
 }
 
@@ -257,6 +283,63 @@ fn show_cmd(path: &str) -> Result<(), String> {
     let bytes = fs::read(path).map_err(|e| format!("{path}: {e}"))?;
     let file = table_file::decode(&bytes).map_err(|e| format!("{path}: {e}"))?;
     print(&report::show_file(&file, bytes.len()))
+}
+
+fn from_dump_cmd(a: &FromDumpArgs) -> Result<(), String> {
+    let input = &a.input;
+    let data = fs::read(input).map_err(|e| format!("{input}: {e}"))?;
+    let sample = &data[..data.len().min(ground::decode::DETECT_LEN)];
+    let framing = a.framing.map_or_else(
+        || ground::decode::detect_framing(sample, None),
+        telemetry::Framing::from,
+    );
+    let dumps = ground::caldump::collect_dumps(framing, &data);
+    if dumps.is_empty() {
+        return Err(format!("{input}: no CalibrationDump packets"));
+    }
+    let mut report = String::new();
+    let mut tables: Vec<(Option<u64>, Vec<u8>, UnitTableFile)> = Vec::new();
+    for d in &dumps {
+        let who = d.sensor.map_or(String::new(), |s| format!("sensor {s}, "));
+        match d.table() {
+            Ok((bytes, file)) => {
+                report += &format!(
+                    "dump at {:.1} s: {who}unit id {}, {} bytes: complete\n",
+                    d.time_s,
+                    file.unit_id,
+                    bytes.len()
+                );
+                if !tables.iter().any(|(s, b, _)| *s == d.sensor && *b == bytes) {
+                    tables.push((d.sensor, bytes, file));
+                }
+            }
+            Err(e) => report += &format!("dump at {:.1} s: {who}unusable: {e}\n", d.time_s),
+        }
+    }
+    print(&report)?;
+    tables.retain(|(s, _, f)| {
+        a.unit_id.is_none_or(|u| u == f.unit_id) && a.sensor.is_none_or(|x| Some(x) == *s)
+    });
+    let ([(_, bytes, file)], out) = (tables.as_slice(), &a.out) else {
+        let ids: Vec<String> = tables
+            .iter()
+            .map(|(_, _, f)| f.unit_id.to_string())
+            .collect();
+        return Err(match ids.len() {
+            0 => "no complete table matches (see the dumps above)".into(),
+            _ => format!(
+                "{} different tables (unit ids {}): choose one with --unit-id or --sensor",
+                ids.len(),
+                ids.join(", ")
+            ),
+        });
+    };
+    fs::write(out, bytes).map_err(|e| format!("{out}: {e}"))?;
+    print(&format!(
+        "wrote {out}: {} bytes, unit id {}\n",
+        bytes.len(),
+        file.unit_id
+    ))
 }
 
 #[cfg(test)]

@@ -119,9 +119,17 @@ pub enum CommandCmd {
     /// List the telecommands, their arguments and codes.
     List,
     /// Upload a unit calibration table (.cal) as CalUploadBegin, chunks and CalUploadCommit.
+    ///
+    /// The table is checked first as the flight side will check it (magic, version, length,
+    /// CRC, contents, the app's upload buffer) and, with --config, that a sensor of that
+    /// configuration has the table's unit id; --force skips those checks.
     CalUpload {
         /// The unit table file.
         table: PathBuf,
+        /// The app configuration (TOML, as for `fsw-app run --config`) whose sensors'
+        /// unit ids the table must match.
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
         #[command(flatten)]
         #[allow(missing_docs)]
         opts: TcOpts,
@@ -539,10 +547,18 @@ fn telecommand_cli(def: &CommandDef) -> clap::Command {
 pub fn command(cmd: &CommandCmd) -> Result<(), String> {
     match cmd {
         CommandCmd::List => list_commands(),
-        CommandCmd::CalUpload { table, opts } => {
-            let table = std::fs::read(table).map_err(|e| format!("{}: {e}", table.display()))?;
-            if table.is_empty() || table.len() > u16::MAX as usize * telemetry::CAL_CHUNK_LEN {
-                return Err(format!("table of {} bytes cannot be uploaded", table.len()));
+        CommandCmd::CalUpload {
+            table,
+            config,
+            opts,
+        } => {
+            let path = table.display();
+            let table = std::fs::read(table).map_err(|e| format!("{path}: {e}"))?;
+            if let Err(e) = check_table(&table, config.as_deref()) {
+                if !opts.force || table.is_empty() || table.len() > MAX_ENCODABLE_TABLE {
+                    return Err(format!("{path}: {e}"));
+                }
+                eprintln!("{path}: {e} (sent anyway: --force)");
             }
             let (begin, chunks) = telemetry::calibration::upload_chunks(&table);
             let mut v = vec![Telecommand::from(begin)];
@@ -599,14 +615,79 @@ fn list_commands() -> Result<(), String> {
     args::print(&text)
 }
 
+/// The largest table the upload commands can describe at all (16-bit chunk count).
+const MAX_ENCODABLE_TABLE: usize = u16::MAX as usize * telemetry::CAL_CHUNK_LEN;
+
+/// Checks a table as the flight side will: it fits the app's upload buffer, decodes as a
+/// unit table file (magic, version, length, CRC-32, contents in range), and, given an app
+/// configuration, a sensor there has its unit id (else the app nacks the commit).
+pub fn check_table(table: &[u8], config: Option<&std::path::Path>) -> Result<(), String> {
+    use calibration_fit::table_file;
+    // The app's upload buffer holds one table file (fsw-core `MAX_TABLE_LEN`).
+    let cap = table_file::MAX_FILE_LEN;
+    if table.is_empty() || table.len() > cap {
+        return Err(format!(
+            "a table of {} bytes cannot be uploaded: the app's upload buffer takes 1 to {cap} bytes",
+            table.len()
+        ));
+    }
+    let file = table_file::decode(table)
+        .map_err(|e| format!("not a unit table the app would accept: {e}"))?;
+    let Some(path) = config else {
+        return Ok(());
+    };
+    let ids = config_unit_ids(path)?;
+    if !ids.contains(&i64::from(file.unit_id)) {
+        return Err(format!(
+            "unit id {} matches no sensor of {} (unit ids {ids:?}): the app would nack the commit",
+            file.unit_id,
+            path.display()
+        ));
+    }
+    Ok(())
+}
+
+/// The `sensors[].unit_id` of an app configuration file.
+fn config_unit_ids(path: &std::path::Path) -> Result<Vec<i64>, String> {
+    let p = path.display();
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{p}: {e}"))?;
+    let v: toml::Table = toml::from_str(&text).map_err(|e| format!("{p}: {e}"))?;
+    let sensors = v
+        .get("sensors")
+        .and_then(toml::Value::as_array)
+        .ok_or_else(|| format!("{p}: no [[sensors]] with a unit_id"))?;
+    sensors
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            s.get("unit_id")
+                .and_then(toml::Value::as_integer)
+                .ok_or_else(|| format!("{p}: sensors[{i}].unit_id: missing or not a whole number"))
+        })
+        .collect()
+}
+
+/// Why the flight side would reject `c`, beyond the argument checks both sides share.
+fn flight_rejects(c: &Telecommand) -> Option<String> {
+    if let Err(e) = c.validate() {
+        return Some(format!("{e:?}"));
+    }
+    match c {
+        Telecommand::SetMode(m) if m.mode == telemetry::codes::Mode::Fault.code() => {
+            Some("Fault cannot be commanded: the app enters it only on a fault condition".into())
+        }
+        _ => None,
+    }
+}
+
 /// Encodes `cmds` with consecutive sequence counts and sends them where `o` says.
 fn send(cmds: &[Telecommand], o: &TcOpts) -> Result<(), String> {
     let mut bytes = Vec::new();
     for (i, c) in cmds.iter().enumerate() {
-        if let Err(e) = c.validate() {
+        if let Some(why) = flight_rejects(c) {
             if !o.force {
                 return Err(format!(
-                    "the flight side would reject {}: {e:?} (use --force to send anyway)",
+                    "the flight side would reject {}: {why} (use --force to send anyway)",
                     c.name()
                 ));
             }

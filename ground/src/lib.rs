@@ -1,11 +1,12 @@
 //! Ground-side library of the relative-navigation system: command-line plumbing
-//! ([`args`]), the telemetry decoding core
+//! ([`args`]), calibration tables from dumps ([`caldump`]), the telemetry decoding core
 //! ([`decode`]), output formats ([`format`]), packet-definition exports ([`export`]), plots
 //! ([`plots`]) and the telemetry subcommands ([`cli`]) the `ground` binary dispatches to.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod args;
+pub mod caldump;
 pub mod cli;
 pub mod decode;
 pub mod export;

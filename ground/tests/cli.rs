@@ -207,10 +207,20 @@ fn commands_build_decode_and_bad_ones_are_refused() {
     assert!(String::from_utf8_lossy(&missing.stderr).contains("missing mode"));
 }
 
+/// A valid unit table file (Appendix B tables) for unit `id`.
+fn table_file(id: u32) -> Vec<u8> {
+    use calibration_fit::table_file;
+    let file =
+        table_file::UnitTableFile::unfitted(id, northstar_model::UnitCalibration::appendix_b());
+    let mut buf = [0u8; table_file::MAX_FILE_LEN];
+    let n = table_file::encode(&file, &mut buf).unwrap();
+    buf[..n].to_vec()
+}
+
 #[test]
 fn calibration_upload_packets_reassemble() {
-    let table: Vec<u8> = (0..650u32).map(|i| (i * 31 % 251) as u8).collect();
-    let tpath = tmp("table.bin");
+    let table = table_file(1);
+    let tpath = tmp("table.cal");
     std::fs::write(&tpath, &table).unwrap();
     let out = tmp("upload.bin");
     let r = ground()
@@ -225,7 +235,8 @@ fn calibration_upload_packets_reassemble() {
         .unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let bytes = std::fs::read(&out).unwrap();
-    let mut up = telemetry::CalibrationUpload::<1024>::new();
+    let mut up =
+        telemetry::CalibrationUpload::<{ calibration_fit::table_file::MAX_FILE_LEN }>::new();
     let mut i = 0;
     let mut committed = None;
     while i < bytes.len() {
@@ -242,6 +253,117 @@ fn calibration_upload_packets_reassemble() {
         i += p.len();
     }
     assert_eq!(committed.as_deref(), Some(&table[..]));
+}
+
+#[test]
+fn uploads_the_flight_side_would_reject_are_refused() {
+    let good = table_file(7);
+    let random: Vec<u8> = (0..650u32).map(|i| (i * 31 % 251) as u8).collect();
+    let mut bad_crc = good.clone();
+    let last = bad_crc.len() - 1;
+    bad_crc[last] ^= 1;
+    let mut version = good.clone();
+    version[4] = 9;
+    let cases: [(&str, Vec<u8>, &str); 7] = [
+        ("random.bin", random.clone(), "magic"),
+        ("cta.csv", b"led,height,x,y\n1,2,3,4\n".to_vec(), "magic"),
+        (
+            "truncated.cal",
+            good[..good.len() / 2].to_vec(),
+            "not a unit table",
+        ),
+        ("crc.cal", bad_crc, "CRC"),
+        ("version.cal", version, "version"),
+        ("huge.cal", vec![0u8; 100_000], "upload buffer takes 1 to"),
+        ("empty.cal", Vec::new(), "upload buffer"),
+    ];
+    for (name, bytes, needle) in &cases {
+        let p = tmp(name);
+        std::fs::write(&p, bytes).unwrap();
+        let r = ground()
+            .args(["command", "cal-upload", p.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{name}: {e}");
+        assert!(
+            e.to_lowercase().contains(&needle.to_lowercase()),
+            "{name}: {e}"
+        );
+        assert!(r.stdout.is_empty(), "{name}");
+    }
+    // --force sends a table that decodes badly, but never one that cannot be encoded.
+    let p = tmp("random.bin");
+    let r = ground()
+        .args(["command", "cal-upload", p.to_str().unwrap(), "--force"])
+        .output()
+        .unwrap();
+    assert!(r.status.success());
+    let p = tmp("huge.cal");
+    std::fs::write(&p, vec![0u8; 70_000 * telemetry::CAL_CHUNK_LEN]).unwrap();
+    let r = ground()
+        .args(["command", "cal-upload", p.to_str().unwrap(), "--force"])
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(1));
+
+    // Against a configuration: unit 7 matches no sensor of the bench example (0 and 1).
+    let cfg = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../fsw-app/config/bench-2-sensors.toml"
+    );
+    let t7 = tmp("unit7.cal");
+    std::fs::write(&t7, &good).unwrap();
+    let r = ground()
+        .args([
+            "command",
+            "cal-upload",
+            t7.to_str().unwrap(),
+            "--config",
+            cfg,
+        ])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("unit id 7 matches no sensor") && e.contains("[0, 1]"),
+        "{e}"
+    );
+    let t1 = tmp("unit1.cal");
+    std::fs::write(&t1, table_file(1)).unwrap();
+    let r = ground()
+        .args([
+            "command",
+            "cal-upload",
+            t1.to_str().unwrap(),
+            "--config",
+            cfg,
+        ])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+}
+
+#[test]
+fn set_mode_fault_needs_force() {
+    let r = ground()
+        .args(["command", "set-mode", "mode=5"])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{e}");
+    assert!(e.contains("Fault cannot be commanded"), "{e}");
+    let r = ground()
+        .args(["command", "set-mode", "mode=5", "--force"])
+        .output()
+        .unwrap();
+    assert!(r.status.success());
+    let r = ground()
+        .args(["command", "set-mode", "mode=2"])
+        .output()
+        .unwrap();
+    assert!(r.status.success());
 }
 
 #[test]
@@ -316,4 +438,45 @@ fn plot_writes_pngs() {
         let bytes = std::fs::read(dir.join(f)).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}");
     }
+}
+
+#[test]
+fn from_dump_rebuilds_the_table_of_a_unit() {
+    let mut f = CcsdsFramer::new();
+    let mut s = Vec::new();
+    let mut b = [0u8; MAX_PACKET_LEN];
+    let (t0, t1) = (table_file(0), table_file(1));
+    for (k, t) in [&t0, &t1].into_iter().enumerate() {
+        for c in telemetry::calibration::dump_chunks(t, k as u64 * 1_000_000) {
+            let n = f
+                .frame_tm(&TmMessage::from(c), Cuc::from_us(0), &mut b)
+                .unwrap();
+            s.extend_from_slice(&b[..n]);
+        }
+    }
+    let tm = tmp("dump.bin");
+    std::fs::write(&tm, &s).unwrap();
+    let out = tmp("rebuilt.cal");
+    let (tm, out_s) = (tm.to_str().unwrap(), out.to_str().unwrap());
+    let r = ground()
+        .args(["calibrate", "from-dump", tm, "--out", out_s])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{e}");
+    assert!(e.contains("unit ids 0, 1"), "{e}");
+    let r = ground()
+        .args([
+            "calibrate",
+            "from-dump",
+            tm,
+            "--out",
+            out_s,
+            "--unit-id",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(std::fs::read(&out).unwrap(), t1);
 }
