@@ -226,12 +226,16 @@ mod tests {
     #[test]
     fn a_missing_chunk_or_a_wrong_crc_is_reported() {
         let t = table(3);
-        let dumps = collect_dumps(Framing::Ccsds, &stream(std::slice::from_ref(&t), Some((0, 2))));
+        let dumps = collect_dumps(
+            Framing::Ccsds,
+            &stream(std::slice::from_ref(&t), Some((0, 2))),
+        );
         assert!(matches!(
             dumps[0].table(),
             Err(DumpError::Incomplete { missing: 1, .. })
         ));
-        let mut d = collect_dumps(Framing::Ccsds, &stream(std::slice::from_ref(&t), None)).remove(0);
+        let mut d =
+            collect_dumps(Framing::Ccsds, &stream(std::slice::from_ref(&t), None)).remove(0);
         d.table_crc32 ^= 1;
         assert!(matches!(d.table(), Err(DumpError::Crc { .. })));
         // The CRC of the table without its own CRC (what identifies a table) is accepted.

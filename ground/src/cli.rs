@@ -13,10 +13,10 @@ use telemetry::{
     def_by_apid, encode_tc, Framing, Telecommand, TmMessage, DEFAULT_TC_APID, MAX_PACKET_LEN,
 };
 
-use crate::args;
 use crate::decode::{decode_all, detect_framing, Decoded, Decoder, Item, Summary, DETECT_LEN};
 use crate::export::Format;
 use crate::format::{OutFormat, PacketWriter};
+use crate::{args, names};
 
 /// Framing of a stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -451,8 +451,19 @@ pub fn build_command(name: &str, assignments: &[String]) -> Result<Telecommand, 
         }
         let offset: usize = def.fields[..i].iter().map(|f| f.size()).sum();
         for (e, s) in vals.iter().enumerate() {
-            let bytes = encode_value(f.ty, s)
-                .ok_or(format!("{k}: '{s}' is not a {} value", f.ty.mavlink_name()))?;
+            // A code field also takes the code's name (`mode=Track`).
+            let code = names::field_codes(def.name, f.name).and_then(|l| {
+                names::enumeration(l)
+                    .into_iter()
+                    .find(|(_, n)| n.eq_ignore_ascii_case(s))
+                    .map(|(c, _)| c.to_string())
+            });
+            let text = code.as_deref().unwrap_or(s);
+            let bytes = encode_value(f.ty, text).ok_or(format!(
+                "{k}: '{s}' is not a {} value{}",
+                f.ty.mavlink_name(),
+                code_choices(def.name, f.name)
+            ))?;
             let at = offset + e * f.ty.size();
             args[at..at + bytes.len()].copy_from_slice(&bytes);
         }
@@ -462,6 +473,17 @@ pub fn build_command(name: &str, assignments: &[String]) -> Result<Telecommand, 
         return Err(format!("missing {}=...", def.fields[i].name));
     }
     Telecommand::from_args(def.code, &args).map_err(|e| format!("{e:?}"))
+}
+
+/// ` (one of Init=0, Acquire=1, ...)` for a code field, else nothing.
+fn code_choices(command: &str, field: &str) -> String {
+    names::field_codes(command, field).map_or(String::new(), |l| {
+        let list: Vec<String> = names::enumeration(l)
+            .into_iter()
+            .map(|(c, n)| format!("{n}={c}"))
+            .collect();
+        format!(" (one of {})", list.join(", "))
+    })
 }
 
 fn find_command(name: &str) -> Result<&'static CommandDef, String> {
@@ -521,7 +543,12 @@ fn telecommand_cli(def: &CommandDef) -> clap::Command {
         } else {
             format!(" [{}]", f.unit)
         };
-        fields += &format!("  {}={ty}{unit}  {}\n", f.name, f.description);
+        fields += &format!(
+            "  {}={ty}{unit}  {}{}\n",
+            f.name,
+            f.description,
+            code_choices(def.name, f.name)
+        );
     }
     if def.fields.is_empty() {
         fields = "No fields.\n".into();
@@ -599,17 +626,23 @@ fn list_commands() -> Result<(), String> {
             .map(|f| {
                 if f.is_array {
                     format!("{}=v,..x{}", f.name, f.count)
+                } else if let Some(l) = names::field_codes(c.name, f.name) {
+                    let list: Vec<String> =
+                        names::enumeration(l).into_iter().map(|(_, n)| n).collect();
+                    format!("{}={}", f.name, list.join("|"))
                 } else {
                     format!("{}=V", f.name)
                 }
             })
             .collect();
+        // The catalog's descriptions point at the code enum; here the names say it.
+        let description = c.description.trim().replace(" (crate::codes::Mode)", "");
         text += &format!(
-            "{:<18} 0x{:02X}  {}  {}\n",
+            "{:<20} 0x{:02X}  {}  {}\n",
             kebab(c.name),
             c.code,
             fields.join(" "),
-            c.description.trim()
+            description
         );
     }
     args::print(&text)

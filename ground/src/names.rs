@@ -5,26 +5,17 @@
 //! enums (`telemetry::codes`, `telemetry::tc`), never from a copy.
 
 use telemetry::codes::{
-    DriverEventCode, EventCode, FixOutcome, HealthEventCode, Mode, Quality, SensorState, Severity,
+    DriverEventCode, EventCode, EventName, FixOutcome, HealthEventCode, Mode, Quality, SensorState,
+    Severity,
 };
 use telemetry::tc::{command_def, NackReason};
 
-/// Base of the health events in `Event::code` (fsw-core `events::HEALTH_BASE`).
-pub const HEALTH_BASE: u16 = 0x0100;
-/// Base of the driver events in `Event::code` (fsw-core `events::DRIVER_BASE`).
-pub const DRIVER_BASE: u16 = 0x0200;
+pub use telemetry::codes::{DRIVER_EVENT_BASE as DRIVER_BASE, HEALTH_EVENT_BASE as HEALTH_BASE};
 
-/// The name of an `Event::code`: `GlsdcDiverged` for an application event,
-/// `health.SensorSilent` for a health event, `driver.Restarted` for a driver event, `None`
-/// for a code no list has.
+/// The name of an `Event::code` ([`telemetry::codes::EventName`]): `GlsdcDiverged`,
+/// `health.SensorSilent`, `driver.Restarted`; `None` for a code no list has.
 pub fn event_name(code: u16) -> Option<String> {
-    let low = (code & 0xFF) as u8;
-    match code & 0xFF00 {
-        0 => EventCode::from_code(code).map(|e| e.name().to_string()),
-        HEALTH_BASE => HealthEventCode::from_code(low).map(|e| format!("health.{}", e.name())),
-        DRIVER_BASE => DriverEventCode::from_code(low).map(|e| format!("driver.{}", e.name())),
-        _ => None,
-    }
+    EventName::from_code(code).map(|e| e.to_string())
 }
 
 /// The mode transition an event reports, `(from, to)`, if it is a mode change

@@ -162,3 +162,67 @@ fn listen_records_the_raw_datagrams() {
         .expect("frames kept");
     assert!(at == 5 || bytes[..at].ends_with(b"noise"), "{at}");
 }
+
+#[test]
+fn codes_are_named_in_json_csv_and_the_command_list() {
+    let mut f = CcsdsFramer::new();
+    let mut b = [0u8; MAX_PACKET_LEN];
+    let ev: TmMessage = telemetry::Event {
+        time_us: 1,
+        arg: [0, 0],
+        code: 0x105,
+        severity: 1,
+    }
+    .into();
+    let n = f.frame_tm(&ev, Cuc::from_us(1), &mut b).unwrap();
+    let p = tmp("event.bin");
+    std::fs::write(&p, &b[..n]).unwrap();
+    let o = ground()
+        .args(["decode", p.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let line = String::from_utf8(o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(line.trim()).unwrap();
+    assert_eq!(v["fields"]["code"], 0x105);
+    assert_eq!(v["names"]["code"], "health.SensorSilent");
+    assert_eq!(v["names"]["severity"], "Warning");
+    let o = ground()
+        .args([
+            "decode",
+            p.to_str().unwrap(),
+            "--format",
+            "csv",
+            "--apid",
+            "0x106",
+        ])
+        .output()
+        .unwrap();
+    let csv = String::from_utf8(o.stdout).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert!(
+        rows[0].ends_with("code,severity,code_name,severity_name"),
+        "{csv}"
+    );
+    assert!(
+        rows[1].ends_with("261,1,health.SensorSilent,Warning"),
+        "{csv}"
+    );
+    let list =
+        String::from_utf8(ground().args(["command", "list"]).output().unwrap().stdout).unwrap();
+    assert!(
+        list.contains("mode=Init|Acquire|Track|Coast|Lost|Fault"),
+        "{list}"
+    );
+    assert!(!list.contains("crate::codes"), "{list}");
+    // A mode by name encodes as its code.
+    let by_name = ground()
+        .args(["command", "set-mode", "mode=Track"])
+        .output()
+        .unwrap();
+    let by_code = ground()
+        .args(["command", "set-mode", "mode=2"])
+        .output()
+        .unwrap();
+    assert!(by_name.status.success());
+    assert_eq!(by_name.stdout, by_code.stdout);
+}

@@ -73,8 +73,10 @@ pub struct InnovationSample {
     pub dof: u8,
 }
 
-/// Event kinds the report matches against injected faults.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// Event kinds the report matches against injected faults. Serialised as
+/// `{"kind": NAME, ...fields}`; `other` events also carry `name`, the telemetry name of
+/// their code (`health.BeaconPowerRequested`), when the code is a known one.
+#[derive(Clone, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
 pub enum EventKind {
     /// A whole-field shift after a power cycle was detected (section V.A.2).
@@ -105,6 +107,43 @@ pub enum EventKind {
     },
 }
 
+impl EventKind {
+    /// The `kind` key of the report.
+    pub fn name(&self) -> &'static str {
+        match self {
+            EventKind::PowerCycleDetected => "power-cycle-detected",
+            EventKind::SensorSilent => "sensor-silent",
+            EventKind::SensorStuck => "sensor-stuck",
+            EventKind::SensorRecovered => "sensor-recovered",
+            EventKind::Saturation => "saturation",
+            EventKind::BeaconsLost => "beacons-lost",
+            EventKind::PacketsRejected => "packets-rejected",
+            EventKind::ModeChange { .. } => "mode-change",
+            EventKind::CycleSlip => "cycle-slip",
+            EventKind::Other { .. } => "other",
+        }
+    }
+}
+
+impl Serialize for EventKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(None)?;
+        m.serialize_entry("kind", self.name())?;
+        match self {
+            EventKind::ModeChange { mode } => m.serialize_entry("mode", mode)?,
+            EventKind::Other { code } => {
+                m.serialize_entry("code", code)?;
+                if let Some(name) = telemetry::codes::EventName::from_code(*code) {
+                    m.serialize_entry("name", &name.to_string())?;
+                }
+            }
+            _ => {}
+        }
+        m.end()
+    }
+}
+
 /// One event from telemetry.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EventSample {
@@ -128,4 +167,44 @@ pub enum Observation {
     Innovation(InnovationSample),
     /// Event.
     Event(EventSample),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn json(kind: EventKind) -> String {
+        serde_json::to_string(&EventSample {
+            t_us: 5,
+            sensor: Some(1),
+            kind,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn events_keep_their_keys_and_other_ones_gain_a_name() {
+        assert_eq!(
+            json(EventKind::SensorSilent),
+            r#"{"t_us":5,"sensor":1,"kind":"sensor-silent"}"#
+        );
+        assert_eq!(
+            json(EventKind::ModeChange {
+                mode: "Track".into()
+            }),
+            r#"{"t_us":5,"sensor":1,"kind":"mode-change","mode":"Track"}"#
+        );
+        let named = json(EventKind::Other { code: 0x10B });
+        assert_eq!(
+            named,
+            r#"{"t_us":5,"sensor":1,"kind":"other","code":267,"name":"health.BeaconPowerRequested"}"#
+        );
+        assert_eq!(
+            json(EventKind::Other { code: 0x0999 }),
+            r#"{"t_us":5,"sensor":1,"kind":"other","code":2457}"#
+        );
+        // Reports written with names still read back.
+        let back: EventSample = serde_json::from_str(&named).unwrap();
+        assert_eq!(back.kind, EventKind::Other { code: 0x10B });
+    }
 }

@@ -6,9 +6,7 @@
 //! Truth is a deterministic function of time, so every decoded sample is compared with
 //! the truth at its own time stamp.
 
-use crate::observe::{
-    Cov3, EventKind, EventSample, NavSample, Observation, PoseSample, PoseStatus,
-};
+use crate::observe::{Cov3, EventSample, NavSample, Observation, PoseSample, PoseStatus};
 use crate::scenario::{FaultConfig, Scenario};
 use crate::stats::{chi2_quantile, mean_chi2_bounds, Chi2Stats, ErrorStats};
 use crate::truth::{attitude_error_vector_rad, Truth, TruthState};
@@ -521,21 +519,6 @@ pub fn detecting_kinds(f: &FaultConfig) -> &'static [&'static str] {
     }
 }
 
-fn kind_name(k: &EventKind) -> &'static str {
-    match k {
-        EventKind::PowerCycleDetected => "power-cycle-detected",
-        EventKind::SensorSilent => "sensor-silent",
-        EventKind::SensorStuck => "sensor-stuck",
-        EventKind::SensorRecovered => "sensor-recovered",
-        EventKind::Saturation => "saturation",
-        EventKind::BeaconsLost => "beacons-lost",
-        EventKind::PacketsRejected => "packets-rejected",
-        EventKind::ModeChange { .. } => "mode-change",
-        EventKind::CycleSlip => "cycle-slip",
-        EventKind::Other { .. } => "other",
-    }
-}
-
 fn fault_report(
     f: &FaultConfig,
     events: &[EventSample],
@@ -557,7 +540,7 @@ fn fault_report(
         .iter()
         .filter(|e| e.t_us as f64 * 1e-6 >= start)
         .filter(|e| sensor.is_none() || e.sensor.is_none() || e.sensor == sensor)
-        .find(|e| kinds.contains(&kind_name(&e.kind)))
+        .find(|e| kinds.contains(&e.kind.name()))
         .map(|e| e.t_us as f64 * 1e-6);
     let end_search = if end.is_finite() { end } else { f64::INFINITY };
     let recovered = if end.is_finite() {

@@ -197,6 +197,65 @@ codes! {
     }
 }
 
+/// Base of the health-monitor events in `Event::code` (the app's `events::HEALTH_BASE`).
+pub const HEALTH_EVENT_BASE: u16 = 0x0100;
+/// Base of the sensor-driver events in `Event::code` (the app's `events::DRIVER_BASE`).
+pub const DRIVER_EVENT_BASE: u16 = 0x0200;
+
+/// What an `Event::code` is, by its range: an application event, a health-monitor event
+/// or a driver event. `Display` gives its name: `GlsdcDiverged`, `health.SensorSilent`,
+/// `driver.Restarted`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EventName {
+    /// `0x0001..0x00FF`.
+    App(EventCode),
+    /// `0x0100 | c`.
+    Health(HealthEventCode),
+    /// `0x0200 | c`.
+    Driver(DriverEventCode),
+}
+
+impl EventName {
+    /// The event of a code, if the code is in one of the lists.
+    pub const fn from_code(code: u16) -> Option<Self> {
+        let low = (code & 0xFF) as u8;
+        match code & 0xFF00 {
+            0 => match EventCode::from_code(code) {
+                Some(e) => Some(Self::App(e)),
+                None => None,
+            },
+            HEALTH_EVENT_BASE => match HealthEventCode::from_code(low) {
+                Some(e) => Some(Self::Health(e)),
+                None => None,
+            },
+            DRIVER_EVENT_BASE => match DriverEventCode::from_code(low) {
+                Some(e) => Some(Self::Driver(e)),
+                None => None,
+            },
+            _ => None,
+        }
+    }
+
+    /// The wire code.
+    pub const fn code(self) -> u16 {
+        match self {
+            Self::App(e) => e.code(),
+            Self::Health(e) => HEALTH_EVENT_BASE | e.code() as u16,
+            Self::Driver(e) => DRIVER_EVENT_BASE | e.code() as u16,
+        }
+    }
+}
+
+impl core::fmt::Display for EventName {
+    fn fmt(&self, f: &mut core::fmt::Formatter) -> core::fmt::Result {
+        match self {
+            Self::App(e) => f.write_str(e.name()),
+            Self::Health(e) => write!(f, "health.{}", e.name()),
+            Self::Driver(e) => write!(f, "driver.{}", e.name()),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
