@@ -3,6 +3,110 @@
 <mavlink>
   <version>3</version>
   <dialect>0</dialect>
+  <enums>
+    <enum name="RELNAV_MODE">
+      <description>Navigation / application mode</description>
+      <entry value="0" name="RELNAV_MODE_INIT"><description>Init</description></entry>
+      <entry value="1" name="RELNAV_MODE_ACQUIRE"><description>Acquire</description></entry>
+      <entry value="2" name="RELNAV_MODE_TRACK"><description>Track</description></entry>
+      <entry value="3" name="RELNAV_MODE_COAST"><description>Coast</description></entry>
+      <entry value="4" name="RELNAV_MODE_LOST"><description>Lost</description></entry>
+      <entry value="5" name="RELNAV_MODE_FAULT"><description>Fault</description></entry>
+    </enum>
+    <enum name="RELNAV_QUALITY">
+      <description>Navigation solution quality</description>
+      <entry value="0" name="RELNAV_QUALITY_INVALID"><description>Invalid</description></entry>
+      <entry value="1" name="RELNAV_QUALITY_COASTING"><description>Coasting</description></entry>
+      <entry value="2" name="RELNAV_QUALITY_DEGRADED"><description>Degraded</description></entry>
+      <entry value="3" name="RELNAV_QUALITY_NOMINAL"><description>Nominal</description></entry>
+    </enum>
+    <enum name="RELNAV_SENSOR_STATE">
+      <description>Sensor state</description>
+      <entry value="0" name="RELNAV_SENSOR_STATE_OFF"><description>Off</description></entry>
+      <entry value="1" name="RELNAV_SENSOR_STATE_CONFIGURING"><description>Configuring</description></entry>
+      <entry value="2" name="RELNAV_SENSOR_STATE_RUNNING"><description>Running</description></entry>
+      <entry value="3" name="RELNAV_SENSOR_STATE_SILENT"><description>Silent</description></entry>
+      <entry value="4" name="RELNAV_SENSOR_STATE_RESTARTED"><description>Restarted</description></entry>
+      <entry value="5" name="RELNAV_SENSOR_STATE_FAILED"><description>Failed</description></entry>
+    </enum>
+    <enum name="RELNAV_SEVERITY">
+      <description>Event severity</description>
+      <entry value="0" name="RELNAV_SEVERITY_INFO"><description>Info</description></entry>
+      <entry value="1" name="RELNAV_SEVERITY_WARNING"><description>Warning</description></entry>
+      <entry value="2" name="RELNAV_SEVERITY_ERROR"><description>Error</description></entry>
+    </enum>
+    <enum name="RELNAV_FIX_OUTCOME">
+      <description>What the filter made of the GLSDC fix</description>
+      <entry value="0" name="RELNAV_FIX_OUTCOME_NO_FIX"><description>NoFix</description></entry>
+      <entry value="1" name="RELNAV_FIX_OUTCOME_INITIALISED"><description>Initialised</description></entry>
+      <entry value="2" name="RELNAV_FIX_OUTCOME_ACCEPTED"><description>Accepted</description></entry>
+      <entry value="3" name="RELNAV_FIX_OUTCOME_REJECTED"><description>Rejected</description></entry>
+    </enum>
+    <enum name="RELNAV_NACK_REASON">
+      <description>Telecommand rejection reason</description>
+      <entry value="0" name="RELNAV_NACK_REASON_NONE"><description>None</description></entry>
+      <entry value="1" name="RELNAV_NACK_REASON_BAD_CRC"><description>BadCrc</description></entry>
+      <entry value="2" name="RELNAV_NACK_REASON_WRONG_APID"><description>WrongApid</description></entry>
+      <entry value="3" name="RELNAV_NACK_REASON_BAD_LENGTH"><description>BadLength</description></entry>
+      <entry value="4" name="RELNAV_NACK_REASON_UNKNOWN_CODE"><description>UnknownCode</description></entry>
+      <entry value="5" name="RELNAV_NACK_REASON_BAD_ARGUMENT"><description>BadArgument</description></entry>
+      <entry value="6" name="RELNAV_NACK_REASON_BAD_HEADER"><description>BadHeader</description></entry>
+      <entry value="7" name="RELNAV_NACK_REASON_BAD_STATE"><description>BadState</description></entry>
+      <entry value="8" name="RELNAV_NACK_REASON_TABLE_CRC"><description>TableCrc</description></entry>
+      <entry value="9" name="RELNAV_NACK_REASON_INCOMPLETE"><description>Incomplete</description></entry>
+      <entry value="10" name="RELNAV_NACK_REASON_TOO_LARGE"><description>TooLarge</description></entry>
+      <entry value="11" name="RELNAV_NACK_REASON_BAD_CHUNK"><description>BadChunk</description></entry>
+      <entry value="12" name="RELNAV_NACK_REASON_TABLE_REJECTED"><description>TableRejected</description></entry>
+    </enum>
+    <enum name="RELNAV_EVENT">
+      <description>Event code: application, health.* (0x0100 | c) and driver.* (0x0200 | c)</description>
+      <entry value="1" name="RELNAV_EVENT_MODE_CHANGE"><description>ModeChange</description></entry>
+      <entry value="2" name="RELNAV_EVENT_SENSOR_FAULT"><description>SensorFault</description></entry>
+      <entry value="3" name="RELNAV_EVENT_POWER_CYCLE"><description>PowerCycle</description></entry>
+      <entry value="4" name="RELNAV_EVENT_GLSDC_DIVERGED"><description>GlsdcDiverged</description></entry>
+      <entry value="5" name="RELNAV_EVENT_FILTER_RESET"><description>FilterReset</description></entry>
+      <entry value="6" name="RELNAV_EVENT_CALIBRATION_APPLIED"><description>CalibrationApplied</description></entry>
+      <entry value="7" name="RELNAV_EVENT_CALIBRATION_REJECTED"><description>CalibrationRejected</description></entry>
+      <entry value="8" name="RELNAV_EVENT_OVERRUN"><description>Overrun</description></entry>
+      <entry value="257" name="RELNAV_EVENT_HEALTH_MODE_CHANGED"><description>health.ModeChanged</description></entry>
+      <entry value="258" name="RELNAV_EVENT_HEALTH_RESTART_ARMED"><description>health.RestartArmed</description></entry>
+      <entry value="259" name="RELNAV_EVENT_HEALTH_SHIFT_DETECTED"><description>health.ShiftDetected</description></entry>
+      <entry value="260" name="RELNAV_EVENT_HEALTH_BIAS_CONVERGED"><description>health.BiasConverged</description></entry>
+      <entry value="261" name="RELNAV_EVENT_HEALTH_SENSOR_SILENT"><description>health.SensorSilent</description></entry>
+      <entry value="262" name="RELNAV_EVENT_HEALTH_SENSOR_RECOVERED"><description>health.SensorRecovered</description></entry>
+      <entry value="263" name="RELNAV_EVENT_HEALTH_SENSOR_STUCK"><description>health.SensorStuck</description></entry>
+      <entry value="264" name="RELNAV_EVENT_HEALTH_FAULT_COUNTERS_HIGH"><description>health.FaultCountersHigh</description></entry>
+      <entry value="265" name="RELNAV_EVENT_HEALTH_SATURATED"><description>health.Saturated</description></entry>
+      <entry value="266" name="RELNAV_EVENT_HEALTH_SENSITIVITY_COMMANDED"><description>health.SensitivityCommanded</description></entry>
+      <entry value="267" name="RELNAV_EVENT_HEALTH_BEACON_POWER_REQUESTED"><description>health.BeaconPowerRequested</description></entry>
+      <entry value="268" name="RELNAV_EVENT_HEALTH_GLSDC_FAILED"><description>health.GlsdcFailed</description></entry>
+      <entry value="269" name="RELNAV_EVENT_HEALTH_FIX_REJECTED"><description>health.FixRejected</description></entry>
+      <entry value="270" name="RELNAV_EVENT_HEALTH_NON_FINITE"><description>health.NonFinite</description></entry>
+      <entry value="271" name="RELNAV_EVENT_HEALTH_COMMAND_REJECTED"><description>health.CommandRejected</description></entry>
+      <entry value="272" name="RELNAV_EVENT_HEALTH_INPUT_REJECTED"><description>health.InputRejected</description></entry>
+      <entry value="513" name="RELNAV_EVENT_DRIVER_CONFIGURED"><description>driver.Configured</description></entry>
+      <entry value="514" name="RELNAV_EVENT_DRIVER_CONFIG_FAILED"><description>driver.ConfigFailed</description></entry>
+      <entry value="515" name="RELNAV_EVENT_DRIVER_RESTARTED"><description>driver.Restarted</description></entry>
+      <entry value="516" name="RELNAV_EVENT_DRIVER_SILENT"><description>driver.Silent</description></entry>
+      <entry value="517" name="RELNAV_EVENT_DRIVER_RECOVERED"><description>driver.Recovered</description></entry>
+      <entry value="518" name="RELNAV_EVENT_DRIVER_REPORTS_LOST"><description>driver.ReportsLost</description></entry>
+      <entry value="519" name="RELNAV_EVENT_DRIVER_STUCK_SUSPECTED"><description>driver.StuckSuspected</description></entry>
+    </enum>
+    <enum name="RELNAV_COMMAND">
+      <description>Telecommand code</description>
+      <entry value="1" name="RELNAV_COMMAND_NOOP"><description>Noop</description></entry>
+      <entry value="2" name="RELNAV_COMMAND_SET_SENSITIVITY"><description>SetSensitivity</description></entry>
+      <entry value="3" name="RELNAV_COMMAND_SET_BEACON_SCHEDULE"><description>SetBeaconSchedule</description></entry>
+      <entry value="4" name="RELNAV_COMMAND_SET_TELEMETRY_RATE"><description>SetTelemetryRate</description></entry>
+      <entry value="5" name="RELNAV_COMMAND_RESET_FILTER"><description>ResetFilter</description></entry>
+      <entry value="6" name="RELNAV_COMMAND_SET_MODE"><description>SetMode</description></entry>
+      <entry value="7" name="RELNAV_COMMAND_CAL_UPLOAD_BEGIN"><description>CalUploadBegin</description></entry>
+      <entry value="8" name="RELNAV_COMMAND_CAL_UPLOAD_CHUNK"><description>CalUploadChunk</description></entry>
+      <entry value="9" name="RELNAV_COMMAND_CAL_UPLOAD_COMMIT"><description>CalUploadCommit</description></entry>
+      <entry value="10" name="RELNAV_COMMAND_CAL_UPLOAD_ABORT"><description>CalUploadAbort</description></entry>
+      <entry value="11" name="RELNAV_COMMAND_REQUEST_CAL_DUMP"><description>RequestCalDump</description></entry>
+    </enum>
+  </enums>
   <messages>
     <message id="42001" name="RELNAV_NAV_SOLUTION">
       <description>Navigation solution of the relative-state filter: target relative to chaser.</description>
@@ -13,8 +117,8 @@
       <field type="float[3]" name="rate_radps" units="rad/s">Target angular rate relative to the chaser</field>
       <field type="float[12]" name="cov_diag">Covariance diagonal: position m^2, velocity (m/s)^2, attitude rad^2, rate (rad/s)^2</field>
       <field type="float" name="time_since_fix_s" units="s">Time since the last accepted GLSDC fix</field>
-      <field type="uint8_t" name="mode">Navigation mode code (crate::codes::Mode)</field>
-      <field type="uint8_t" name="quality">Solution quality code (crate::codes::Quality)</field>
+      <field type="uint8_t" name="mode" enum="RELNAV_MODE">Navigation mode code (crate::codes::Mode)</field>
+      <field type="uint8_t" name="quality" enum="RELNAV_QUALITY">Solution quality code (crate::codes::Quality)</field>
       <field type="uint8_t" name="fixes_used">Pose fixes fused since the last filter reset, saturating at 255</field>
     </message>
     <message id="42002" name="RELNAV_RAW_MEASUREMENTS">
@@ -42,7 +146,7 @@
       <field type="uint8_t" name="sensor">Sensor index</field>
       <field type="uint8_t" name="sensitivity">Sensitivity level in force, 1-4</field>
       <field type="uint8_t" name="auto_sensitivity">1 when the sensitivity is automatic</field>
-      <field type="uint8_t" name="state">Sensor state code (crate::codes::SensorState)</field>
+      <field type="uint8_t" name="state" enum="RELNAV_SENSOR_STATE">Sensor state code (crate::codes::SensorState)</field>
       <field type="uint8_t" name="visible_beacons">Beacons seen in the last frame</field>
     </message>
     <message id="42004" name="RELNAV_GLSDC_STATUS">
@@ -69,23 +173,23 @@
       <field type="uint32_t" name="tc_accepted">Telecommands accepted</field>
       <field type="uint32_t" name="tc_rejected">Telecommands rejected</field>
       <field type="float" name="cpu_load" units="%">CPU load over the last second</field>
-      <field type="uint8_t" name="mode">Application mode code (crate::codes::Mode)</field>
+      <field type="uint8_t" name="mode" enum="RELNAV_MODE">Application mode code (crate::codes::Mode)</field>
       <field type="uint8_t[3]" name="version">Software version major, minor, patch</field>
     </message>
     <message id="42006" name="RELNAV_EVENT">
       <description>A discrete event: mode change, fault, restart (code in crate::codes::EventCode).</description>
       <field type="uint64_t" name="time_us" units="us">App time of the event</field>
       <field type="uint32_t[2]" name="arg">Event arguments (meaning per code)</field>
-      <field type="uint16_t" name="code">Event code</field>
-      <field type="uint8_t" name="severity">0 info, 1 warning, 2 error</field>
+      <field type="uint16_t" name="code" enum="RELNAV_EVENT">Event code</field>
+      <field type="uint8_t" name="severity" enum="RELNAV_SEVERITY">0 info, 1 warning, 2 error</field>
     </message>
     <message id="42007" name="RELNAV_COMMAND_ACK">
       <description>Acknowledgement (accepted) or rejection of one telecommand.</description>
       <field type="uint64_t" name="time_us" units="us">App time of the verdict</field>
       <field type="uint16_t" name="tc_seq">Sequence count of the telecommand packet (0 if unreadable)</field>
-      <field type="uint8_t" name="command">Command code (0 if unreadable)</field>
+      <field type="uint8_t" name="command" enum="RELNAV_COMMAND">Command code (0 if unreadable)</field>
       <field type="uint8_t" name="status">0 accepted, 1 rejected</field>
-      <field type="uint8_t" name="reason">Rejection reason (crate::tc::NackReason), 0 when accepted</field>
+      <field type="uint8_t" name="reason" enum="RELNAV_NACK_REASON">Rejection reason (crate::tc::NackReason), 0 when accepted</field>
     </message>
     <message id="42008" name="RELNAV_CALIBRATION_DUMP">
       <description>One chunk of a calibration table dump (opaque bytes, CRC-32 over the whole table).</description>
@@ -103,7 +207,7 @@
       <field type="float[24]" name="filter_blocks">Filter covariance blocks: position m^2, velocity (m/s)^2, attitude rad^2, rate (rad/s)^2</field>
       <field type="float[12]" name="glsdc_blocks">GLSDC covariance (H^T R^-1 H)^-1 blocks: position m^2, attitude rad^2</field>
       <field type="float" name="nis">Normalised innovation squared of this cycle's fix (0 when none)</field>
-      <field type="uint8_t" name="fix_outcome">0 no fix, 1 initialised, 2 accepted, 3 rejected</field>
+      <field type="uint8_t" name="fix_outcome" enum="RELNAV_FIX_OUTCOME">0 no fix, 1 initialised, 2 accepted, 3 rejected</field>
       <field type="uint8_t" name="glsdc_valid">1 when glsdc_blocks hold this cycle's converged fix</field>
     </message>
     <message id="42009" name="RELNAV_BEACON_POWER_REQUEST">

@@ -1,6 +1,6 @@
 //! Ground-side library of the relative-navigation system: command-line plumbing
 //! ([`args`]), calibration tables from dumps ([`caldump`]), the telemetry decoding core
-//! ([`decode`]), output formats ([`format`]), packet-definition exports ([`export`]), plots
+//! ([`decode`]), output formats ([`format`]), packet-definition exports ([`export`], [`xtce`]), plots
 //! ([`plots`]) and the telemetry subcommands ([`cli`]) the `ground` binary dispatches to.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
@@ -13,3 +13,4 @@ pub mod export;
 pub mod format;
 pub mod names;
 pub mod plots;
+pub mod xtce;

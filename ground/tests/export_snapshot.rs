@@ -49,7 +49,7 @@ fn exports_cover_every_message_and_field() {
         assert!(py.contains(&format!("0x{:03X}:", d.apid)));
         for f in d.fields {
             assert!(xml.contains(&format!("name=\"{}\"", f.name)));
-            assert!(xtce.contains(&format!("parameterRef=\"{}.{}\"", d.name, f.name)));
+            assert!(xtce.contains(&format!("parameterRef=\"{}_{}\"", d.name, f.name)));
         }
     }
     // Balanced tags (a cheap well-formedness check; the Python test parses them fully).
