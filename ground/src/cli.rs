@@ -13,6 +13,7 @@ use telemetry::{
     def_by_apid, encode_tc, Framing, Telecommand, TmMessage, DEFAULT_TC_APID, MAX_PACKET_LEN,
 };
 
+use crate::columnar::SplitWriter;
 use crate::decode::{decode_all, detect_framing, Decoded, Decoder, Item, Summary, DETECT_LEN};
 use crate::export::Format;
 use crate::format::{OutFormat, PacketWriter};
@@ -51,8 +52,8 @@ pub struct StreamOpts {
     /// Also decode telecommands sent to this APID.
     #[arg(long, value_name = "N", value_parser = args::apid, default_value_t = DEFAULT_TC_APID)]
     pub tc_apid: u16,
-    /// Write packets here instead of stdout.
-    #[arg(long, value_name = "FILE")]
+    /// Write packets here instead of stdout (a directory for parquet and wide-csv).
+    #[arg(long, value_name = "FILE|DIR")]
     pub out: Option<PathBuf>,
     /// Fail (exit 1) when anything was lost: bad CRC, skipped bytes, sequence gaps.
     #[arg(long)]
@@ -163,8 +164,15 @@ pub struct TcOpts {
     pub force: bool,
 }
 
+/// Where decoded packets go: one stream (stdout or --out FILE), or one file per message
+/// type in the --out directory (Parquet, wide CSV).
+enum Target {
+    Stream(Box<PacketWriter<Box<dyn Write>>>),
+    Split(SplitWriter),
+}
+
 struct Sink {
-    writer: PacketWriter<Box<dyn Write>>,
+    target: Target,
     apid: Option<u16>,
     error: Option<io::Error>,
     written: u64,
@@ -172,14 +180,27 @@ struct Sink {
 
 impl Sink {
     fn new(o: &StreamOpts) -> Result<Self, String> {
-        let out: Box<dyn Write> = match &o.out {
-            Some(p) => Box::new(BufWriter::new(
-                File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
-            )),
-            None => Box::new(BufWriter::new(io::stdout())),
+        let target = if o.format.is_split() {
+            let Some(dir) = &o.out else {
+                args::exit_message(
+                    "--format parquet and wide-csv write a directory: give --out DIR",
+                );
+            };
+            Target::Split(
+                SplitWriter::new(dir, o.format).map_err(|e| format!("{}: {e}", dir.display()))?,
+            )
+        } else {
+            let out: Box<dyn Write> = match &o.out {
+                Some(p) => Box::new(BufWriter::with_capacity(
+                    1 << 20,
+                    File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
+                )),
+                None => Box::new(BufWriter::with_capacity(1 << 20, io::stdout())),
+            };
+            Target::Stream(Box::new(PacketWriter::new(out, o.format, o.apid.is_some())))
         };
         Ok(Self {
-            writer: PacketWriter::new(out, o.format, o.apid.is_some()),
+            target,
             apid: o.apid,
             error: None,
             written: 0,
@@ -194,7 +215,11 @@ impl Sink {
         if self.error.is_some() || self.apid.is_some_and(|a| a != apid) {
             return;
         }
-        match self.writer.write(d) {
+        let r = match &mut self.target {
+            Target::Stream(w) => w.write(d),
+            Target::Split(w) => w.write(d),
+        };
+        match r {
             Ok(()) => self.written += 1,
             Err(e) => self.error = Some(e),
         }
@@ -204,7 +229,15 @@ impl Sink {
         if let Some(e) = self.error.take() {
             return Err(args::output_error(e));
         }
-        self.writer.flush().map_err(args::output_error)
+        match self.target {
+            Target::Stream(mut w) => w.flush().map_err(args::output_error),
+            Target::Split(w) => {
+                for p in w.close().map_err(args::output_error)? {
+                    eprintln!("wrote {}", p.display());
+                }
+                Ok(())
+            }
+        }
     }
 }
 

@@ -24,10 +24,21 @@ use crate::names::{code_name, field_codes};
 /// Output format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum OutFormat {
-    /// Comma-separated values.
+    /// Comma-separated values (one row per packet with --apid, else the long form).
     Csv,
     /// One JSON object per line.
     Jsonl,
+    /// One Parquet file per message type in the --out directory.
+    Parquet,
+    /// One wide CSV file (a row per packet) per message type in the --out directory.
+    WideCsv,
+}
+
+impl OutFormat {
+    /// Whether the format writes a directory of per-message files.
+    pub fn is_split(self) -> bool {
+        matches!(self, Self::Parquet | Self::WideCsv)
+    }
 }
 
 /// One field element: where it is in the payload and what its column is called.
@@ -203,7 +214,8 @@ impl<W: Write> PacketWriter<W> {
     pub fn new(out: W, format: OutFormat, single_apid: bool) -> Self {
         let (json, csv) = match format {
             OutFormat::Jsonl => (Some(out), None),
-            OutFormat::Csv => (
+            // The split formats write CSV per message through this writer too.
+            OutFormat::Csv | OutFormat::Parquet | OutFormat::WideCsv => (
                 None,
                 Some(csv::WriterBuilder::new().flexible(true).from_writer(out)),
             ),

@@ -1,6 +1,6 @@
 //! Ground-side library of the relative-navigation system: command-line plumbing
 //! ([`args`]), calibration tables from dumps ([`caldump`]), the telemetry decoding core
-//! ([`decode`]), output formats ([`format`]), packet-definition exports ([`export`], [`xtce`]), plots
+//! ([`decode`]), output formats ([`format`], [`columnar`]), packet-definition exports ([`export`], [`xtce`]), plots
 //! ([`plots`]) and the telemetry subcommands ([`cli`]) the `ground` binary dispatches to.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
@@ -8,6 +8,7 @@
 pub mod args;
 pub mod caldump;
 pub mod cli;
+pub mod columnar;
 pub mod decode;
 pub mod export;
 pub mod format;

@@ -226,3 +226,67 @@ fn codes_are_named_in_json_csv_and_the_command_list() {
     assert!(by_name.status.success());
     assert_eq!(by_name.stdout, by_code.stdout);
 }
+
+#[test]
+fn parquet_files_read_back_row_for_row() {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::RowAccessor;
+    let mut s = ccsds(70_000);
+    // A telecommand in the stream goes to its own table.
+    let mut b = [0u8; MAX_PACKET_LEN];
+    let tc: telemetry::Telecommand = telemetry::tc::Noop {}.into();
+    let n = telemetry::encode_tc(&tc, telemetry::DEFAULT_TC_APID, 3, &mut b).unwrap();
+    s.extend_from_slice(&b[..n]);
+    let input = tmp("pq.bin");
+    std::fs::write(&input, &s).unwrap();
+    let dir = tmp("pq");
+    let o = ground()
+        .args([
+            "decode",
+            input.to_str().unwrap(),
+            "--format",
+            "parquet",
+            "--out",
+        ])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r =
+        SerializedFileReader::new(std::fs::File::open(dir.join("NavSolution.parquet")).unwrap())
+            .unwrap();
+    let meta = r.metadata();
+    assert_eq!(meta.file_metadata().num_rows(), 70_000);
+    // More rows than one row group.
+    assert!(meta.num_row_groups() >= 2);
+    let schema = meta.file_metadata().schema_descr();
+    let names: Vec<&str> = schema.columns().iter().map(|c| c.name()).collect();
+    assert_eq!(
+        &names[..5],
+        ["offset", "seq", "time_s", "time_us", "position_m[0]"]
+    );
+    for (i, row) in r.get_row_iter(None).unwrap().enumerate().step_by(9_999) {
+        let row = row.unwrap();
+        let i = i as u64;
+        assert_eq!(
+            row.get_long(0).unwrap() as u64,
+            i * (s.len() as u64 - n as u64) / 70_000
+        );
+        assert_eq!(u64::from(row.get_ushort(1).unwrap()), i % 16384);
+        assert_eq!(row.get_ulong(3).unwrap(), i * 200_000);
+        assert!((row.get_double(2).unwrap() - i as f64 * 0.2).abs() < 1e-4);
+    }
+    let t =
+        SerializedFileReader::new(std::fs::File::open(dir.join("Telecommand.parquet")).unwrap())
+            .unwrap();
+    let row = t.get_row_iter(None).unwrap().next().unwrap().unwrap();
+    assert_eq!(row.get_ushort(1).unwrap(), 3);
+    assert_eq!(row.get_string(3).unwrap(), "Noop");
+    assert_eq!(row.get_string(4).unwrap(), "accepted");
+    // Without --out the format is refused as a usage error.
+    let o = ground()
+        .args(["decode", input.to_str().unwrap(), "--format", "parquet"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
