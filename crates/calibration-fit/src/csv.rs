@@ -12,7 +12,7 @@
 //! mixed and a long scan may be split.
 
 use std::collections::BTreeMap;
-use std::fmt::{self, Write as _};
+use std::fmt;
 use std::io::{self, Write};
 
 use nav_types::{FrequencyId, SensitivityLevel};
@@ -124,48 +124,50 @@ impl std::error::Error for CsvError {}
 /// Writes the header and rows. Numbers use Rust's shortest round-trip formatting, so a
 /// write/read round trip is exact and the output is byte-deterministic.
 pub fn write_csv<W: Write>(out: &mut W, rows: &[CtaRow]) -> io::Result<()> {
+    // The format line is a comment, outside the CSV grammar; the csv crate writes the rest.
     writeln!(out, "{FORMAT_LINE}")?;
-    writeln!(out, "{}", COLUMNS.join(","))?;
-    let mut line = String::with_capacity(160);
+    let mut w = csv::WriterBuilder::new().from_writer(out);
+    w.write_record(COLUMNS).map_err(io_error)?;
     for r in rows {
-        line.clear();
-        format_row(&mut line, r);
-        out.write_all(line.as_bytes())?;
+        w.write_record(&row_fields(r)).map_err(io_error)?;
     }
-    Ok(())
+    w.flush()
 }
 
-fn format_row(s: &mut String, r: &CtaRow) {
-    // Writing to a String cannot fail.
-    let _ = write!(
-        s,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},",
-        r.session,
-        r.level.number(),
-        r.height_in,
-        r.led_id,
-        r.led_n_in[0],
-        r.led_n_in[1],
-        r.led_n_in[2],
-        r.power.token(),
-        r.led_p0,
-        r.frequency.hz(),
-        u8::from(r.autocal),
-        r.count,
-        r.xyi_raw[0],
-        r.xyi_raw[1],
-        r.xyi_raw[2],
-    );
-    match r.std_raw {
-        Some(sd) => {
-            let _ = write!(s, "{},{},{},", sd[0], sd[1], sd[2]);
-        }
-        None => s.push_str(",,,"),
+/// A csv error as the I/O error it wraps (writing plain fields can fail no other way).
+fn io_error(e: csv::Error) -> io::Error {
+    let text = e.to_string();
+    match e.into_kind() {
+        csv::ErrorKind::Io(e) => e,
+        _ => io::Error::other(text),
     }
-    if let Some(c) = r.xy_corr {
-        let _ = write!(s, "{c}");
-    }
-    s.push('\n');
+}
+
+/// The 19 fields of a row, in [`COLUMNS`] order; absent statistics are empty fields.
+fn row_fields(r: &CtaRow) -> [String; 19] {
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
+    let sd = r.std_raw;
+    [
+        r.session.to_string(),
+        r.level.number().to_string(),
+        r.height_in.to_string(),
+        r.led_id.to_string(),
+        r.led_n_in[0].to_string(),
+        r.led_n_in[1].to_string(),
+        r.led_n_in[2].to_string(),
+        r.power.token().to_string(),
+        r.led_p0.to_string(),
+        r.frequency.hz().to_string(),
+        u8::from(r.autocal).to_string(),
+        r.count.to_string(),
+        r.xyi_raw[0].to_string(),
+        r.xyi_raw[1].to_string(),
+        r.xyi_raw[2].to_string(),
+        opt(sd.map(|s| s[0])),
+        opt(sd.map(|s| s[1])),
+        opt(sd.map(|s| s[2])),
+        opt(r.xy_corr),
+    ]
 }
 
 /// Parses a whole CTA CSV file, validating every field.
