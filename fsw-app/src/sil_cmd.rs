@@ -221,20 +221,17 @@ fn run_sil(a: &SilArgs) -> Result<(), String> {
             let seeds = shard_seeds(base_seed, runs, index, shards);
             let t0 = Instant::now();
             let total = seeds.len();
-            let progress = move |done: usize, total: usize| {
-                let width = 40;
-                let filled = done * width / total.max(1);
-                eprint!(
-                    "\r[{}{}] {done}/{total}",
-                    "#".repeat(filled),
-                    " ".repeat(width - filled)
-                );
-                if done == total {
-                    eprintln!();
-                }
-            };
+            // indicatif draws only when stderr is a terminal (no `\r` into a log file).
+            let bar = indicatif::ProgressBar::new(total as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs, {elapsed}")
+                    .map_err(|e| e.to_string())?
+                    .progress_chars("#>-"),
+            );
+            let progress = |done: usize, _total: usize| bar.set_position(done as u64);
             let report = run_campaign(&backend, &scenario, &seeds, a.framing, &progress)
                 .map_err(|e| e.to_string())?;
+            bar.finish_and_clear();
             std::fs::create_dir_all(&out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
             let path = out_dir.join("campaign.json");
             let json = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;

@@ -129,7 +129,7 @@ pub fn write_csv<W: Write>(out: &mut W, rows: &[CtaRow]) -> io::Result<()> {
     let mut w = csv::WriterBuilder::new().from_writer(out);
     w.write_record(COLUMNS).map_err(io_error)?;
     for r in rows {
-        w.write_record(&row_fields(r)).map_err(io_error)?;
+        w.write_record(row_fields(r)).map_err(io_error)?;
     }
     w.flush()
 }
