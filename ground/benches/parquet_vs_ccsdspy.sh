@@ -22,7 +22,7 @@ if ! "$PY" -c "import ccsdspy" 2>/dev/null; then
 fi
 
 echo "== building (release)"
-cargo build --quiet --release -p ground --bin ground -p fsw-app
+cargo build --quiet --release -p ground -p fsw-app --bins
 BIN=target/release
 
 if [ ! -s "$WORK/run/telemetry.bin" ]; then
