@@ -244,6 +244,12 @@ codes! {
 }
 
 impl EventCode {
+    /// The event's name qualified by its source, as the ground shows it: `Overrun` (an app
+    /// event), `health.SensorSilent`, `driver.Restarted`.
+    pub const fn qualified(self) -> QualifiedEvent {
+        QualifiedEvent(self)
+    }
+
     /// The component that raises the event: `"app"`, `"health"` or `"driver"`.
     pub const fn source(self) -> &'static str {
         match self.code() >> 8 {
@@ -251,6 +257,27 @@ impl EventCode {
             1 => "health",
             2 => "driver",
             _ => "unknown",
+        }
+    }
+}
+
+/// [`EventCode::qualified`]'s display.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct QualifiedEvent(EventCode);
+
+impl core::fmt::Display for QualifiedEvent {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let e = self.0;
+        match e.source() {
+            "app" | "unknown" => write!(f, "{e}"),
+            // The driver variants carry their source in the name (`DriverRestarted`) so the
+            // enum's names stay unique; qualified, the prefix is the source.
+            "driver" => {
+                let name = e.name();
+                let short = name.strip_prefix("Driver").unwrap_or(name);
+                write!(f, "driver.{short}")
+            }
+            source => write!(f, "{source}.{}", e.name()),
         }
     }
 }
@@ -288,5 +315,18 @@ mod tests {
         assert_eq!(EventCode::Saturated.source(), "health");
         assert_eq!(EventCode::DriverSilent.source(), "driver");
         assert_eq!(EventCode::Overrun.source(), "app");
+    }
+
+    #[test]
+    fn qualified_names_say_the_source() {
+        extern crate std;
+        use std::string::ToString;
+        let q = |c: u16| EventCode::decode(c).qualified().to_string();
+        assert_eq!(q(0x0008), "Overrun");
+        assert_eq!(q(0x0105), "health.SensorSilent");
+        assert_eq!(q(0x010B), "health.BeaconPowerRequested");
+        assert_eq!(q(0x0201), "driver.Configured");
+        assert_eq!(q(0x0203), "driver.Restarted");
+        assert_eq!(q(0x0999), "unknown EventCode code 2457");
     }
 }
