@@ -1,6 +1,6 @@
 //! Telemetry bytes (seeded with real SIL streams) through the flight-side scanner and the
 //! ground `Decoder`, in both framings. Every packet the scanner accepts parses and
-//! re-encodes byte for byte with finite fields (a TM) or decodes as a telecommand; the
+//! re-encodes byte for byte (a TM) or passes the telecommand length and CRC checks; the
 //! bytes add up (skipped + packets = input); and the ground decoder fed in fuzzer-chosen
 //! chunks (`push`, then `finish`) finds exactly the packets, at the same offsets, as one
 //! pass over the whole input, with its summary agreeing.
@@ -32,8 +32,9 @@ fn whole(framing: Framing, data: &[u8]) -> Vec<(usize, usize)> {
                 "{r:?}"
             );
         } else {
-            let m = relnav_fuzz::tm::check(framing, p);
-            relnav_fuzz::tm::assert_finite(&m, "scanned telemetry");
+            // Fields may be anything here (a forged packet with a NaN is valid on the
+            // wire); finiteness is checked on what the app emits (the `app` target).
+            relnav_fuzz::tm::check(framing, p);
             relnav_fuzz::milestone("telemetry packet", &TM);
         }
         out.push((i, len));

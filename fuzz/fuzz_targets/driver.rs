@@ -9,9 +9,9 @@ use arbitrary::Arbitrary;
 use embedded_io::{Read, ReadReady, Write};
 use libfuzzer_sys::fuzz_target;
 use nav_types::{FrequencyId, SensorId};
-use northstar_driver::{Driver, DriverCounters, DriverOutput, DriverState, SensorConfig};
+use northstar_driver::{Driver, DriverOutput, DriverState, SensorConfig};
 use northstar_emulator::{Emulator, EmulatorConfig};
-use relnav_fuzz::port::MemPort;
+use relnav_fuzz::port::{assert_grew, driver_counters, MemPort};
 use std::sync::atomic::AtomicBool;
 
 static STREAMING: AtomicBool = AtomicBool::new(false);
@@ -35,33 +35,6 @@ struct Input {
     steps: Vec<Step>,
 }
 
-/// Every counter, for the "only grows" check.
-fn all(c: &DriverCounters) -> [u32; 21] {
-    [
-        c.frames_ok,
-        c.bytes_skipped,
-        c.bad_crc,
-        c.oversize,
-        c.unknown_type,
-        c.bad_length,
-        c.bad_payload,
-        c.reports,
-        c.reports_lost,
-        c.duplicate_reports,
-        c.identical_reports,
-        c.sequence_errors,
-        c.retries,
-        c.timeouts,
-        c.nacks,
-        c.unexpected_frames,
-        c.restarts,
-        c.silences,
-        c.config_failures,
-        c.port_errors,
-        c.tx_overflows,
-    ]
-}
-
 const POLL_US: u64 = 20_000;
 const CLEAN_TAIL: usize = 200;
 
@@ -77,7 +50,7 @@ fuzz_target!(|input: Input| {
     let mut h = emu.host_port();
     let view = &relnav_fuzz::harness::case_study_views()[0];
     let mut port = MemPort::new(usize::from(input.read_chunk).max(1));
-    let mut before = all(&d.counters());
+    let mut before = driver_counters(&d.counters());
     let mut now = 0u64;
     let steps = input
         .steps
@@ -129,10 +102,8 @@ fuzz_target!(|input: Input| {
             _ => {}
         }
         port.rx.extend(from_sensor);
-        let after = all(&d.counters());
-        for (k, (a, b)) in after.iter().zip(&before).enumerate() {
-            assert!(a >= b, "counter {k} went down: {b} -> {a}");
-        }
+        let after = driver_counters(&d.counters());
+        assert_grew(&before, &after, "driver");
         before = after;
         if matches!(d.state(), DriverState::Configuring(_)) {
             relnav_fuzz::milestone("driver configuring", &CONFIGURING);

@@ -6,6 +6,7 @@
 //! came out, telecommands are answered at most `MAX_TC_PER_TICK` a tick, mode changes
 //! name valid modes, and a tick's output is bounded.
 
+use crate::port::{assert_grew, driver_counters};
 use crate::tm;
 use arbitrary::Arbitrary;
 use fsw_core::app::{mode_from_code, LinkCounters, MAX_TC_PER_TICK};
@@ -164,6 +165,8 @@ struct Run {
     buf: Vec<u8>,
     out: Outcome,
     last: LinkCounters,
+    last_sensors: Vec<[u32; 21]>,
+    last_cycles: u64,
     tcs_due: usize,
     framing: telemetry::Framing,
 }
@@ -229,6 +232,8 @@ pub fn run(script: &Script, keep_streams: bool) -> Outcome {
             ..Outcome::default()
         },
         last: LinkCounters::default(),
+        last_sensors: vec![[0; 21]; n],
+        last_cycles: 0,
         tcs_due: 0,
         framing: if script.mavlink {
             telemetry::Framing::Mavlink
@@ -337,6 +342,17 @@ impl Run {
             packets <= MAX_PACKETS_PER_TICK,
             "{packets} packets in one tick"
         );
+        for (i, before) in self.last_sensors.iter_mut().enumerate() {
+            let now = app
+                .sensor_counters(i)
+                .map(|c| driver_counters(&c))
+                .expect("a sensor");
+            assert_grew(before, &now, "sensor driver");
+            *before = now;
+        }
+        let cycles = app.cycle_stats().cycles;
+        assert!(cycles >= self.last_cycles, "cycle count went down");
+        self.last_cycles = cycles;
         self.out.tc_accepted = c.tc_accepted;
         self.out.tables_applied = c.tables_applied;
         self.out.tracked |= app.mode() == health::Mode::Track;

@@ -64,3 +64,37 @@ impl fsw_core::SensorPort for MemPort {
         self.baud = baud;
     }
 }
+
+/// Every driver counter, for the "counters only grow" checks.
+pub fn driver_counters(c: &northstar_driver::DriverCounters) -> [u32; 21] {
+    [
+        c.frames_ok,
+        c.bytes_skipped,
+        c.bad_crc,
+        c.oversize,
+        c.unknown_type,
+        c.bad_length,
+        c.bad_payload,
+        c.reports,
+        c.reports_lost,
+        c.duplicate_reports,
+        c.identical_reports,
+        c.sequence_errors,
+        c.retries,
+        c.timeouts,
+        c.nacks,
+        c.unexpected_frames,
+        c.restarts,
+        c.silences,
+        c.config_failures,
+        c.port_errors,
+        c.tx_overflows,
+    ]
+}
+
+/// Panics unless every counter of `after` is at least the one of `before`.
+pub fn assert_grew(before: &[u32], after: &[u32], what: &str) {
+    for (k, (b, a)) in before.iter().zip(after).enumerate() {
+        assert!(a >= b, "{what}: counter {k} went down: {b} -> {a}");
+    }
+}
