@@ -21,11 +21,11 @@ declare -A RUNS=(
     [telecommand]=30000
     [upload]=60000
     [emulator]=40000
-    [driver]=6000
+    [driver]=15000
     [scenario]=8000
     [cta_csv]=60000
     [campaign_json]=40000
-    [app]=500
+    [app]=2000
 )
 ORDER=(parser decode_stream table_file telecommand upload emulator driver scenario cta_csv campaign_json app)
 targets=("$@")

@@ -56,7 +56,7 @@ fuzz_target!(|input: Input| {
         .steps
         .iter()
         .take(400)
-        .chain(std::iter::repeat(&Step::Clean).take(CLEAN_TAIL));
+        .chain(std::iter::repeat_n(&Step::Clean, CLEAN_TAIL));
     let mut buf = [0u8; 4096];
     for s in steps {
         now += match s {

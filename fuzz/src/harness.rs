@@ -53,7 +53,7 @@ pub enum Action {
     /// App-to-sensor bytes of this tick lost.
     DropCommands(u8),
     /// A telecommand arrives.
-    Telecommand(crate::tc::TcSpec),
+    Telecommand(Box<crate::tc::TcSpec>),
     /// A whole calibration upload arrives (begin, chunks, commit): the Appendix B table
     /// for the sensor with this unit id (modulo 2).
     Upload(u8),
