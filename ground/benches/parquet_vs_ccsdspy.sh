@@ -39,25 +39,29 @@ fi
 BYTES=$(stat -c %s "$BIG")
 "$BIN/ground" export --format ccsdspy --out "$WORK/relnav_ccsdspy.py"
 
-# Wall seconds and peak resident MB of a command, from GNU time.
+# Wall seconds, CPU seconds (user + system) and peak resident MB of a command, from GNU
+# time. On a loaded machine the CPU seconds are the steadier figure.
 measure() {
-    /usr/bin/time -f "%e %M" -o "$WORK/time.txt" "$@" > /dev/null 2> "$WORK/stderr.txt"
-    read -r secs kb < "$WORK/time.txt"
-    echo "$secs $(( kb / 1024 ))"
+    /usr/bin/time -f "%e %U %S %M" -o "$WORK/time.txt" "$@" > /dev/null 2> "$WORK/stderr.txt"
+    read -r secs user sys kb < "$WORK/time.txt"
+    echo "$secs $(awk -v u="$user" -v s="$sys" 'BEGIN { printf "%.2f", u + s }') $(( kb / 1024 ))"
 }
 
 rate() { awk -v b="$BYTES" -v s="$1" 'BEGIN { printf "%.0f", b / 1e6 / s }'; }
 
 echo "== decoding $(( BYTES / 1000000 )) MB"
 rm -rf "$WORK/pq"
-read -r pq_s pq_mb < <(measure "$BIN/ground" decode "$BIG" --framing ccsds --format parquet --out "$WORK/pq")
-read -r wc_s wc_mb < <(measure "$BIN/ground" decode "$BIG" --framing ccsds --format wide-csv --out "$WORK/csv")
-read -r js_s js_mb < <(measure "$BIN/ground" decode "$BIG" --framing ccsds --format jsonl --out /dev/null)
-read -r cp_s cp_mb < <(measure "$PY" ground/benches/ccsdspy_decode.py "$WORK/relnav_ccsdspy.py" "$BIG")
+read -r pq_s pq_c pq_mb < <(measure "$BIN/ground" decode "$BIG" --framing ccsds --format parquet --out "$WORK/pq")
+read -r wc_s wc_c wc_mb < <(measure "$BIN/ground" decode "$BIG" --framing ccsds --format wide-csv --out "$WORK/csv")
+read -r js_s js_c js_mb < <(measure "$BIN/ground" decode "$BIG" --framing ccsds --format jsonl --out /dev/null)
+read -r cp_s cp_c cp_mb < <(measure "$PY" ground/benches/ccsdspy_decode.py "$WORK/relnav_ccsdspy.py" "$BIG")
 
-printf "%-28s %8s %8s %10s\n" "decoder" "s" "MB/s" "peak MB"
-printf "%-28s %8s %8s %10s\n" "ground --format parquet" "$pq_s" "$(rate "$pq_s")" "$pq_mb"
-printf "%-28s %8s %8s %10s\n" "ground --format wide-csv" "$wc_s" "$(rate "$wc_s")" "$wc_mb"
-printf "%-28s %8s %8s %10s\n" "ground --format jsonl" "$js_s" "$(rate "$js_s")" "$js_mb"
-printf "%-28s %8s %8s %10s\n" "ccsdspy 2.0.1 (all APIDs)" "$cp_s" "$(rate "$cp_s")" "$cp_mb"
-awk -v a="$cp_s" -v b="$pq_s" 'BEGIN { printf "parquet is %.1fx ccsdspy\n", a / b }'
+printf "%-28s %8s %8s %8s %9s %8s\n" "decoder" "wall s" "MB/s" "cpu s" "MB/cpu-s" "peak MB"
+row() { printf "%-28s %8s %8s %8s %9s %8s\n" "$1" "$2" "$(rate "$2")" "$3" "$(rate "$3")" "$4"; }
+row "ground --format parquet" "$pq_s" "$pq_c" "$pq_mb"
+row "ground --format wide-csv" "$wc_s" "$wc_c" "$wc_mb"
+row "ground --format jsonl" "$js_s" "$js_c" "$js_mb"
+row "ccsdspy 2.0.1 (all APIDs)" "$cp_s" "$cp_c" "$cp_mb"
+awk -v a="$cp_s" -v b="$pq_s" -v c="$cp_c" -v d="$pq_c" \
+    'BEGIN { printf "parquet vs ccsdspy: %.1fx wall, %.1fx cpu\n", a / b, c / d }'
+uptime

@@ -20,14 +20,14 @@ use std::sync::Arc;
 
 use parquet::basic::{LogicalType, Repetition, Type as Physical};
 use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, FloatType, Int32Type, Int64Type};
-use parquet::file::properties::{WriterProperties, WriterVersion};
+use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterVersion};
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::Type;
 use telemetry::wire::{Value, WireType};
 use telemetry::MessageDef;
 
 use crate::decode::{Decoded, Item};
-use crate::format::{elements, value, Element, OutFormat, PacketWriter};
+use crate::format::{elements, Element, OutFormat, PacketWriter};
 
 /// Rows per Parquet row group.
 pub const ROW_GROUP: usize = 64 * 1024;
@@ -64,6 +64,26 @@ impl Column {
             (Column::F32(c), Value::F32(x)) => c.push(x),
             (Column::F64(c), Value::F64(x)) => c.push(x),
             (c, other) => c.push_lossy(other.as_f64()),
+        }
+    }
+
+    /// Appends an element straight from its little-endian bytes (the hot path: no
+    /// intermediate `Value`). Bytes missing from a short payload count as zero.
+    fn push_le(&mut self, ty: WireType, b: &[u8]) {
+        let mut a = [0u8; 8];
+        let n = b.len().min(8);
+        a[..n].copy_from_slice(&b[..n]);
+        let u = u64::from_le_bytes(a);
+        match (self, ty) {
+            (Column::F32(c), WireType::F32) => c.push(f32::from_bits(u as u32)),
+            (Column::F64(c), WireType::F64) => c.push(f64::from_bits(u)),
+            (Column::I32(c), WireType::U8 | WireType::U16) => c.push(u as i32),
+            (Column::I32(c), WireType::I8) => c.push(i32::from(u as u8 as i8)),
+            (Column::I32(c), WireType::I16) => c.push(i32::from(u as u16 as i16)),
+            (Column::I32(c), WireType::I32) => c.push(u as u32 as i32),
+            (Column::I64(c), WireType::U32) => c.push(u as u32 as i64),
+            (Column::I64(c), _) => c.push(u as i64),
+            (c, ty) => c.push(Some(Value::from_le(ty, b))),
         }
     }
 
@@ -161,6 +181,9 @@ impl Table {
         let props = WriterProperties::builder()
             .set_writer_version(WriterVersion::PARQUET_1_0)
             .set_dictionary_enabled(false)
+            // Page and chunk min/max cost more than the encoding itself here (measured:
+            // docs/telemetry.md); readers do not need them to load the columns.
+            .set_statistics_enabled(EnabledStatistics::None)
             .build();
         let file = BufWriter::with_capacity(1 << 20, File::create(path)?);
         let writer = SerializedFileWriter::new(file, Arc::new(schema), Arc::new(props))
@@ -212,7 +235,8 @@ impl Table {
         head[1].push(Some(Value::U(u64::from(seq))));
         head[2].push(Some(Value::F64(time_s)));
         for (col, e) in rest.iter_mut().zip(&self.elements) {
-            col.push(value(e, payload));
+            let end = (e.offset + e.ty.size()).min(payload.len());
+            col.push_le(e.ty, payload.get(e.offset..end).unwrap_or(&[]));
         }
         self.maybe_flush()
     }
