@@ -340,8 +340,7 @@ impl SplitWriter {
                 seq, code, result, ..
             } => {
                 let command = telemetry::tc::command_def(code).map_or("?", |c| c.name);
-                // TcError has no data: its Debug text is the variant name.
-                let verdict = result.map_or_else(|e| format!("{e:?}"), |_| "accepted".into());
+                let verdict = crate::format::verdict(result);
                 match self.output("Telecommand", None)? {
                     Output::Parquet(t) => t.push_tc(d.offset, seq, code, command, &verdict),
                     // Each command has its own columns: the wide CSV keeps telemetry only.

@@ -287,62 +287,71 @@ impl<W: Write> PacketWriter<W> {
                 code,
                 result,
                 args,
-            } => {
-                let def = command_def(code);
-                let els: Rc<[Element]> =
-                    def.map_or_else(|| Rc::from(Vec::new()), |c| self.layout(c.fields));
-                let cname = def.map_or("?", |c| c.name);
-                let names = def.map_or(Vec::new(), |c| code_names(c.name, c.fields, &els, args));
-                if let Some(out) = &mut self.json {
-                    let line = TcLine {
-                        offset: d.offset,
-                        apid,
-                        name: "Telecommand",
-                        seq,
-                        code,
-                        command: cname,
-                        // TcError has no data: its Debug text is the variant name.
-                        verdict: result.map_or_else(|e| format!("{e:?}"), |_| "accepted".into()),
-                        args: def.map(|c| JsonFields {
-                            fields: c.fields,
-                            elements: &els,
-                            payload: args,
-                        }),
-                        names: JsonNames(&names),
-                    };
-                    serde_json::to_writer(&mut *out, &line)?;
-                    return out.write_all(b"\n");
-                }
-                let Some(c) = def else { return Ok(()) };
-                let row = CsvPacket {
-                    offset: d.offset,
-                    apid,
-                    name: c.name,
-                    seq,
-                    time_s: None,
+            } => self.write_tc(d.offset, apid, seq, code, result, args),
+        }
+    }
+
+    fn write_tc(
+        &mut self,
+        offset: u64,
+        apid: u16,
+        seq: u16,
+        code: u8,
+        result: Result<telemetry::Telecommand, telemetry::TcError>,
+        args: &[u8],
+    ) -> io::Result<()> {
+        let def = command_def(code);
+        let els: Rc<[Element]> =
+            def.map_or_else(|| Rc::from(Vec::new()), |c| self.layout(c.fields));
+        let cname = def.map_or("?", |c| c.name);
+        let names = def.map_or(Vec::new(), |c| code_names(c.name, c.fields, &els, args));
+        if let Some(out) = &mut self.json {
+            let line = TcLine {
+                offset,
+                apid,
+                name: "Telecommand",
+                seq,
+                code,
+                command: cname,
+                verdict: verdict(result),
+                args: def.map(|c| JsonFields {
                     fields: c.fields,
                     elements: &els,
                     payload: args,
-                    names: &names,
-                };
-                if !self.wide {
-                    self.long_header()?;
-                    let w = self
-                        .csv
-                        .as_mut()
-                        .ok_or_else(|| io::Error::other("no CSV writer"))?;
-                    let (o, a, s, k) = (
-                        d.offset.to_string(),
-                        apid.to_string(),
-                        seq.to_string(),
-                        code.to_string(),
-                    );
-                    w.write_record([&o, &a, c.name, &s, "", "command", &k, c.name])
-                        .map_err(io_error)?;
-                }
-                self.csv_row(&row)
-            }
+                }),
+                names: JsonNames(&names),
+            };
+            serde_json::to_writer(&mut *out, &line)?;
+            return out.write_all(b"\n");
         }
+        let Some(c) = def else { return Ok(()) };
+        let row = CsvPacket {
+            offset,
+            apid,
+            name: c.name,
+            seq,
+            time_s: None,
+            fields: c.fields,
+            elements: &els,
+            payload: args,
+            names: &names,
+        };
+        if !self.wide {
+            self.long_header()?;
+            let w = self
+                .csv
+                .as_mut()
+                .ok_or_else(|| io::Error::other("no CSV writer"))?;
+            let (o, a, s, k) = (
+                offset.to_string(),
+                apid.to_string(),
+                seq.to_string(),
+                code.to_string(),
+            );
+            w.write_record([&o, &a, c.name, &s, "", "command", &k, c.name])
+                .map_err(io_error)?;
+        }
+        self.csv_row(&row)
     }
 
     fn long_header(&mut self) -> io::Result<()> {
@@ -418,6 +427,12 @@ fn io_error(e: csv::Error) -> io::Error {
         csv::ErrorKind::Io(e) => e,
         _ => io::Error::other(text),
     }
+}
+
+/// What the flight side makes of a telecommand: `accepted` or the rejection's name
+/// (`TcError` has no data, so its Debug text is the variant name).
+pub fn verdict(result: Result<telemetry::Telecommand, telemetry::TcError>) -> String {
+    result.map_or_else(|e| format!("{e:?}"), |_| "accepted".into())
 }
 
 /// One packet as the CSV writer sees it.
