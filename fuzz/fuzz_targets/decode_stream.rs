@@ -28,7 +28,7 @@ fn whole(framing: Framing, data: &[u8]) -> Vec<(usize, usize)> {
             // The scanner checked the length and the CRC; the rest is the decoder's call.
             let r = decode_tc(p, DEFAULT_TC_APID);
             assert!(
-                !matches!(r, Err(TcError::BadCrc | TcError::BadLength)),
+                !matches!(r, Err(TcError::BadCrc { .. } | TcError::BadLength { .. })),
                 "{r:?}"
             );
         } else {

@@ -11,7 +11,8 @@ use libfuzzer_sys::fuzz_target;
 use northstar_model::table_file::{self, LevelFitRecord, UnitTableFile, MAX_FILE_LEN};
 use northstar_model::UnitCalibration;
 use std::sync::atomic::AtomicBool;
-use telemetry::calibration::{upload_chunks, CalError, TABLE_CRC32};
+use telemetry::calibration::{table_identifier, upload_chunks};
+use telemetry::NackReason;
 use telemetry::catalog::CAL_CHUNK_LEN;
 use telemetry::tc::{CalUploadBegin, CalUploadChunk, CalUploadCommit};
 use telemetry::{decode_tc, encode_tc, CalibrationUpload, Telecommand, DEFAULT_TC_APID};
@@ -135,12 +136,17 @@ fn step<const N: usize>(
 ) {
     match cmd {
         Telecommand::CalUploadBegin(b) => {
+            let chunks = u64::from(b.table_len).div_ceil(CAL_CHUNK_LEN as u64);
             let expected = match model {
-                Model::Receiving { .. } => Err(CalError::BadState),
-                Model::Idle if b.table_len as usize > N => Err(CalError::TooLarge),
+                Model::Receiving { .. } => Err(NackReason::BadState),
+                Model::Idle if b.table_len as usize > N => Err(NackReason::TooLarge),
+                Model::Idle if b.table_len == 0 || u64::from(b.chunk_count) != chunks => {
+                    Err(NackReason::BadChunk)
+                }
                 Model::Idle => Ok(()),
             };
-            assert_eq!(up.begin(b), expected, "begin {b:?}");
+            // The model judges by the ack the ground would see (the error's nack reason).
+            assert_eq!(up.begin(b).map_err(NackReason::from), expected, "begin {b:?}");
             if expected.is_ok() {
                 *model = Model::Receiving {
                     begin: *b,
@@ -150,7 +156,8 @@ fn step<const N: usize>(
         }
         Telecommand::CalUploadChunk(c) => {
             let expected = model_chunk(model, c);
-            assert_eq!(up.chunk(c), expected, "chunk {}", c.chunk_index);
+            let got = up.chunk(c).map_err(NackReason::from);
+            assert_eq!(got, expected, "chunk {}", c.chunk_index);
         }
         Telecommand::CalUploadCommit(_) => commit(up, model, file),
         Telecommand::CalUploadAbort(_) => {
@@ -161,9 +168,9 @@ fn step<const N: usize>(
     }
 }
 
-fn model_chunk(model: &mut Model, c: &CalUploadChunk) -> Result<(), CalError> {
+fn model_chunk(model: &mut Model, c: &CalUploadChunk) -> Result<(), NackReason> {
     let Model::Receiving { begin, have } = model else {
-        return Err(CalError::BadState);
+        return Err(NackReason::BadState);
     };
     let i = usize::from(c.chunk_index);
     let start = i * CAL_CHUNK_LEN;
@@ -172,14 +179,14 @@ fn model_chunk(model: &mut Model, c: &CalUploadChunk) -> Result<(), CalError> {
         .min(CAL_CHUNK_LEN);
     let data = &c.data[..usize::from(c.chunk_len)];
     let Some(slot) = have.get_mut(i) else {
-        return Err(CalError::BadChunk);
+        return Err(NackReason::BadChunk);
     };
     if data.len() != expected_len {
-        return Err(CalError::BadChunk);
+        return Err(NackReason::BadChunk);
     }
     match slot {
         Some(old) if old.as_slice() == data => Ok(()),
-        Some(_) => Err(CalError::BadChunk),
+        Some(_) => Err(NackReason::BadChunk),
         None => {
             *slot = Some(data.to_vec());
             Ok(())
@@ -188,20 +195,20 @@ fn model_chunk(model: &mut Model, c: &CalUploadChunk) -> Result<(), CalError> {
 }
 
 fn commit<const N: usize>(up: &mut CalibrationUpload<N>, model: &mut Model, file: &[u8]) {
-    let r = up.commit().map(|t| t.to_vec());
+    let r = up.commit().map(|t| t.to_vec()).map_err(NackReason::from);
     let Model::Receiving { begin, have } = model else {
-        assert_eq!(r, Err(CalError::BadState));
+        assert_eq!(r, Err(NackReason::BadState));
         return;
     };
     if have.iter().any(Option::is_none) {
-        assert_eq!(r, Err(CalError::Incomplete));
+        assert_eq!(r, Err(NackReason::Incomplete));
         return;
     }
     let bytes: Vec<u8> = have.iter().flatten().flatten().copied().collect();
-    let crc_ok = TABLE_CRC32.checksum(&bytes) == begin.table_crc32;
+    let crc_ok = table_identifier(&bytes) == begin.table_crc32;
     *model = Model::Idle;
     if !crc_ok {
-        assert_eq!(r, Err(CalError::TableCrc));
+        assert_eq!(r, Err(NackReason::TableCrc));
         return;
     }
     assert_eq!(

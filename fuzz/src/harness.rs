@@ -9,7 +9,7 @@
 use crate::port::{assert_grew, driver_counters};
 use crate::tm;
 use arbitrary::Arbitrary;
-use fsw_core::app::{mode_from_code, LinkCounters, MAX_TC_PER_TICK};
+use fsw_core::app::{LinkCounters, MAX_TC_PER_TICK};
 use fsw_core::events::HEALTH_BASE;
 use sil::backend::{EmuSensor, FswBackend, FswFlight};
 use sil::run::{EmulatedSensor, FlightSetup, FlightUnderTest, Framing, SilBackend, SimSerialPort};
@@ -375,7 +375,7 @@ impl Run {
             if let TmMessage::Event(e) = &m {
                 if e.code == HEALTH_BASE | 1 {
                     let to = (e.arg[1] & 0xFF) as u8;
-                    assert!(mode_from_code(to).is_some(), "mode change to code {to}");
+                    assert!(health::Mode::from_code(to).is_some(), "mode change to code {to}");
                 }
             }
             i += len;
