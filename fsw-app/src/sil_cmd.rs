@@ -101,6 +101,51 @@ fn load(path: Option<&Path>) -> Result<Scenario, String> {
     }
 }
 
+/// The per-band table of the summary, with a header that says what each column is.
+fn print_band_table(r: &sil::report::RunReport) {
+    println!("Per range band, after settling; filter figures unless marked glsdc:");
+    println!("  pos/vel/att rms: RMS of the error norm (m, m/s, deg);");
+    println!("  rng bias mm: mean of |r_est| - |r_true| (negative = short, toward the chaser);");
+    println!("  bias/sig: that mean over the standard deviation of the range error;");
+    println!("  in 3sig: share of samples with every position component within its own 3 sigma;");
+    println!("  NEES pos: mean position NEES (3 dof; about 3 when the covariance is honest).");
+    println!(
+        "{:>9} {:>9} | {:>10} {:>10} {:>10} | {:>10} {:>10} | {:>8} | {:>11} {:>8} {:>8} | {:>11} {:>8}",
+        "range m", "to m", "pos rms m", "vel rms", "att rms d", "glsdc pos", "glsdc att",
+        "in 3sig", "rng bias mm", "bias/sig", "NEES pos", "glsdc bias", "bias/sig"
+    );
+    let rms = |e: &sil::stats::ErrorStats| {
+        if e.count > 0 {
+            (e.sum_sq / e.count as f64).sqrt()
+        } else {
+            f64::NAN
+        }
+    };
+    for b in r.bands.iter().chain(std::iter::once(&r.overall)) {
+        let cont = if b.position_m.with_sigma > 0 {
+            format!("{:.1}%", 100.0 * b.position_m.containment_3sigma())
+        } else {
+            "-".into()
+        };
+        println!(
+            "{:>9.3} {:>9.3} | {:>10.4} {:>10.4} {:>10.3} | {:>10.4} {:>10.3} | {:>8} | {:>11.2} {:>8.2} {:>8.2} | {:>11.2} {:>8.2}",
+            b.range_min_m,
+            b.range_max_m,
+            rms(&b.position_m),
+            rms(&b.velocity_m_s),
+            rms(&b.attitude_deg),
+            rms(&b.glsdc_position_m),
+            rms(&b.glsdc_attitude_deg),
+            cont,
+            1e3 * b.range_bias_m,
+            b.range_bias_sigma,
+            b.nees_position.mean(),
+            1e3 * b.glsdc_range_bias_m,
+            b.glsdc_range_bias_sigma,
+        );
+    }
+}
+
 fn print_summary(out: &sil::RunOutput, wall_s: f64, dir: &Path) {
     let r = &out.report;
     println!(
@@ -116,38 +161,7 @@ fn print_summary(out: &sil::RunOutput, wall_s: f64, dir: &Path) {
         r.glsdc_fixes.0, r.glsdc_fixes.1, r.nav_samples
     );
     println!();
-    println!(
-        "{:>9} {:>9} | {:>10} {:>10} {:>10} | {:>10} {:>10} | {:>8}",
-        "range m", "to m", "pos rms m", "vel rms", "att rms d", "glsdc pos", "glsdc att", "in 3sig"
-    );
-    for b in r.bands.iter().chain(std::iter::once(&r.overall)) {
-        let rms = |e: &sil::stats::ErrorStats| {
-            if e.count > 0 {
-                (e.sum_sq / e.count as f64).sqrt()
-            } else {
-                f64::NAN
-            }
-        };
-        let cont = if b.position_m.with_sigma > 0 {
-            format!(
-                "{:.1}%",
-                100.0 * b.position_m.within_3sigma as f64 / b.position_m.with_sigma as f64
-            )
-        } else {
-            "-".into()
-        };
-        println!(
-            "{:>9.3} {:>9.3} | {:>10.4} {:>10.4} {:>10.3} | {:>10.4} {:>10.3} | {:>8}",
-            b.range_min_m,
-            b.range_max_m,
-            rms(&b.position_m),
-            rms(&b.velocity_m_s),
-            rms(&b.attitude_deg),
-            rms(&b.glsdc_position_m),
-            rms(&b.glsdc_attitude_deg),
-            cont
-        );
-    }
+    print_band_table(r);
     println!();
     if let Some(f) = &r.glsdc_first_failure {
         println!(

@@ -10,7 +10,7 @@ use crate::observe::{
     Cov3, EventKind, EventSample, NavSample, Observation, PoseSample, PoseStatus,
 };
 use crate::scenario::{FaultConfig, Scenario};
-use crate::stats::{chi2_quantile, mean_chi2_bounds, Chi2Stats, ErrorStats};
+use crate::stats::{chi2_quantile, mean_chi2_bounds, Chi2Stats, ErrorStats, SignedStats};
 use crate::truth::{attitude_error_vector_rad, Truth, TruthState};
 use nalgebra::{Matrix3, Vector3};
 use nav_types::Mrp;
@@ -41,6 +41,38 @@ pub struct BandStats {
     pub glsdc_position_m: ErrorStats,
     /// GLSDC attitude error, deg.
     pub glsdc_attitude_deg: ErrorStats,
+    /// Filter range error `|r̂| − |r|`, m (signed: negative is short, toward the chaser).
+    #[serde(default)]
+    pub range_error_m: SignedStats,
+    /// Filter range bias: the mean of `range_error_m`, m.
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub range_bias_m: f64,
+    /// Filter range bias in standard deviations of the range error about its mean (issue
+    /// 17's target is |bias| <= 0.3 sigma).
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub range_bias_sigma: f64,
+    /// GLSDC range error `|X̂_r| − |X_r|`, m.
+    #[serde(default)]
+    pub glsdc_range_error_m: SignedStats,
+    /// GLSDC range bias, m.
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub glsdc_range_bias_m: f64,
+    /// GLSDC range bias in standard deviations of its range error.
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub glsdc_range_bias_sigma: f64,
+    /// Filter position NEES (3 dof) in this band.
+    #[serde(default)]
+    pub nees_position: Chi2Stats,
+}
+
+impl BandStats {
+    /// Fills the derived bias figures from the running sums.
+    fn finish_bias(&mut self) {
+        self.range_bias_m = self.range_error_m.mean();
+        self.range_bias_sigma = self.range_error_m.mean_in_sigmas();
+        self.glsdc_range_bias_m = self.glsdc_range_error_m.mean();
+        self.glsdc_range_bias_sigma = self.glsdc_range_error_m.mean_in_sigmas();
+    }
 }
 
 /// A chi-square statistic with its verdict.
@@ -282,6 +314,26 @@ fn add_nav(b: &mut BandStats, n: &NavSample, e: &[Vector3<f64>; 4]) {
         .add(e[3].norm().to_degrees(), w(&n.rate_cov_rad2_s2, &e[3]));
 }
 
+/// Range error `|estimate| − |truth|` of a position estimate, m.
+fn range_error_m(estimate_m: [f64; 3], truth: &TruthState) -> f64 {
+    v3(estimate_m).norm() - truth.range_m()
+}
+
+/// The bias and per-band NEES figures of one filter sample (kept apart from `add_nav`,
+/// whose statistics the campaign merges).
+fn add_nav_bias(
+    b: &mut BandStats,
+    n: &NavSample,
+    t: &TruthState,
+    nees_pos: Option<f64>,
+    bounds_95: (f64, f64),
+) {
+    b.range_error_m.add(range_error_m(n.position_m, t));
+    if let Some(v) = nees_pos {
+        b.nees_position.add(v, bounds_95);
+    }
+}
+
 fn pose_errors(p: &PoseSample, t: &TruthState) -> (Vector3<f64>, Vector3<f64>) {
     (
         v3(p.position_m) - t.position_m,
@@ -299,12 +351,14 @@ pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation])
         .map(|w| BandStats {
             range_min_m: w[0],
             range_max_m: w[1],
+            nees_position: Chi2Stats::new(3.0),
             ..BandStats::default()
         })
         .collect();
     let mut overall = BandStats {
         range_min_m: 0.0,
         range_max_m: f64::INFINITY,
+        nees_position: Chi2Stats::new(3.0),
         ..BandStats::default()
     };
     let per_sample_95 = (
@@ -360,10 +414,13 @@ pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation])
                     continue;
                 }
                 nav_n += 1;
+                let nees_pos = n.position_cov_m2.as_ref().map(|p| nees3(&e[0], p));
                 if let Some(k) = band_index(edges, r) {
                     add_nav(&mut bands[k], n, &e);
+                    add_nav_bias(&mut bands[k], n, &t, nees_pos, per_sample_95);
                 }
                 add_nav(&mut overall, n, &e);
+                add_nav_bias(&mut overall, n, &t, nees_pos, per_sample_95);
                 for (k, c) in [
                     &n.position_cov_m2,
                     &n.velocity_cov_m2_s2,
@@ -407,10 +464,13 @@ pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation])
                 let r = t.range_m();
                 let wp = p.position_cov_m2.as_ref().map(|c| within_3sigma(&ep, c));
                 let wa = p.attitude_cov_rad2.as_ref().map(|c| within_3sigma(&ea, c));
+                let er = range_error_m(p.position_m, &t);
                 if let Some(k) = band_index(edges, r) {
                     bands[k].glsdc_position_m.add(ep.norm(), wp);
                     bands[k].glsdc_attitude_deg.add(ea.norm().to_degrees(), wa);
+                    bands[k].glsdc_range_error_m.add(er);
                 }
+                overall.glsdc_range_error_m.add(er);
                 overall.glsdc_position_m.add(ep.norm(), wp);
                 overall.glsdc_attitude_deg.add(ea.norm().to_degrees(), wa);
                 if glsdc_exceed.is_none() && !meets_1deg_1pct(&ep, &ea, r) {
@@ -474,6 +534,10 @@ pub fn build_report(s: &Scenario, seed: u64, truth: &Truth, obs: &[Observation])
         && req.max_position_error_m <= thresholds[0]
         && req.max_velocity_error_m_s <= thresholds[1]
         && req.max_attitude_error_deg <= thresholds[2];
+
+    for b in bands.iter_mut().chain(core::iter::once(&mut overall)) {
+        b.finish_bias();
+    }
 
     let faults = s
         .faults

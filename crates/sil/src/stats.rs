@@ -85,6 +85,59 @@ impl ErrorStats {
     }
 }
 
+/// Running statistics of a signed error (mean and spread), e.g. the range error whose mean
+/// is the range bias.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SignedStats {
+    /// Samples.
+    pub count: u64,
+    /// Sum.
+    pub sum: f64,
+    /// Sum of squares.
+    pub sum_sq: f64,
+}
+
+impl SignedStats {
+    /// Adds one signed error (non-finite ones are skipped).
+    pub fn add(&mut self, value: f64) {
+        if value.is_finite() {
+            self.count += 1;
+            self.sum += value;
+            self.sum_sq += value * value;
+        }
+    }
+
+    /// Mean (NaN for no samples).
+    pub fn mean(&self) -> f64 {
+        if self.count == 0 {
+            f64::NAN
+        } else {
+            self.sum / self.count as f64
+        }
+    }
+
+    /// Sample standard deviation about the mean (NaN for fewer than two samples).
+    pub fn std_dev(&self) -> f64 {
+        if self.count < 2 {
+            return f64::NAN;
+        }
+        let n = self.count as f64;
+        let m = self.sum / n;
+        ((self.sum_sq - n * m * m).max(0.0) / (n - 1.0)).sqrt()
+    }
+
+    /// The mean in units of the standard deviation (NaN when either is undefined or the
+    /// spread is zero).
+    pub fn mean_in_sigmas(&self) -> f64 {
+        let s = self.std_dev();
+        if s > 0.0 {
+            self.mean() / s
+        } else {
+            f64::NAN
+        }
+    }
+}
+
 /// Running chi-square-distributed statistic (NEES or NIS).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Chi2Stats {
@@ -186,6 +239,20 @@ pub fn box_muller(u1: f64, u2: f64) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn signed_stats_mean_and_spread_match_the_textbook_formulas() {
+        let mut s = SignedStats::default();
+        assert!(s.mean().is_nan() && s.std_dev().is_nan());
+        for v in [1.0, 2.0, 3.0, 4.0, f64::NAN] {
+            s.add(v);
+        }
+        assert_eq!(s.count, 4);
+        assert!((s.mean() - 2.5).abs() < 1e-15);
+        // Sample variance of 1..4 is 5/3.
+        assert!((s.std_dev() - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+        assert!((s.mean_in_sigmas() - 2.5 / (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
+    }
 
     #[test]
     fn chi2_quantiles_match_tables() {
