@@ -306,3 +306,71 @@ fn runs_are_deterministic_in_both_framings() {
     assert!(!nav(&a).is_empty());
     assert_eq!(nav(&a), nav(&m));
 }
+
+/// Issue 17: the case study's filter is unbiased and its covariance honest in every range
+/// band, with the GLSDC covariance evaluated at the filter's prediction
+/// (docs/filter.md, "Covariance at the prior"; docs/sil.md has the band table).
+#[test]
+fn case_study_filter_is_unbiased_and_honest_in_every_band() {
+    let out = run("case-study");
+    let r = &out.report;
+    for b in &r.bands {
+        let e = &b.range_error_m;
+        assert!(
+            e.count > 100,
+            "band {} m: {} samples",
+            b.range_min_m,
+            e.count
+        );
+        // |bias| <= 0.3 sigma of the range error, or <= 1 mm.
+        assert!(
+            b.range_bias_sigma.abs() <= 0.3 || b.range_bias_m.abs() <= 1e-3,
+            "band {}-{} m: bias {} m = {} sigma",
+            b.range_min_m,
+            b.range_max_m,
+            b.range_bias_m,
+            b.range_bias_sigma
+        );
+        let c = b.position_m.containment_3sigma();
+        assert!(
+            c >= 0.97,
+            "band {}-{} m: {c} in 3 sigma",
+            b.range_min_m,
+            b.range_max_m
+        );
+        // Mean position NEES of the band near its 3 dof: neither optimistic (the issue
+        // measured 7.9 overall before) nor far pessimistic.
+        let nees = b.nees_position.mean();
+        assert!(
+            (1.5..=4.5).contains(&nees),
+            "band {} m: NEES {nees}",
+            b.range_min_m
+        );
+    }
+    assert_eq!(r.nees.position.verdict, "consistent");
+    assert_eq!(r.nees.attitude.verdict, "consistent");
+    // Filter band RMS within 1 % of the band's mid range out to 31.5 baselines.
+    assert!(meets_1deg_1pct_to_baselines(r, false) >= 10.0);
+    for b in r
+        .bands
+        .iter()
+        .filter(|b| b.range_min_m >= 2.5 * r.sensor_baseline_m)
+    {
+        let mid = 0.5 * (b.range_min_m + b.range_max_m);
+        assert!(rms(&b.position_m) <= 0.01 * mid, "band {} m", b.range_min_m);
+    }
+}
+
+/// Issue 17: no silence warning before a sensor could have spoken (the boot allowance of
+/// `health::MonitorConfig`), in a run without faults.
+#[test]
+fn case_study_boot_raises_no_silence() {
+    let out = run("case-study");
+    let silent = out
+        .report
+        .events
+        .iter()
+        .filter(|e| matches!(e.kind, EventKind::SensorSilent))
+        .count();
+    assert_eq!(silent, 0);
+}

@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0x77fad5e9cee951c4),
-    ("case-study", Framing::Mavlink, 2086675, 0x20c404a0963df8ad),
+    ("case-study", Framing::Ccsds, 2139151, 0xbac6657269644493),
+    ("case-study", Framing::Mavlink, 2086733, 0x71712bc09063d634),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119186,
-        0xeafb32f1a3624c8e,
+        2119054,
+        0x7c56b39b68016f0d,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2068351,
-        0x8f520c20ca98e104,
+        2068229,
+        0x574ae13bdaacb003,
     ),
-    ("docking", Framing::Ccsds, 2654206, 0xdb35f6c182237f1a),
-    ("docking", Framing::Mavlink, 2458956, 0x93ce2115962e29b1),
-    ("dropouts", Framing::Ccsds, 1105973, 0x465b46349b5e7f16),
-    ("dropouts", Framing::Mavlink, 1076030, 0xd8f2780e9f99cd70),
-    ("power-cycles", Framing::Ccsds, 791080, 0x0026f2a15357ce10),
-    ("power-cycles", Framing::Mavlink, 770822, 0xfc14bd43829828d0),
-    ("tumbling", Framing::Ccsds, 1323082, 0x5212186890201261),
-    ("tumbling", Framing::Mavlink, 1227430, 0x6084d27e08d370d2),
+    ("docking", Framing::Ccsds, 2651302, 0x055905a5c0f4e3fc),
+    ("docking", Framing::Mavlink, 2456257, 0x19b2ee7ef2cbf090),
+    ("dropouts", Framing::Ccsds, 1105841, 0x93506716f23c5adc),
+    ("dropouts", Framing::Mavlink, 1075908, 0x0844db7926af742f),
+    ("power-cycles", Framing::Ccsds, 790948, 0x77570b8accb7f67c),
+    ("power-cycles", Framing::Mavlink, 770700, 0x3aeb2dcf31020f61),
+    ("tumbling", Framing::Ccsds, 1322950, 0xba5088e087a25e18),
+    ("tumbling", Framing::Mavlink, 1227308, 0x4a2fdc9d0710fb24),
 ];
 
 fn scenario(name: &str) -> Scenario {

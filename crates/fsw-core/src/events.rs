@@ -6,7 +6,7 @@
 //! carries the event's number (a level, the modes `from << 8 | to`, a count).
 
 use crate::config::BeaconSetup;
-use health::{BeaconPowerRequest, HealthEvent};
+use health::{BeaconPowerRequest, HealthEvent, PowerReason};
 use northstar_driver::DriverEvent;
 use telemetry::codes::{EventCode, Severity};
 use telemetry::Event;
@@ -93,8 +93,18 @@ pub fn driver_event(time_us: u64, sensor: u8, e: &DriverEvent) -> Option<Event> 
     Some(app_event(time_us, code, u32::from(sensor), arg, severity))
 }
 
+/// The `BeaconPowerRequest` field `reason` of a health request's reason (the values the
+/// catalog documents: 0 operator, 1 saturation, 2 too faint, 3 above the setpoint).
+pub fn power_reason_code(reason: PowerReason) -> u8 {
+    match reason {
+        PowerReason::Saturation => 1,
+        PowerReason::TooFaint => 2,
+        PowerReason::AboveSetpoint => 3,
+    }
+}
+
 /// The `BeaconPowerRequest` of a health request: the same power for every configured
-/// beacon, reason 1 (dimmer) or 2 (brighter).
+/// beacon, and why ([`power_reason_code`]).
 pub fn beacon_power_message(
     time_us: u64,
     req: &BeaconPowerRequest,
@@ -104,7 +114,7 @@ pub fn beacon_power_message(
         time_us,
         frequency_id: [telemetry::tc::UNUSED_SLOT; telemetry::MAX_BEACONS],
         power_pct: [0; telemetry::MAX_BEACONS],
-        reason: if req.power_ratio < 1.0 { 1 } else { 2 },
+        reason: power_reason_code(req.reason),
     };
     // Saturating by design: a ratio above 2.55 asks for the most the field can say.
     let pct = interface::wire::saturating_u8(f64::from(req.power_ratio) * 100.0);

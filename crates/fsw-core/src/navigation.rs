@@ -11,11 +11,13 @@
 use crate::config::{AppConfig, NavTuning};
 use crate::sensors::{ObsMeta, Observations};
 use crate::{MAX_BEACONS, MAX_SENSORS};
-use glsdc::{FeedbackConfig, Geometry, LedAxis, Pose, Solution, SolveStatus};
+use glsdc::{
+    FeedbackConfig, FeedbackSolution, Geometry, LedAxis, Pose, Solution, SolveStatus, SolverConfig,
+};
 use health::{FilterStatus, FixOutcome, GlsdcStatus};
 use heapless::Vec;
 use interface::wire::{index_u8, to_f32};
-use nalgebra::{SMatrix, Vector3};
+use nalgebra::{Matrix6, SMatrix, Vector3};
 use nav_filter::{NavFilter, PoseFix, Quality, UpdateOutcome};
 use nav_types::Mrp;
 
@@ -289,7 +291,7 @@ impl NavPipeline {
         let (residuals, rms, max_res) = residuals(sol, &obs.meta);
         out.residuals = residuals;
         if sol.status.is_usable() {
-            self.fuse(now, obs, sol, mode, out);
+            self.fuse(now, obs, &result, &n.solver, mode, out);
         }
         out.snapshot.fix = out.filter.fix;
         let p = sol.pose;
@@ -308,15 +310,30 @@ impl NavPipeline {
         out.glsdc_message = Some((msg, self.solves));
     }
 
+    /// The covariance the filter weighs a fix with: GLSDC's `(HᵀR⁻¹H)⁻¹` evaluated at the
+    /// filter's prediction once it has one (docs/filter.md, "Covariance at the prior"),
+    /// the fix's own before that or when the prediction gives no usable linearisation.
+    fn fusion_covariance(&self, result: &FeedbackSolution, solver: &SolverConfig) -> Matrix6<f64> {
+        let own = result.solution.covariance;
+        let prior = self.filter.output();
+        if prior.quality == Quality::Uninitialised {
+            return own;
+        }
+        let at = Pose::new(prior.position_m, Mrp::from_quaternion(&prior.attitude));
+        glsdc::covariance_at(&self.geometry, &result.observations, &at, solver).unwrap_or(own)
+    }
+
     /// A usable fix: its covariance blocks for telemetry, and the filter update.
     fn fuse(
         &mut self,
         now: u64,
         obs: &Observations,
-        sol: &Solution,
+        result: &FeedbackSolution,
+        solver: &SolverConfig,
         mode: &health::ModeOutput,
         out: &mut NavCycle,
     ) {
+        let sol = &result.solution;
         let mut b = [0f32; 12];
         let (pos, att) = b.split_at_mut(6);
         pos.copy_from_slice(&upper_triangle(&sol.covariance, 0));
@@ -335,7 +352,7 @@ impl NavPipeline {
             time_us: fix_time,
             position_m: sol.pose.position_m,
             attitude: sol.pose.attitude.to_quaternion(),
-            covariance: sol.covariance,
+            covariance: self.fusion_covariance(result, solver),
         };
         let (fix, nis) = fix_outcome(self.filter.update(&fix));
         out.filter.fix = fix;

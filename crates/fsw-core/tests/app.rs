@@ -483,3 +483,62 @@ fn same_inputs_give_identical_telemetry_and_the_pose_is_right() {
     assert!(err < 1e-3, "position error {err} m");
     assert!(out.counters.accepted > 20);
 }
+
+/// Issue 17's true health telemetry, through the emulators and the real drivers: a boot
+/// raises no silence warning before a sensor could have spoken, and every beacon-power
+/// request gives its reason truly: "saturation" (1) only in a cycle that also reports a
+/// saturation onset has been reported, otherwise "above the setpoint" (3) when asking for
+/// less light.
+#[test]
+fn boot_is_not_silence_and_power_requests_say_why() {
+    let (bytes, _) = run_emulated(12, 7);
+    // Split the CCSDS stream by its primary headers (length field = data length − 1).
+    let mut packets = Vec::new();
+    let mut rest = bytes.as_slice();
+    while rest.len() >= 6 {
+        let n = 7 + usize::from(u16::from_be_bytes([rest[4], rest[5]]));
+        let (p, tail) = rest.split_at(n.min(rest.len()));
+        packets.push(p.to_vec());
+        rest = tail;
+    }
+    let msgs = messages(&packets);
+    let code = |c: telemetry::codes::EventCode| c.code();
+    let events: Vec<&telemetry::Event> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            TmMessage::Event(e) => Some(e),
+            _ => None,
+        })
+        .collect();
+    assert!(!events
+        .iter()
+        .any(|e| e.code == code(telemetry::codes::EventCode::SensorSilent)));
+    let saturated_at: Vec<u64> = events
+        .iter()
+        .filter(|e| e.code == code(telemetry::codes::EventCode::Saturated))
+        .map(|e| e.time_us)
+        .collect();
+    let requests: Vec<&telemetry::BeaconPowerRequest> = msgs
+        .iter()
+        .filter_map(|m| match m {
+            TmMessage::BeaconPowerRequest(r) => Some(r),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        !requests.is_empty(),
+        "the 10 in hold is brighter than the setpoint"
+    );
+    for r in requests {
+        let pct = r.power_pct[0];
+        match r.reason {
+            1 => assert!(
+                saturated_at.iter().any(|t| *t <= r.time_us) && pct < 100,
+                "{r:?}"
+            ),
+            3 => assert!(pct < 100, "{r:?}"),
+            2 => assert!(pct > 100, "{r:?}"),
+            other => panic!("reason {other}: {r:?}"),
+        }
+    }
+}

@@ -227,6 +227,8 @@ pub struct FeedbackSolution {
     pub rejected: u8,
     /// The last `ΔX, ΔY` applied per raw observation (zeros where none), raw units.
     pub corrections_raw: Vec<[f64; 2], MAX_OBS>,
+    /// The lines of sight of the last solve (for [`crate::covariance_at`]).
+    pub observations: Vec<Observation, MAX_OBS>,
 }
 
 /// Inverts the (corrected) raw observations; failed ones are dropped and counted.
@@ -310,7 +312,7 @@ pub fn solve_with_feedback(
     } else {
         Vec::new()
     };
-    let (obs, mut rejected) = lines_of_sight(tables, raw, &corrections, &feedback.inverse);
+    let (mut obs, mut rejected) = lines_of_sight(tables, raw, &corrections, &feedback.inverse);
     let mut solution = solve(geometry, &obs, initial, config);
     if raw.len() > MAX_OBS {
         solution.status = SolveStatus::InvalidInput;
@@ -332,7 +334,8 @@ pub fn solve_with_feedback(
             let _ = relaxed.push([old[0] + a * (n[0] - old[0]), old[1] + a * (n[1] - old[1])]);
         }
         corrections = relaxed;
-        let (obs, rej) = lines_of_sight(tables, raw, &corrections, &feedback.inverse);
+        let (next, rej) = lines_of_sight(tables, raw, &corrections, &feedback.inverse);
+        obs = next;
         rejected = rej;
         solution = solve(geometry, &obs, &solution.pose, config);
         solves = solves.saturating_add(1);
@@ -346,5 +349,6 @@ pub fn solve_with_feedback(
         solves,
         rejected,
         corrections_raw,
+        observations: obs,
     }
 }

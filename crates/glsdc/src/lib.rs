@@ -30,7 +30,7 @@ pub use feedback::{
     LedAxis, NearFieldCorrection, RawObservation,
 };
 pub use northstar_model::LineOfSight;
-pub use solver::{mrp_covariance_to_rotation_vector, solve};
+pub use solver::{covariance_at, mrp_covariance_to_rotation_vector, solve};
 pub use types::{
     ConfigError, Geometry, Observation, Pose, Residual, SensorMount, Solution, SolveStatus,
     SolverConfig, Target,

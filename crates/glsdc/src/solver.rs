@@ -419,6 +419,48 @@ fn failed(pose: Pose, status: SolveStatus, iterations: u8, cost: f64) -> Solutio
     }
 }
 
+/// The covariance `(HᵀR⁻¹H)⁻¹` of a normal matrix at `pose`, in `[X_r; σ]` and in
+/// `[X_r; δθ]`, with the reciprocal condition estimate; `None` when it is below the
+/// configured limit (or the matrix is not positive definite).
+fn covariances(
+    normal: &Matrix6<f64>,
+    pose: &Pose,
+    config: &SolverConfig,
+) -> Option<(Matrix6<f64>, Matrix6<f64>, f64)> {
+    let (chol, s, rcond) = factor(normal)?;
+    if !(rcond >= config.min_rcond) {
+        return None;
+    }
+    let covariance_mrp = covariance_from(&chol, &s);
+    let covariance = mrp_covariance_to_rotation_vector(&pose.attitude, &covariance_mrp);
+    Some((covariance_mrp, covariance, rcond))
+}
+
+/// The GLSDC covariance `(HᵀR⁻¹H)⁻¹` (section V.C; `H` of eqs 6.5-6.9) of `observations`
+/// linearised at `pose` rather than at their own solution, in `[X_r; δθ]` like
+/// [`Solution::covariance`]. The filter evaluates it at its prediction: the covariance
+/// shrinks steeply with range, so evaluated at the fix it weighs fixes that fall short more
+/// than fixes that fall long, a bias toward the chaser (docs/filter.md).
+///
+/// Errors are the status [`solve`] would report for the same input: bad observations, a
+/// non-finite linearisation, or an ill-conditioned normal matrix.
+pub fn covariance_at(
+    geometry: &Geometry,
+    observations: &[Observation],
+    pose: &Pose,
+    config: &SolverConfig,
+) -> Result<Matrix6<f64>, SolveStatus> {
+    let pose = Pose::new(pose.position_m, pose.attitude.canonical());
+    if !finite3(&pose.position_m) || !finite3(pose.attitude.vector()) {
+        return Err(SolveStatus::NonFinite);
+    }
+    let prepared = prepare(geometry, observations)?;
+    let lin = linearize(geometry, &prepared, &pose).ok_or(SolveStatus::NonFinite)?;
+    covariances(&lin.normal, &pose, config)
+        .map(|(_, covariance, _)| covariance)
+        .ok_or(SolveStatus::IllConditioned)
+}
+
 /// Solves the pose by GLSDC (chapter VI): iterates eq 5.39 from `initial` with a step guard
 /// (MRP and position step limits, then halving until the cost eq 6.4 does not increase).
 ///
@@ -464,14 +506,9 @@ pub fn solve(
         }
     }
     // Covariance (HᵀR⁻¹H)⁻¹ at the final iterate (section V.C).
-    let Some((chol, s, rcond)) = factor(&lin.normal) else {
+    let Some((covariance_mrp, covariance, rcond)) = covariances(&lin.normal, &pose, config) else {
         return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
     };
-    if !(rcond >= config.min_rcond) {
-        return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
-    }
-    let covariance_mrp = covariance_from(&chol, &s);
-    let covariance = mrp_covariance_to_rotation_vector(&pose.attitude, &covariance_mrp);
     let residuals = residuals(geometry, observations, &prepared, &pose);
     Solution {
         pose,

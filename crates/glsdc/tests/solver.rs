@@ -447,3 +447,33 @@ fn config_errors_name_the_field_the_value_and_the_range() {
         })
     );
 }
+
+/// `covariance_at` at the solution is the solution's own covariance; at the truth of a
+/// farther target it grows like a far-field stereo range: the range variance scales as the
+/// fourth power of range (σ_r ∝ r²/baseline), the cross-range variance as the square.
+#[test]
+fn covariance_at_a_pose_matches_the_solution_and_scales_with_range() {
+    let g = case_study_geometry(head());
+    let cov = Matrix2::identity() * (0.3f64.to_radians()).powi(2);
+    let truth = truth_at(60.0);
+    let obs = observations(&g, &truth, cov, || [0.0, 0.0]);
+    let cfg = SolverConfig::default();
+    let sol = solve(&g, &obs, &case_study_start(), &cfg);
+    assert_eq!(sol.status, SolveStatus::Converged);
+    let at = glsdc::covariance_at(&g, &obs, &sol.pose, &cfg).unwrap();
+    let scale = sol.covariance.abs().max();
+    assert!((at - sol.covariance).abs().max() <= 1e-9 * scale);
+
+    let near = glsdc::covariance_at(&g, &obs, &truth_at(60.0), &cfg).unwrap();
+    let far = glsdc::covariance_at(&g, &obs, &truth_at(120.0), &cfg).unwrap();
+    let range_ratio = far[(2, 2)] / near[(2, 2)];
+    let cross_ratio = far[(0, 0)] / near[(0, 0)];
+    assert!(
+        (range_ratio / 16.0 - 1.0).abs() < 0.2,
+        "range variance x{range_ratio}"
+    );
+    assert!(
+        cross_ratio > 2.0 && cross_ratio < 16.0,
+        "cross-range variance x{cross_ratio}"
+    );
+}

@@ -40,7 +40,7 @@ pub use input::{
 pub use mode::{FixAttempt, Mode, ModeConfig, ModeInputs, ModeMachine, ModeOutput};
 pub use monitor::{MonitorConfig, SensorMonitor};
 pub use sensitivity::{
-    BeaconPowerConfig, BeaconPowerController, BeaconPowerRequest, SensitivityCommand,
+    BeaconPowerConfig, BeaconPowerController, BeaconPowerRequest, PowerReason, SensitivityCommand,
     SensitivityConfig, SensitivityManager, SensitivityMode,
 };
 pub use system::{HealthConfig, HealthMonitor, HealthOutput, SensorOutput};

@@ -2,6 +2,9 @@
 //!
 //! - Silent: the driver says so, or no report for `silent_timeout_s` (the sensor reports
 //!   at about 5-6 Hz, section IV.C). Cleared by the next report or a driver "recovered".
+//!   A sensor that never reported is starting, not silent: its driver probes the bauds and
+//!   configures it first, so the first report is only awaited `boot_allowance_s` after the
+//!   monitor's first cycle (docs/health.md).
 //! - Stuck: `stuck_repeats` consecutive reports identical in every beacon's frequency, X, Y
 //!   and I. Real reports carry several raw units of noise (eq 5.8, Table XIV), so exact
 //!   repeats of a whole report do not happen by chance.
@@ -29,6 +32,16 @@ pub struct MonitorConfig {
     pub fault_window_s: f64,
     /// Faults allowed within one window. Default 20.
     pub fault_threshold: u32,
+    /// A sensor that never reported is silent only after this long from the monitor's
+    /// first cycle. Default 15 s: the driver's worst case to a first report with every
+    /// retry spent, a firmware query at each of the 8 bauds (2.4 s) and 9 settings of
+    /// 4 tries (10.8 s) at the 0.3 s ack timeout (`northstar_driver::LinkTiming`).
+    #[serde(default = "default_boot_allowance_s")]
+    pub boot_allowance_s: f64,
+}
+
+fn default_boot_allowance_s() -> f64 {
+    15.0
 }
 
 impl Default for MonitorConfig {
@@ -38,6 +51,7 @@ impl Default for MonitorConfig {
             stuck_repeats: 5,
             fault_window_s: 10.0,
             fault_threshold: 20,
+            boot_allowance_s: default_boot_allowance_s(),
         }
     }
 }
@@ -47,6 +61,7 @@ impl MonitorConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         check_positive(self.silent_timeout_s, 3600.0, "monitor.silent_timeout_s")?;
         check_positive(self.fault_window_s, 86_400.0, "monitor.fault_window_s")?;
+        check_positive(self.boot_allowance_s, 3600.0, "monitor.boot_allowance_s")?;
         check_at_least(self.stuck_repeats.into(), 2, "monitor.stuck_repeats")
     }
 }
@@ -153,10 +168,14 @@ impl SensorMonitor {
             self.last_report_s = Some(now_s);
             self.ever_reported = true;
         }
-        let since = now_s - self.last_report_s.unwrap_or(start);
+        // Before a first report the sensor is starting: the allowance covers its boot.
+        let (since, limit) = match self.last_report_s {
+            Some(t) => (now_s - t, self.cfg.silent_timeout_s),
+            None => (now_s - start, self.cfg.boot_allowance_s),
+        };
         let driver_silent = cycle.is_some_and(|c| c.events.silent);
         let driver_recovered = cycle.is_some_and(|c| c.events.recovered);
-        if driver_silent || since > self.cfg.silent_timeout_s {
+        if driver_silent || since > limit {
             self.silent = true;
         }
         if reported || driver_recovered {

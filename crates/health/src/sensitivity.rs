@@ -318,6 +318,33 @@ impl BeaconPowerConfig {
     }
 }
 
+/// Why the beacon power is to change.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PowerReason {
+    /// A beacon is saturated this cycle (it reached its level's saturation intensity):
+    /// dimmer.
+    Saturation,
+    /// The brightest beacon is fainter than the setpoint band: brighter.
+    TooFaint,
+    /// The brightest beacon is brighter than the setpoint band but none is saturated:
+    /// dimming toward the setpoint.
+    AboveSetpoint,
+}
+
+impl PowerReason {
+    /// The reason of a request for `power_ratio` when `saturated` says whether a beacon is
+    /// saturated this cycle.
+    pub fn of(power_ratio: f64, saturated: bool) -> Self {
+        if power_ratio >= 1.0 {
+            Self::TooFaint
+        } else if saturated {
+            Self::Saturation
+        } else {
+            Self::AboveSetpoint
+        }
+    }
+}
+
 /// A request to the target, relayed over the crosslink: multiply every beacon's LED power
 /// by `power_ratio`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -328,6 +355,8 @@ pub struct BeaconPowerRequest {
     pub power_ratio: f32,
     /// The brightest beacon intensity that prompted it, level-1 scale.
     pub measured_ref_raw: f32,
+    /// Why.
+    pub reason: PowerReason,
 }
 
 /// The ratio to request for a measured intensity, or None inside the deadband. Pure.
@@ -364,11 +393,13 @@ impl BeaconPowerController {
         })
     }
 
-    /// One cycle with the brightest beacon over all sensors (level-1 scale), if any.
+    /// One cycle with the brightest beacon over all sensors (level-1 scale), if any, and
+    /// whether any sensor saw a beacon saturated this cycle.
     pub fn step(
         &mut self,
         now_s: f64,
         brightest_ref_raw: Option<f64>,
+        saturated: bool,
     ) -> Option<BeaconPowerRequest> {
         if !self.cfg.enabled {
             return None;
@@ -387,6 +418,7 @@ impl BeaconPowerController {
             sequence: self.sequence,
             power_ratio: interface::wire::to_f32(ratio),
             measured_ref_raw: interface::wire::to_f32(measured),
+            reason: PowerReason::of(ratio, saturated),
         })
     }
 }

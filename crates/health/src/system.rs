@@ -173,6 +173,7 @@ impl HealthMonitor {
         let mut outs = [empty_out; MAX_SENSORS];
         let mut fleet = Fleet {
             brightest: None,
+            any_saturated: false,
             any_healthy: false,
             all_failed: true,
         };
@@ -182,7 +183,7 @@ impl HealthMonitor {
             let id = SensorId(interface::wire::index_u8(i));
             *out = s.step(id, now_s, cycle, &mut fleet, &mut flags, &mut events);
         }
-        let beacon_power = self.power.step(now_s, fleet.brightest);
+        let beacon_power = self.power.step(now_s, fleet.brightest, fleet.any_saturated);
         if beacon_power.is_some() {
             events.push(HealthEvent::BeaconPowerRequested);
         }
@@ -239,6 +240,8 @@ impl HealthMonitor {
 struct Fleet {
     /// The brightest beacon reference of any sensor, raw (for the beacon power request).
     brightest: Option<f64>,
+    /// Some sensor saw a beacon saturated this cycle (the reason of a dimming request).
+    any_saturated: bool,
     /// Some sensor reported and is not failed.
     any_healthy: bool,
     /// Every sensor that ever reported has failed.
@@ -319,6 +322,7 @@ impl SensorHealth {
         }
         if st.saturated {
             *flags |= HealthFlags::SATURATION;
+            fleet.any_saturated = true;
         }
         if m.silent || m.stuck {
             *flags |= HealthFlags::SENSOR_DEGRADED;

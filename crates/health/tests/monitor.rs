@@ -141,8 +141,50 @@ fn fault_counters_over_threshold_within_a_window() {
     assert!(!step(300.2, 2).faults_high);
 }
 
+/// A sensor that has not yet reported is starting: no silence before the boot allowance,
+/// silence once it has passed; after a first report the ordinary timeout applies again.
+#[test]
+fn never_reported_is_starting_until_the_boot_allowance() {
+    let cfg = MonitorConfig::default();
+    let mut mon = SensorMonitor::new(cfg).unwrap();
+    let mut onset_s = None;
+    for k in 0..100 {
+        let t = k as f64 * DT_S;
+        let s = mon.step(t, None);
+        assert_eq!(s.silent, t > cfg.boot_allowance_s, "t = {t}");
+        if s.silent_onset {
+            onset_s = Some(t);
+        }
+    }
+    // The first cycle past the allowance, to the step.
+    let onset_s = onset_s.unwrap();
+    assert!(
+        onset_s > cfg.boot_allowance_s && onset_s <= cfg.boot_allowance_s + DT_S + 1e-9,
+        "onset at {onset_s} s"
+    );
+
+    // A sensor whose first report comes inside the allowance, then stops: silent after
+    // silent_timeout_s, not after the allowance.
+    let mut mon = SensorMonitor::new(cfg).unwrap();
+    let mut rng = Normal::new(2);
+    let m = measurements(&mut rng, 0, 5000.0, SensitivityLevel::L1);
+    assert!(!mon.step(0.0, None).silent);
+    assert!(!mon.step(3.0, None).silent);
+    assert!(
+        !mon.step(3.2, Some(&cycle(true, &m, DriverEvents::default())))
+            .silent
+    );
+    assert!(!mon.step(4.2, None).silent);
+    assert!(mon.step(4.4, None).silent_onset);
+}
+
 #[test]
 fn config_validation() {
+    let bad = MonitorConfig {
+        boot_allowance_s: 0.0,
+        ..MonitorConfig::default()
+    };
+    assert!(SensorMonitor::new(bad).is_err());
     let bad = MonitorConfig {
         silent_timeout_s: 0.0,
         ..MonitorConfig::default()

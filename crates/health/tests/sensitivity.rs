@@ -15,7 +15,7 @@ mod common;
 use common::{measurements, Normal};
 use health::sensitivity::{power_ratio, rescale_intensity, saturation_limit_raw};
 use health::{
-    BeaconPowerConfig, BeaconPowerController, SensitivityConfig, SensitivityManager,
+    BeaconPowerConfig, BeaconPowerController, PowerReason, SensitivityConfig, SensitivityManager,
     SensitivityMode,
 };
 use nav_types::SensitivityLevel::{self, L1, L2, L3, L4};
@@ -191,8 +191,10 @@ fn beacon_power_loop_converges_to_the_setpoint_rate_limited() {
     for k in 0..200 {
         let t = k as f64 * DT_S;
         let measured = plant_gain * power;
-        if let Some(req) = ctl.step(t, Some(measured)) {
+        if let Some(req) = ctl.step(t, Some(measured), false) {
             let r = f64::from(req.power_ratio);
+            // Brighter than the setpoint, nothing saturated: dimming, not saturation.
+            assert_eq!(req.reason, PowerReason::AboveSetpoint);
             assert!(
                 r <= cfg.max_ratio_per_request + 1e-6
                     && r >= 1.0 / cfg.max_ratio_per_request - 1e-6
@@ -213,7 +215,7 @@ fn beacon_power_loop_converges_to_the_setpoint_rate_limited() {
     assert!((4..=8).contains(&requests), "{requests} requests");
     // Inside the deadband: silence.
     assert_eq!(power_ratio(&cfg, cfg.setpoint_raw * 1.1), None);
-    assert_eq!(ctl.step(100.0, None), None);
+    assert_eq!(ctl.step(100.0, None, false), None);
 }
 
 #[test]
@@ -223,11 +225,29 @@ fn beacon_power_loop_raises_a_dim_target() {
     let mut power = 0.1;
     for k in 0..200 {
         let measured = 5000.0 * power;
-        if let Some(req) = ctl.step(k as f64 * DT_S, Some(measured)) {
+        if let Some(req) = ctl.step(k as f64 * DT_S, Some(measured), false) {
+            assert_eq!(req.reason, PowerReason::TooFaint);
             power *= f64::from(req.power_ratio);
         }
     }
     assert!((power - 1.0).abs() <= cfg.deadband_fraction);
+}
+
+/// The reason a request gives: saturation only when a beacon is saturated that cycle.
+#[test]
+fn beacon_power_reason_says_saturation_only_when_saturated() {
+    let cfg = BeaconPowerConfig::default();
+    let bright = Some(3.0 * cfg.setpoint_raw);
+    let mut ctl = BeaconPowerController::new(cfg).unwrap();
+    let req = ctl.step(0.0, bright, true).unwrap();
+    assert_eq!(req.reason, PowerReason::Saturation);
+    let req = ctl.step(10.0, bright, false).unwrap();
+    assert_eq!(req.reason, PowerReason::AboveSetpoint);
+    // A saturated beacon elsewhere while the brightest reference is too faint cannot ask
+    // for less light: the request is for more, and says so.
+    let req = ctl.step(20.0, Some(0.2 * cfg.setpoint_raw), true).unwrap();
+    assert!(req.power_ratio > 1.0);
+    assert_eq!(req.reason, PowerReason::TooFaint);
 }
 
 #[test]

@@ -438,8 +438,10 @@ fn saturation_is_flagged_commanded_and_power_reduced() {
             .sensitivity_command
             .is_some();
         if let Some(req) = out.beacon_power {
-            // The brightest beacon over both sensors is far above 5000: reduce.
+            // The brightest beacon over both sensors is far above 5000 and saturated: reduce,
+            // because of saturation.
             assert!(req.power_ratio < 1.0);
+            assert_eq!(req.reason, health::PowerReason::Saturation);
             power = true;
         }
     }

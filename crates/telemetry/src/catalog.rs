@@ -358,7 +358,7 @@ catalog! {
         time_us: u64, "us", "App time";
         frequency_id: [u8; MAX_BEACONS], "", "Beacon frequency ids (Table XXV), 255 when unused";
         power_pct: [u8; MAX_BEACONS], "%", "Requested LED drive per beacon";
-        reason: u8, "", "0 operator, 1 saturation, 2 too faint";
+        reason: u8, "", "0 operator, 1 saturation (a beacon saturated), 2 too faint, 3 above the setpoint (dimming, none saturated)";
     }
 }
 
