@@ -100,6 +100,56 @@ fn load(path: Option<&Path>) -> Result<Scenario, String> {
     }
 }
 
+/// The per-band table of the summary, with a header that says what each column is.
+fn band_table(s: &mut String, r: &sil::report::RunReport) {
+    let _ = writeln!(
+        s,
+        "Per range band, after settling; filter figures unless marked glsdc:\n  \
+         pos/vel/att rms: RMS of the error norm (m, m/s, deg);\n  \
+         rng bias mm: mean of |r_est| - |r_true| (negative = short, toward the chaser);\n  \
+         bias/sig: that mean over the standard deviation of the range error;\n  \
+         in 3sig: share of samples with every position component within its own 3 sigma;\n  \
+         NEES pos: mean position NEES (3 dof; about 3 when the covariance is honest)."
+    );
+    let _ = writeln!(
+        s,
+        "{:>9} {:>9} | {:>10} {:>10} {:>10} | {:>10} {:>10} | {:>8} | {:>11} {:>8} {:>8} | {:>11} {:>8}",
+        "range m", "to m", "pos rms m", "vel rms", "att rms d", "glsdc pos", "glsdc att",
+        "in 3sig", "rng bias mm", "bias/sig", "NEES pos", "glsdc bias", "bias/sig"
+    );
+    let rms = |e: &sil::stats::ErrorStats| {
+        if e.count > 0 {
+            (e.sum_sq / e.count as f64).sqrt()
+        } else {
+            f64::NAN
+        }
+    };
+    for b in r.bands.iter().chain(std::iter::once(&r.overall)) {
+        let cont = if b.position_m.with_sigma > 0 {
+            format!("{:.1}%", 100.0 * b.position_m.containment_3sigma())
+        } else {
+            "-".into()
+        };
+        let _ = writeln!(
+            s,
+            "{:>9.3} {:>9.3} | {:>10.4} {:>10.4} {:>10.3} | {:>10.4} {:>10.3} | {:>8} | {:>11.2} {:>8.2} {:>8.2} | {:>11.2} {:>8.2}",
+            b.range_min_m,
+            b.range_max_m,
+            rms(&b.position_m),
+            rms(&b.velocity_m_s),
+            rms(&b.attitude_deg),
+            rms(&b.glsdc_position_m),
+            rms(&b.glsdc_attitude_deg),
+            cont,
+            1e3 * b.range_bias_m,
+            b.range_bias_sigma,
+            b.nees_position.mean(),
+            1e3 * b.glsdc_range_bias_m,
+            b.glsdc_range_bias_sigma,
+        );
+    }
+}
+
 fn summary_text(out: &sil::RunOutput, wall_s: f64, dir: &Path) -> String {
     let mut s = String::new();
     let r = &out.report;
@@ -118,40 +168,7 @@ fn summary_text(out: &sil::RunOutput, wall_s: f64, dir: &Path) -> String {
         r.glsdc_fixes.0, r.glsdc_fixes.1, r.nav_samples
     );
     s.push('\n');
-    let _ = writeln!(
-        s,
-        "{:>9} {:>9} | {:>10} {:>10} {:>10} | {:>10} {:>10} | {:>8}",
-        "range m", "to m", "pos rms m", "vel rms", "att rms d", "glsdc pos", "glsdc att", "in 3sig"
-    );
-    for b in r.bands.iter().chain(std::iter::once(&r.overall)) {
-        let rms = |e: &sil::stats::ErrorStats| {
-            if e.count > 0 {
-                (e.sum_sq / e.count as f64).sqrt()
-            } else {
-                f64::NAN
-            }
-        };
-        let cont = if b.position_m.with_sigma > 0 {
-            format!(
-                "{:.1}%",
-                100.0 * b.position_m.within_3sigma as f64 / b.position_m.with_sigma as f64
-            )
-        } else {
-            "-".into()
-        };
-        let _ = writeln!(
-            s,
-            "{:>9.3} {:>9.3} | {:>10.4} {:>10.4} {:>10.3} | {:>10.4} {:>10.3} | {:>8}",
-            b.range_min_m,
-            b.range_max_m,
-            rms(&b.position_m),
-            rms(&b.velocity_m_s),
-            rms(&b.attitude_deg),
-            rms(&b.glsdc_position_m),
-            rms(&b.glsdc_attitude_deg),
-            cont
-        );
-    }
+    band_table(&mut s, r);
     s.push('\n');
     if let Some(f) = &r.glsdc_first_failure {
         let _ = writeln!(

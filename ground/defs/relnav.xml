@@ -217,7 +217,7 @@
       <field type="uint64_t" name="time_us" units="us">App time</field>
       <field type="uint8_t[5]" name="frequency_id">Beacon frequency ids (Table XXV), 255 when unused</field>
       <field type="uint8_t[5]" name="power_pct" units="%">Requested LED drive per beacon</field>
-      <field type="uint8_t" name="reason">0 operator, 1 saturation, 2 too faint</field>
+      <field type="uint8_t" name="reason">0 operator, 1 saturation (a beacon saturated), 2 too faint, 3 above the setpoint (dimming, none saturated)</field>
     </message>
   </messages>
 </mavlink>

@@ -109,7 +109,7 @@
       <ArrayParameterType name="BeaconPowerRequest_frequency_id_a" arrayTypeRef="BeaconPowerRequest_frequency_id_t"><DimensionList><Dimension><StartingIndex><FixedValue>0</FixedValue></StartingIndex><EndingIndex><FixedValue>4</FixedValue></EndingIndex></Dimension></DimensionList></ArrayParameterType>
       <IntegerParameterType name="BeaconPowerRequest_power_pct_t" shortDescription="Requested LED drive per beacon" signed="false" sizeInBits="8"><UnitSet><Unit>%</Unit></UnitSet><IntegerDataEncoding sizeInBits="8" encoding="unsigned"/></IntegerParameterType>
       <ArrayParameterType name="BeaconPowerRequest_power_pct_a" arrayTypeRef="BeaconPowerRequest_power_pct_t"><DimensionList><Dimension><StartingIndex><FixedValue>0</FixedValue></StartingIndex><EndingIndex><FixedValue>4</FixedValue></EndingIndex></Dimension></DimensionList></ArrayParameterType>
-      <IntegerParameterType name="BeaconPowerRequest_reason_t" shortDescription="0 operator, 1 saturation, 2 too faint" signed="false" sizeInBits="8"><IntegerDataEncoding sizeInBits="8" encoding="unsigned"/></IntegerParameterType>
+      <IntegerParameterType name="BeaconPowerRequest_reason_t" shortDescription="0 operator, 1 saturation (a beacon saturated), 2 too faint, 3 above the setpoint (dimming, none saturated)" signed="false" sizeInBits="8"><IntegerDataEncoding sizeInBits="8" encoding="unsigned"/></IntegerParameterType>
     </ParameterTypeSet>
     <ParameterSet>
       <Parameter name="ccsds_version" parameterTypeRef="be_u3"/>
@@ -201,7 +201,7 @@
       <Parameter name="BeaconPowerRequest_time_us" parameterTypeRef="BeaconPowerRequest_time_us_t" shortDescription="App time"/>
       <Parameter name="BeaconPowerRequest_frequency_id" parameterTypeRef="BeaconPowerRequest_frequency_id_a" shortDescription="Beacon frequency ids (Table XXV), 255 when unused"/>
       <Parameter name="BeaconPowerRequest_power_pct" parameterTypeRef="BeaconPowerRequest_power_pct_a" shortDescription="Requested LED drive per beacon"/>
-      <Parameter name="BeaconPowerRequest_reason" parameterTypeRef="BeaconPowerRequest_reason_t" shortDescription="0 operator, 1 saturation, 2 too faint"/>
+      <Parameter name="BeaconPowerRequest_reason" parameterTypeRef="BeaconPowerRequest_reason_t" shortDescription="0 operator, 1 saturation (a beacon saturated), 2 too faint, 3 above the setpoint (dimming, none saturated)"/>
     </ParameterSet>
     <ContainerSet>
       <SequenceContainer name="CCSDSPacket" abstract="true">
