@@ -2,9 +2,7 @@
 //! (`cargo run --release` runs the built-in case study end to end).
 
 use sil::backend::FswBackend;
-use sil::{
-    run_campaign, run_scenario_with, shard_seeds, write_run, CampaignReport, Framing, Scenario,
-};
+use sil::{run_campaign, shard_seeds, CampaignReport, Framing, Scenario};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -150,12 +148,11 @@ fn band_table(s: &mut String, r: &sil::report::RunReport) {
     }
 }
 
-fn summary_text(out: &sil::RunOutput, wall_s: f64, dir: &Path) -> String {
+fn summary_text(r: &sil::report::RunReport, wall_s: f64, dir: &Path) -> String {
     let mut s = String::new();
-    let r = &out.report;
     let _ = writeln!(
         s,
-        "scenario {} (seed {}), {:.0} s simulated in {:.2} s ({:.0}x real time)",
+        "scenario {} (seed {}), {:.0} s simulated in {:.2} s with its outputs ({:.0}x real time)",
         r.scenario,
         r.seed,
         r.duration_s,
@@ -226,12 +223,14 @@ fn run_sil(a: &SilArgs) -> Result<(), String> {
     let base_seed = a.seed.unwrap_or(scenario.seed);
     match a.runs {
         None => {
+            // Streamed to the directory as the run goes, so memory stays bounded however
+            // long the scenario (docs/sil.md); the wall time includes writing the outputs.
             let t0 = Instant::now();
-            let out = run_scenario_with(&backend, &scenario, base_seed, a.framing)
-                .map_err(|e| e.to_string())?;
+            let (report, _files) =
+                sil::output::run_to_dir(&backend, &scenario, base_seed, a.framing, &out_dir)
+                    .map_err(|e| e.to_string())?;
             let wall = t0.elapsed().as_secs_f64();
-            write_run(&out_dir, &scenario, &out).map_err(|e| e.to_string())?;
-            crate::print(&summary_text(&out, wall, &out_dir))?;
+            crate::print(&summary_text(&report, wall, &out_dir))?;
         }
         Some(runs) => {
             let (index, shards) = a.shard.unwrap_or((0, 1));
