@@ -49,7 +49,9 @@ fn streaming_writes_what_the_in_memory_run_writes() {
         let out = run_scenario_with(&b, &s, s.seed, framing).unwrap();
         write_run(&mem, &s, &out).unwrap();
         let (report, files) = run_to_dir(&b, &s, s.seed, framing, &streamed).unwrap();
-        assert_eq!(report, out.report);
+        // Compared through Debug, which prints every f64 exactly: an empty band's bias is
+        // NaN on both sides, and NaN != NaN.
+        assert_eq!(format!("{report:?}"), format!("{:?}", out.report));
         assert!(report.nav_samples > 100, "{}", report.nav_samples);
         assert_eq!(files.len(), 4 + 12);
         same_files(
