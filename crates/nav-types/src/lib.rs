@@ -11,15 +11,20 @@
 //!   driver hands it to the calibration model (section IV.B).
 //! - [`attitude`]: Modified Rodrigues Parameters (eqs 6.2, 6.8) with the shadow set,
 //!   and the scalar-first quaternion they come from.
+//! - [`real`]: [`Real`], the scalar (`f32` on the flight part, `f64` for reference) the
+//!   navigation math is generic over, with the FPU's square root.
 #![no_std]
-#![forbid(unsafe_code)]
+// One audited `unsafe` block: the FPU square root in `real` (inline assembly).
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod attitude;
 pub mod ids;
 pub mod measurement;
+pub mod real;
 pub mod units;
 
 pub use attitude::{skew, Mrp, Quaternion};
 pub use ids::{FrequencyId, Sensitivity, SensitivityLevel, SensorId, UnknownFrequency};
 pub use measurement::BeaconMeasurement;
+pub use real::Real;

@@ -1,0 +1,147 @@
+//! The scalar the navigation math is generic over.
+//!
+//! The pose solver and the filter are written once, over `T: Real`, and instantiated in
+//! single precision on the flight part (the Cortex-M4F's FPU is single precision only;
+//! double precision there runs in software at about 40x the cost, issue 16) and in double
+//! precision where a reference is wanted (the SIL's precision comparison, ground
+//! analysis). `Real` adds to nalgebra's `RealField` only what the flight code needs and
+//! `RealField` does not give cheaply:
+//!
+//! - explicit, named conversions to and from `f64`, so every narrowing of a configured
+//!   constant or a telemetry value is visible at its call site;
+//! - [`Real::fpu_sqrt`], a square root that uses the FPU's `vsqrt.f32` on ARM hard-float
+//!   targets: `libm::sqrtf`, which nalgebra's `sqrt` calls in `no_std`, is a software
+//!   routine on ARM (libm has no ARM intrinsics), roughly 20x the instructions.
+//!
+//! Where a computation needs double precision whatever the flight scalar is (for example
+//! accumulating long sums), it says so by using `f64` explicitly, not `T`.
+
+use nalgebra::RealField;
+
+/// A floating-point scalar the navigation math runs in: `f32` (flight) or `f64`.
+pub trait Real: RealField + Copy + Default + core::fmt::Debug + Send + Sync + 'static {
+    /// The type's name, for reports and test messages ("f32" or "f64").
+    const NAME: &'static str;
+
+    /// `x` in this precision, rounded to nearest (exact for `f64`).
+    fn of(x: f64) -> Self;
+
+    /// This value widened to `f64` (exact).
+    fn widen(self) -> f64;
+
+    /// The square root, on the FPU where the part has one for this precision; NaN for
+    /// negative input, as `sqrt` everywhere.
+    fn fpu_sqrt(self) -> Self;
+}
+
+impl Real for f64 {
+    const NAME: &'static str = "f64";
+
+    #[inline]
+    fn of(x: f64) -> Self {
+        x
+    }
+
+    #[inline]
+    fn widen(self) -> f64 {
+        self
+    }
+
+    /// `libm::sqrt`: the Cortex-M4F has no double-precision FPU, and LLVM already lowers
+    /// libm's `sqrt` to the instruction on hosts that have one.
+    #[inline]
+    fn fpu_sqrt(self) -> Self {
+        libm::sqrt(self)
+    }
+}
+
+impl Real for f32 {
+    const NAME: &'static str = "f32";
+
+    #[inline]
+    #[allow(clippy::cast_possible_truncation)] // the narrowing this trait exists to name
+    fn of(x: f64) -> Self {
+        x as f32
+    }
+
+    #[inline]
+    fn widen(self) -> f64 {
+        f64::from(self)
+    }
+
+    #[inline]
+    fn fpu_sqrt(self) -> Self {
+        sqrt_f32(self)
+    }
+}
+
+/// Single-precision square root by the VFP's `vsqrt.f32` (ARM hard-float ABI: every such
+/// target has at least a single-precision VFP).
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[inline]
+#[allow(unsafe_code)]
+fn sqrt_f32(x: f32) -> f32 {
+    let root_bits: u32;
+    // SAFETY: the instructions read and write only `s0` and three core registers the
+    // compiler allocates; `s0` is saved in a core register and restored before the block
+    // ends, so no FPU state the compiler relies on changes. No memory or stack is touched.
+    // (`s0` is named explicitly because rustc offers the `sreg` operand class only with
+    // the double-precision `vfp2` feature, which the Cortex-M4F lacks.)
+    unsafe {
+        core::arch::asm!(
+            "vmov {saved}, s0",
+            "vmov s0, {x}",
+            "vsqrt.f32 s0, s0",
+            "vmov {root}, s0",
+            "vmov s0, {saved}",
+            x = in(reg) x.to_bits(),
+            root = lateout(reg) root_bits,
+            saved = out(reg) _,
+            options(pure, nomem, nostack),
+        );
+    }
+    f32::from_bits(root_bits)
+}
+
+/// Single-precision square root where no VFP is known: libm (hosts lower it to their own
+/// instruction).
+#[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+#[inline]
+fn sqrt_f32(x: f32) -> f32 {
+    libm::sqrtf(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check_sqrt<T: Real>() {
+        for x in [0.0, 1e-30, 0.25, 1.0, 2.0, 1234.5, 3.0e30] {
+            let t = T::of(x);
+            let root = t.fpu_sqrt();
+            // Correctly rounded: the root squared returns x within one rounding of x.
+            let back = (root * root).widen();
+            let eps = T::default_epsilon().widen();
+            assert!(
+                (back - t.widen()).abs() <= 2.0 * eps * t.widen(),
+                "{}: sqrt({x})^2 = {back}",
+                T::NAME
+            );
+        }
+        assert!(T::of(-1.0).fpu_sqrt().widen().is_nan());
+    }
+
+    #[test]
+    fn square_roots_are_correctly_rounded_in_both_precisions() {
+        check_sqrt::<f32>();
+        check_sqrt::<f64>();
+    }
+
+    #[test]
+    fn conversions_round_to_nearest_and_widen_exactly() {
+        assert_eq!(<f64 as Real>::of(0.1), 0.1);
+        assert_eq!(<f32 as Real>::of(0.1), 0.1_f32);
+        assert_eq!(0.1_f32.widen(), f64::from(0.1_f32));
+        assert_eq!(<f32 as Real>::of(1e300), f32::INFINITY);
+    }
+}
