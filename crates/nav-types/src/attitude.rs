@@ -9,26 +9,29 @@
 //! shadow set `σˢ = -σ / |σ|²` describes the same attitude, and switching whenever
 //! `|σ| > 1` keeps `|σ| ≤ 1` (rotation ≤ 180°).
 
+use crate::real::Real;
 use nalgebra::{Matrix3, Vector3};
 
 /// The cross-product matrix `[r×]` of eq 6.9: `skew(a) * b == a × b`.
 #[inline]
-pub fn skew(r: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
+pub fn skew<T: Real>(r: &Vector3<T>) -> Matrix3<T> {
+    let z = T::zero();
+    Matrix3::new(z, -r.z, r.y, r.z, z, -r.x, -r.y, r.x, z)
 }
 
-/// Modified Rodrigues Parameters `σ = ê tan(Φ/4)`.
+/// Modified Rodrigues Parameters `σ = ê tan(Φ/4)`, in the precision `T` (double unless
+/// named).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Mrp(pub Vector3<f64>);
+pub struct Mrp<T: Real = f64>(pub Vector3<T>);
 
-impl Mrp {
+impl<T: Real> Mrp<T> {
     /// The identity attitude.
     pub fn identity() -> Self {
         Self(Vector3::zeros())
     }
 
     /// The MRP vector.
-    pub fn vector(&self) -> &Vector3<f64> {
+    pub fn vector(&self) -> &Vector3<T> {
         &self.0
     }
 
@@ -36,7 +39,7 @@ impl Mrp {
     /// returned unchanged, for the identity).
     pub fn shadow(&self) -> Self {
         let n2 = self.0.norm_squared();
-        if n2 > 0.0 {
+        if n2 > T::zero() {
             Self(-self.0 / n2)
         } else {
             *self
@@ -45,7 +48,7 @@ impl Mrp {
 
     /// The same attitude with `|σ| ≤ 1`.
     pub fn canonical(&self) -> Self {
-        if self.0.norm_squared() > 1.0 {
+        if self.0.norm_squared() > T::one() {
             self.shadow()
         } else {
             *self
@@ -53,92 +56,98 @@ impl Mrp {
     }
 
     /// `C(σ) = I + (8[σ×]² − 4(1 − σᵀσ)[σ×]) / (1 + σᵀσ)²`, chaser to target.
-    pub fn to_dcm(&self) -> Matrix3<f64> {
+    pub fn to_dcm(&self) -> Matrix3<T> {
+        let one = T::one();
         let s2 = self.0.norm_squared();
         let sx = skew(&self.0);
-        let d = (1.0 + s2) * (1.0 + s2);
-        Matrix3::identity() + (sx * sx * 8.0 - sx * (4.0 * (1.0 - s2))) / d
+        let d = (one + s2) * (one + s2);
+        Matrix3::identity() + (sx * sx * T::of(8.0) - sx * (T::of(4.0) * (one - s2))) / d
     }
 
     /// The rotation angle Φ in radians, in [0, π] for a canonical set.
-    pub fn angle_rad(&self) -> f64 {
-        4.0 * libm::atan(self.0.norm())
+    pub fn angle_rad(&self) -> T {
+        T::of(4.0) * self.0.norm().atan()
     }
 
     /// Scalar-first unit quaternion of the same attitude.
-    pub fn to_quaternion(&self) -> Quaternion {
+    pub fn to_quaternion(&self) -> Quaternion<T> {
+        let one = T::one();
         let s2 = self.0.norm_squared();
-        let q0 = (1.0 - s2) / (1.0 + s2);
-        let qv = self.0 * (2.0 / (1.0 + s2));
+        let q0 = (one - s2) / (one + s2);
+        let qv = self.0 * (T::of(2.0) / (one + s2));
         Quaternion::new(q0, qv)
     }
 
     /// `B(σ) = (1 − σᵀσ) I + 2[σ×] + 2σσᵀ`: the MRP kinematics `σ̇ = ¼ B(σ) ω` (the
     /// bracket of eq 6.8).
-    pub fn kinematics_matrix(&self) -> Matrix3<f64> {
+    pub fn kinematics_matrix(&self) -> Matrix3<T> {
         let s = &self.0;
-        Matrix3::identity() * (1.0 - s.norm_squared()) + skew(s) * 2.0 + s * s.transpose() * 2.0
+        let two = T::of(2.0);
+        Matrix3::identity() * (T::one() - s.norm_squared())
+            + skew(s) * two
+            + s * s.transpose() * two
     }
 
     /// `∂δθ/∂δσ = 4 Bᵀ(σ) / (1 + σᵀσ)²`: how an additive MRP error maps to the small-angle
     /// rotation vector `δθ` of `C(σ + δσ) ≈ (I − [δθ×]) C(σ)` (target-frame components).
     /// Turns a solver's `[X_r; σ]` covariance into the filter's `[X_r; δθ]`.
-    pub fn rotation_vector_jacobian(&self) -> Matrix3<f64> {
+    pub fn rotation_vector_jacobian(&self) -> Matrix3<T> {
+        let one = T::one();
         let s2 = self.0.norm_squared();
-        self.kinematics_matrix().transpose() * (4.0 / ((1.0 + s2) * (1.0 + s2)))
+        self.kinematics_matrix().transpose() * (T::of(4.0) / ((one + s2) * (one + s2)))
     }
 
     /// The MRP set of a quaternion, choosing the canonical (|σ| ≤ 1) set.
-    pub fn from_quaternion(q: &Quaternion) -> Self {
+    pub fn from_quaternion(q: &Quaternion<T>) -> Self {
         // q and -q are the same attitude; q0 >= 0 gives |σ| <= 1.
-        let (q0, qv) = if q.q0 >= 0.0 {
+        let (q0, qv) = if q.q0 >= T::zero() {
             (q.q0, q.qv)
         } else {
             (-q.q0, -q.qv)
         };
-        Self(qv / (1.0 + q0))
+        Self(qv / (T::one() + q0))
     }
 }
 
 /// A scalar-first quaternion `[q0, q_v]` with the passive convention of [`Mrp`].
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Quaternion {
+pub struct Quaternion<T: Real = f64> {
     /// Scalar part `cos(Φ/2)`.
-    pub q0: f64,
+    pub q0: T,
     /// Vector part `ê sin(Φ/2)`.
-    pub qv: Vector3<f64>,
+    pub qv: Vector3<T>,
 }
 
-impl Quaternion {
+impl<T: Real> Quaternion<T> {
     /// Builds a quaternion from its parts (not normalized).
-    pub fn new(q0: f64, qv: Vector3<f64>) -> Self {
+    pub fn new(q0: T, qv: Vector3<T>) -> Self {
         Self { q0, qv }
     }
 
     /// The identity attitude.
     pub fn identity() -> Self {
-        Self::new(1.0, Vector3::zeros())
+        Self::new(T::one(), Vector3::zeros())
     }
 
     /// The rotation of angle `angle_rad` about the unit axis `axis`.
-    pub fn from_axis_angle(axis: &Vector3<f64>, angle_rad: f64) -> Self {
+    pub fn from_axis_angle(axis: &Vector3<T>, angle_rad: T) -> Self {
         let n = axis.norm();
-        if n == 0.0 || !n.is_finite() {
+        if n == T::zero() || !n.is_finite() {
             return Self::identity();
         }
-        let half = 0.5 * angle_rad;
-        Self::new(libm::cos(half), axis * (libm::sin(half) / n))
+        let half = T::of(0.5) * angle_rad;
+        Self::new(half.cos(), axis * (half.sin() / n))
     }
 
     /// Euclidean norm.
-    pub fn norm(&self) -> f64 {
-        libm::sqrt(self.q0 * self.q0 + self.qv.norm_squared())
+    pub fn norm(&self) -> T {
+        (self.q0 * self.q0 + self.qv.norm_squared()).fpu_sqrt()
     }
 
     /// The unit quaternion in the same direction (identity if the norm is zero or not finite).
     pub fn normalized(&self) -> Self {
         let n = self.norm();
-        if n > 0.0 && n.is_finite() {
+        if n > T::zero() && n.is_finite() {
             Self::new(self.q0 / n, self.qv / n)
         } else {
             Self::identity()
@@ -160,39 +169,42 @@ impl Quaternion {
     }
 
     /// The attitude matrix (passive, maps reference components to body components).
-    pub fn to_dcm(&self) -> Matrix3<f64> {
+    pub fn to_dcm(&self) -> Matrix3<T> {
         let q = self.normalized();
         let (q0, v) = (q.q0, q.qv);
         let sx = skew(&v);
-        Matrix3::identity() * (q0 * q0 - v.norm_squared()) + v * v.transpose() * 2.0
-            - sx * (2.0 * q0)
+        let two = T::of(2.0);
+        Matrix3::identity() * (q0 * q0 - v.norm_squared()) + v * v.transpose() * two
+            - sx * (two * q0)
     }
 
     /// The rotation angle Φ in radians, in [0, π].
-    pub fn angle_rad(&self) -> f64 {
+    pub fn angle_rad(&self) -> T {
         let q = self.normalized();
-        2.0 * libm::atan2(q.qv.norm(), libm::fabs(q.q0))
+        T::of(2.0) * q.qv.norm().atan2(q.q0.abs())
     }
 
     /// The rotation vector `φ` (angle times axis, angle in [0, π]).
-    pub fn rotation_vector(&self) -> Vector3<f64> {
+    pub fn rotation_vector(&self) -> Vector3<T> {
         let q = self.normalized();
-        let (q0, v) = if q.q0 >= 0.0 {
+        let (q0, v) = if q.q0 >= T::zero() {
             (q.q0, q.qv)
         } else {
             (-q.q0, -q.qv)
         };
         let s = v.norm();
-        if s < 1e-12 {
+        let two = T::of(2.0);
+        // Below this the series limit is exact to the precision (1e-12 in double).
+        if s < T::default_epsilon().fpu_sqrt() * T::of(1e-4) {
             // 2 atan2(s, q0) / s -> 2 / q0 as s -> 0.
-            v * (2.0 / q0)
+            v * (two / q0)
         } else {
-            v * (2.0 * libm::atan2(s, q0) / s)
+            v * (two * s.atan2(q0) / s)
         }
     }
 
     /// The quaternion of the rotation vector `φ`, whose DCM is `exp(−[φ×])`.
-    pub fn from_rotation_vector(phi: &Vector3<f64>) -> Self {
+    pub fn from_rotation_vector(phi: &Vector3<T>) -> Self {
         Self::from_axis_angle(phi, phi.norm())
     }
 }
@@ -225,6 +237,21 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn single_precision_agrees_with_double_to_its_epsilon(
+            x in -1.0f64..1.0, y in -1.0f64..1.0, z in -1.0f64..1.0
+        ) {
+            let s64 = Mrp(Vector3::new(x, y, z));
+            let s32 = Mrp(s64.0.map(<f32 as Real>::of));
+            let (c64, c32) = (s64.to_dcm(), s32.to_dcm().map(f64::from));
+            // A handful of operations, each within one rounding of f32's 1.2e-7.
+            prop_assert!(close(&c64, &c32, 2e-6));
+            let phi64 = s64.to_quaternion().rotation_vector();
+            let phi32 = s32.to_quaternion().rotation_vector().map(f64::from);
+            prop_assert!((phi64 - phi32).norm() < 4e-6);
+            prop_assert!((f64::from(s32.angle_rad()) - s64.angle_rad()).abs() < 4e-6);
+        }
+
         #[test]
         fn mrp_dcm_is_orthonormal_and_matches_quaternion(
             x in -3.0f64..3.0, y in -3.0f64..3.0, z in -3.0f64..3.0
