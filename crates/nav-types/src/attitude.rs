@@ -66,7 +66,7 @@ impl<T: Real> Mrp<T> {
 
     /// The rotation angle Φ in radians, in [0, π] for a canonical set.
     pub fn angle_rad(&self) -> T {
-        T::of(4.0) * self.0.norm().atan()
+        T::of(4.0) * self.0.norm().portable_atan()
     }
 
     /// Scalar-first unit quaternion of the same attitude.
@@ -136,7 +136,7 @@ impl<T: Real> Quaternion<T> {
             return Self::identity();
         }
         let half = T::of(0.5) * angle_rad;
-        Self::new(half.cos(), axis * (half.sin() / n))
+        Self::new(half.portable_cos(), axis * (half.portable_sin() / n))
     }
 
     /// Euclidean norm.
@@ -181,7 +181,7 @@ impl<T: Real> Quaternion<T> {
     /// The rotation angle Φ in radians, in [0, π].
     pub fn angle_rad(&self) -> T {
         let q = self.normalized();
-        T::of(2.0) * q.qv.norm().atan2(q.q0.abs())
+        T::of(2.0) * q.qv.norm().portable_atan2(q.q0.abs())
     }
 
     /// The rotation vector `φ` (angle times axis, angle in [0, π]).
@@ -199,7 +199,7 @@ impl<T: Real> Quaternion<T> {
             // 2 atan2(s, q0) / s -> 2 / q0 as s -> 0.
             v * (two / q0)
         } else {
-            v * (two * s.atan2(q0) / s)
+            v * (two * s.portable_atan2(q0) / s)
         }
     }
 

@@ -13,6 +13,13 @@
 //!   targets: `libm::sqrtf`, which nalgebra's `sqrt` calls in `no_std`, is a software
 //!   routine on ARM (libm has no ARM intrinsics), roughly 20x the instructions.
 //!
+//! - the transcendental functions as `portable_*`: always the `libm` crate's, never the
+//!   platform's. nalgebra's `sin`, `atan`... call std's (the host C library) whenever any
+//!   crate in the build enables its `std` feature, and libm's otherwise, so the same code
+//!   would give different bits on the host and on the flight part; the processor-in-the-
+//!   loop run compares their telemetry bit for bit. (`sqrt` and `abs` are exact in IEEE
+//!   754, so every implementation agrees on them.)
+//!
 //! Where a computation needs double precision whatever the flight scalar is (for example
 //! accumulating long sums), it says so by using `f64` explicitly, not `T`.
 
@@ -32,6 +39,25 @@ pub trait Real: RealField + Copy + Default + core::fmt::Debug + Send + Sync + 's
     /// The square root, on the FPU where the part has one for this precision; NaN for
     /// negative input, as `sqrt` everywhere.
     fn fpu_sqrt(self) -> Self;
+
+    /// Sine (libm's: the same bits on every machine).
+    fn portable_sin(self) -> Self;
+    /// Cosine (libm's).
+    fn portable_cos(self) -> Self;
+    /// Sine and cosine together (libm's).
+    fn portable_sin_cos(self) -> (Self, Self);
+    /// Tangent (libm's).
+    fn portable_tan(self) -> Self;
+    /// Arc tangent (libm's).
+    fn portable_atan(self) -> Self;
+    /// Four-quadrant arc tangent of `self / x` (libm's).
+    fn portable_atan2(self, x: Self) -> Self;
+    /// Arc cosine (libm's).
+    fn portable_acos(self) -> Self;
+    /// Exponential (libm's).
+    fn portable_exp(self) -> Self;
+    /// Natural logarithm (libm's).
+    fn portable_ln(self) -> Self;
 }
 
 impl Real for f64 {
@@ -53,6 +79,51 @@ impl Real for f64 {
     fn fpu_sqrt(self) -> Self {
         libm::sqrt(self)
     }
+
+    #[inline]
+    fn portable_sin(self) -> Self {
+        libm::sin(self)
+    }
+
+    #[inline]
+    fn portable_cos(self) -> Self {
+        libm::cos(self)
+    }
+
+    #[inline]
+    fn portable_sin_cos(self) -> (Self, Self) {
+        libm::sincos(self)
+    }
+
+    #[inline]
+    fn portable_tan(self) -> Self {
+        libm::tan(self)
+    }
+
+    #[inline]
+    fn portable_atan(self) -> Self {
+        libm::atan(self)
+    }
+
+    #[inline]
+    fn portable_atan2(self, x: Self) -> Self {
+        libm::atan2(self, x)
+    }
+
+    #[inline]
+    fn portable_acos(self) -> Self {
+        libm::acos(self)
+    }
+
+    #[inline]
+    fn portable_exp(self) -> Self {
+        libm::exp(self)
+    }
+
+    #[inline]
+    fn portable_ln(self) -> Self {
+        libm::log(self)
+    }
 }
 
 impl Real for f32 {
@@ -72,6 +143,51 @@ impl Real for f32 {
     #[inline]
     fn fpu_sqrt(self) -> Self {
         sqrt_f32(self)
+    }
+
+    #[inline]
+    fn portable_sin(self) -> Self {
+        libm::sinf(self)
+    }
+
+    #[inline]
+    fn portable_cos(self) -> Self {
+        libm::cosf(self)
+    }
+
+    #[inline]
+    fn portable_sin_cos(self) -> (Self, Self) {
+        libm::sincosf(self)
+    }
+
+    #[inline]
+    fn portable_tan(self) -> Self {
+        libm::tanf(self)
+    }
+
+    #[inline]
+    fn portable_atan(self) -> Self {
+        libm::atanf(self)
+    }
+
+    #[inline]
+    fn portable_atan2(self, x: Self) -> Self {
+        libm::atan2f(self, x)
+    }
+
+    #[inline]
+    fn portable_acos(self) -> Self {
+        libm::acosf(self)
+    }
+
+    #[inline]
+    fn portable_exp(self) -> Self {
+        libm::expf(self)
+    }
+
+    #[inline]
+    fn portable_ln(self) -> Self {
+        libm::logf(self)
     }
 }
 
@@ -135,6 +251,21 @@ mod tests {
     fn square_roots_are_correctly_rounded_in_both_precisions() {
         check_sqrt::<f32>();
         check_sqrt::<f64>();
+    }
+
+    #[test]
+    fn portable_functions_are_libms() {
+        // Bit for bit, whatever std the host links.
+        for x in [0.1_f64, 0.7, 2.5] {
+            assert_eq!(x.portable_sin().to_bits(), libm::sin(x).to_bits());
+            assert_eq!(
+                x.portable_atan2(0.3).to_bits(),
+                libm::atan2(x, 0.3).to_bits()
+            );
+            let xf = <f32 as Real>::of(x);
+            assert_eq!(xf.portable_cos().to_bits(), libm::cosf(xf).to_bits());
+            assert_eq!(xf.portable_ln().to_bits(), libm::logf(xf).to_bits());
+        }
     }
 
     #[test]
