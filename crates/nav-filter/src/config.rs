@@ -73,6 +73,20 @@ impl LvlhAxes {
     }
 }
 
+/// How a pose fix's position is compared with the prediction in the update (docs/filter.md,
+/// "Fix parameterisation"). The covariance handed with the fix is always Cartesian; the
+/// filter maps it through the parameterisation's Jacobian at the prediction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FixRange {
+    /// The position `X_r` itself (eq 6.1).
+    #[default]
+    Cartesian,
+    /// Bearing (gnomonic, about the predicted line of sight) and inverse range from
+    /// `fix_origin_m`: Gaussian when the range comes from a parallax angle.
+    InverseRange,
+}
+
 /// Navigation filter configuration (plain data; check with [`FilterConfig::validate`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FilterConfig {
@@ -107,6 +121,14 @@ pub struct FilterConfig {
     pub good_velocity_sigma_m_s: f64,
     /// `Good` quality needs every attitude sigma at or below this, rad.
     pub good_attitude_sigma_rad: f64,
+    /// How the fix position enters the update (added with a default: older configuration
+    /// files keep working).
+    #[serde(default)]
+    pub fix_range: FixRange,
+    /// Origin of the fix's bearing and range, chaser axes, m: the midpoint of the sensor
+    /// heads (zero in every shipped geometry, whose heads sit symmetric about the origin).
+    #[serde(default)]
+    pub fix_origin_m: [f64; 3],
 }
 
 impl Default for FilterConfig {
@@ -129,6 +151,8 @@ impl Default for FilterConfig {
             good_position_sigma_m: 0.01 / 3.0,
             good_velocity_sigma_m_s: 0.01 / 3.0,
             good_attitude_sigma_rad: (1.0f64 / 3.0).to_radians(),
+            fix_range: FixRange::default(),
+            fix_origin_m: [0.0; 3],
         }
     }
 }
@@ -187,6 +211,14 @@ pub enum ConfigError {
     /// The gyro limit is not positive and finite.
     #[error("max_gyro_rate_rad_s is {value} rad/s; it must be finite and above 0")]
     GyroLimit {
+        /// The value found.
+        value: f64,
+    },
+    /// The fix origin has a non-finite component.
+    #[error("fix_origin_m component {axis} is {value} m; it must be finite")]
+    FixOrigin {
+        /// The component (0, 1, 2).
+        axis: usize,
         /// The value found.
         value: f64,
     },
@@ -283,6 +315,14 @@ impl FilterConfig {
         if let Some((field, value)) = first_failing(&quality, positive_finite) {
             return Err(ConfigError::Quality { field, value });
         }
+        if let Some((axis, &value)) = self
+            .fix_origin_m
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
+            return Err(ConfigError::FixOrigin { axis, value });
+        }
         Ok(())
     }
 }
@@ -300,7 +340,17 @@ mod tests {
     #[test]
     fn each_bad_field_is_refused() {
         let good = FilterConfig::default();
-        let cases: [(FilterConfig, ConfigError); 9] = [
+        let cases: [(FilterConfig, ConfigError); 10] = [
+            (
+                FilterConfig {
+                    fix_origin_m: [0.0, f64::INFINITY, 0.0],
+                    ..good
+                },
+                ConfigError::FixOrigin {
+                    axis: 1,
+                    value: f64::INFINITY,
+                },
+            ),
             (
                 FilterConfig { step_us: 0, ..good },
                 ConfigError::Step { step_us: 0 },

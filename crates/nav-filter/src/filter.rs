@@ -17,45 +17,45 @@
 //! normal in chaser axes), or zero without a gyro sample.
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3};
-use nav_types::{skew, Mrp, Quaternion};
+use nav_types::{skew, Mrp, Quaternion, Real};
 
 use crate::chi2::chi_square_quantile;
-use crate::config::{ConfigError, FilterConfig};
+use crate::config::{ConfigError, FilterConfig, FixRange};
 use crate::propagation::{
     attitude_error_stm, attitude_process_noise, cw_process_noise, cw_stm_chaser,
     propagate_attitude, propagate_translation, rotation_dcm,
 };
 
 /// 12x12 error-state covariance.
-pub type Matrix12 = SMatrix<f64, 12, 12>;
-type Matrix12x6 = SMatrix<f64, 12, 6>;
-type Vector6 = SVector<f64, 6>;
-type Vector12 = SVector<f64, 12>;
+pub type Matrix12<T = f64> = SMatrix<T, 12, 12>;
+type Matrix12x6<T> = SMatrix<T, 12, 6>;
+type Vector6<T> = SVector<T, 6>;
+type Vector12<T> = SVector<T, 12>;
 
 /// One pose fix from the GLSDC solver.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PoseFix {
+pub struct PoseFix<T: Real = f64> {
     /// Measurement time on the filter's time base, microseconds.
     pub time_us: u64,
     /// Target position `X_r` in the chaser frame, metres.
-    pub position_m: Vector3<f64>,
+    pub position_m: Vector3<T>,
     /// Target attitude, passive chaser → target (unit quaternion).
-    pub attitude: Quaternion,
+    pub attitude: Quaternion<T>,
     /// Covariance of `[position (m), attitude error (rad)]`, where the attitude error is the
     /// left rotation vector `δθ` with `C_meas = (I − [δθ×]) C_true` (target axes).
-    pub covariance: Matrix6<f64>,
+    pub covariance: Matrix6<T>,
 }
 
-impl PoseFix {
+impl<T: Real> PoseFix<T> {
     /// Builds a fix from an MRP attitude whose covariance is on additive MRP errors `δσ`
     /// (as a Gauss-Newton solver on `[X_r, σ]` produces it): the attitude block is mapped to
     /// the rotation vector with `δθ = 4 Bᵀ(σ) δσ / (1 + σᵀσ)²`, the inverse of the MRP
     /// kinematics `σ̇ = B(σ) ω / 4`, `B = (1 − σᵀσ) I + 2[σ×] + 2σσᵀ`.
     pub fn from_mrp(
         time_us: u64,
-        position_m: Vector3<f64>,
-        attitude: Mrp,
-        covariance_mrp: Matrix6<f64>,
+        position_m: Vector3<T>,
+        attitude: Mrp<T>,
+        covariance_mrp: Matrix6<T>,
     ) -> Self {
         let j = attitude.rotation_vector_jacobian();
         let mut big = Matrix6::identity();
@@ -169,23 +169,23 @@ impl FilterCounters {
 
 /// The filter output of one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FilterOutput {
+pub struct FilterOutput<T: Real = f64> {
     /// Filter time, microseconds.
     pub time_us: u64,
     /// Quality flag.
     pub quality: Quality,
     /// Target position in the chaser frame, m (zero when uninitialised).
-    pub position_m: Vector3<f64>,
+    pub position_m: Vector3<T>,
     /// Target velocity relative to the reference frame, chaser components, m/s.
-    pub velocity_m_s: Vector3<f64>,
+    pub velocity_m_s: Vector3<T>,
     /// Target attitude, passive chaser → target.
-    pub attitude: Quaternion,
+    pub attitude: Quaternion<T>,
     /// Target angular rate relative to the reference frame, target components, rad/s.
-    pub rate_rad_s: Vector3<f64>,
+    pub rate_rad_s: Vector3<T>,
     /// Target angular rate relative to the chaser, target components, rad/s.
-    pub rate_wrt_chaser_rad_s: Vector3<f64>,
+    pub rate_wrt_chaser_rad_s: Vector3<T>,
     /// Error-state covariance diagonal `[δr (m²), δv (m²/s²), δθ (rad²), δω (rad²/s²)]`.
-    pub covariance_diagonal: [f64; 12],
+    pub covariance_diagonal: [T; 12],
     /// Time since the last accepted fix's time stamp, microseconds (`None` before any).
     pub time_since_fix_us: Option<u64>,
     /// NIS of the last fix that reached the gate (accepted or gated).
@@ -196,15 +196,15 @@ pub struct FilterOutput {
 
 /// Estimated state and covariance.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Estimate {
-    r: Vector3<f64>,
-    v: Vector3<f64>,
-    q: Quaternion,
-    w: Vector3<f64>,
-    p: Matrix12,
+struct Estimate<T: Real> {
+    r: Vector3<T>,
+    v: Vector3<T>,
+    q: Quaternion<T>,
+    w: Vector3<T>,
+    p: Matrix12<T>,
 }
 
-impl Estimate {
+impl<T: Real> Estimate<T> {
     fn is_finite(&self) -> bool {
         self.r.iter().all(|x| x.is_finite())
             && self.v.iter().all(|x| x.is_finite())
@@ -212,12 +212,12 @@ impl Estimate {
             && self.q.qv.iter().all(|x| x.is_finite())
             && self.w.iter().all(|x| x.is_finite())
             && self.p.iter().all(|x| x.is_finite())
-            && self.p.diagonal().iter().all(|&d| d > 0.0)
+            && self.p.diagonal().iter().all(|&d| d > T::zero())
     }
 }
 
 /// `X Hᵀ` for the pose measurement matrix `H = [I, −τI, 0, 0; 0, 0, I, −τI]`.
-fn times_ht(x: &Matrix12, tau: f64) -> Matrix12x6 {
+fn times_ht<T: Real>(x: &Matrix12<T>, tau: T) -> Matrix12x6<T> {
     let mut out = Matrix12x6::zeros();
     out.fixed_view_mut::<12, 3>(0, 0)
         .copy_from(&(x.fixed_view::<12, 3>(0, 0) - x.fixed_view::<12, 3>(0, 3) * tau));
@@ -227,7 +227,7 @@ fn times_ht(x: &Matrix12, tau: f64) -> Matrix12x6 {
 }
 
 /// `H X` for the same `H`, `X` 12x6.
-fn h_times(x: &Matrix12x6, tau: f64) -> Matrix6<f64> {
+fn h_times<T: Real>(x: &Matrix12x6<T>, tau: T) -> Matrix6<T> {
     let mut out = Matrix6::zeros();
     out.fixed_view_mut::<3, 6>(0, 0)
         .copy_from(&(x.fixed_view::<3, 6>(0, 0) - x.fixed_view::<3, 6>(3, 0) * tau));
@@ -237,7 +237,7 @@ fn h_times(x: &Matrix12x6, tau: f64) -> Matrix6<f64> {
 }
 
 /// `blkdiag(ΔC, ΔC) X` for a 6x6 `X`.
-fn rotate_rows(x: &Matrix6<f64>, dc: &Matrix3<f64>) -> Matrix6<f64> {
+fn rotate_rows<T: Real>(x: &Matrix6<T>, dc: &Matrix3<T>) -> Matrix6<T> {
     let mut out = Matrix6::zeros();
     out.fixed_view_mut::<3, 6>(0, 0)
         .copy_from(&(dc * x.fixed_view::<3, 6>(0, 0)));
@@ -247,11 +247,11 @@ fn rotate_rows(x: &Matrix6<f64>, dc: &Matrix3<f64>) -> Matrix6<f64> {
 }
 
 /// `X F_attᵀ` for `F_att = [Φθθ Φθω; 0 I]`: `[X₁ Φθθᵀ + X₂ Φθωᵀ, X₂]`.
-fn times_attitude_ft(
-    x: &Matrix6<f64>,
-    phi_tt: &Matrix3<f64>,
-    phi_tw: &Matrix3<f64>,
-) -> Matrix6<f64> {
+fn times_attitude_ft<T: Real>(
+    x: &Matrix6<T>,
+    phi_tt: &Matrix3<T>,
+    phi_tw: &Matrix3<T>,
+) -> Matrix6<T> {
     let mut out = *x;
     out.fixed_view_mut::<6, 3>(0, 0).copy_from(
         &(x.fixed_view::<6, 3>(0, 0) * phi_tt.transpose()
@@ -260,32 +260,114 @@ fn times_attitude_ft(
     out
 }
 
+/// The position innovation of a fix, written as the equivalent Cartesian vector
+/// `G⁻¹ (g(r_m) − g(r̂))`, `g` the fix parameterisation and `G = ∂g/∂r` at the prediction
+/// `r̂` (docs/filter.md, "Fix parameterisation"). With the Cartesian covariance `R` of the
+/// fix, updating with `g` and `G R Gᵀ` is then exactly the Cartesian update on this vector
+/// (the gain, NIS and Joseph covariance are invariant under the invertible `G`).
+///
+/// With `d = r − o`, `ρ = |d|`, `u = d/ρ` about the origin `o`: the bearing is the gnomonic
+/// projection `Eᵀu_m/(ûᵀu_m)` on the plane normal to `û` (`G_b = Eᵀ/ρ̂`), which maps back
+/// to `ρ̂ (u_m/(ûᵀu_m) − û)`; the inverse range `1/ρ` (`G_ρ = −ûᵀ/ρ̂²`) maps back to
+/// `û ρ̂ (ρ_m − ρ̂)/ρ_m`. `None` when a
+/// range is zero or the two lines of sight are more than 60 deg apart (no linearisation
+/// holds there; the fix is rejected as numerical).
+fn position_innovation<T: Real>(
+    model: FixRange,
+    origin: &Vector3<T>,
+    measured: &Vector3<T>,
+    predicted: &Vector3<T>,
+) -> Option<Vector3<T>> {
+    if model == FixRange::Cartesian {
+        return Some(measured - predicted);
+    }
+    let (dm, dp) = (measured - origin, predicted - origin);
+    let (rho_m, rho_p) = (dm.norm(), dp.norm());
+    // The inputs are finite (checked), so the ranges are not NaN.
+    if rho_m <= T::zero() || rho_p <= T::zero() {
+        return None;
+    }
+    let (u_m, u_p) = (dm / rho_m, dp / rho_p);
+    let cos = u_p.dot(&u_m);
+    if !cos.is_finite() || cos <= T::of(0.5) {
+        return None;
+    }
+    let bearing = (u_m / cos - u_p) * rho_p;
+    let range = rho_p * (rho_m - rho_p) / rho_m;
+    Some(bearing + u_p * range)
+}
+
+/// Relative asymmetry a fix covariance may have: 1e-9 in double precision, a few roundings
+/// of the scalar where that is coarser (single precision).
+fn symmetry_tolerance<T: Real>() -> T {
+    T::of(1e-9).max(T::default_epsilon() * T::of(8.0))
+}
+
 /// Keeps a covariance exactly symmetric.
-fn symmetrize(p: &mut Matrix12) {
-    *p = (*p + p.transpose()) * 0.5;
+fn symmetrize<T: Real>(p: &mut Matrix12<T>) {
+    *p = (*p + p.transpose()) * T::of(0.5);
 }
 
 /// The navigation filter (fixed size, no allocation).
+///
+/// Generic over the scalar `T` (f64 by default, f32 for the single-precision flight part):
+/// the configuration stays `f64` data and is narrowed once, here, into [`Tuning`]; the
+/// statistics (NIS, the gate) are reported in `f64`.
 #[derive(Clone, Debug)]
-pub struct NavFilter {
+pub struct NavFilter<T: Real = f64> {
     cfg: FilterConfig,
-    step_s: f64,
+    tuning: Tuning<T>,
     gate_nis: f64,
-    /// One-step CW transition and noise in chaser axes (constant: n and the step are fixed).
-    phi_translation: Matrix6<f64>,
-    q_translation: Matrix6<f64>,
+    /// One-step CW transition and noise in chaser axes (constant: n and the step are fixed),
+    /// computed in f64 and narrowed once.
+    phi_translation: Matrix6<T>,
+    q_translation: Matrix6<T>,
     /// Reference-frame rate in chaser axes: `n ĥ` (zero for n = 0).
-    reference_rate_rad_s: Vector3<f64>,
+    reference_rate_rad_s: Vector3<T>,
     time_us: u64,
-    estimate: Option<Estimate>,
+    estimate: Option<Estimate<T>>,
     last_fix_time_us: Option<u64>,
     last_nis: Option<f64>,
     /// Chaser rate relative to the reference frame used in the last step.
-    chaser_rate_rad_s: Vector3<f64>,
+    chaser_rate_rad_s: Vector3<T>,
     counters: FilterCounters,
 }
 
-impl NavFilter {
+/// The configuration's numbers the cycle uses, narrowed once to the filter's scalar.
+#[derive(Clone, Copy, Debug)]
+struct Tuning<T: Real> {
+    step_s: T,
+    angular_accel_psd: T,
+    gyro_noise_psd: T,
+    max_gyro_rate: T,
+    init_velocity_sigma: T,
+    init_rate_sigma: T,
+    good_position_sigma: T,
+    good_velocity_sigma: T,
+    good_attitude_sigma: T,
+    fix_range: FixRange,
+    fix_origin: Vector3<T>,
+}
+
+impl<T: Real> Tuning<T> {
+    fn of(cfg: &FilterConfig) -> Self {
+        Self {
+            step_s: T::of(cfg.step_s()),
+            angular_accel_psd: T::of(cfg.angular_accel_psd_rad2_s3),
+            gyro_noise_psd: T::of(cfg.gyro_noise_psd_rad2_s),
+            max_gyro_rate: T::of(cfg.max_gyro_rate_rad_s),
+            init_velocity_sigma: T::of(cfg.init_velocity_sigma_m_s),
+            init_rate_sigma: T::of(cfg.init_rate_sigma_rad_s),
+            good_position_sigma: T::of(cfg.good_position_sigma_m),
+            good_velocity_sigma: T::of(cfg.good_velocity_sigma_m_s),
+            good_attitude_sigma: T::of(cfg.good_attitude_sigma_rad),
+            fix_range: cfg.fix_range,
+            fix_origin: Vector3::from(cfg.fix_origin_m).map(T::of),
+        }
+    }
+}
+
+impl<T: Real> NavFilter<T> {
     /// Builds a filter from a validated configuration, its clock starting at `start_time_us`.
     pub fn new(cfg: FilterConfig, start_time_us: u64) -> Result<Self, ConfigError> {
         cfg.validate()?;
@@ -306,11 +388,11 @@ impl NavFilter {
         let normal_c = c_lc.transpose() * Vector3::z();
         Ok(Self {
             cfg,
-            step_s,
+            tuning: Tuning::of(&cfg),
             gate_nis,
-            phi_translation: cw_stm_chaser(n, step_s, &c_lc),
-            q_translation: cw_process_noise(n, step_s, cfg.accel_psd_m2_s3, &c_lc),
-            reference_rate_rad_s: normal_c * n,
+            phi_translation: cw_stm_chaser(n, step_s, &c_lc).map(T::of),
+            q_translation: cw_process_noise(n, step_s, cfg.accel_psd_m2_s3, &c_lc).map(T::of),
+            reference_rate_rad_s: (normal_c * n).map(T::of),
             time_us: start_time_us,
             estimate: None,
             last_fix_time_us: None,
@@ -336,7 +418,7 @@ impl NavFilter {
     }
 
     /// The full 12x12 error covariance, if initialised.
-    pub fn covariance(&self) -> Option<&Matrix12> {
+    pub fn covariance(&self) -> Option<&Matrix12<T>> {
         self.estimate.as_ref().map(|e| &e.p)
     }
 
@@ -351,13 +433,11 @@ impl NavFilter {
 
     /// Advances one fixed step. `gyro_rad_s` is the chaser's inertial angular rate in chaser
     /// axes, if the bus provides it.
-    pub fn propagate(&mut self, gyro_rad_s: Option<Vector3<f64>>) -> PropagateStatus {
+    pub fn propagate(&mut self, gyro_rad_s: Option<Vector3<T>>) -> PropagateStatus {
         let mut status = PropagateStatus::Ok;
         let chaser_rate = match gyro_rad_s {
             None => Vector3::zeros(),
-            Some(g)
-                if g.iter().all(|x| x.is_finite()) && g.norm() <= self.cfg.max_gyro_rate_rad_s =>
-            {
+            Some(g) if g.iter().all(|x| x.is_finite()) && g.norm() <= self.tuning.max_gyro_rate => {
                 g - self.reference_rate_rad_s
             }
             Some(_) => {
@@ -371,7 +451,7 @@ impl NavFilter {
         let Some(est) = self.estimate.as_mut() else {
             return status;
         };
-        let dt = self.step_s;
+        let dt = self.tuning.step_s;
         let gyro_used = gyro_rad_s.is_some() && status == PropagateStatus::Ok;
 
         // Chaser frame turn over the step: new components = ΔC · old components.
@@ -384,8 +464,8 @@ impl NavFilter {
         // T = blkdiag(ΔC, ΔC); the sparsity of T and of the attitude block is used explicitly.
         let (phi_tt, phi_tw) = attitude_error_stm(&est.w, dt);
         let phi = &self.phi_translation;
-        let p_tt: Matrix6<f64> = est.p.fixed_view::<6, 6>(0, 0).into_owned();
-        let p_ta: Matrix6<f64> = est.p.fixed_view::<6, 6>(0, 6).into_owned();
+        let p_tt: Matrix6<T> = est.p.fixed_view::<6, 6>(0, 0).into_owned();
+        let p_ta: Matrix6<T> = est.p.fixed_view::<6, 6>(0, 6).into_owned();
         // Translation: T (Φ P Φᵀ + Q) Tᵀ.
         let x = phi * p_tt * phi.transpose() + self.q_translation;
         let new_tt = rotate_rows(&rotate_rows(&x, &dc).transpose(), &dc);
@@ -393,10 +473,10 @@ impl NavFilter {
         let y = rotate_rows(&(phi * p_ta), &dc);
         let new_ta = times_attitude_ft(&y, &phi_tt, &phi_tw);
         // Attitude: F_att P_aa F_attᵀ + Q_att.
-        let p_aa: Matrix6<f64> = est.p.fixed_view::<6, 6>(6, 6).into_owned();
+        let p_aa: Matrix6<T> = est.p.fixed_view::<6, 6>(6, 6).into_owned();
         let fp = times_attitude_ft(&p_aa, &phi_tt, &phi_tw).transpose();
         let new_aa = times_attitude_ft(&fp, &phi_tt, &phi_tw)
-            + attitude_process_noise(&est.w, dt, self.cfg.angular_accel_psd_rad2_s3);
+            + attitude_process_noise(&est.w, dt, self.tuning.angular_accel_psd);
         let mut p = Matrix12::zeros();
         p.fixed_view_mut::<6, 6>(0, 0).copy_from(&new_tt);
         p.fixed_view_mut::<6, 6>(0, 6).copy_from(&new_ta);
@@ -410,7 +490,7 @@ impl NavFilter {
             g.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&r_new)));
             g.fixed_view_mut::<3, 3>(3, 0).copy_from(&(-skew(&v_new)));
             g.fixed_view_mut::<3, 3>(6, 0).copy_from(&q_new.to_dcm());
-            let gq = g * (self.cfg.gyro_noise_psd_rad2_s * dt);
+            let gq = g * (self.tuning.gyro_noise_psd * dt);
             let mut top = p.fixed_view_mut::<9, 9>(0, 0);
             top += gq * g.transpose();
         }
@@ -452,7 +532,7 @@ impl NavFilter {
     }
 
     /// Checks a fix's values and time stamp; returns the normalized quaternion and the age.
-    fn check_fix(&self, fix: &PoseFix) -> Result<(Quaternion, f64), Rejection> {
+    fn check_fix(&self, fix: &PoseFix<T>) -> Result<(Quaternion<T>, T), Rejection> {
         let finite = fix.position_m.iter().all(|x| x.is_finite())
             && fix.attitude.q0.is_finite()
             && fix.attitude.qv.iter().all(|x| x.is_finite())
@@ -460,12 +540,12 @@ impl NavFilter {
         if !finite {
             return Err(Rejection::NonFinite);
         }
-        if libm::fabs(fix.attitude.norm() - 1.0) > 1e-3 {
+        if (fix.attitude.norm() - T::one()).abs() > T::of(1e-3) {
             return Err(Rejection::BadQuaternion);
         }
         let r = &fix.covariance;
-        let asym = (r - r.transpose()).abs().max();
-        if asym > 1e-9 * r.abs().max() || r.cholesky().is_none() {
+        let asym = (r - r.transpose()).amax();
+        if asym > symmetry_tolerance::<T>() * r.amax() || r.cholesky().is_none() {
             return Err(Rejection::BadCovariance);
         }
         if fix.time_us > self.time_us {
@@ -478,17 +558,17 @@ impl NavFilter {
         if self.last_fix_time_us.is_some_and(|t| fix.time_us <= t) {
             return Err(Rejection::OutOfOrder);
         }
-        Ok((fix.attitude.normalized(), age_us as f64 * 1e-6))
+        Ok((fix.attitude.normalized(), T::of(age_us as f64 * 1e-6)))
     }
 
     /// Fuses one pose fix (or initialises from it). The state changes only on
     /// `Initialised`/`Accepted`; every rejection is counted.
-    pub fn update(&mut self, fix: &PoseFix) -> UpdateOutcome {
+    pub fn update(&mut self, fix: &PoseFix<T>) -> UpdateOutcome {
         let (q_meas, age_s) = match self.check_fix(fix) {
             Ok(x) => x,
             Err(why) => return self.reject(why),
         };
-        let r_cov = (fix.covariance + fix.covariance.transpose()) * 0.5;
+        let r_cov = (fix.covariance + fix.covariance.transpose()) * T::of(0.5);
         let Some(est) = self.estimate else {
             return self.initialise(fix, q_meas, &r_cov);
         };
@@ -501,9 +581,13 @@ impl NavFilter {
         let q_pred = Quaternion::from_rotation_vector(&(-est.w * tau))
             .compose(&est.q)
             .compose(&Quaternion::from_rotation_vector(&(-wc * tau)).conjugate());
-        let mut y = Vector6::zeros();
-        y.fixed_rows_mut::<3>(0)
-            .copy_from(&(fix.position_m - r_pred));
+        let t = &self.tuning;
+        let Some(y_pos) = position_innovation(t.fix_range, &t.fix_origin, &fix.position_m, &r_pred)
+        else {
+            return self.reject(Rejection::Numerical);
+        };
+        let mut y: Vector6<T> = Vector6::zeros();
+        y.fixed_rows_mut::<3>(0).copy_from(&y_pos);
         // C_meas Ĉᵀ = exp(−[δθ×]): the left error of the fix relative to the prediction.
         y.fixed_rows_mut::<3>(3)
             .copy_from(&q_meas.compose(&q_pred.conjugate()).rotation_vector());
@@ -511,11 +595,11 @@ impl NavFilter {
         // H = [I, −τI, 0, 0; 0, 0, I, −τI] (first order in τ), applied through its sparsity.
         let pht = times_ht(&est.p, tau);
         let s = h_times(&pht, tau) + r_cov;
-        let s = (s + s.transpose()) * 0.5;
+        let s = (s + s.transpose()) * T::of(0.5);
         let Some(chol) = s.cholesky() else {
             return self.reject(Rejection::Numerical);
         };
-        let nis = y.dot(&chol.solve(&y));
+        let nis = y.dot(&chol.solve(&y)).widen();
         if !nis.is_finite() {
             return self.reject(Rejection::Numerical);
         }
@@ -524,15 +608,15 @@ impl NavFilter {
             return self.reject(Rejection::Gated { nis });
         }
         // K = P Hᵀ S⁻¹, through the Cholesky factor: Kᵀ = S⁻¹ (P Hᵀ)ᵀ.
-        let k: Matrix12x6 = chol.solve(&pht.transpose()).transpose();
-        let dx: Vector12 = k * y;
+        let k: Matrix12x6<T> = chol.solve(&pht.transpose()).transpose();
+        let dx: Vector12<T> = k * y;
 
         // Joseph form P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ, evaluated as
         // M = P − K (P Hᵀ)ᵀ = (I − KH) P, then M (I − KH)ᵀ + K R Kᵀ = M + (K R − M Hᵀ) Kᵀ.
-        let m: Matrix12 = est.p - k * pht.transpose();
+        let m: Matrix12<T> = est.p - k * pht.transpose();
         let mut p = m + (k * r_cov - times_ht(&m, tau)) * k.transpose();
         symmetrize(&mut p);
-        let dtheta: Vector3<f64> = dx.fixed_rows::<3>(6).into_owned();
+        let dtheta: Vector3<T> = dx.fixed_rows::<3>(6).into_owned();
         let next = Estimate {
             r: est.r + dx.fixed_rows::<3>(0),
             v: est.v + dx.fixed_rows::<3>(3),
@@ -552,7 +636,12 @@ impl NavFilter {
         UpdateOutcome::Accepted { nis }
     }
 
-    fn initialise(&mut self, fix: &PoseFix, q: Quaternion, r_cov: &Matrix6<f64>) -> UpdateOutcome {
+    fn initialise(
+        &mut self,
+        fix: &PoseFix<T>,
+        q: Quaternion<T>,
+        r_cov: &Matrix6<T>,
+    ) -> UpdateOutcome {
         // Velocity and rate are unobservable from one fix: zero mean, configured sigma.
         let mut p = Matrix12::zeros();
         p.fixed_view_mut::<3, 3>(0, 0)
@@ -563,8 +652,8 @@ impl NavFilter {
             .copy_from(&r_cov.fixed_view::<3, 3>(3, 0));
         p.fixed_view_mut::<3, 3>(6, 6)
             .copy_from(&r_cov.fixed_view::<3, 3>(3, 3));
-        let sv = self.cfg.init_velocity_sigma_m_s;
-        let sw = self.cfg.init_rate_sigma_rad_s;
+        let sv = self.tuning.init_velocity_sigma;
+        let sw = self.tuning.init_rate_sigma;
         p.fixed_view_mut::<3, 3>(3, 3)
             .set_diagonal(&Vector3::repeat(sv * sv));
         p.fixed_view_mut::<3, 3>(9, 9)
@@ -599,16 +688,17 @@ impl NavFilter {
             return Quality::Coasting;
         }
         let diagonal = est.p.diagonal();
-        let below = |start: usize, limit: f64| {
+        let below = |start: usize, limit: T| {
             diagonal
                 .iter()
                 .skip(start)
                 .take(3)
                 .all(|&d| d <= limit * limit)
         };
-        if below(0, self.cfg.good_position_sigma_m)
-            && below(3, self.cfg.good_velocity_sigma_m_s)
-            && below(6, self.cfg.good_attitude_sigma_rad)
+        let t = &self.tuning;
+        if below(0, t.good_position_sigma)
+            && below(3, t.good_velocity_sigma)
+            && below(6, t.good_attitude_sigma)
         {
             Quality::Good
         } else {
@@ -617,11 +707,11 @@ impl NavFilter {
     }
 
     /// The output of the current step.
-    pub fn output(&self) -> FilterOutput {
+    pub fn output(&self) -> FilterOutput<T> {
         let (position_m, velocity_m_s, attitude, rate_rad_s, rate_wrt_chaser_rad_s, diag) =
             match &self.estimate {
                 Some(e) => {
-                    let d: [f64; 12] = e.p.diagonal().into();
+                    let d: [T; 12] = e.p.diagonal().into();
                     let rel = e.w - e.q.to_dcm() * self.chaser_rate_rad_s;
                     (e.r, e.v, e.q, e.w, rel, d)
                 }
@@ -631,7 +721,7 @@ impl NavFilter {
                     Quaternion::identity(),
                     Vector3::zeros(),
                     Vector3::zeros(),
-                    [0.0; 12],
+                    [T::zero(); 12],
                 ),
             };
         FilterOutput {
@@ -652,7 +742,7 @@ impl NavFilter {
     }
 }
 
-type Matrix9x3 = SMatrix<f64, 9, 3>;
+type Matrix9x3<T> = SMatrix<T, 9, 3>;
 
 #[cfg(test)]
 mod tests {

@@ -25,7 +25,7 @@ pub mod config;
 pub mod filter;
 pub mod propagation;
 
-pub use config::{ConfigError, FilterConfig, LvlhAxes, SignedAxis};
+pub use config::{ConfigError, FilterConfig, FixRange, LvlhAxes, SignedAxis};
 pub use filter::{
     FilterCounters, FilterOutput, Matrix12, NavFilter, PoseFix, PropagateStatus, Quality,
     Rejection, UpdateOutcome,

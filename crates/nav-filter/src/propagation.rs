@@ -17,64 +17,71 @@
 //! step `Q = ∫₀ᵗ Φ(u) G q Gᵀ Φ(u)ᵀ du` with `G = [0 I]ᵀ`. The integrand is made of sines and
 //! cosines of `nu` (polynomials at n = 0), so Gauss-Legendre quadrature on the closed-form
 //! `Φ(u)` is exact to rounding at these step sizes; no small-step approximation is made.
+//!
+//! Every function is generic over the scalar `T: Real` (one implementation for the f32 flight
+//! build and the f64 reference); constants are narrowed with `T::of`, exact in f64.
 
 use nalgebra::{Matrix3, Matrix6, Vector3};
-use nav_types::{skew, Quaternion};
+use nav_types::{skew, Quaternion, Real};
 
 /// `sin(θ)/θ`, `(1 − cos θ)/θ²` and `(θ − sin θ)/θ³` without cancellation near θ = 0.
-fn trig_ratios(theta: f64) -> (f64, f64, f64) {
-    if libm::fabs(theta) < 1e-3 {
+fn trig_ratios<T: Real>(theta: T) -> (T, T, T) {
+    let k = T::of;
+    if theta.abs() < k(1e-3) {
         let t2 = theta * theta;
         (
-            1.0 - t2 / 6.0 + t2 * t2 / 120.0,
-            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
-            1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
+            T::one() - t2 / k(6.0) + t2 * t2 / k(120.0),
+            k(0.5) - t2 / k(24.0) + t2 * t2 / k(720.0),
+            k(1.0 / 6.0) - t2 / k(120.0) + t2 * t2 / k(5040.0),
         )
     } else {
-        let (s, c) = (libm::sin(theta), libm::cos(theta));
+        let (s, c) = (theta.portable_sin(), theta.portable_cos());
         (
             s / theta,
-            (1.0 - c) / (theta * theta),
+            (T::one() - c) / (theta * theta),
             (theta - s) / (theta * theta * theta),
         )
     }
 }
 
 /// Clohessy-Wiltshire state transition over `t_s` for the Hill-frame state `[r; v]`.
-pub fn cw_stm(n_rad_s: f64, t_s: f64) -> Matrix6<f64> {
+pub fn cw_stm<T: Real>(n_rad_s: T, t_s: T) -> Matrix6<T> {
+    let k = T::of;
     let th = n_rad_s * t_s;
     let (sinc, vers, rest) = trig_ratios(th);
     // s = sin(nt), c = cos(nt), all divisions by n folded into the ratios.
     let s = th * sinc;
     let one_minus_c = th * th * vers;
-    let c = 1.0 - one_minus_c;
+    let c = T::one() - one_minus_c;
     let s_over_n = t_s * sinc; // sin(nt)/n
     let omc_over_n = t_s * th * vers; // (1 − cos nt)/n
     let s_minus_nt = -th * th * th * rest; // sin(nt) − nt
                                            // (4 sin nt − 3nt)/n = t (1 − 4 (nt − sin nt)/(nt)) written with the ratio `rest`.
-    let four_s_minus_3nt_over_n = t_s * (1.0 - 4.0 * th * th * rest);
+    let four_s_minus_3nt_over_n = t_s * (T::one() - k(4.0) * th * th * rest);
     let n = n_rad_s;
+    let z = T::zero();
+    let one = T::one();
     #[rustfmt::skip]
     let phi = Matrix6::new(
-        4.0 - 3.0 * c,        0.0, 0.0,  s_over_n,          2.0 * omc_over_n,          0.0,
-        6.0 * s_minus_nt,     1.0, 0.0, -2.0 * omc_over_n,  four_s_minus_3nt_over_n,   0.0,
-        0.0,                  0.0, c,    0.0,               0.0,                       s_over_n,
-        3.0 * n * s,          0.0, 0.0,  c,                 2.0 * s,                   0.0,
-        -6.0 * n * one_minus_c, 0.0, 0.0, -2.0 * s,         4.0 * c - 3.0,             0.0,
-        0.0,                  0.0, -n * s, 0.0,             0.0,                       c,
+        k(4.0) - k(3.0) * c,         z,   z,      s_over_n,             k(2.0) * omc_over_n,      z,
+        k(6.0) * s_minus_nt,         one, z,     -k(2.0) * omc_over_n,  four_s_minus_3nt_over_n,  z,
+        z,                           z,   c,      z,                    z,                        s_over_n,
+        k(3.0) * n * s,              z,   z,      c,                    k(2.0) * s,               z,
+        -k(6.0) * n * one_minus_c,   z,   z,     -k(2.0) * s,           k(4.0) * c - k(3.0),      z,
+        z,                           z,  -n * s,  z,                    z,                        c,
     );
     phi
 }
 
 /// The Hill-frame STM written in chaser axes: `blkdiag(Cᵀ, Cᵀ) Φ blkdiag(C, C)` with
 /// `C = C_LC` (chaser to LVLH).
-pub fn cw_stm_chaser(n_rad_s: f64, t_s: f64, chaser_to_lvlh: &Matrix3<f64>) -> Matrix6<f64> {
+pub fn cw_stm_chaser<T: Real>(n_rad_s: T, t_s: T, chaser_to_lvlh: &Matrix3<T>) -> Matrix6<T> {
     let phi = cw_stm(n_rad_s, t_s);
     let mut out = Matrix6::zeros();
     let c = chaser_to_lvlh;
     for i in 0..2 {
         for j in 0..2 {
-            let block: Matrix3<f64> = phi.fixed_view::<3, 3>(3 * i, 3 * j).into_owned();
+            let block: Matrix3<T> = phi.fixed_view::<3, 3>(3 * i, 3 * j).into_owned();
             out.fixed_view_mut::<3, 3>(3 * i, 3 * j)
                 .copy_from(&(c.transpose() * block * c));
         }
@@ -100,20 +107,21 @@ const GL3: [(f64, f64); 3] = [
 
 /// `∫₀ᵗ [A(u); B(u)] q [A(u); B(u)]ᵀ du` by Gauss-Legendre quadrature, returned as the
 /// blocks `(∫AAᵀ, ∫ABᵀ, ∫BBᵀ)` times `q`.
-fn noise_integral<F>(
+fn noise_integral<T: Real, F>(
     nodes: &[(f64, f64)],
-    t_s: f64,
-    q: f64,
+    t_s: T,
+    q: T,
     f: F,
-) -> (Matrix3<f64>, Matrix3<f64>, Matrix3<f64>)
+) -> (Matrix3<T>, Matrix3<T>, Matrix3<T>)
 where
-    F: Fn(f64) -> (Matrix3<f64>, Matrix3<f64>),
+    F: Fn(T) -> (Matrix3<T>, Matrix3<T>),
 {
     let (mut aa, mut ab, mut bb) = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+    let half = T::of(0.5);
     for &(x, w) in nodes {
-        let u = 0.5 * t_s * (x + 1.0);
+        let u = half * t_s * (T::of(x) + T::one());
         let (a, b) = f(u);
-        let wq = 0.5 * t_s * w * q;
+        let wq = half * t_s * T::of(w) * q;
         aa += a * a.transpose() * wq;
         ab += a * b.transpose() * wq;
         bb += b * b.transpose() * wq;
@@ -122,7 +130,7 @@ where
 }
 
 /// Assembles a symmetric 6x6 from its three distinct 3x3 blocks.
-fn blocks_to_matrix6(aa: &Matrix3<f64>, ab: &Matrix3<f64>, bb: &Matrix3<f64>) -> Matrix6<f64> {
+fn blocks_to_matrix6<T: Real>(aa: &Matrix3<T>, ab: &Matrix3<T>, bb: &Matrix3<T>) -> Matrix6<T> {
     let mut q = Matrix6::zeros();
     q.fixed_view_mut::<3, 3>(0, 0).copy_from(aa);
     q.fixed_view_mut::<3, 3>(0, 3).copy_from(ab);
@@ -133,12 +141,12 @@ fn blocks_to_matrix6(aa: &Matrix3<f64>, ab: &Matrix3<f64>, bb: &Matrix3<f64>) ->
 
 /// Discrete translational process noise over `t_s` for white acceleration of density
 /// `accel_psd_m2_s3` per axis, in chaser axes.
-pub fn cw_process_noise(
-    n_rad_s: f64,
-    t_s: f64,
-    accel_psd_m2_s3: f64,
-    chaser_to_lvlh: &Matrix3<f64>,
-) -> Matrix6<f64> {
+pub fn cw_process_noise<T: Real>(
+    n_rad_s: T,
+    t_s: T,
+    accel_psd_m2_s3: T,
+    chaser_to_lvlh: &Matrix3<T>,
+) -> Matrix6<T> {
     let (aa, ab, bb) = noise_integral(&GL5, t_s, accel_psd_m2_s3, |u| {
         let phi = cw_stm_chaser(n_rad_s, u, chaser_to_lvlh);
         (
@@ -150,7 +158,7 @@ pub fn cw_process_noise(
 }
 
 /// `exp(−[φ×])`: the passive DCM of a rotation by the vector `φ` (Rodrigues' formula).
-pub fn rotation_dcm(phi_rad: &Vector3<f64>) -> Matrix3<f64> {
+pub fn rotation_dcm<T: Real>(phi_rad: &Vector3<T>) -> Matrix3<T> {
     let th = phi_rad.norm();
     let (sinc, vers, _) = trig_ratios(th);
     let k = skew(phi_rad);
@@ -160,7 +168,7 @@ pub fn rotation_dcm(phi_rad: &Vector3<f64>) -> Matrix3<f64> {
 /// Attitude error transition for a constant target rate `ω` over `t_s`:
 /// `δθ̇ = −[ω×] δθ + δω` gives `Φθθ = exp(−[ω×]t)` and
 /// `Φθω = ∫₀ᵗ exp(−[ω×]u) du = t I − t²(1 − cos wt)/(wt)² [ω×] + t³(wt − sin wt)/(wt)³ [ω×]²`.
-pub fn attitude_error_stm(rate_rad_s: &Vector3<f64>, t_s: f64) -> (Matrix3<f64>, Matrix3<f64>) {
+pub fn attitude_error_stm<T: Real>(rate_rad_s: &Vector3<T>, t_s: T) -> (Matrix3<T>, Matrix3<T>) {
     let phi = rate_rad_s * t_s;
     let th = phi.norm();
     let (sinc, vers, rest) = trig_ratios(th);
@@ -174,11 +182,11 @@ pub fn attitude_error_stm(rate_rad_s: &Vector3<f64>, t_s: f64) -> (Matrix3<f64>,
 
 /// Discrete attitude/rate process noise over `t_s` for white angular acceleration of density
 /// `psd_rad2_s3` per axis, blocks `[δθ; δω]`.
-pub fn attitude_process_noise(
-    rate_rad_s: &Vector3<f64>,
-    t_s: f64,
-    psd_rad2_s3: f64,
-) -> Matrix6<f64> {
+pub fn attitude_process_noise<T: Real>(
+    rate_rad_s: &Vector3<T>,
+    t_s: T,
+    psd_rad2_s3: T,
+) -> Matrix6<T> {
     let (aa, ab, bb) = noise_integral(&GL3, t_s, psd_rad2_s3, |u| {
         (attitude_error_stm(rate_rad_s, u).1, Matrix3::identity())
     });
@@ -190,13 +198,13 @@ pub fn attitude_process_noise(
 /// own turn by `ω_cr dt`: `[r; v]⁺ = blkdiag(ΔC, ΔC) Φ [r; v]`, `ΔC = exp(−[ω_cr dt×])`.
 /// Exact for n = 0 and a constant chaser rate (the relative motion is then a straight line in
 /// the inertial frame seen from a turning frame).
-pub fn propagate_translation(
-    phi: &Matrix6<f64>,
-    r_m: &Vector3<f64>,
-    v_m_s: &Vector3<f64>,
-    chaser_rate_rad_s: &Vector3<f64>,
-    dt_s: f64,
-) -> (Vector3<f64>, Vector3<f64>) {
+pub fn propagate_translation<T: Real>(
+    phi: &Matrix6<T>,
+    r_m: &Vector3<T>,
+    v_m_s: &Vector3<T>,
+    chaser_rate_rad_s: &Vector3<T>,
+    dt_s: T,
+) -> (Vector3<T>, Vector3<T>) {
     let dc = rotation_dcm(&(chaser_rate_rad_s * dt_s));
     let p = phi.fixed_view::<3, 3>(0, 0) * r_m + phi.fixed_view::<3, 3>(0, 3) * v_m_s;
     let v = phi.fixed_view::<3, 3>(3, 0) * r_m + phi.fixed_view::<3, 3>(3, 3) * v_m_s;
@@ -206,12 +214,12 @@ pub fn propagate_translation(
 /// Nominal attitude over one step, exact for constant body rates of both craft:
 /// `C_TC⁺ = exp(−[ω dt×]) C_TC exp(−[ω_cr dt×])ᵀ`, `ω` the target rate (target axes) and
 /// `ω_cr` the chaser rate (chaser axes), both relative to the reference frame.
-pub fn propagate_attitude(
-    q: &Quaternion,
-    target_rate_rad_s: &Vector3<f64>,
-    chaser_rate_rad_s: &Vector3<f64>,
-    dt_s: f64,
-) -> Quaternion {
+pub fn propagate_attitude<T: Real>(
+    q: &Quaternion<T>,
+    target_rate_rad_s: &Vector3<T>,
+    chaser_rate_rad_s: &Vector3<T>,
+    dt_s: T,
+) -> Quaternion<T> {
     let q_target = Quaternion::from_axis_angle(target_rate_rad_s, target_rate_rad_s.norm() * dt_s);
     let q_chaser = Quaternion::from_axis_angle(chaser_rate_rad_s, chaser_rate_rad_s.norm() * dt_s);
     q_target

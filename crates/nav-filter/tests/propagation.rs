@@ -87,7 +87,7 @@ fn zero_mean_motion_is_exactly_constant_velocity() {
 
 #[test]
 fn cw_process_noise_at_n_zero_is_the_white_acceleration_model() {
-    let (t, q) = (0.02, 1e-8);
+    let (t, q) = (0.02_f64, 1e-8);
     let m = cw_process_noise(0.0, t, q, &Matrix3::identity());
     for i in 0..3 {
         assert!((m[(i, i)] - q * t * t * t / 3.0).abs() < 1e-25);
