@@ -16,7 +16,7 @@
 //! `ω_cr` is the chaser's rate relative to the reference frame: `gyro − n ĥ` (ĥ the orbit
 //! normal in chaser axes), or zero without a gyro sample.
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3};
+use nalgebra::{Cholesky, Const, Matrix3, Matrix6, SMatrix, SVector, Vector3};
 use nav_types::{skew, Mrp, Quaternion, Real};
 
 use crate::chi2::chi_square_quantile;
@@ -25,6 +25,9 @@ use crate::propagation::{
     attitude_error_stm, attitude_process_noise, cw_process_noise, cw_stm_chaser,
     propagate_attitude, propagate_translation, rotation_dcm,
 };
+
+mod line_of_sight;
+pub use line_of_sight::LineOfSightFix;
 
 /// 12x12 error-state covariance.
 pub type Matrix12<T = f64> = SMatrix<T, 12, 12>;
@@ -91,6 +94,9 @@ pub enum Rejection {
     },
     /// The innovation covariance or the updated state was numerically unusable.
     Numerical,
+    /// A line of sight reached a filter with no state (a pose fix initialises it); counted
+    /// with the invalid fixes.
+    Uninitialised,
 }
 
 /// What happened to one pose fix.
@@ -318,6 +324,8 @@ pub struct NavFilter<T: Real = f64> {
     cfg: FilterConfig,
     tuning: Tuning<T>,
     gate_nis: f64,
+    /// The chi-square gate of a line of sight (2 dof at `gate_probability`).
+    los_gate_nis: f64,
     /// One-step CW transition and noise in chaser axes (constant: n and the step are fixed),
     /// computed in f64 and narrowed once.
     phi_translation: Matrix6<T>,
@@ -382,6 +390,10 @@ impl<T: Real> NavFilter<T> {
             chi_square_quantile(cfg.gate_probability, 6).ok_or(ConfigError::GateProbability {
                 value: cfg.gate_probability,
             })?;
+        let los_gate_nis =
+            chi_square_quantile(cfg.gate_probability, 2).ok_or(ConfigError::GateProbability {
+                value: cfg.gate_probability,
+            })?;
         let step_s = cfg.step_s();
         let n = cfg.mean_motion_rad_s;
         // The LVLH frame turns at +n about the orbit normal (row 3 of C_LC in chaser axes).
@@ -390,6 +402,7 @@ impl<T: Real> NavFilter<T> {
             cfg,
             tuning: Tuning::of(&cfg),
             gate_nis,
+            los_gate_nis,
             phi_translation: cw_stm_chaser(n, step_s, &c_lc).map(T::of),
             q_translation: cw_process_noise(n, step_s, cfg.accel_psd_m2_s3, &c_lc).map(T::of),
             reference_rate_rad_s: (normal_c * n).map(T::of),
@@ -517,9 +530,10 @@ impl<T: Real> NavFilter<T> {
     fn reject(&mut self, why: Rejection) -> UpdateOutcome {
         let c = &mut self.counters;
         let slot = match why {
-            Rejection::NonFinite | Rejection::BadQuaternion | Rejection::BadCovariance => {
-                &mut c.rejected_invalid
-            }
+            Rejection::NonFinite
+            | Rejection::BadQuaternion
+            | Rejection::BadCovariance
+            | Rejection::Uninitialised => &mut c.rejected_invalid,
             Rejection::FromFuture | Rejection::Stale | Rejection::OutOfOrder => {
                 &mut c.rejected_time
             }
@@ -548,17 +562,48 @@ impl<T: Real> NavFilter<T> {
         if asym > symmetry_tolerance::<T>() * r.amax() || r.cholesky().is_none() {
             return Err(Rejection::BadCovariance);
         }
-        if fix.time_us > self.time_us {
+        let age_s = self.check_time(fix.time_us, false)?;
+        Ok((fix.attitude.normalized(), age_s))
+    }
+
+    /// Checks a measurement time stamp: not in the future, at most `max_fix_age_us` old, and
+    /// newer than the last accepted one (or as new, with `same_time_ok`); returns the age, s.
+    fn check_time(&self, time_us: u64, same_time_ok: bool) -> Result<T, Rejection> {
+        if time_us > self.time_us {
             return Err(Rejection::FromFuture);
         }
-        let age_us = self.time_us - fix.time_us;
+        let age_us = self.time_us - time_us;
         if age_us > self.cfg.max_fix_age_us {
             return Err(Rejection::Stale);
         }
-        if self.last_fix_time_us.is_some_and(|t| fix.time_us <= t) {
+        let stale_order = |t: u64| time_us < t || (time_us == t && !same_time_ok);
+        if self.last_fix_time_us.is_some_and(stale_order) {
             return Err(Rejection::OutOfOrder);
         }
-        Ok((fix.attitude.normalized(), T::of(age_us as f64 * 1e-6)))
+        Ok(T::of(age_us as f64 * 1e-6))
+    }
+
+    /// Factors the innovation covariance `s` (symmetrised), computes the NIS of `y` and
+    /// gates it at `gate`; a rejection is counted and returned as the outcome.
+    fn judge<const D: usize>(
+        &mut self,
+        s: &SMatrix<T, D, D>,
+        y: &SVector<T, D>,
+        gate: f64,
+    ) -> Result<(Cholesky<T, Const<D>>, f64), UpdateOutcome> {
+        let s = (s + s.transpose()) * T::of(0.5);
+        let Some(chol) = s.cholesky() else {
+            return Err(self.reject(Rejection::Numerical));
+        };
+        let nis = y.dot(&chol.solve(y)).widen();
+        if !nis.is_finite() {
+            return Err(self.reject(Rejection::Numerical));
+        }
+        self.last_nis = Some(nis);
+        if nis > gate {
+            return Err(self.reject(Rejection::Gated { nis }));
+        }
+        Ok((chol, nis))
     }
 
     /// Fuses one pose fix (or initialises from it). The state changes only on
@@ -573,14 +618,8 @@ impl<T: Real> NavFilter<T> {
             return self.initialise(fix, q_meas, &r_cov);
         };
 
-        // Measurement at the fix time, first order in the age τ (at most a few steps):
-        // r(t−τ) ≈ r − τ(v − ω_cr × r), C(t−τ) = exp(+[ωτ×]) C exp(−[ω_cr τ×])ᵀ.
         let tau = age_s;
-        let wc = self.chaser_rate_rad_s;
-        let r_pred = est.r - (est.v - wc.cross(&est.r)) * tau;
-        let q_pred = Quaternion::from_rotation_vector(&(-est.w * tau))
-            .compose(&est.q)
-            .compose(&Quaternion::from_rotation_vector(&(-wc * tau)).conjugate());
+        let (r_pred, q_pred) = self.predict_back(&est, tau);
         let t = &self.tuning;
         let Some(y_pos) = position_innovation(t.fix_range, &t.fix_origin, &fix.position_m, &r_pred)
         else {
@@ -595,18 +634,10 @@ impl<T: Real> NavFilter<T> {
         // H = [I, −τI, 0, 0; 0, 0, I, −τI] (first order in τ), applied through its sparsity.
         let pht = times_ht(&est.p, tau);
         let s = h_times(&pht, tau) + r_cov;
-        let s = (s + s.transpose()) * T::of(0.5);
-        let Some(chol) = s.cholesky() else {
-            return self.reject(Rejection::Numerical);
+        let (chol, nis) = match self.judge(&s, &y, self.gate_nis) {
+            Ok(x) => x,
+            Err(outcome) => return outcome,
         };
-        let nis = y.dot(&chol.solve(&y)).widen();
-        if !nis.is_finite() {
-            return self.reject(Rejection::Numerical);
-        }
-        self.last_nis = Some(nis);
-        if nis > self.gate_nis {
-            return self.reject(Rejection::Gated { nis });
-        }
         // K = P Hᵀ S⁻¹, through the Cholesky factor: Kᵀ = S⁻¹ (P Hᵀ)ᵀ.
         let k: Matrix12x6<T> = chol.solve(&pht.transpose()).transpose();
         let dx: Vector12<T> = k * y;
@@ -616,6 +647,30 @@ impl<T: Real> NavFilter<T> {
         let m: Matrix12<T> = est.p - k * pht.transpose();
         let mut p = m + (k * r_cov - times_ht(&m, tau)) * k.transpose();
         symmetrize(&mut p);
+        self.accept(&est, &dx, p, fix.time_us, nis)
+    }
+
+    /// The state predicted back to a measurement of age `τ`, first order in `τ` (at most a
+    /// few steps): `r(t−τ) ≈ r − τ(v − ω_cr × r)`, `C(t−τ) = exp(+[ωτ×]) C exp(−[ω_cr τ×])ᵀ`.
+    fn predict_back(&self, est: &Estimate<T>, tau: T) -> (Vector3<T>, Quaternion<T>) {
+        let wc = self.chaser_rate_rad_s;
+        let r_pred = est.r - (est.v - wc.cross(&est.r)) * tau;
+        let q_pred = Quaternion::from_rotation_vector(&(-est.w * tau))
+            .compose(&est.q)
+            .compose(&Quaternion::from_rotation_vector(&(-wc * tau)).conjugate());
+        (r_pred, q_pred)
+    }
+
+    /// Applies an accepted correction `dx` with its updated covariance `p` (attitude reset
+    /// `q̂ ← q(δθ̂) ⊗ q̂`); a non-finite result is rejected as `Numerical`.
+    fn accept(
+        &mut self,
+        est: &Estimate<T>,
+        dx: &Vector12<T>,
+        p: Matrix12<T>,
+        time_us: u64,
+        nis: f64,
+    ) -> UpdateOutcome {
         let dtheta: Vector3<T> = dx.fixed_rows::<3>(6).into_owned();
         let next = Estimate {
             r: est.r + dx.fixed_rows::<3>(0),
@@ -630,7 +685,7 @@ impl<T: Real> NavFilter<T> {
             return self.reject(Rejection::Numerical);
         }
         self.estimate = Some(next);
-        self.last_fix_time_us = Some(fix.time_us);
+        self.last_fix_time_us = Some(time_us);
         self.counters.accepted = self.counters.accepted.saturating_add(1);
         self.counters.consecutive_rejections = 0;
         UpdateOutcome::Accepted { nis }

@@ -6,7 +6,8 @@
 //! - [`propagation`]: Clohessy-Wiltshire closed-form transition (n = 0 is constant velocity),
 //!   constant-rate attitude error transition, process noise discretised by quadrature.
 //! - [`filter`]: the MEKF ([`NavFilter`]): chaser gyro compensation, latency-compensated pose
-//!   update with a chi-square gate and the Joseph form, initialisation, quality flag.
+//!   update with a chi-square gate and the Joseph form, initialisation, quality flag; the
+//!   line-of-sight update ([`LineOfSightFix`], issue 17 item 2).
 //! - [`chi2`]: chi-square quantiles (Wilson-Hilferty start refined on the exact CDF).
 //! - [`config`]: [`FilterConfig`], plain serde data with validation.
 //!
@@ -27,6 +28,6 @@ pub mod propagation;
 
 pub use config::{ConfigError, FilterConfig, FixRange, LvlhAxes, SignedAxis};
 pub use filter::{
-    FilterCounters, FilterOutput, Matrix12, NavFilter, PoseFix, PropagateStatus, Quality,
-    Rejection, UpdateOutcome,
+    FilterCounters, FilterOutput, LineOfSightFix, Matrix12, NavFilter, PoseFix, PropagateStatus,
+    Quality, Rejection, UpdateOutcome,
 };

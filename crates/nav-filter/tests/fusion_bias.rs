@@ -186,9 +186,10 @@ fn nees_bounds() -> (f64, f64) {
     )
 }
 
-#[test]
-fn covariance_at_the_prior_is_unbiased_and_consistent() {
-    let (bias, se, nees) = campaign(CARTESIAN_AT_PRIOR);
+/// Asserts a range bias within 3 standard errors of zero and the summed NEES inside its
+/// two-sided 99 % bounds.
+fn assert_unbiased_and_consistent(case: Case) {
+    let (bias, se, nees) = campaign(case);
     assert!(
         bias.abs() <= 3.0 * se,
         "bias {bias} m, standard error {se} m"
@@ -198,6 +199,11 @@ fn covariance_at_the_prior_is_unbiased_and_consistent() {
         (lo..=hi).contains(&nees),
         "NEES sum {nees} outside {lo}..{hi}"
     );
+}
+
+#[test]
+fn covariance_at_the_prior_is_unbiased_and_consistent() {
+    assert_unbiased_and_consistent(CARTESIAN_AT_PRIOR);
 }
 
 #[test]
@@ -247,16 +253,7 @@ fn inverse_range_is_unbiased_on_parallax_fixes_and_cartesian_is_long() {
         range_fraction: WIDE_FRACTION,
         ..CARTESIAN_AT_PRIOR
     };
-    let (bias, se, nees) = campaign(parallax);
-    assert!(
-        bias.abs() <= 3.0 * se,
-        "bias {bias} m, standard error {se} m"
-    );
-    let (lo, hi) = nees_bounds();
-    assert!(
-        (lo..=hi).contains(&nees),
-        "NEES sum {nees} outside {lo}..{hi}"
-    );
+    assert_unbiased_and_consistent(parallax);
     assert_mismatch(
         Case {
             model: FixRange::Cartesian,
