@@ -10,7 +10,8 @@
 //! bounds (2 dof each), at most 1 % gated; the final position NEES summed over the runs
 //! inside its bounds (3 dof each), and the attitude NEES too where the attitude is observable
 //! (not with two beacons); convergence: the final position sigma at most a quarter of the
-//! initial fix's.
+//! initial fix's; and the same filter in f32, fed the same measurements narrowed, positive
+//! definite throughout and within 0.05 of the f64 sigma in position and attitude.
 // Test code: a failed unwrap or index is how a test reports (the flight lint policy is for
 // library code).
 #![allow(
@@ -23,11 +24,11 @@
 
 mod common;
 
-use common::gauss3;
+use common::{gauss3, narrow_fix, narrow_los};
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use nav_filter::chi2::chi_square_quantile;
 use nav_filter::{FilterConfig, LineOfSightFix, NavFilter, PoseFix, Rejection, UpdateOutcome};
-use nav_types::Quaternion;
+use nav_types::{Quaternion, Real};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -128,12 +129,34 @@ struct RunResult {
     nees_attitude: f64,
     nees_attitude_yz: f64,
     sigma_ratio: f64,
+    /// The f32 filter fed the same (narrowed) measurements: its largest position or
+    /// attitude difference from the f64 filter over the f64 sigma, after each update.
+    f32_worst_sigma: f64,
+}
+
+/// The largest position or attitude difference of the f32 filter from the f64 one, in f64
+/// sigmas; panics if the f32 covariance is not positive definite.
+fn f32_difference(f: &NavFilter, g: &NavFilter<f32>) -> f64 {
+    assert!(
+        g.covariance().unwrap().cholesky().is_some(),
+        "f32 covariance not PD"
+    );
+    let (a, b) = (f.output(), g.output());
+    let dq = Quaternion::new(b.attitude.q0.widen(), b.attitude.qv.map(f32::widen))
+        .compose(&a.attitude.conjugate())
+        .rotation_vector();
+    let dr = b.position_m.map(f32::widen) - a.position_m;
+    let d = a.covariance_diagonal;
+    (0..3)
+        .map(|i| (dr[i].abs() / d[i].sqrt()).max(dq[i].abs() / d[6 + i].sqrt()))
+        .fold(0.0, f64::max)
 }
 
 fn run(seed: u64, seen: Seen) -> RunResult {
     let cfg = config();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut f = NavFilter::new(cfg, 0).unwrap();
+    let mut g = NavFilter::<f32>::new(cfg, 0).unwrap();
     let (mut r, mut v) = (
         Vector3::new(0.02, -0.01, 1.0),
         Vector3::new(1e-4, 0.0, -2e-4),
@@ -149,6 +172,7 @@ fn run(seed: u64, seen: Seen) -> RunResult {
         nees_attitude: 0.0,
         nees_attitude_yz: 0.0,
         sigma_ratio: 0.0,
+        f32_worst_sigma: 0.0,
     };
     let mut initial_sigma = 0.0;
     let heads = sensors();
@@ -168,19 +192,27 @@ fn run(seed: u64, seen: Seen) -> RunResult {
                 .normalized();
         }
         f.propagate(None);
+        g.propagate(None);
         let Some((rm, qm)) = measured else { continue };
         let t_meas = f.time_us() - LATENCY_SUBSTEPS * cfg.step_us / SUBSTEPS;
         if k == 0 {
-            assert_eq!(
-                f.update(&coarse_fix(&mut rng, t_meas, &rm, &qm)),
-                UpdateOutcome::Initialised
-            );
+            let fix = coarse_fix(&mut rng, t_meas, &rm, &qm);
+            assert_eq!(f.update(&fix), UpdateOutcome::Initialised);
+            assert_eq!(g.update(&narrow_fix(&fix)), UpdateOutcome::Initialised);
             initial_sigma = largest_position_sigma(&f);
             continue;
         }
         for &(s, b) in seen {
             let los = line_of_sight(&mut rng, t_meas, &heads[s], &targets[b], &rm, &qm);
-            match f.update_line_of_sight(&los) {
+            let single = g.update_line_of_sight(&narrow_los(&los));
+            let double = f.update_line_of_sight(&los);
+            assert_eq!(
+                matches!(single, UpdateOutcome::Accepted { .. }),
+                matches!(double, UpdateOutcome::Accepted { .. }),
+                "step {k}: f32 {single:?}, f64 {double:?}"
+            );
+            out.f32_worst_sigma = out.f32_worst_sigma.max(f32_difference(&f, &g));
+            match double {
                 UpdateOutcome::Accepted { nis } => {
                     out.nis += nis;
                     out.updates += 1;
@@ -224,6 +256,7 @@ fn bounds(dof: u32) -> (f64, f64) {
 fn check(seen: Seen, seed0: u64, attitude_checked: bool) {
     let (mut nis, mut updates, mut gated) = (0.0, 0, 0);
     let (mut nees_p, mut nees_a, mut nees_yz, mut worst_ratio) = (0.0, 0.0, 0.0, 0.0f64);
+    let mut f32_worst = 0.0f64;
     for seed in 0..RUNS {
         let r = run(seed0 + seed, seen);
         nis += r.nis;
@@ -233,10 +266,11 @@ fn check(seen: Seen, seed0: u64, attitude_checked: bool) {
         nees_a += r.nees_attitude;
         nees_yz += r.nees_attitude_yz;
         worst_ratio = worst_ratio.max(r.sigma_ratio);
+        f32_worst = f32_worst.max(r.f32_worst_sigma);
     }
     std::println!(
         "NIS sum {nis:.0} over {updates} ({gated} gated), NEES position {nees_p:.1}, \
-         attitude {nees_a:.1} (y, z {nees_yz:.1}), sigma ratio {worst_ratio:.3}"
+         attitude {nees_a:.1} (y, z {nees_yz:.1}), sigma ratio {worst_ratio:.3}, f32 - f64 {f32_worst:.2e} sigma"
     );
     // The 99.9 % gate: about 0.1 % of consistent lines of sight, never 1 %.
     assert!(gated * 100 < updates, "{gated} of {updates} gated");
@@ -259,6 +293,10 @@ fn check(seen: Seen, seed0: u64, attitude_checked: bool) {
     assert!(
         worst_ratio <= 0.25,
         "position sigma only fell to {worst_ratio} of the fix's"
+    );
+    assert!(
+        f32_worst <= 0.05,
+        "f32 differs from f64 by {f32_worst} sigma"
     );
 }
 

@@ -22,10 +22,10 @@
 
 mod common;
 
-use common::noisy_fix;
+use common::{narrow_fix, noisy_fix};
 use nalgebra::Vector3;
 use nav_filter::chi2::chi_square_quantile;
-use nav_filter::{FilterConfig, NavFilter, PoseFix, UpdateOutcome};
+use nav_filter::{FilterConfig, NavFilter, UpdateOutcome};
 use nav_types::{Quaternion, Real};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -41,15 +41,6 @@ fn config() -> FilterConfig {
     FilterConfig {
         mean_motion_rad_s: 0.0,
         ..FilterConfig::default()
-    }
-}
-
-fn narrow(fix: &PoseFix) -> PoseFix<f32> {
-    PoseFix {
-        time_us: fix.time_us,
-        position_m: fix.position_m.map(f32::of),
-        attitude: Quaternion::new(f32::of(fix.attitude.q0), fix.attitude.qv.map(f32::of)),
-        covariance: fix.covariance.map(f32::of),
     }
 }
 
@@ -85,7 +76,7 @@ fn run(seed: u64) -> (f64, f64, [f64; 2]) {
         let q = Quaternion::from_rotation_vector(&(-w * t));
         if k % FIX_EVERY == 0 {
             let fix = noisy_fix(&mut rng, f64f.time_us(), &r, &q);
-            let (a, b) = (f64f.update(&fix), f32f.update(&narrow(&fix)));
+            let (a, b) = (f64f.update(&fix), f32f.update(&narrow_fix(&fix)));
             assert_eq!(accepted(a), accepted(b), "step {k}: {a:?} against {b:?}");
         }
         let p32 = f32f.covariance().unwrap();

@@ -5,8 +5,8 @@
 #![allow(dead_code)]
 
 use nalgebra::{Matrix6, Vector3, Vector6};
-use nav_filter::PoseFix;
-use nav_types::Quaternion;
+use nav_filter::{LineOfSightFix, PoseFix};
+use nav_types::{Quaternion, Real};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
@@ -68,5 +68,27 @@ pub fn exact_fix(time_us: u64, r_true: &Vector3<f64>, q_true: &Quaternion) -> Po
         position_m: *r_true,
         attitude: *q_true,
         covariance: fix_covariance(r_true.norm()),
+    }
+}
+
+/// A fix narrowed to single precision (what an f32 flight build would be handed).
+pub fn narrow_fix(fix: &PoseFix) -> PoseFix<f32> {
+    PoseFix {
+        time_us: fix.time_us,
+        position_m: fix.position_m.map(f32::of),
+        attitude: Quaternion::new(f32::of(fix.attitude.q0), fix.attitude.qv.map(f32::of)),
+        covariance: fix.covariance.map(f32::of),
+    }
+}
+
+/// A line of sight narrowed to single precision.
+pub fn narrow_los(los: &LineOfSightFix) -> LineOfSightFix<f32> {
+    LineOfSightFix {
+        time_us: los.time_us,
+        head_m: los.head_m.map(f32::of),
+        chaser_to_sensor: los.chaser_to_sensor.map(f32::of),
+        beacon_m: los.beacon_m.map(f32::of),
+        unit: los.unit.map(f32::of),
+        covariance: los.covariance.map(f32::of),
     }
 }
