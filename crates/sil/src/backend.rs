@@ -13,6 +13,7 @@
 
 use crate::observe::{
     Cov3, EventKind, EventSample, InnovationSample, NavSample, Observation, PoseSample, PoseStatus,
+    SensorView,
 };
 use crate::run::{
     FlightSetup, FlightUnderTest, Framing, SensorFault, SensorSetup, SilBackend, SilError,
@@ -334,6 +335,24 @@ fn f64x3(v: [f32; 3]) -> [f64; 3] {
     [f64::from(v[0]), f64::from(v[1]), f64::from(v[2])]
 }
 
+/// The beacons of one `RawMeasurements` packet the app can take for GLSDC: lit and below
+/// the level's saturation (as `fsw_core`'s sensor manager selects them).
+fn sensor_view(m: &telemetry::RawMeasurements) -> SensorView {
+    let level = nav_types::SensitivityLevel::from_number(m.sensitivity);
+    let saturation = level.map_or(0.0, northstar_model::noise::saturation_intensity_raw);
+    let mut frequencies = 0u64;
+    let slots = m.intensity_raw.iter().zip(m.frequency_id.iter());
+    for (i, f) in slots.take(usize::from(m.count)) {
+        if *i > 0 && f64::from(*i) < saturation && *f < 64 {
+            frequencies |= 1 << f;
+        }
+    }
+    SensorView {
+        level: m.sensitivity,
+        frequencies,
+    }
+}
+
 /// The report's event kind for a telemetry event code (the vocabulary's `EventCode`).
 pub fn event_kind(code: u16, arg: u32) -> EventKind {
     use interface::{EventCode as E, Mode};
@@ -403,6 +422,7 @@ impl TmDecoder {
                     position_cov_m2: None,
                     attitude_cov_rad2: None,
                     beacons_used: g.measurements,
+                    views: [None; crate::observe::MAX_VIEWS],
                 }));
                 *last_pose = Some(out.len() - 1);
             }
@@ -430,6 +450,18 @@ impl TmDecoder {
                         nis: f64::from(c.nis),
                         dof: 6,
                     }));
+                }
+            }
+            M::RawMeasurements(m) => {
+                // The app emits each fresh sensor's report after the cycle's GLSDC status
+                // and before its navigation solution: the reports that fix was solved from.
+                if let Some(Observation::Pose(p)) = last_pose
+                    .filter(|i| last_nav.is_none_or(|n| n < *i))
+                    .and_then(|i| out.get_mut(i))
+                {
+                    if let Some(slot) = p.views.get_mut(usize::from(m.sensor)) {
+                        *slot = Some(sensor_view(m));
+                    }
                 }
             }
             M::Event(e) => {

@@ -11,7 +11,9 @@
 //! - [`output`]: run directories (telemetry, CSV, report.json, PNG plots) and rayon
 //!   campaigns with shards;
 //! - [`report`] and [`stats`]: error statistics, NEES/NIS chi-square verdicts, CRB ratio,
-//!   faults and the section II.D requirement.
+//!   faults and the section II.D requirement;
+//! - [`pcrb`]: the posterior Cramér-Rao bound of the filter along the truth (Tichavsky et
+//!   al. 1998), per range band in the report.
 //!
 //! See `docs/sil.md`.
 #![forbid(unsafe_code)]
@@ -20,6 +22,7 @@
 pub mod backend;
 pub mod observe;
 pub mod output;
+pub mod pcrb;
 pub mod report;
 pub mod run;
 pub mod scenario;

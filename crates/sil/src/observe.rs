@@ -60,6 +60,24 @@ pub struct PoseSample {
     pub attitude_cov_rad2: Option<Cov3>,
     /// Beacons used.
     pub beacons_used: u8,
+    /// What each sensor reported in the cycle of this fix (from its `RawMeasurements`
+    /// packets): the beacons the fix could use, for the posterior Cramér-Rao bound
+    /// (`crate::pcrb`). Slot `k` is sensor `k`.
+    #[serde(default)]
+    pub views: [Option<SensorView>; MAX_VIEWS],
+}
+
+/// Most sensors a fix's [`PoseSample::views`] holds (`fsw_core::MAX_SENSORS`).
+pub const MAX_VIEWS: usize = 4;
+
+/// The beacons one sensor reported in one navigation cycle, as the app takes them for
+/// GLSDC: a non-zero intensity below the level's saturation (section V.A.3).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SensorView {
+    /// Sensitivity level in force, 1-4 (Table XI).
+    pub level: u8,
+    /// Bit `f` set: frequency id `f` (Table XXV, 0-39) was usable.
+    pub frequencies: u64,
 }
 
 /// One filter measurement update's normalized innovation squared.

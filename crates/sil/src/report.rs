@@ -61,6 +61,69 @@ pub struct BandStats {
     /// Filter position NEES (3 dof) in this band.
     #[serde(default)]
     pub nees_position: Chi2Stats,
+    /// Running sums of the posterior Cramér-Rao bound and of the filter's squared errors
+    /// at the same samples (`crate::pcrb`; issue 17).
+    #[serde(default)]
+    pub pcrb: PcrbSums,
+    /// RMS position error the PCRB allows: `sqrt(mean tr P_pos)`, m.
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub pcrb_position_rms_m: f64,
+    /// The filter's RMS position error over the PCRB's (target <= 1.5).
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub rms_over_pcrb_position: f64,
+    /// RMS attitude error the PCRB allows, deg.
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub pcrb_attitude_rms_deg: f64,
+    /// The filter's RMS attitude error over the PCRB's.
+    #[serde(default, with = "crate::stats::nan_null")]
+    pub rms_over_pcrb_attitude: f64,
+}
+
+/// Sums over the filter samples at which the posterior Cramér-Rao bound exists (from the
+/// first fix on), so bound and error are averaged over the same samples.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PcrbSums {
+    /// Samples.
+    pub count: u64,
+    /// Sum of the bound's position trace, m².
+    pub bound_position_m2: f64,
+    /// Sum of the bound's attitude trace, rad².
+    pub bound_attitude_rad2: f64,
+    /// Sum of the filter's squared position error, m².
+    pub error_position_m2: f64,
+    /// Sum of the filter's squared attitude error, rad².
+    pub error_attitude_rad2: f64,
+}
+
+impl PcrbSums {
+    /// Adds one sample: the bound's traces and the filter's position and attitude errors.
+    pub fn add(&mut self, bound: (f64, f64), e_pos: &Vector3<f64>, e_att: &Vector3<f64>) {
+        if bound.0.is_finite() && bound.1.is_finite() {
+            self.count += 1;
+            self.bound_position_m2 += bound.0;
+            self.bound_attitude_rad2 += bound.1;
+            self.error_position_m2 += e_pos.norm_squared();
+            self.error_attitude_rad2 += e_att.norm_squared();
+        }
+    }
+
+    /// `(PCRB position RMS m, filter/PCRB, PCRB attitude RMS deg, filter/PCRB)`; NaN
+    /// without samples.
+    pub fn figures(&self) -> [f64; 4] {
+        if self.count == 0 {
+            return [f64::NAN; 4];
+        }
+        let n = self.count as f64;
+        let bp = (self.bound_position_m2 / n).sqrt();
+        let ba = (self.bound_attitude_rad2 / n).sqrt();
+        let ratio = |err: f64, bound: f64| (err / bound).sqrt();
+        [
+            bp,
+            ratio(self.error_position_m2, self.bound_position_m2),
+            ba.to_degrees(),
+            ratio(self.error_attitude_rad2, self.bound_attitude_rad2),
+        ]
+    }
 }
 
 impl BandStats {
@@ -70,6 +133,12 @@ impl BandStats {
         self.range_bias_sigma = self.range_error_m.mean_in_sigmas();
         self.glsdc_range_bias_m = self.glsdc_range_error_m.mean();
         self.glsdc_range_bias_sigma = self.glsdc_range_error_m.mean_in_sigmas();
+        [
+            self.pcrb_position_rms_m,
+            self.rms_over_pcrb_position,
+            self.pcrb_attitude_rms_deg,
+            self.rms_over_pcrb_attitude,
+        ] = self.pcrb.figures();
     }
 }
 
@@ -402,6 +471,8 @@ pub fn build_report<O: std::borrow::Borrow<Observation>>(
         att.norm().to_degrees() <= 1.0 && pos.norm() <= 0.01 * r
     };
     let mut events = Vec::new();
+    // No bound (only its keys at null) for a scenario whose fix model cannot be built.
+    let mut pcrb = crate::pcrb::PcrbRecursion::new(s).ok();
     let mut nav_series: Vec<(f64, f64, f64, bool)> = Vec::new(); // t, pos err, att err deg, meets req
 
     for o in obs {
@@ -419,12 +490,15 @@ pub fn build_report<O: std::borrow::Borrow<Observation>>(
                 }
                 nav_n += 1;
                 let nees_pos = n.position_cov_m2.as_ref().map(|p| nees3(&e[0], p));
-                if let Some(k) = band_index(edges, r) {
-                    add_nav(&mut bands[k], n, &e);
-                    add_nav_bias(&mut bands[k], n, &t, nees_pos, per_sample_95);
+                let bound = pcrb.as_mut().and_then(|b| b.sample(truth, t.t_s));
+                let band = band_index(edges, r).and_then(|k| bands.get_mut(k));
+                for b in band.into_iter().chain(core::iter::once(&mut overall)) {
+                    add_nav(b, n, &e);
+                    add_nav_bias(b, n, &t, nees_pos, per_sample_95);
+                    if let Some(bound) = bound {
+                        b.pcrb.add(bound, &e[0], &e[2]);
+                    }
                 }
-                add_nav(&mut overall, n, &e);
-                add_nav_bias(&mut overall, n, &t, nees_pos, per_sample_95);
                 for (k, c) in [
                     &n.position_cov_m2,
                     &n.velocity_cov_m2_s2,
@@ -461,6 +535,9 @@ pub fn build_report<O: std::borrow::Borrow<Observation>>(
                     continue;
                 }
                 fixes.0 += 1;
+                if let Some(b) = pcrb.as_mut() {
+                    b.fix(truth, &t, &p.views);
+                }
                 if t.t_s < cfg.settle_s {
                     continue;
                 }
