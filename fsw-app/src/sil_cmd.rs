@@ -107,13 +107,16 @@ fn band_table(s: &mut String, r: &sil::report::RunReport) {
          rng bias mm: mean of |r_est| - |r_true| (negative = short, toward the chaser);\n  \
          bias/sig: that mean over the standard deviation of the range error;\n  \
          in 3sig: share of samples with every position component within its own 3 sigma;\n  \
-         NEES pos: mean position NEES (3 dof; about 3 when the covariance is honest)."
+         NEES pos: mean position NEES (3 dof; about 3 when the covariance is honest);\n  \
+         pcrb pos/att: the RMS error the posterior Cramer-Rao bound allows (m, deg), and\n  \
+         /pcrb: the filter's RMS over it (1 = efficient; below 1 is possible, see docs/sil.md)."
     );
     let _ = writeln!(
         s,
-        "{:>9} {:>9} | {:>10} {:>10} {:>10} | {:>10} {:>10} | {:>8} | {:>11} {:>8} {:>8} | {:>11} {:>8}",
+        "{:>9} {:>9} | {:>10} {:>10} {:>10} | {:>10} {:>10} | {:>8} | {:>11} {:>8} {:>8} | {:>11} {:>8} | {:>10} {:>6} {:>9} {:>6}",
         "range m", "to m", "pos rms m", "vel rms", "att rms d", "glsdc pos", "glsdc att",
-        "in 3sig", "rng bias mm", "bias/sig", "NEES pos", "glsdc bias", "bias/sig"
+        "in 3sig", "rng bias mm", "bias/sig", "NEES pos", "glsdc bias", "bias/sig",
+        "pcrb pos", "/pcrb", "pcrb att", "/pcrb"
     );
     let rms = |e: &sil::stats::ErrorStats| {
         if e.count > 0 {
@@ -130,7 +133,7 @@ fn band_table(s: &mut String, r: &sil::report::RunReport) {
         };
         let _ = writeln!(
             s,
-            "{:>9.3} {:>9.3} | {:>10.4} {:>10.4} {:>10.3} | {:>10.4} {:>10.3} | {:>8} | {:>11.2} {:>8.2} {:>8.2} | {:>11.2} {:>8.2}",
+            "{:>9.3} {:>9.3} | {:>10.4} {:>10.4} {:>10.3} | {:>10.4} {:>10.3} | {:>8} | {:>11.2} {:>8.2} {:>8.2} | {:>11.2} {:>8.2} | {:>10.4} {:>6.2} {:>9.3} {:>6.2}",
             b.range_min_m,
             b.range_max_m,
             rms(&b.position_m),
@@ -144,6 +147,10 @@ fn band_table(s: &mut String, r: &sil::report::RunReport) {
             b.nees_position.mean(),
             1e3 * b.glsdc_range_bias_m,
             b.glsdc_range_bias_sigma,
+            b.pcrb_position_rms_m,
+            b.rms_over_pcrb_position,
+            b.pcrb_attitude_rms_deg,
+            b.rms_over_pcrb_attitude,
         );
     }
 }
@@ -176,6 +183,15 @@ fn summary_text(r: &sil::report::RunReport, wall_s: f64, dir: &Path) -> String {
     } else {
         let _ = writeln!(s, "GLSDC never failed");
     }
+    let _ = writeln!(
+        s,
+        "Cramer-Rao: GLSDC error over its own covariance {:.2} (position) {:.2} (attitude); \
+         filter RMS over the posterior bound {:.2} (position) {:.2} (attitude)",
+        r.crb.glsdc_position_ratio,
+        r.crb.glsdc_attitude_ratio,
+        r.overall.rms_over_pcrb_position,
+        r.overall.rms_over_pcrb_attitude
+    );
     let _ = writeln!(
         s,
         "NEES position: {}; NIS: {}",

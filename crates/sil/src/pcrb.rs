@@ -232,7 +232,9 @@ impl FixModel {
                 let (true, Some((_, beacon))) = (used, beacon) else {
                     continue;
                 };
-                let los = self.line_of_sight(table, level, sensor.noise_scale, b)?;
+                let Some(los) = self.line_of_sight(table, level, sensor.noise_scale, b) else {
+                    continue;
+                };
                 let sensor_u8 = u8::try_from(k).ok()?;
                 let _ = obs.push(Observation {
                     sensor: sensor_u8,
@@ -247,7 +249,10 @@ impl FixModel {
     }
 
     /// The noise-free line of sight of one beacon with the covariance its measurement
-    /// noise gives (eq 5.8 at the mean reading, inverted by eqs 5.27-5.40).
+    /// noise gives: eq 5.8 at the detailed model's mean reading (eqs 5.10-5.18, the light
+    /// the sensor sees), the direction measured as the near-field feedback of eq 6.15 leaves
+    /// it at the true pose (the simplified model's X, Y of the true direction), inverted by
+    /// eqs 5.27-5.40. `None` for a beacon the inverse cannot take (the edge of the field).
     fn line_of_sight(
         &self,
         table: &CalibrationTable,
@@ -258,12 +263,15 @@ impl FixModel {
         let normals = self.normals.get(level.index())?;
         let mean = northstar_model::forward_m_with_normals(table, normals, &b.position_n_m, &b.led)
             .ok()?;
+        let from_head = b.position_n_m - table.head_position_m();
+        let xy = northstar_model::forward::simplified_xy_with_normals(table, normals, &from_head)
+            .ok()?;
         let r =
             northstar_model::noise::xy_covariance_raw(level, &mean) * (noise_scale * noise_scale);
         northstar_model::inverse::inverse_with_normals(
             table,
             normals,
-            [mean.x, mean.y],
+            xy,
             &r,
             &InverseOptions::default(),
         )
