@@ -7,7 +7,7 @@
 //! transient (Figs 72-73), velocity and rate errors, and errors against range.
 
 use crate::observe::{NavSample, Observation};
-use crate::report::{build_report, nav_errors, RunReport};
+use crate::report::{build_report_with, nav_errors, RunReport};
 use crate::run::{Framing, RunOutput, SilBackend, SilError, Sim, TelemetryDecoder};
 use crate::scenario::Scenario;
 use crate::stats::{Chi2Stats, ErrorStats};
@@ -298,7 +298,7 @@ pub fn run_to_dir<B: SilBackend>(
         nav_csv: OutFile::create(dir, "telemetry.csv", NAV_HEADER)?,
         plots: PlotSeries::new(scenario),
     };
-    let report = stream_run(backend, scenario, seed, framing, Some(&mut f))?;
+    let report = stream_run(backend, scenario, seed, framing, Some(&mut f), true)?;
     let mut written = Vec::new();
     for out in [f.telemetry, f.truth_csv, f.nav_csv] {
         written.push(out.finish()?);
@@ -318,7 +318,7 @@ pub fn run_report<B: SilBackend>(
     seed: u64,
     framing: Framing,
 ) -> Result<RunReport, SilError> {
-    stream_run(backend, scenario, seed, framing, None)
+    stream_run(backend, scenario, seed, framing, None, true)
 }
 
 fn stream_run<B: SilBackend>(
@@ -327,6 +327,7 @@ fn stream_run<B: SilBackend>(
     seed: u64,
     framing: Framing,
     files: Option<&mut RunFiles>,
+    with_pcrb: bool,
 ) -> Result<RunReport, SilError> {
     scenario.validate()?;
     let (sensor_seeds, offsets) = crate::run::run_randomness(scenario, seed);
@@ -342,7 +343,7 @@ fn stream_run<B: SilBackend>(
         truth: &truth,
         error: None,
     };
-    let report = build_report(scenario, seed, &truth, &mut stream);
+    let report = build_report_with(scenario, seed, &truth, &mut stream, with_pcrb);
     match stream.error.take() {
         Some(e) => Err(e),
         None => Ok(report),
@@ -571,7 +572,8 @@ pub fn run_campaign<B: SilBackend>(
     let reports: Vec<Result<RunReport, SilError>> = seeds
         .par_iter()
         .map(|seed| {
-            let r = run_report(backend, scenario, *seed, framing);
+            // The campaign keeps no band figures, so no posterior Cramér-Rao bound.
+            let r = stream_run(backend, scenario, *seed, framing, None, false);
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(d, seeds.len());
             r

@@ -416,6 +416,18 @@ pub fn build_report<O: std::borrow::Borrow<Observation>>(
     truth: &Truth,
     obs: impl IntoIterator<Item = O>,
 ) -> RunReport {
+    build_report_with(s, seed, truth, obs, true)
+}
+
+/// [`build_report`], with the posterior Cramér-Rao bound only when `with_pcrb` (campaigns
+/// keep no band figures and skip it: it costs about a third of a docking run).
+pub fn build_report_with<O: std::borrow::Borrow<Observation>>(
+    s: &Scenario,
+    seed: u64,
+    truth: &Truth,
+    obs: impl IntoIterator<Item = O>,
+    with_pcrb: bool,
+) -> RunReport {
     let cfg = &s.report;
     let edges = &cfg.range_bands_m;
     let baseline = s.sensor_baseline_m();
@@ -472,7 +484,9 @@ pub fn build_report<O: std::borrow::Borrow<Observation>>(
     };
     let mut events = Vec::new();
     // No bound (only its keys at null) for a scenario whose fix model cannot be built.
-    let mut pcrb = crate::pcrb::PcrbRecursion::new(s).ok();
+    let mut pcrb = with_pcrb
+        .then(|| crate::pcrb::PcrbRecursion::new(s).ok())
+        .flatten();
     let mut nav_series: Vec<(f64, f64, f64, bool)> = Vec::new(); // t, pos err, att err deg, meets req
 
     for o in obs {

@@ -84,11 +84,12 @@ fn check(r: &RunReport) -> Vec<String> {
         if !(b.pcrb_position_rms_m.is_finite() && b.rms_over_pcrb_attitude.is_finite()) {
             broken.push(format!("{at}: no PCRB"));
         }
-        if !(ratio >= HOLDS.pcrb_ratio.0 && ratio <= HOLDS.pcrb_ratio.1) {
+        if !(HOLDS.pcrb_ratio.0..=HOLDS.pcrb_ratio.1).contains(&ratio) {
             broken.push(format!("{at}: RMS/PCRB {ratio:.2}"));
         }
         let cover = b.position_m.containment_3sigma();
-        if !(cover >= HOLDS.min_coverage_3sigma) {
+        // A NaN coverage (no sigma) fails too.
+        if cover.is_nan() || cover < HOLDS.min_coverage_3sigma {
             broken.push(format!("{at}: 3-sigma coverage {cover:.3}"));
         }
         let bias_ok =
