@@ -311,14 +311,16 @@ pub fn run_to_dir<B: SilBackend>(
 }
 
 /// The report of one run, its samples folded as they are decoded and nothing kept
-/// (campaigns: memory per worker stays bounded whatever the duration).
+/// (campaigns: memory per worker stays bounded whatever the duration). Campaigns keep no
+/// band figures, so this report has no posterior Cramér-Rao bound (its keys are null):
+/// [`run_to_dir`] and `run_scenario_with` compute it.
 pub fn run_report<B: SilBackend>(
     backend: &B,
     scenario: &Scenario,
     seed: u64,
     framing: Framing,
 ) -> Result<RunReport, SilError> {
-    stream_run(backend, scenario, seed, framing, None, true)
+    stream_run(backend, scenario, seed, framing, None, false)
 }
 
 fn stream_run<B: SilBackend>(
@@ -572,8 +574,7 @@ pub fn run_campaign<B: SilBackend>(
     let reports: Vec<Result<RunReport, SilError>> = seeds
         .par_iter()
         .map(|seed| {
-            // The campaign keeps no band figures, so no posterior Cramér-Rao bound.
-            let r = stream_run(backend, scenario, *seed, framing, None, false);
+            let r = run_report(backend, scenario, *seed, framing);
             let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             progress(d, seeds.len());
             r
