@@ -7,7 +7,7 @@
 //! transient (Figs 72-73), velocity and rate errors, and errors against range.
 
 use crate::observe::{NavSample, Observation};
-use crate::report::{build_report, nav_errors, RunReport};
+use crate::report::{build_report_with, nav_errors, RunReport};
 use crate::run::{Framing, RunOutput, SilBackend, SilError, Sim, TelemetryDecoder};
 use crate::scenario::Scenario;
 use crate::stats::{Chi2Stats, ErrorStats};
@@ -298,7 +298,7 @@ pub fn run_to_dir<B: SilBackend>(
         nav_csv: OutFile::create(dir, "telemetry.csv", NAV_HEADER)?,
         plots: PlotSeries::new(scenario),
     };
-    let report = stream_run(backend, scenario, seed, framing, Some(&mut f))?;
+    let report = stream_run(backend, scenario, seed, framing, Some(&mut f), true)?;
     let mut written = Vec::new();
     for out in [f.telemetry, f.truth_csv, f.nav_csv] {
         written.push(out.finish()?);
@@ -311,14 +311,16 @@ pub fn run_to_dir<B: SilBackend>(
 }
 
 /// The report of one run, its samples folded as they are decoded and nothing kept
-/// (campaigns: memory per worker stays bounded whatever the duration).
+/// (campaigns: memory per worker stays bounded whatever the duration). Campaigns keep no
+/// band figures, so this report has no posterior Cramér-Rao bound (its keys are null):
+/// [`run_to_dir`] and `run_scenario_with` compute it.
 pub fn run_report<B: SilBackend>(
     backend: &B,
     scenario: &Scenario,
     seed: u64,
     framing: Framing,
 ) -> Result<RunReport, SilError> {
-    stream_run(backend, scenario, seed, framing, None)
+    stream_run(backend, scenario, seed, framing, None, false)
 }
 
 fn stream_run<B: SilBackend>(
@@ -327,6 +329,7 @@ fn stream_run<B: SilBackend>(
     seed: u64,
     framing: Framing,
     files: Option<&mut RunFiles>,
+    with_pcrb: bool,
 ) -> Result<RunReport, SilError> {
     scenario.validate()?;
     let (sensor_seeds, offsets) = crate::run::run_randomness(scenario, seed);
@@ -342,7 +345,7 @@ fn stream_run<B: SilBackend>(
         truth: &truth,
         error: None,
     };
-    let report = build_report(scenario, seed, &truth, &mut stream);
+    let report = build_report_with(scenario, seed, &truth, &mut stream, with_pcrb);
     match stream.error.take() {
         Some(e) => Err(e),
         None => Ok(report),
