@@ -5,6 +5,7 @@
 //! health configurations, and the telemetry plan. [`AppConfig::validate`] checks it all
 //! and names the part that is wrong.
 
+use crate::acquisition::MAX_SOLVES_PER_CYCLE;
 use crate::executive::{RateConfigError, RateGroupConfig};
 use crate::{MAX_BEACONS, MAX_SENSORS};
 use heapless::Vec;
@@ -93,14 +94,22 @@ pub struct NavTuning {
     pub max_report_age_us: u64,
     /// GLSDC solver settings.
     pub solver: glsdc::SolverConfig,
-    /// Near-field feedback passes after a cold GLSDC solve (section V.D, eq 6.15); 0
-    /// disables the feedback entirely.
+    /// Near-field feedback passes after a cold GLSDC solve (section V.D, eq 6.15) before
+    /// its pose is a fix; 0 disables the feedback entirely. They are spread over successive
+    /// navigation cycles, at most `MAX_SOLVES_PER_CYCLE` solves a cycle (`acquisition`).
     pub feedback_passes: u8,
     /// Feedback passes after a warm solve, whose first pass is already corrected from the
-    /// filter's prediction (the online calibration of section VI.B).
+    /// filter's prediction (the online calibration of section VI.B). The warm solve and
+    /// these passes run in one cycle, so at most `MAX_SOLVES_PER_CYCLE - 1`.
     pub warm_feedback_passes: u8,
     /// Relaxation of the near-field corrections between epochs, (0, 1].
     pub feedback_relaxation: f64,
+    /// The acquisition's feedback ends before `feedback_passes` once a pass changes no
+    /// correction by more than this many standard deviations of its measurement (eq 5.8,
+    /// as scaled): the corrections have settled, far from the target in one pass. 0 runs
+    /// every pass. From 0 to 1.
+    #[serde(default = "settle_sigma")]
+    pub feedback_settle_sigma: f64,
     /// Cold-start position guess, chaser frame, metres (the case study's [0.1 0.1 0.1] in).
     pub cold_start_position_m: [f64; 3],
     /// Emission axis of the target's LEDs in the target frame, for the near-field model's
@@ -119,17 +128,27 @@ impl Default for NavTuning {
             feedback_passes: 8,
             warm_feedback_passes: 0,
             feedback_relaxation: 0.6,
+            feedback_settle_sigma: settle_sigma(),
             cold_start_position_m: [0.00254; 3],
             led_axis_target: None,
         }
     }
 }
 
+/// The default `feedback_settle_sigma`: with relaxation `a` a pass that moves a correction
+/// by `u` leaves it about `u (1 - a) / a` (0.67 u at 0.6) from its fixed point, so 0.1
+/// sigma leaves a bias under 0.07 sigma per measurement, below anything the filter can see
+/// against the noise (docs/fsw-core.md, "Bounded worst case").
+fn settle_sigma() -> f64 {
+    0.1
+}
+
 impl NavTuning {
     /// Checks every field's range.
     pub fn validate(&self) -> Result<(), interface::field::FieldError> {
         use interface::field::{
-            check_at_least, check_finite, check_finite_positive, check_not_below, check_positive,
+            check_at_least, check_between, check_finite, check_finite_positive, check_not_below,
+            check_positive,
         };
         check_finite_positive(self.noise_sigma_scale, "noise_sigma_scale")?;
         check_not_below(
@@ -139,6 +158,13 @@ impl NavTuning {
         )?;
         check_at_least(self.max_report_age_us, 1, "max_report_age_us")?;
         check_positive(self.feedback_relaxation, 1.0, "feedback_relaxation")?;
+        check_between(self.feedback_settle_sigma, 0.0, 1.0, "feedback_settle_sigma")?;
+        check_between(
+            f64::from(self.warm_feedback_passes),
+            0.0,
+            f64::from(MAX_SOLVES_PER_CYCLE.saturating_sub(1)),
+            "warm_feedback_passes",
+        )?;
         if let Some(a) = self.led_axis_target {
             let norm2: f64 = a.iter().map(|x| x * x).sum();
             check_finite_positive(norm2, "led_axis_target (squared norm)")?;

@@ -6,6 +6,7 @@
 //! - [`app`]: [`App`], the fixed-rate cycle wiring the components below;
 //! - [`sensors`]: the sensor manager (drivers, per-sensor state, calibrated observations);
 //! - [`navigation`]: the navigation pipeline (GLSDC with near-field feedback, the filter);
+//! - [`acquisition`]: the cold GLSDC solve and its feedback passes, spread over cycles;
 //! - [`modes`]: the health monitor and the mode in force;
 //! - [`downlink`]: framing, message periods and telemetry counters;
 //! - [`commanding`]: telecommand counters, calibration upload and dump;
@@ -16,6 +17,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod acquisition;
 pub mod app;
 pub mod commanding;
 pub mod config;

@@ -8,6 +8,7 @@
 //! go back, per sensor and in raw units, to the health monitor's bias estimator (section
 //! V.A.2). The component owns the filter, the geometry and the last pose.
 
+use crate::acquisition::{Acquisition, AcquisitionState, AcquisitionStep};
 use crate::config::{AppConfig, NavTuning};
 use crate::sensors::{ObsMeta, Observations};
 use crate::{MAX_BEACONS, MAX_SENSORS};
@@ -21,9 +22,11 @@ use nalgebra::{Matrix6, SMatrix, Vector3};
 use nav_filter::{NavFilter, PoseFix, Quality, UpdateOutcome};
 use nav_types::Mrp;
 
-/// Most filter steps one navigation cycle propagates to catch up; beyond that the
-/// filter restarts at the current time (the app was stalled for over a second).
-pub const MAX_CATCHUP_STEPS: u32 = 50;
+/// Most filter steps one navigation cycle propagates (one in the nominal cycle, more to
+/// catch up after late ticks); a filter further behind restarts at the current time
+/// without propagating (the app was stalled: 1.6 s at 5 Hz navigation). Part of the
+/// cycle's bound of work: docs/fsw-core.md, "Bounded worst case".
+pub const MAX_CATCHUP_STEPS: u32 = 8;
 
 /// What the last navigation cycle produced (for telemetry and tests).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -74,6 +77,7 @@ pub struct NavPipeline {
     solves: u64,
     fixes_used: u8,
     snapshot: NavSnapshot,
+    acquisition: Acquisition,
 }
 
 /// The upper triangle `xx xy xz yy yz zz` of the 3x3 diagonal block of `m` at `at`.
@@ -99,16 +103,13 @@ fn glsdc_status(s: SolveStatus) -> GlsdcStatus {
     }
 }
 
-/// The feedback configuration of a solve: warm solves correct from the prediction (the
-/// online calibration of section VI.B), cold ones iterate from the first solution.
-fn feedback(n: &NavTuning, warm: bool) -> FeedbackConfig {
+/// The feedback configuration of `passes` passes in one `glsdc::solve_with_feedback`, the
+/// first solve corrected from the initial pose when `correct_from_initial` (the online
+/// calibration of section VI.B).
+pub(crate) fn feedback_config(n: &NavTuning, passes: u8, correct_from_initial: bool) -> FeedbackConfig {
     FeedbackConfig {
-        passes: if warm {
-            n.warm_feedback_passes
-        } else {
-            n.feedback_passes
-        },
-        correct_from_initial: warm && n.feedback_passes > 0,
+        passes,
+        correct_from_initial,
         relaxation: n.feedback_relaxation,
         led: n.led_axis_target.map_or(LedAxis::TowardSensor, |a| {
             LedAxis::TargetFrame(Vector3::from(a))
@@ -180,51 +181,42 @@ impl NavPipeline {
             solves: 0,
             fixes_used: 0,
             snapshot: NavSnapshot::default(),
+            acquisition: Acquisition::new(),
         })
     }
 
-    /// Brings the filter's clock up to `now` by whole steps.
+    /// Brings the filter's clock up to `now` by whole steps: at most [`MAX_CATCHUP_STEPS`]
+    /// of them; a filter further behind starts again at `now`.
     pub fn propagate_to(&mut self, cfg: &AppConfig, now: u64, gyro: Option<Vector3<f64>>) {
-        if !self.filter_started {
+        let step = cfg.filter.step_us.max(1);
+        let behind = now.saturating_sub(self.filter.time_us()) / step;
+        if !self.filter_started || behind > u64::from(MAX_CATCHUP_STEPS) {
+            // Not started, or stalled: start the filter at the present rather than spin.
             if let Ok(f) = NavFilter::new(cfg.filter, now) {
                 self.filter = f;
             }
             self.filter_started = true;
             return;
         }
-        let step = cfg.filter.step_us;
-        let mut steps = 0;
-        while self.filter.time_us().saturating_add(step) <= now {
-            if steps == MAX_CATCHUP_STEPS {
-                // Stalled: start the filter again at the present rather than spin.
-                if let Ok(f) = NavFilter::new(cfg.filter, now) {
-                    self.filter = f;
-                }
-                break;
-            }
+        for _ in 0..behind {
             self.filter.propagate(gyro);
-            steps += 1;
         }
     }
 
-    fn initial_pose(&self, cfg: &AppConfig, warm_start: bool) -> (Pose, bool) {
-        if warm_start {
-            let out = self.filter.output();
-            if out.quality != Quality::Uninitialised {
-                return (
-                    Pose::new(out.position_m, Mrp::from_quaternion(&out.attitude)),
-                    true,
-                );
-            }
-            if let Some(p) = self.last_pose {
-                return (p, true);
-            }
+    /// The pose a warm-starting mode starts GLSDC from: the filter's prediction, or the
+    /// last fix while the filter has none; `None` means a cold start (the acquisition).
+    fn warm_pose(&self, warm_start: bool) -> Option<Pose> {
+        if !warm_start {
+            return None;
         }
-        let cold = Pose::new(
-            Vector3::from(cfg.nav.cold_start_position_m),
-            Mrp::identity(),
-        );
-        (cold, false)
+        let out = self.filter.output();
+        if out.quality != Quality::Uninitialised {
+            return Some(Pose::new(
+                out.position_m,
+                Mrp::from_quaternion(&out.attitude),
+            ));
+        }
+        self.last_pose
     }
 
     /// One cycle: GLSDC on the observations (when a report is fresh), the filter update
@@ -254,6 +246,31 @@ impl NavPipeline {
         out
     }
 
+    /// The cycle's GLSDC: warm from the prediction in Track and Coast (one solve, corrected
+    /// from the prediction, and `warm_feedback_passes`), else the acquisition's cycle.
+    fn solve(&mut self, cfg: &AppConfig, now: u64, obs: &Observations, mode: &health::ModeOutput, sensors: usize) -> AcquisitionStep {
+        let n = &cfg.nav;
+        let Some(initial) = self.warm_pose(mode.use_warm_start) else {
+            return self.acquisition.step(&self.geometry, obs, sensors, n, now);
+        };
+        self.acquisition.reset();
+        let tables = obs.tables.get(..sensors).unwrap_or(&[]);
+        let result = glsdc::solve_with_feedback(
+            &self.geometry,
+            tables,
+            &obs.raw,
+            &initial,
+            &n.solver,
+            &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
+        );
+        AcquisitionStep {
+            solves: result.solves,
+            passes: result.solves.saturating_sub(1),
+            is_fix: result.solution.status.is_usable(),
+            result,
+        }
+    }
+
     fn solve_and_fuse(
         &mut self,
         cfg: &AppConfig,
@@ -263,17 +280,8 @@ impl NavPipeline {
         sensors: usize,
         out: &mut NavCycle,
     ) {
-        let (initial, warm) = self.initial_pose(cfg, mode.use_warm_start);
-        let n = &cfg.nav;
-        let tables = obs.tables.get(..sensors).unwrap_or(&[]);
-        let result = glsdc::solve_with_feedback(
-            &self.geometry,
-            tables,
-            &obs.raw,
-            &initial,
-            &n.solver,
-            &feedback(n, warm),
-        );
+        let step = self.solve(cfg, now, obs, mode, sensors);
+        let result = &step.result;
         let sol = &result.solution;
         let observations = index_u8(obs.raw.len());
         out.snapshot = NavSnapshot {
@@ -282,16 +290,23 @@ impl NavPipeline {
             pose: None,
             observations,
             iterations: sol.iterations,
-            solves: result.solves,
+            solves: step.solves,
             cost: sol.cost,
             fix: FixOutcome::NoFix,
         };
         self.solves += 1;
-        out.glsdc = glsdc_status(sol.status);
+        // A converged pose the acquisition has not refined yet is no fix attempt: the
+        // health monitor sees GLSDC as not run (a failure is a failure at any pass).
+        let refining = sol.status.is_usable() && !step.is_fix;
+        out.glsdc = if refining {
+            GlsdcStatus::NotRun
+        } else {
+            glsdc_status(sol.status)
+        };
         let (residuals, rms, max_res) = residuals(sol, &obs.meta);
         out.residuals = residuals;
-        if sol.status.is_usable() {
-            self.fuse(now, obs, &result, &n.solver, mode, out);
+        if step.is_fix {
+            self.fuse(now, obs, result, &cfg.nav.solver, mode, out);
         }
         out.snapshot.fix = out.filter.fix;
         let p = sol.pose;
@@ -305,7 +320,7 @@ impl NavPipeline {
             iterations: sol.iterations,
             converged: u8::from(sol.status.is_usable()),
             measurements: observations,
-            near_field_passes: result.solves.saturating_sub(1),
+            near_field_passes: step.passes,
         };
         out.glsdc_message = Some((msg, self.solves));
     }
@@ -384,6 +399,13 @@ impl NavPipeline {
     pub fn restart(&mut self) {
         self.reset_filter();
         self.last_pose = None;
+        // The corrections were of the old table.
+        self.acquisition.reset();
+    }
+
+    /// Where the acquisition's feedback iteration stands.
+    pub fn acquisition(&self) -> &AcquisitionState {
+        self.acquisition.state()
     }
 
     /// The filter's current output.

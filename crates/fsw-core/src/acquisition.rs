@@ -1,0 +1,301 @@
+//! The acquisition solve: GLSDC from a cold start with its near-field feedback (section
+//! V.D, eq 6.15) spread over successive navigation cycles, so that no cycle does more than
+//! [`MAX_SOLVES_PER_CYCLE`] GLSDC solves.
+//!
+//! Why spread: a cold solve and its `feedback_passes` (8) feedback passes in one cycle were
+//! the flight image's worst tick, 53 M instructions on the Cortex-M4F against a 1.5 M
+//! budget (docs/performance.md, "Bounded worst case"). The feedback is a fixed-point
+//! iteration on the pose: corrections `ΔX, ΔY` evaluated at the latest pose, relaxed
+//! (`Δ ← Δ + a (Δ_new − Δ)`, `FeedbackConfig::relaxation`), added to the measurements,
+//! solved again from the latest pose. The corrections depend only on the pose, not on the
+//! measured values, and the target moves little in one navigation period (0.1-0.2 s), so
+//! the iteration converges to the same fixed point when each pass takes the measurements of
+//! its own cycle: each cycle carries on from the previous cycle's pose and corrections.
+//!
+//! The states ([`AcquisitionState`]): `Cold` (no pose to start from: solve from the
+//! configured guess, uncorrected), `Refining` (the iteration has run fewer passes than
+//! configured: its pose still carries near-field error and is not a fix), `Refined` (every
+//! configured pass has run: each cycle's pose is a fix, and each cycle adds one pass, the
+//! online form of section VI.B). Every cycle's first solve starts at the configured guess;
+//! only the corrections and the pose they are evaluated at carry over. A pose older than
+//! `max_report_age_us`, a new calibration table or a warm mode (Track, Coast) sends the
+//! iteration back to `Cold`.
+
+use crate::config::NavTuning;
+use crate::navigation::feedback_config;
+use crate::sensors::Observations;
+use crate::{MAX_BEACONS, MAX_SENSORS};
+use glsdc::{FeedbackSolution, Geometry, Pose, RawObservation, SolveStatus};
+use heapless::Vec;
+use interface::wire::to_f32;
+use nalgebra::Vector3;
+use nav_types::Mrp;
+use northstar_model::CalibrationTable;
+
+/// Most GLSDC solves (each an inversion of every observation and one Gauss-Newton solve,
+/// `glsdc::solve_with_feedback` without passes) one navigation cycle does, in any mode. The
+/// bound of the cycle's work: docs/fsw-core.md, "Bounded worst case". Acquisition's cold
+/// solve and feedback passes are spread over cycles by it; Track's warm solve and its
+/// `warm_feedback_passes` must fit in it (checked by `NavTuning::validate`).
+pub const MAX_SOLVES_PER_CYCLE: u8 = 2;
+
+/// Where the acquisition's feedback iteration stands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AcquisitionState {
+    /// No pose to continue from: the next solve starts at the configured cold guess with
+    /// no correction (the iteration's pass 0).
+    Cold,
+    /// Fewer feedback passes than configured have run: the pose is not yet a fix.
+    Refining(Iterate),
+    /// Every configured pass has run: the pose is a fix, and each cycle continues with one
+    /// more pass from it.
+    Refined(Iterate),
+}
+
+/// The iteration's latest pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Iterate {
+    /// The pose of the latest converged solve.
+    pub pose: Pose,
+    /// Feedback passes behind it (saturating).
+    pub passes: u8,
+    /// A pass has changed no correction by more than `feedback_settle_sigma` standard
+    /// deviations of its measurement: the corrections have settled.
+    pub settled: bool,
+    /// When it was solved, app microseconds.
+    pub at_us: u64,
+}
+
+impl Iterate {
+    /// The iteration has run `target` passes or its corrections have settled.
+    fn is_refined(&self, target: u8) -> bool {
+        self.passes >= target || self.settled
+    }
+}
+
+/// One cycle of the acquisition solve.
+pub struct AcquisitionStep {
+    /// The cycle's last solve.
+    pub result: FeedbackSolution,
+    /// Solves this cycle did (1 to [`MAX_SOLVES_PER_CYCLE`]).
+    pub solves: u8,
+    /// Feedback passes behind the pose (saturating).
+    pub passes: u8,
+    /// The iteration has run its configured passes and converged: the pose is a fix.
+    pub is_fix: bool,
+}
+
+/// The acquisition solve's state: the iteration's position and its relaxed corrections.
+pub struct Acquisition {
+    state: AcquisitionState,
+    /// `ΔX, ΔY` in force per sensor and beacon, raw units. Single precision keeps the app's
+    /// static RAM within its 16 KiB (160 B instead of 320 B); a correction is a few raw
+    /// units, far above `f32`'s resolution.
+    corrections: [[[f32; 2]; MAX_BEACONS]; MAX_SENSORS],
+}
+
+impl Default for Acquisition {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The solves of one cycle: whether the first is cold, and how many there are in all.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Plan {
+    cold: bool,
+    solves: u8,
+}
+
+/// This cycle's solves, from where the iteration stands (`None`: cold, or the pose is too
+/// old) and the configured passes `target`: a cold solve and as many passes as the budget
+/// leaves; in `Refining` the remaining passes up to the budget; in `Refined` one pass.
+/// `target` 0 (feedback off): one cold solve, always.
+fn plan(resumed: Option<u8>, target: u8) -> Plan {
+    let budget = MAX_SOLVES_PER_CYCLE;
+    match resumed {
+        _ if target == 0 => Plan {
+            cold: true,
+            solves: 1,
+        },
+        None => Plan {
+            cold: true,
+            solves: target.saturating_add(1).min(budget),
+        },
+        Some(done) => Plan {
+            cold: false,
+            solves: target.saturating_sub(done).clamp(1, budget),
+        },
+    }
+}
+
+impl Acquisition {
+    /// At `Cold`, no corrections.
+    pub const fn new() -> Self {
+        Self {
+            state: AcquisitionState::Cold,
+            corrections: [[[0.0; 2]; MAX_BEACONS]; MAX_SENSORS],
+        }
+    }
+
+    /// Where the iteration stands.
+    pub fn state(&self) -> &AcquisitionState {
+        &self.state
+    }
+
+    /// Back to `Cold` (a filter reset, a new calibration table, a warm mode).
+    pub fn reset(&mut self) {
+        self.state = AcquisitionState::Cold;
+    }
+
+    /// The iteration's latest pose, unless it is cold or older than `max_age_us` (the
+    /// target may have moved since).
+    fn resume(&self, now: u64, max_age_us: u64) -> Option<Iterate> {
+        match self.state {
+            AcquisitionState::Cold => None,
+            AcquisitionState::Refining(it) | AcquisitionState::Refined(it) => {
+                (now.saturating_sub(it.at_us) <= max_age_us).then_some(it)
+            }
+        }
+    }
+
+    /// One navigation cycle of the acquisition solve on `obs` (`sensors` configured): at
+    /// most [`MAX_SOLVES_PER_CYCLE`] solves, ending early at one that does not converge.
+    pub fn step(
+        &mut self,
+        geometry: &Geometry,
+        obs: &Observations,
+        sensors: usize,
+        n: &NavTuning,
+        now: u64,
+    ) -> AcquisitionStep {
+        let resumed = self.resume(now, n.max_report_age_us);
+        let plan = plan(resumed.map(|it| if it.settled { u8::MAX } else { it.passes }), n.feedback_passes);
+        let tables = obs.tables.get(..sensors).unwrap_or(&[]);
+        // Every cycle's first solve starts at the cold guess, as a cold solve always did:
+        // only the corrections carry over, so one noisy pose (at long range) does not
+        // become the next cycle's starting point.
+        let cold = Pose::new(Vector3::from(n.cold_start_position_m), Mrp::identity());
+        let (mut result, mut passes, mut settled) = match resumed.filter(|_| !plan.cold) {
+            Some(it) => {
+                let (result, settled) = self.pass(geometry, tables, &obs.raw, &it.pose, &cold, n);
+                (result, it.passes.saturating_add(1), settled || it.settled)
+            }
+            None => {
+                self.corrections = [[[0.0; 2]; MAX_BEACONS]; MAX_SENSORS];
+                (solve_once(geometry, tables, &obs.raw, &cold, n), 0, false)
+            }
+        };
+        let mut solves = 1u8;
+        let mut latest = None;
+        while result.solution.status == SolveStatus::Converged {
+            let it = Iterate {
+                pose: result.solution.pose,
+                passes,
+                settled,
+                at_us: now,
+            };
+            latest = Some(it);
+            if solves >= plan.solves || it.is_refined(n.feedback_passes) {
+                break;
+            }
+            let from = result.solution.pose;
+            let (next, now_settled) = self.pass(geometry, tables, &obs.raw, &from, &from, n);
+            result = next;
+            settled = now_settled;
+            passes = passes.saturating_add(1);
+            solves += 1;
+        }
+        self.advance(latest, n.feedback_passes);
+        let is_fix = result.solution.status.is_usable()
+            && (passes >= n.feedback_passes || settled);
+        AcquisitionStep {
+            result,
+            solves,
+            passes,
+            is_fix,
+        }
+    }
+
+    /// The state after a cycle whose last converged solve gave `latest`. A cycle that
+    /// converged nowhere keeps the iteration where it was: its corrections are still those
+    /// of a converged pose, and each cycle starts at the cold guess anyway; only a pose
+    /// older than `max_report_age_us` makes it cold again. Feedback off: always cold.
+    fn advance(&mut self, latest: Option<Iterate>, target: u8) {
+        self.state = match latest {
+            _ if target == 0 => AcquisitionState::Cold,
+            None => self.state,
+            Some(it) if it.is_refined(target) => AcquisitionState::Refined(it),
+            Some(it) => AcquisitionState::Refining(it),
+        };
+    }
+
+    /// One feedback pass (the loop body of `glsdc::solve_with_feedback`, carried across
+    /// cycles): the corrections at `at` relaxed into those in force, added to this cycle's
+    /// measurements, and a solve started at `start`.
+    fn pass(
+        &mut self,
+        geometry: &Geometry,
+        tables: &[CalibrationTable],
+        raw: &[RawObservation],
+        at: &Pose,
+        start: &Pose,
+        n: &NavTuning,
+    ) -> (FeedbackSolution, bool) {
+        let led = feedback_config(n, 0, false).led;
+        let a = n.feedback_relaxation;
+        let mut corrected: Vec<RawObservation, { glsdc::MAX_OBS }> = Vec::new();
+        // The largest change of a correction this pass, in standard deviations of its
+        // measurement.
+        let mut largest = 0.0f64;
+        for r in raw {
+            let slot = self
+                .corrections
+                .get_mut(usize::from(r.sensor))
+                .and_then(|s| s.get_mut(usize::from(r.beacon)));
+            let (Some(slot), Some(table)) = (slot, tables.get(usize::from(r.sensor))) else {
+                // Not in the geometry: the solve refuses it with its own words.
+                let _ = corrected.push(*r);
+                continue;
+            };
+            // Where the model has no output at the pose the new correction is zero, as in
+            // glsdc's own loop.
+            let fresh = glsdc::near_field_correction(
+                geometry, at, r.sensor, r.beacon, table, r.xy_raw, led,
+            )
+            .map_or([0.0; 2], |c| c.delta_raw);
+            let mut xy = r.xy_raw;
+            let variances = r.r_xy_raw.diagonal();
+            for (((s, d), v), var) in slot.iter_mut().zip(fresh).zip(xy.iter_mut()).zip(variances.iter()) {
+                let old = f64::from(*s);
+                let step = a * (d - old);
+                *s = to_f32(old + step);
+                *v += f64::from(*s);
+                let ratio = libm::fabs(step) / libm::sqrt(*var);
+                // A non-finite step or variance never counts as settled.
+                largest = largest.max(if ratio.is_finite() { ratio } else { f64::INFINITY });
+            }
+            let _ = corrected.push(RawObservation { xy_raw: xy, ..*r });
+        }
+        let settled = n.feedback_settle_sigma > 0.0 && largest <= n.feedback_settle_sigma;
+        (solve_once(geometry, tables, &corrected, start, n), settled)
+    }
+}
+
+/// One inversion of `raw` and one GLSDC solve from `from`, no feedback.
+fn solve_once(
+    geometry: &Geometry,
+    tables: &[CalibrationTable],
+    raw: &[RawObservation],
+    from: &Pose,
+    n: &NavTuning,
+) -> FeedbackSolution {
+    glsdc::solve_with_feedback(
+        geometry,
+        tables,
+        raw,
+        from,
+        &n.solver,
+        &feedback_config(n, 0, false),
+    )
+}
