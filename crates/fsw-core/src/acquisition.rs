@@ -66,13 +66,6 @@ pub struct Iterate {
     pub at_us: u64,
 }
 
-impl Iterate {
-    /// The iteration has run `target` passes or its corrections have settled.
-    fn is_refined(&self, target: u8) -> bool {
-        self.passes >= target || self.settled
-    }
-}
-
 /// One cycle of the acquisition solve.
 pub struct AcquisitionStep {
     /// The cycle's last solve.
@@ -97,6 +90,25 @@ pub struct Acquisition {
 impl Default for Acquisition {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+/// Where the cycle's next solve stands.
+struct Next {
+    /// The pose its corrections are evaluated at; `None`: the cold solve, uncorrected.
+    at: Option<Pose>,
+    /// The pose it starts from.
+    start: Pose,
+    /// Feedback passes behind the pose it will give.
+    passes: u8,
+    /// A pass so far has settled the corrections.
+    settled: bool,
+}
+
+impl Next {
+    /// The iteration has run `target` passes or its corrections have settled.
+    fn refined(&self, target: u8) -> bool {
+        self.passes >= target || self.settled
     }
 }
 
@@ -160,7 +172,8 @@ impl Acquisition {
     }
 
     /// One navigation cycle of the acquisition solve on `obs` (`sensors` configured): at
-    /// most [`MAX_SOLVES_PER_CYCLE`] solves, ending early at one that does not converge.
+    /// most [`MAX_SOLVES_PER_CYCLE`] solves, ending early at one that does not converge or
+    /// once the iteration is refined.
     pub fn step(
         &mut self,
         geometry: &Geometry,
@@ -170,83 +183,109 @@ impl Acquisition {
         now: u64,
     ) -> AcquisitionStep {
         let resumed = self.resume(now, n.max_report_age_us);
-        let plan = plan(resumed.map(|it| if it.settled { u8::MAX } else { it.passes }), n.feedback_passes);
+        let done = resumed.map(|it| if it.settled { u8::MAX } else { it.passes });
+        let plan = plan(done, n.feedback_passes);
         let tables = obs.tables.get(..sensors).unwrap_or(&[]);
         // Every cycle's first solve starts at the cold guess, as a cold solve always did:
         // only the corrections carry over, so one noisy pose (at long range) does not
         // become the next cycle's starting point.
         let cold = Pose::new(Vector3::from(n.cold_start_position_m), Mrp::identity());
-        let (mut result, mut passes, mut settled) = match resumed.filter(|_| !plan.cold) {
-            Some(it) => {
-                let (result, settled) = self.pass(geometry, tables, &obs.raw, &it.pose, &cold, n);
-                (result, it.passes.saturating_add(1), settled || it.settled)
-            }
+        let mut next = match resumed.filter(|_| !plan.cold) {
+            Some(it) => Next {
+                at: Some(it.pose),
+                start: cold,
+                passes: it.passes,
+                settled: it.settled,
+            },
             None => {
                 self.corrections = [[[0.0; 2]; MAX_BEACONS]; MAX_SENSORS];
-                (solve_once(geometry, tables, &obs.raw, &cold, n), 0, false)
+                Next {
+                    at: None,
+                    start: cold,
+                    passes: 0,
+                    settled: false,
+                }
             }
         };
-        let mut solves = 1u8;
-        let mut latest = None;
-        while result.solution.status == SolveStatus::Converged {
+        // Every solve but the last hands on only its pose, so one solution is held at a time
+        // (each is 4.5 kB of the tick's stack).
+        for solves in 1..plan.solves {
+            let result = self.solve(geometry, tables, &obs.raw, &mut next, n);
+            let pose = result.solution.pose;
+            if result.solution.status != SolveStatus::Converged || next.refined(n.feedback_passes) {
+                return self.finish(result, solves, &next, n, now);
+            }
+            next.at = Some(pose);
+            next.start = pose;
+        }
+        let result = self.solve(geometry, tables, &obs.raw, &mut next, n);
+        self.finish(result, plan.solves, &next, n, now)
+    }
+
+    /// The cycle's last solve: the state after it, and the step.
+    fn finish(
+        &mut self,
+        result: FeedbackSolution,
+        solves: u8,
+        next: &Next,
+        n: &NavTuning,
+        now: u64,
+    ) -> AcquisitionStep {
+        let target = n.feedback_passes;
+        let refined = next.refined(target);
+        let usable = result.solution.status.is_usable();
+        if usable {
             let it = Iterate {
                 pose: result.solution.pose,
-                passes,
-                settled,
+                passes: next.passes,
+                settled: next.settled,
                 at_us: now,
             };
-            latest = Some(it);
-            if solves >= plan.solves || it.is_refined(n.feedback_passes) {
-                break;
-            }
-            let from = result.solution.pose;
-            let (next, now_settled) = self.pass(geometry, tables, &obs.raw, &from, &from, n);
-            result = next;
-            settled = now_settled;
-            passes = passes.saturating_add(1);
-            solves += 1;
+            self.state = match target {
+                0 => AcquisitionState::Cold,
+                _ if refined => AcquisitionState::Refined(it),
+                _ => AcquisitionState::Refining(it),
+            };
         }
-        self.advance(latest, n.feedback_passes);
-        let is_fix = result.solution.status.is_usable()
-            && (passes >= n.feedback_passes || settled);
         AcquisitionStep {
             result,
             solves,
-            passes,
-            is_fix,
+            passes: next.passes,
+            is_fix: usable && refined,
         }
     }
 
-    /// The state after a cycle whose last converged solve gave `latest`. A cycle that
-    /// converged nowhere keeps the iteration where it was: its corrections are still those
-    /// of a converged pose, and each cycle starts at the cold guess anyway; only a pose
-    /// older than `max_report_age_us` makes it cold again. Feedback off: always cold.
-    fn advance(&mut self, latest: Option<Iterate>, target: u8) {
-        self.state = match latest {
-            _ if target == 0 => AcquisitionState::Cold,
-            None => self.state,
-            Some(it) if it.is_refined(target) => AcquisitionState::Refined(it),
-            Some(it) => AcquisitionState::Refining(it),
+    /// The next solve of the cycle: the cold one, or a pass.
+    fn solve(
+        &mut self,
+        geometry: &Geometry,
+        tables: &[CalibrationTable],
+        raw: &[RawObservation],
+        next: &mut Next,
+        n: &NavTuning,
+    ) -> FeedbackSolution {
+        let Some(at) = next.at else {
+            return solve_once(geometry, tables, raw, &next.start, n);
         };
+        next.passes = next.passes.saturating_add(1);
+        next.settled |= self.relax(geometry, tables, raw, &at, n);
+        self.pass(geometry, tables, raw, &next.start, n)
     }
 
-    /// One feedback pass (the loop body of `glsdc::solve_with_feedback`, carried across
-    /// cycles): the corrections at `at` relaxed into those in force, added to this cycle's
-    /// measurements, and a solve started at `start`.
-    fn pass(
+    /// The first half of a feedback pass (the loop body of `glsdc::solve_with_feedback`,
+    /// carried across cycles): the corrections at `at` relaxed into those in force, for each
+    /// observed beacon. True when none moved by more than `feedback_settle_sigma` standard
+    /// deviations of its measurement.
+    fn relax(
         &mut self,
         geometry: &Geometry,
         tables: &[CalibrationTable],
         raw: &[RawObservation],
         at: &Pose,
-        start: &Pose,
         n: &NavTuning,
-    ) -> (FeedbackSolution, bool) {
+    ) -> bool {
         let led = feedback_config(n, 0, false).led;
         let a = n.feedback_relaxation;
-        let mut corrected: Vec<RawObservation, { glsdc::MAX_OBS }> = Vec::new();
-        // The largest change of a correction this pass, in standard deviations of its
-        // measurement.
         let mut largest = 0.0f64;
         for r in raw {
             let slot = self
@@ -254,8 +293,6 @@ impl Acquisition {
                 .get_mut(usize::from(r.sensor))
                 .and_then(|s| s.get_mut(usize::from(r.beacon)));
             let (Some(slot), Some(table)) = (slot, tables.get(usize::from(r.sensor))) else {
-                // Not in the geometry: the solve refuses it with its own words.
-                let _ = corrected.push(*r);
                 continue;
             };
             // Where the model has no output at the pose the new correction is zero, as in
@@ -264,21 +301,45 @@ impl Acquisition {
                 geometry, at, r.sensor, r.beacon, table, r.xy_raw, led,
             )
             .map_or([0.0; 2], |c| c.delta_raw);
-            let mut xy = r.xy_raw;
             let variances = r.r_xy_raw.diagonal();
-            for (((s, d), v), var) in slot.iter_mut().zip(fresh).zip(xy.iter_mut()).zip(variances.iter()) {
+            for ((s, d), var) in slot.iter_mut().zip(fresh).zip(variances.iter()) {
                 let old = f64::from(*s);
                 let step = a * (d - old);
                 *s = to_f32(old + step);
-                *v += f64::from(*s);
                 let ratio = libm::fabs(step) / libm::sqrt(*var);
                 // A non-finite step or variance never counts as settled.
-                largest = largest.max(if ratio.is_finite() { ratio } else { f64::INFINITY });
+                largest = largest.max(if ratio.is_finite() {
+                    ratio
+                } else {
+                    f64::INFINITY
+                });
             }
-            let _ = corrected.push(RawObservation { xy_raw: xy, ..*r });
         }
-        let settled = n.feedback_settle_sigma > 0.0 && largest <= n.feedback_settle_sigma;
-        (solve_once(geometry, tables, &corrected, start, n), settled)
+        n.feedback_settle_sigma > 0.0 && largest <= n.feedback_settle_sigma
+    }
+
+    /// The second half of a feedback pass: the corrections in force added to this cycle's
+    /// measurements, and a solve started at `start`.
+    fn pass(
+        &self,
+        geometry: &Geometry,
+        tables: &[CalibrationTable],
+        raw: &[RawObservation],
+        start: &Pose,
+        n: &NavTuning,
+    ) -> FeedbackSolution {
+        let mut corrected: Vec<RawObservation, { glsdc::MAX_OBS }> = Vec::new();
+        for r in raw {
+            let d = self
+                .corrections
+                .get(usize::from(r.sensor))
+                .and_then(|s| s.get(usize::from(r.beacon)))
+                .copied()
+                .unwrap_or([0.0; 2]);
+            let xy_raw = [r.xy_raw[0] + f64::from(d[0]), r.xy_raw[1] + f64::from(d[1])];
+            let _ = corrected.push(RawObservation { xy_raw, ..*r });
+        }
+        solve_once(geometry, tables, &corrected, start, n)
     }
 }
 
@@ -298,4 +359,46 @@ fn solve_once(
         &n.solver,
         &feedback_config(n, 0, false),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cycle_never_plans_more_than_the_budget_and_spreads_the_passes() {
+        let cold = |solves| Plan { cold: true, solves };
+        let warm = |solves| Plan {
+            cold: false,
+            solves,
+        };
+        // (passes so far, configured passes) -> the cycle's solves.
+        let cases = [
+            (None, 0, cold(1)),
+            (None, 1, cold(2)),
+            (None, 8, cold(MAX_SOLVES_PER_CYCLE)),
+            (Some(1), 8, warm(MAX_SOLVES_PER_CYCLE)),
+            (Some(7), 8, warm(1)),
+            (Some(8), 8, warm(1)),
+            (Some(u8::MAX), 8, warm(1)),
+            (Some(0), u8::MAX, warm(MAX_SOLVES_PER_CYCLE)),
+        ];
+        for (done, target, want) in cases {
+            assert_eq!(plan(done, target), want, "{done:?} of {target}");
+        }
+        for target in 0..=u8::MAX {
+            for done in [None, Some(0), Some(target / 2), Some(target)] {
+                let p = plan(done, target);
+                assert!((1..=MAX_SOLVES_PER_CYCLE).contains(&p.solves));
+            }
+        }
+        // The 8 passes of a cold fix take ceil(9 / budget) cycles: 5 at 2 solves a cycle.
+        let (mut done, mut cycles) = (None, 0);
+        while done.is_none_or(|d| d < 8) {
+            let p = plan(done, 8);
+            done = Some(done.map_or(p.solves - 1, |d| d + p.solves));
+            cycles += 1;
+        }
+        assert_eq!(cycles, 9u8.div_ceil(MAX_SOLVES_PER_CYCLE));
+    }
 }

@@ -12,10 +12,11 @@
 //! 1. telecommands: validate, hand to the owning component, ack or nack (at most
 //!    [`MAX_TC_PER_TICK`]);
 //! 2. drain every sensor link through its driver (reports, restart and silence events);
-//! 3. navigation group (every `nav_divisor` ticks): propagate the filter to now; the
-//!    calibrated observations (bias correction, noise eq 5.8 scaled, R_bias eq 5.9); GLSDC
-//!    with near-field feedback (section V.D); filter update; health step; navigation
-//!    telemetry;
+//! 3. navigation group (every `nav_divisor` ticks, so at most once a tick): propagate the
+//!    filter to now (at most [`MAX_CATCHUP_STEPS`] steps); the calibrated observations (bias
+//!    correction, noise eq 5.8 scaled, R_bias eq 5.9); GLSDC with near-field feedback
+//!    (section V.D; at most [`MAX_SOLVES_PER_CYCLE`] solves, acquisition's spread over
+//!    cycles); filter update; health step; navigation telemetry;
 //! 4. housekeeping group: sensor health and housekeeping telemetry, CPU load window;
 //! 5. one chunk of a calibration dump, if one was requested;
 //! 6. the cycle budget: execution time on the handed clock, overrun and slip counting, and
@@ -23,6 +24,7 @@
 //!
 //! Time comes only from the clock, so the same inputs give the same telemetry bytes.
 
+use crate::acquisition::AcquisitionState;
 use crate::commanding::Commanding;
 pub use crate::config::BootError;
 use crate::config::{AppConfig, AppConfigError};
@@ -43,6 +45,7 @@ use northstar_model::UnitCalibration;
 use telemetry::codes::{EventCode, Severity};
 use telemetry::{CommandAck, NackReason, Telecommand, TmMessage};
 
+pub use crate::acquisition::MAX_SOLVES_PER_CYCLE;
 pub use crate::commanding::MAX_TABLE_LEN;
 pub use crate::navigation::{NavSnapshot, MAX_CATCHUP_STEPS};
 pub use crate::sensors::SensorPort;
@@ -109,7 +112,7 @@ pub struct App {
 }
 
 /// The GLSDC geometry of the configured mounts and beacons, each sensor at its boot table.
-fn geometry(cfg: &AppConfig, sensors: &SensorManager) -> Result<Geometry, BootError> {
+pub(crate) fn geometry(cfg: &AppConfig, sensors: &SensorManager) -> Result<Geometry, BootError> {
     let mut mounts: Vec<SensorMount, { crate::MAX_SENSORS }> = Vec::new();
     for (s, table) in cfg.sensors.iter().zip(sensors.boot_tables()) {
         let mount = SensorMount::from_calibration(
@@ -182,6 +185,11 @@ impl App {
     /// What the last navigation cycle did.
     pub fn snapshot(&self) -> &NavSnapshot {
         self.nav.snapshot()
+    }
+
+    /// Where the acquisition's feedback iteration stands (`Cold` in Track and Coast).
+    pub fn acquisition(&self) -> &AcquisitionState {
+        self.nav.acquisition()
     }
 
     /// Cycle statistics.

@@ -158,7 +158,12 @@ impl NavTuning {
         )?;
         check_at_least(self.max_report_age_us, 1, "max_report_age_us")?;
         check_positive(self.feedback_relaxation, 1.0, "feedback_relaxation")?;
-        check_between(self.feedback_settle_sigma, 0.0, 1.0, "feedback_settle_sigma")?;
+        check_between(
+            self.feedback_settle_sigma,
+            0.0,
+            1.0,
+            "feedback_settle_sigma",
+        )?;
         check_between(
             f64::from(self.warm_feedback_passes),
             0.0,

@@ -106,7 +106,11 @@ fn glsdc_status(s: SolveStatus) -> GlsdcStatus {
 /// The feedback configuration of `passes` passes in one `glsdc::solve_with_feedback`, the
 /// first solve corrected from the initial pose when `correct_from_initial` (the online
 /// calibration of section VI.B).
-pub(crate) fn feedback_config(n: &NavTuning, passes: u8, correct_from_initial: bool) -> FeedbackConfig {
+pub(crate) fn feedback_config(
+    n: &NavTuning,
+    passes: u8,
+    correct_from_initial: bool,
+) -> FeedbackConfig {
     FeedbackConfig {
         passes,
         correct_from_initial,
@@ -248,7 +252,14 @@ impl NavPipeline {
 
     /// The cycle's GLSDC: warm from the prediction in Track and Coast (one solve, corrected
     /// from the prediction, and `warm_feedback_passes`), else the acquisition's cycle.
-    fn solve(&mut self, cfg: &AppConfig, now: u64, obs: &Observations, mode: &health::ModeOutput, sensors: usize) -> AcquisitionStep {
+    fn solve(
+        &mut self,
+        cfg: &AppConfig,
+        now: u64,
+        obs: &Observations,
+        mode: &health::ModeOutput,
+        sensors: usize,
+    ) -> AcquisitionStep {
         let n = &cfg.nav;
         let Some(initial) = self.warm_pose(mode.use_warm_start) else {
             return self.acquisition.step(&self.geometry, obs, sensors, n, now);
@@ -460,5 +471,41 @@ impl NavPipeline {
             fix_outcome: cycle.filter.fix.code(),
             glsdc_valid: u8::from(cycle.glsdc_blocks.is_some()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sensors::SensorManager;
+    use nav_types::Quaternion;
+
+    #[test]
+    fn catch_up_is_bounded_and_a_longer_stall_restarts_the_filter() {
+        let cfg = AppConfig::case_study();
+        let sensors = SensorManager::new(&cfg, &[]).unwrap();
+        let geometry = crate::app::geometry(&cfg, &sensors).unwrap();
+        let mut nav = NavPipeline::new(&cfg, geometry).unwrap();
+        let step = cfg.filter.step_us;
+        nav.propagate_to(&cfg, 0, None);
+        let fix = PoseFix {
+            time_us: 0,
+            position_m: Vector3::new(0.0, 0.0, 0.254),
+            attitude: Quaternion::identity(),
+            covariance: Matrix6::identity() * 1e-4,
+        };
+        assert_eq!(nav.filter.update(&fix), UpdateOutcome::Initialised);
+        // Behind by the most steps one cycle propagates: caught up, the state kept.
+        let t1 = u64::from(MAX_CATCHUP_STEPS) * step;
+        nav.propagate_to(&cfg, t1, None);
+        let out = nav.filter_output();
+        assert_eq!(out.time_us, t1);
+        assert_ne!(out.quality, Quality::Uninitialised);
+        // One step more: stalled, the filter starts again at the present.
+        let t2 = t1 + (u64::from(MAX_CATCHUP_STEPS) + 1) * step;
+        nav.propagate_to(&cfg, t2, None);
+        let out = nav.filter_output();
+        assert_eq!(out.time_us, t2);
+        assert_eq!(out.quality, Quality::Uninitialised);
     }
 }

@@ -11,7 +11,9 @@
     clippy::cast_possible_truncation
 )]
 
+use fsw_core::acquisition::AcquisitionState;
 use fsw_core::app::SensorPort;
+use fsw_core::app::MAX_SOLVES_PER_CYCLE;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoWatchdog, TelecommandSource, TelemetrySink};
 use fsw_core::{App, AppConfig, AppConfigError, Io};
 use health::Mode;
@@ -376,16 +378,18 @@ fn calibration_upload_is_atomic() {
 
 /// Two sensors on emulators at the case-study geometry (target at 10 in), run for `s`.
 fn run_emulated(seconds: u64, seed: u64) -> (Vec<u8>, App) {
-    let (bytes, app, _) = run_emulated_with(seconds, seed, None);
+    let (bytes, app, _) = run_emulated_with(seconds, seed, None, &mut |_| {});
     (bytes, app)
 }
 
-/// The same, with an optional power cycle of sensor 0 at a time (s); also returns the
-/// emulators (their injected shift is the truth for the bias estimate).
+/// The same, with an optional power cycle of sensor 0 at a time (s) and a look at the app
+/// after every tick; also returns the emulators (their injected shift is the truth for the
+/// bias estimate).
 fn run_emulated_with(
     seconds: u64,
     seed: u64,
     power_cycle_at_s: Option<u64>,
+    after_tick: &mut dyn FnMut(&App),
 ) -> (Vec<u8>, App, Vec<Emulator>) {
     let cfg = AppConfig::case_study();
     let mut app = App::new(cfg.clone(), &[]).unwrap();
@@ -429,6 +433,7 @@ fn run_emulated_with(
             watchdog: &mut NoWatchdog,
         };
         app.tick(&Clock(now), &mut io);
+        after_tick(&app);
     }
     (sink.0.concat(), app, emus)
 }
@@ -438,7 +443,7 @@ fn run_emulated_with(
 /// shift converges to the injected one within its predicted uncertainty.
 #[test]
 fn a_power_cycle_mid_track_is_estimated_and_corrected() {
-    let (bytes, app, emus) = run_emulated_with(60, 11, Some(20));
+    let (bytes, app, emus) = run_emulated_with(60, 11, Some(20), &mut |_| {});
     let truth = emus[0].current_bias();
     let (estimate, sigma) = app.bias_estimate_raw(0).unwrap();
     println!(
@@ -494,6 +499,122 @@ fn same_inputs_give_identical_telemetry_and_the_pose_is_right() {
     let err = (out.position_m - nalgebra::Vector3::new(0.0, 0.0, 0.254)).norm();
     assert!(err < 1e-3, "position error {err} m");
     assert!(out.counters.accepted > 20);
+}
+
+/// The bounded worst case: acquisition's cold solve and its eight feedback passes are
+/// spread over navigation cycles, no cycle solving more than `MAX_SOLVES_PER_CYCLE` times,
+/// and the fix they give takes the app to Track with the pose right.
+#[test]
+fn acquisition_spreads_its_feedback_passes_and_reaches_track() {
+    let (mut most, mut refining, mut first_fix, mut track) = (0u8, 0u32, None, None);
+    let nav_divisor = u64::from(AppConfig::case_study().rates.nav_divisor);
+    let (mut tick, mut cycle) = (0u64, 0u32);
+    let (_, app, _) = run_emulated_with(12, 7, None, &mut |app| {
+        // The snapshot is the last navigation cycle's: read it on navigation ticks.
+        let nav_tick = tick.is_multiple_of(nav_divisor);
+        tick += 1;
+        let s = app.snapshot();
+        if !(nav_tick && s.solved) {
+            return;
+        }
+        cycle += 1;
+        most = most.max(s.solves);
+        refining += u32::from(matches!(app.acquisition(), AcquisitionState::Refining(_)));
+        if s.pose.is_some() && first_fix.is_none() {
+            first_fix = Some(cycle);
+        }
+        if app.mode() == Mode::Track && track.is_none() {
+            track = Some(cycle);
+        }
+    });
+    assert_eq!(most, MAX_SOLVES_PER_CYCLE, "the budget, and no more");
+    // At 10 in with Table XIV noise the corrections do not settle early: every pass runs,
+    // ceil(9 / budget) cycles to the first fix, the first ones refining.
+    let cycles = u32::from(9u8.div_ceil(MAX_SOLVES_PER_CYCLE));
+    assert_eq!(first_fix, Some(cycles));
+    assert_eq!(refining, cycles - 1);
+    // Three good fixes to Track (`fixes_to_track`).
+    assert_eq!(track, Some(cycles + 2));
+    assert_eq!(app.mode(), Mode::Track);
+    assert_eq!(
+        *app.acquisition(),
+        AcquisitionState::Cold,
+        "Track warm-starts"
+    );
+    let out = app.filter_output();
+    let err = (out.position_m - nalgebra::Vector3::new(0.0, 0.0, 0.254)).norm();
+    assert!(err < 1e-3, "position error {err} m");
+}
+
+/// A clock for ticks every 20 ms that each take `exec_us`: the start of tick k reads
+/// k x 20 ms, its end that plus `exec_us`.
+struct SlowClock {
+    reads: std::cell::Cell<u64>,
+    exec_us: u64,
+}
+impl MonotonicClock for SlowClock {
+    fn now_us(&self) -> u64 {
+        let r = self.reads.get();
+        self.reads.set(r + 1);
+        (r / 2) * 20_000 + (r % 2) * self.exec_us
+    }
+}
+
+/// The cycle monitor on a clock that is too slow for the base period: every tick is an
+/// overrun, counted, reported as an `Overrun` event with its cycle time, and in housekeeping.
+#[test]
+fn a_slow_clock_makes_the_cycle_monitor_count_overruns() {
+    let mut app = App::new(AppConfig::case_study(), &[]).unwrap();
+    let run = |app: &mut App, exec_us: u64, ticks: u64| {
+        let clock = SlowClock {
+            reads: std::cell::Cell::new(app.cycle_stats().cycles * 2),
+            exec_us,
+        };
+        let mut sink = Capture::default();
+        for _ in 0..ticks {
+            let mut io = Io {
+                ports: &mut [DeadPort, DeadPort],
+                telemetry: &mut sink,
+                commands: &mut Commands::default(),
+                gyro: &mut NoChaserRate,
+                watchdog: &mut NoWatchdog,
+            };
+            app.tick(&clock, &mut io);
+        }
+        messages(&sink.0)
+    };
+    let fine = run(&mut app, 15_000, 20);
+    assert_eq!(app.cycle_stats().overruns, 0);
+    assert!(!fine.iter().any(|m| matches!(m, TmMessage::Event(e)
+        if e.code == telemetry::codes::EventCode::Overrun.code())));
+    // 25 ms of work in a 20 ms period: every one of the next 60 ticks overruns (none slips:
+    // each still starts 20 ms after the last).
+    let slow = run(&mut app, 25_000, 60);
+    let stats = *app.cycle_stats();
+    assert_eq!((stats.overruns, stats.slips), (60, 0));
+    assert_eq!(stats.max_us, 25_000);
+    let overruns: Vec<_> = slow
+        .iter()
+        .filter_map(|m| match m {
+            TmMessage::Event(e) if e.code == telemetry::codes::EventCode::Overrun.code() => {
+                Some(e.arg)
+            }
+            _ => None,
+        })
+        .collect();
+    assert_eq!(overruns.len(), 60);
+    assert!(
+        overruns.iter().all(|a| a[1] == 25_000),
+        "cycle time in us: {overruns:?}"
+    );
+    let hk = slow.iter().rev().find_map(|m| match m {
+        TmMessage::Housekeeping(h) => Some(h.overruns),
+        _ => None,
+    });
+    assert!(
+        hk.is_some_and(|n| n > 0),
+        "housekeeping counts them: {hk:?}"
+    );
 }
 
 #[test]
