@@ -173,7 +173,9 @@ impl Acquisition {
 
     /// One navigation cycle of the acquisition solve on `obs` (`sensors` configured): at
     /// most [`MAX_SOLVES_PER_CYCLE`] solves, ending early at one that does not converge or
-    /// once the iteration is refined.
+    /// once the iteration is refined. Not inlined, so its frame (the one solution it holds
+    /// and the scratch of a pass) shows apart in the image's frame sizes.
+    #[inline(never)]
     pub fn step(
         &mut self,
         geometry: &Geometry,
@@ -207,52 +209,64 @@ impl Acquisition {
                 }
             }
         };
-        // Every solve but the last hands on only its pose, so one solution is held at a time
-        // (each is 4.5 kB of the tick's stack).
-        for solves in 1..plan.solves {
-            let result = self.solve(geometry, tables, &obs.raw, &mut next, n);
-            let pose = result.solution.pose;
-            if result.solution.status != SolveStatus::Converged || next.refined(n.feedback_passes) {
-                return self.finish(result, solves, &next, n, now);
-            }
+        // One solution, built in place and replaced by each pass, is all the cycle holds (each
+        // is 4.5 kB of the tick's stack).
+        let mut out = AcquisitionStep {
+            result: self.solve(geometry, tables, &obs.raw, &mut next, n),
+            solves: 1,
+            passes: 0,
+            is_fix: false,
+        };
+        while out.solves < plan.solves
+            && out.result.solution.status == SolveStatus::Converged
+            && !next.refined(n.feedback_passes)
+        {
+            let pose = out.result.solution.pose;
             next.at = Some(pose);
             next.start = pose;
+            self.solve_into(geometry, tables, &obs.raw, &mut next, n, &mut out.result);
+            out.solves += 1;
         }
-        let result = self.solve(geometry, tables, &obs.raw, &mut next, n);
-        self.finish(result, plan.solves, &next, n, now)
+        let refined = next.refined(n.feedback_passes);
+        let usable = out.result.solution.status.is_usable();
+        if usable {
+            self.finish(&out.result.solution.pose, &next, n.feedback_passes, now);
+        }
+        out.passes = next.passes;
+        out.is_fix = usable && refined;
+        out
     }
 
-    /// The cycle's last solve: the state after it, and the step.
-    fn finish(
-        &mut self,
-        result: FeedbackSolution,
-        solves: u8,
-        next: &Next,
-        n: &NavTuning,
-        now: u64,
-    ) -> AcquisitionStep {
-        let target = n.feedback_passes;
-        let refined = next.refined(target);
-        let usable = result.solution.status.is_usable();
-        if usable {
-            let it = Iterate {
-                pose: result.solution.pose,
-                passes: next.passes,
-                settled: next.settled,
-                at_us: now,
-            };
-            self.state = match target {
-                0 => AcquisitionState::Cold,
-                _ if refined => AcquisitionState::Refined(it),
-                _ => AcquisitionState::Refining(it),
-            };
-        }
-        AcquisitionStep {
-            result,
-            solves,
+    /// The state after a cycle whose last solve converged at `pose`. A cycle that converged
+    /// nowhere keeps the iteration where it was: its corrections are still those of a
+    /// converged pose, and every cycle starts at the cold guess anyway; only a pose older
+    /// than `max_report_age_us` makes it cold again. Feedback off: always cold.
+    fn finish(&mut self, pose: &Pose, next: &Next, target: u8, now: u64) {
+        let it = Iterate {
+            pose: *pose,
             passes: next.passes,
-            is_fix: usable && refined,
-        }
+            settled: next.settled,
+            at_us: now,
+        };
+        self.state = match target {
+            0 => AcquisitionState::Cold,
+            _ if next.refined(target) => AcquisitionState::Refined(it),
+            _ => AcquisitionState::Refining(it),
+        };
+    }
+
+    /// The next solve of the cycle into `dest`, which it replaces (written through, so the
+    /// cycle holds no second solution).
+    fn solve_into(
+        &mut self,
+        geometry: &Geometry,
+        tables: &[CalibrationTable],
+        raw: &[RawObservation],
+        next: &mut Next,
+        n: &NavTuning,
+        dest: &mut FeedbackSolution,
+    ) {
+        *dest = self.solve(geometry, tables, raw, next, n);
     }
 
     /// The next solve of the cycle: the cold one, or a pass.

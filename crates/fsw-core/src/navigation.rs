@@ -251,7 +251,9 @@ impl NavPipeline {
     }
 
     /// The cycle's GLSDC: warm from the prediction in Track and Coast (one solve, corrected
-    /// from the prediction, and `warm_feedback_passes`), else the acquisition's cycle.
+    /// from the prediction, and `warm_feedback_passes`), else the acquisition's cycle. Not
+    /// inlined, so the solve's frames stack on the tick's apart (docs/performance.md).
+    #[inline(never)]
     fn solve(
         &mut self,
         cfg: &AppConfig,
@@ -266,20 +268,24 @@ impl NavPipeline {
         };
         self.acquisition.reset();
         let tables = obs.tables.get(..sensors).unwrap_or(&[]);
-        let result = glsdc::solve_with_feedback(
-            &self.geometry,
-            tables,
-            &obs.raw,
-            &initial,
-            &n.solver,
-            &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
-        );
-        AcquisitionStep {
-            solves: result.solves,
-            passes: result.solves.saturating_sub(1),
-            is_fix: result.solution.status.is_usable(),
-            result,
-        }
+        // Built in place: the solution is the one copy in the cycle.
+        let mut out = AcquisitionStep {
+            result: glsdc::solve_with_feedback(
+                &self.geometry,
+                tables,
+                &obs.raw,
+                &initial,
+                &n.solver,
+                &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
+            ),
+            solves: 0,
+            passes: 0,
+            is_fix: false,
+        };
+        out.solves = out.result.solves;
+        out.passes = out.result.solves.saturating_sub(1);
+        out.is_fix = out.result.solution.status.is_usable();
+        out
     }
 
     fn solve_and_fuse(
