@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0xbac6657269644493),
-    ("case-study", Framing::Mavlink, 2086733, 0x71712bc09063d634),
+    ("case-study", Framing::Ccsds, 2139151, 0xe11d66e042b53aee),
+    ("case-study", Framing::Mavlink, 2086110, 0x257b969c15118c8f),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119054,
-        0x7c56b39b68016f0d,
+        2119252,
+        0x782dcb4be5606275,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2068229,
-        0x574ae13bdaacb003,
+        2067172,
+        0xc89c07bd43ca70b0,
     ),
-    ("docking", Framing::Ccsds, 2651302, 0x055905a5c0f4e3fc),
-    ("docking", Framing::Mavlink, 2456257, 0x19b2ee7ef2cbf090),
-    ("dropouts", Framing::Ccsds, 1105841, 0x93506716f23c5adc),
-    ("dropouts", Framing::Mavlink, 1075908, 0x0844db7926af742f),
-    ("power-cycles", Framing::Ccsds, 790948, 0x77570b8accb7f67c),
-    ("power-cycles", Framing::Mavlink, 770700, 0x3aeb2dcf31020f61),
-    ("tumbling", Framing::Ccsds, 1322950, 0xba5088e087a25e18),
-    ("tumbling", Framing::Mavlink, 1227308, 0x4a2fdc9d0710fb24),
+    ("docking", Framing::Ccsds, 2651071, 0xd36a092176de9b9d),
+    ("docking", Framing::Mavlink, 2456426, 0x336f03bdd48c1122),
+    ("dropouts", Framing::Ccsds, 1105841, 0x88a285a751a45c25),
+    ("dropouts", Framing::Mavlink, 1075441, 0x02e26aefb8b343d4),
+    ("power-cycles", Framing::Ccsds, 790948, 0xc673949909aa1552),
+    ("power-cycles", Framing::Mavlink, 770125, 0x6a3a63a99f011228),
+    ("tumbling", Framing::Ccsds, 1322950, 0xf6cdb76625a2da6f),
+    ("tumbling", Framing::Mavlink, 1226479, 0x5b88f22a45bcf6d4),
 ];
 
 fn scenario(name: &str) -> Scenario {
