@@ -209,8 +209,8 @@ impl Acquisition {
                 }
             }
         };
-        // One solution, built in place and replaced by each pass, is all the cycle holds (each
-        // is 4.5 kB of the tick's stack).
+        // The solution is built in place and replaced by each pass (each is 4.5 kB of the
+        // tick's stack; the replacement still takes a second one on the M4F).
         let mut out = AcquisitionStep {
             result: self.solve(geometry, tables, &obs.raw, &mut next, n),
             solves: 1,
@@ -224,7 +224,7 @@ impl Acquisition {
             let pose = out.result.solution.pose;
             next.at = Some(pose);
             next.start = pose;
-            self.solve_into(geometry, tables, &obs.raw, &mut next, n, &mut out.result);
+            out.result = self.solve(geometry, tables, &obs.raw, &mut next, n);
             out.solves += 1;
         }
         let refined = next.refined(n.feedback_passes);
@@ -253,20 +253,6 @@ impl Acquisition {
             _ if next.refined(target) => AcquisitionState::Refined(it),
             _ => AcquisitionState::Refining(it),
         };
-    }
-
-    /// The next solve of the cycle into `dest`, which it replaces (written through, so the
-    /// cycle holds no second solution).
-    fn solve_into(
-        &mut self,
-        geometry: &Geometry,
-        tables: &[CalibrationTable],
-        raw: &[RawObservation],
-        next: &mut Next,
-        n: &NavTuning,
-        dest: &mut FeedbackSolution,
-    ) {
-        *dest = self.solve(geometry, tables, raw, next, n);
     }
 
     /// The next solve of the cycle: the cold one, or a pass.

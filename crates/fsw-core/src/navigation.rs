@@ -256,14 +256,13 @@ impl NavPipeline {
     #[inline(never)]
     fn solve(
         &mut self,
-        cfg: &AppConfig,
-        now: u64,
+        n: &NavTuning,
         obs: &Observations,
-        mode: &health::ModeOutput,
         sensors: usize,
+        warm_start: bool,
+        now: u64,
     ) -> AcquisitionStep {
-        let n = &cfg.nav;
-        let Some(initial) = self.warm_pose(mode.use_warm_start) else {
+        let Some(initial) = self.warm_pose(warm_start) else {
             return self.acquisition.step(&self.geometry, obs, sensors, n, now);
         };
         self.acquisition.reset();
@@ -297,7 +296,7 @@ impl NavPipeline {
         sensors: usize,
         out: &mut NavCycle,
     ) {
-        let step = self.solve(cfg, now, obs, mode, sensors);
+        let step = self.solve(&cfg.nav, obs, sensors, mode.use_warm_start, now);
         let result = &step.result;
         let sol = &result.solution;
         let observations = index_u8(obs.raw.len());
