@@ -10,7 +10,7 @@
 //! solved again from the latest pose. The corrections depend only on the pose, not on the
 //! measured values, and the target moves little in one navigation period (0.1-0.2 s), so
 //! the iteration converges to the same fixed point when each pass takes the measurements of
-//! its own cycle: each cycle carries on from the previous cycle's pose and corrections.
+//! its own cycle: each cycle evaluates the corrections at the previous cycle's pose.
 //!
 //! The states ([`AcquisitionState`]): `Cold` (no pose to start from: solve from the
 //! configured guess, uncorrected), `Refining` (the iteration has run fewer passes than
@@ -155,7 +155,7 @@ impl Acquisition {
         &self.state
     }
 
-    /// Back to `Cold` (a filter reset, a new calibration table, a warm mode).
+    /// Back to `Cold` (a new calibration table, a warm mode).
     pub fn reset(&mut self) {
         self.state = AcquisitionState::Cold;
     }
@@ -173,8 +173,8 @@ impl Acquisition {
 
     /// One navigation cycle of the acquisition solve on `obs` (`sensors` configured): at
     /// most [`MAX_SOLVES_PER_CYCLE`] solves, ending early at one that does not converge or
-    /// once the iteration is refined. Not inlined, so its frame (the one solution it holds
-    /// and the scratch of a pass) shows apart in the image's frame sizes.
+    /// once the iteration is refined. Not inlined, so its frame (the solution and the
+    /// scratch of a pass) shows apart in the image's frame sizes.
     #[inline(never)]
     pub fn step(
         &mut self,
