@@ -1,9 +1,9 @@
 //! The calibration table file decoder: raw bytes, or a real file (the Appendix B unit) with
 //! fuzzer edits and its CRC recomputed, so the postcard body and the plausibility checks
 //! behind the CRC are reached. Whatever decodes passes `UnitCalibration::validate` and
-//! re-encodes to a file that decodes to the same table (not always to the same bytes:
-//! postcard accepts overlong varints, so one table has more than one valid file, found by
-//! this target; docs/fuzzing.md); the file unedited decodes to what was encoded.
+//! re-encodes to exactly the bytes it was decoded from (one table, one file: the decoder
+//! refuses non-canonical bodies such as overlong varints, which this target found;
+//! docs/fuzzing.md); the file unedited decodes to what was encoded.
 #![no_main]
 
 use arbitrary::{Arbitrary, Unstructured};
@@ -74,13 +74,9 @@ fuzz_target!(|data: &[u8]| {
             let mut out = [0u8; MAX_FILE_LEN];
             let n = table_file::encode(&f, &mut out).expect("re-encodes");
             assert_eq!(
-                table_file::decode(&out[..n]),
-                Ok(f),
-                "re-encoded file decodes differently"
-            );
-            assert!(
-                n <= bytes.len(),
-                "the canonical file is longer than an accepted one"
+                &out[..n],
+                &bytes[..],
+                "an accepted file is not what its table encodes to"
             );
             if let Some(o) = original {
                 assert_eq!(f, o);

@@ -12,15 +12,23 @@
 //! | 8+n..12+n | CRC-32/ISO-HDLC (the common "CRC-32", `crc::CRC_32_ISO_HDLC`) of bytes 0..8+n, u32 |
 //!
 //! Decoding checks, in order: length, magic, version, declared length, CRC, postcard
-//! (the body must be consumed exactly), then `UnitCalibration::validate` (plausible
-//! ranges), so a corrupt or truncated upload is rejected with a reason and never replaces
-//! the table in use.
+//! (the body must be consumed exactly, and be the canonical encoding of what it decodes
+//! to), then `UnitCalibration::validate` (plausible ranges), so a corrupt or truncated
+//! upload is rejected with a reason and never replaces the table in use.
+//!
+//! Canonical form: postcard's varints accept overlong encodings (4711 as `e7 a4 00` as
+//! well as `e7 24`), so without the check two different files, each with a valid CRC,
+//! would decode to one table, and a ground tool comparing an upload's bytes or CRC with a
+//! dump's would see them differ. The decoder re-encodes what it decoded, comparing byte
+//! by byte as postcard produces them (no buffer), and refuses any difference: one table,
+//! one file.
 //!
 //! It lives in the (no_std) model crate so the flight app decodes uploads with the same
 //! code that `ground calibrate` encodes them with. See `docs/calibration.md`.
 
 use crate::{CalibrationError, UnitCalibration};
 use crc::{Crc, CRC_32_ISO_HDLC};
+use postcard::ser_flavors::Flavor;
 use serde::{Deserialize, Serialize};
 
 /// File magic.
@@ -148,6 +156,19 @@ pub enum TableFileError {
         /// The declared body length.
         body_len: usize,
     },
+    /// The body decodes, but is not the canonical encoding of what it decodes to (for
+    /// example an overlong varint), so the file is not the one `encode` writes.
+    #[error(
+        "table file body is not in canonical form: byte {offset} of its {body_len} differs \
+         from the canonical encoding of the table it decodes to (an overlong number?); \
+         re-encode the table"
+    )]
+    NotCanonical {
+        /// First body byte that differs from the canonical encoding.
+        offset: usize,
+        /// The declared body length.
+        body_len: usize,
+    },
     /// The output buffer cannot hold the header and CRC.
     #[error(
         "a {available}-byte buffer cannot hold a table file (header and CRC alone need {needed})"
@@ -178,6 +199,32 @@ fn header_bytes(body_len: u16) -> [u8; HEADER_LEN] {
     let [v0, v1] = FORMAT_VERSION.to_le_bytes();
     let [l0, l1] = body_len.to_le_bytes();
     [m0, m1, m2, m3, v0, v1, l0, l1]
+}
+
+/// A postcard output that stores nothing: it compares each byte of an encoding, as it is
+/// produced, with `expected`, and gives the offset of the first difference (a length
+/// difference counts as one at the shorter length), or `None` when they are equal.
+struct CompareWith<'a> {
+    expected: &'a [u8],
+    at: usize,
+    first_difference: Option<usize>,
+}
+
+impl Flavor for CompareWith<'_> {
+    type Output = Option<usize>;
+
+    fn try_push(&mut self, byte: u8) -> postcard::Result<()> {
+        if self.first_difference.is_none() && self.expected.get(self.at) != Some(&byte) {
+            self.first_difference = Some(self.at);
+        }
+        self.at = self.at.saturating_add(1);
+        Ok(())
+    }
+
+    fn finalize(self) -> postcard::Result<Option<usize>> {
+        let short = (self.at != self.expected.len()).then(|| self.at.min(self.expected.len()));
+        Ok(self.first_difference.or(short))
+    }
 }
 
 /// Encodes `file` into `out`, returning the number of bytes written.
@@ -269,6 +316,22 @@ pub fn decode(bytes: &[u8]) -> Result<UnitTableFile, TableFileError> {
             body_len,
         });
     }
+    let check = CompareWith {
+        expected: body,
+        at: 0,
+        first_difference: None,
+    };
+    // The comparing output never fails; were it to, the body is taken as not canonical.
+    match postcard::serialize_with_flavor(&file, check) {
+        Ok(None) => {}
+        Ok(Some(offset)) => return Err(TableFileError::NotCanonical { offset, body_len }),
+        Err(_) => {
+            return Err(TableFileError::NotCanonical {
+                offset: 0,
+                body_len,
+            })
+        }
+    }
     file.calibration.validate()?;
     Ok(file)
 }
@@ -353,6 +416,60 @@ mod tests {
         let mut v2 = buf;
         v2[4] = 2;
         assert_eq!(decode(&v2[..n]), Err(TableFileError::UnsupportedVersion(2)));
+    }
+
+    /// The file with its header's body length and its CRC made to fit a new body.
+    fn file_with_body(body: &[u8]) -> std::vec::Vec<u8> {
+        let mut f = header_bytes(u16::try_from(body.len()).unwrap()).to_vec();
+        f.extend_from_slice(body);
+        let crc = CRC32.checksum(&f);
+        f.extend_from_slice(&crc.to_le_bytes());
+        f
+    }
+
+    /// The unit id (the first field, a varint) written overlong: postcard alone reads it
+    /// as the same table, the decoder refuses it, naming the first byte that differs.
+    #[test]
+    fn overlong_varint_is_refused() {
+        let mut buf = [0u8; MAX_FILE_LEN];
+        let n = encode(&sample(), &mut buf).unwrap();
+        let body = &buf[HEADER_LEN..n - CRC_LEN];
+        // 4711 = 0x1267: canonical varint e7 24, overlong e7 a4 00.
+        assert_eq!(&body[..2], &[0xe7, 0x24]);
+        let mut long = std::vec![0xe7, 0xa4, 0x00];
+        long.extend_from_slice(&body[2..]);
+        let (same, rest): (UnitTableFile, &[u8]) = postcard::take_from_bytes(&long).unwrap();
+        assert_eq!((same, rest.len()), (sample(), 0));
+        let file = file_with_body(&long);
+        let e = decode(&file).unwrap_err();
+        assert_eq!(
+            e,
+            TableFileError::NotCanonical {
+                offset: 1,
+                body_len: long.len()
+            }
+        );
+        assert!(
+            e.to_string()
+                .contains("not in canonical form: byte 1 of its"),
+            "{e}"
+        );
+        // The canonical body through the same path is accepted: the helper is faithful.
+        assert_eq!(decode(&file_with_body(body)), Ok(sample()));
+        // A zero varint padded (00 -> 80 00) in the last fit record's `points` is refused
+        // as well: the check covers the whole body, not only its start.
+        let tail = body.len() - 4 * 8 - 1;
+        assert_eq!(body[tail], 0, "points of the last (unfitted) level");
+        let mut padded = body[..tail].to_vec();
+        padded.extend_from_slice(&[0x80, 0x00]);
+        padded.extend_from_slice(&body[tail + 1..]);
+        assert_eq!(
+            decode(&file_with_body(&padded)),
+            Err(TableFileError::NotCanonical {
+                offset: tail,
+                body_len: padded.len()
+            })
+        );
     }
 
     /// A well-formed file with an implausible table (correct CRC) is still rejected.
