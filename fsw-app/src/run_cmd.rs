@@ -18,25 +18,23 @@
 //! - Configuration: `--config FILE` is a TOML [`fsw_core::AppConfig`] laid over the
 //!   default (keys it leaves out keep their default values), checked field by field (an
 //!   error names the path of the bad field, and unknown keys are refused) and then by
-//!   [`fsw_core::AppConfig::validate`]. Without it the default is the case study of
-//!   section VI.B (SPEC.md 4.1) for the number of sensors given (see [`default_config`]).
+//!   [`fsw_core::AppConfig::validate`] ([`fsw_app::config::load`], in the library so the
+//!   fuzz target calls it too). Without it the default is the case study of section VI.B
+//!   (SPEC.md 4.1) for the number of sensors given ([`fsw_app::config::default_config`]).
 //! - Stop: SIGINT (or `--duration-s`) ends the loop; the app sends a final housekeeping
 //!   packet ([`fsw_core::App::shutdown`]) and a one-line summary goes to stderr; exit 0.
 //!   Any start-up problem is one line on stderr and exit code 1.
 
 use crate::link::{TelemetryOut, UdpCommands};
 use crate::serial::TtyPort;
+use fsw_app::config;
 use fsw_core::hal::{MonotonicClock, NoChaserRate, NoTelecommands, NoWatchdog, TelecommandSource};
-use fsw_core::{App, AppConfig, Io, SensorSetup, TmFraming};
-use nav_types::units::inches_to_metres;
+use fsw_core::{App, AppConfig, Io, TmFraming};
 use std::net::IpAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// The case study's sensor baseline (X_d = [+-5 0 0] in), inches.
-pub const CASE_STUDY_BASELINE_IN: f64 = 10.0;
 
 /// `fsw-app run`: runs the app in real time against serial devices (UARTs or
 /// pseudo-terminals); SIGINT stops it with a final housekeeping packet.
@@ -119,154 +117,18 @@ fn positive_seconds(v: &str) -> Result<f64, String> {
         .ok_or_else(|| format!("'{v}' is not a duration: allowed a finite number of seconds > 0"))
 }
 
-/// The default configuration for `sensors` sensors: [`AppConfig::case_study`] (section
-/// VI.B, SPEC.md 4.1, in metres: beacons R1..R5 of eqs 6.10-6.14 on the Table XII ids,
-/// Table XI/XII driver settings at 115200 baud, 50 Hz base tick, 5 Hz navigation, 1 Hz
-/// housekeeping, Table XIV noise), with the sensors on the chaser's X axis 10 in apart,
-/// centred on the origin, `A_d` = identity, unit ids 0, 1, ... (two sensors: exactly the
-/// case study's X_d = [+5 0 0] and [-5 0 0] in; one: at the origin), and the framing asked.
-pub fn default_config(sensors: usize, framing: TmFraming) -> Result<AppConfig, String> {
-    if sensors == 0 || sensors > fsw_core::MAX_SENSORS {
-        return Err(format!(
-            "the app takes 1 to {} sensors, not {sensors}",
-            fsw_core::MAX_SENSORS
-        ));
-    }
-    let mut cfg = AppConfig::case_study();
-    let template = cfg
-        .sensors
-        .first()
-        .cloned()
-        .ok_or("the case-study configuration has no sensor")?;
-    cfg.sensors.clear();
-    let centre = (sensors as f64 - 1.0) / 2.0;
-    for k in 0..sensors {
-        let x_in = (centre - k as f64) * CASE_STUDY_BASELINE_IN;
-        let _ = cfg.sensors.push(SensorSetup {
-            unit_id: k as u32,
-            position_m: [inches_to_metres(x_in), 0.0, 0.0],
-            ..template.clone()
-        });
-    }
-    cfg.health.sensor_count = sensors as u8;
-    cfg.telemetry.framing = framing;
-    cfg.validate().map_err(|e| e.to_string())?;
-    Ok(cfg)
-}
-
-/// Keys present in `input` that deserialising into the configuration ignored (typos),
-/// found by comparing the input's tables with the parsed configuration written back out.
-fn unknown_keys(input: &toml::Value, parsed: &toml::Value, path: &str, out: &mut Vec<String>) {
-    match (input, parsed) {
-        (toml::Value::Table(a), toml::Value::Table(b)) => {
-            for (k, v) in a {
-                let p = if path.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{path}.{k}")
-                };
-                match b.get(k) {
-                    Some(w) => unknown_keys(v, w, &p, out),
-                    None => out.push(p),
-                }
-            }
-        }
-        (toml::Value::Array(a), toml::Value::Array(b)) => {
-            for (i, (v, w)) in a.iter().zip(b).enumerate() {
-                unknown_keys(v, w, &format!("{path}[{i}]"), out);
-            }
-        }
-        _ => {}
-    }
-}
-
-/// Lays `over` onto `base`: tables key by key, arrays of tables element by element (an
-/// element beyond the base's takes the base's last one as its defaults; the array takes
-/// the length of `over`), anything else replaced.
-fn merge_onto(base: &mut toml::Value, over: toml::Value) {
-    use toml::Value;
-    match (base, over) {
-        (Value::Table(b), Value::Table(o)) => {
-            for (k, v) in o {
-                match b.get_mut(&k) {
-                    Some(bv) => merge_onto(bv, v),
-                    None => {
-                        b.insert(k, v);
-                    }
-                }
-            }
-        }
-        (Value::Array(b), Value::Array(o))
-            if !b.is_empty() && b.iter().chain(o.iter()).all(Value::is_table) =>
-        {
-            let template = b.last().cloned().unwrap_or(Value::Boolean(false));
-            let merged = o
-                .into_iter()
-                .enumerate()
-                .map(|(i, v)| {
-                    let mut e = b.get(i).cloned().unwrap_or_else(|| template.clone());
-                    merge_onto(&mut e, v);
-                    e
-                })
-                .collect();
-            *b = merged;
-        }
-        (b, o) => *b = o,
-    }
-}
-
-/// Parses a TOML [`AppConfig`] laid over `base` (keys the file leaves out keep the base's
-/// values, so a bench file holds only what differs, typically the mounts and the target)
-/// and validates it. `origin` names the file in errors, which are one line and name the
-/// path of the bad field.
-pub fn parse_config(text: &str, origin: &str, base: &AppConfig) -> Result<AppConfig, String> {
-    let line_of = |offset: usize| text[..offset.min(text.len())].matches('\n').count() + 1;
-    let input: toml::Value = toml::from_str(text).map_err(|e| {
-        let at = e
-            .span()
-            .map_or(String::new(), |s| format!(":{}", line_of(s.start)));
-        format!("{origin}{at}: {}", e.message().trim())
-    })?;
-    let mut merged = toml::Value::try_from(base).map_err(|e| format!("{origin}: {e}"))?;
-    merge_onto(&mut merged, input.clone());
-    let cfg: AppConfig = serde_path_to_error::deserialize(merged).map_err(|e| {
-        let path = e.path().to_string();
-        format!("{origin}: {path}: {}", e.into_inner().message().trim())
-    })?;
-    let back = toml::Value::try_from(&cfg).map_err(|e| format!("{origin}: {e}"))?;
-    let mut unknown = Vec::new();
-    unknown_keys(&input, &back, "", &mut unknown);
-    if !unknown.is_empty() {
-        return Err(format!("{origin}: unknown key(s) {}", unknown.join(", ")));
-    }
-    cfg.validate().map_err(|e| format!("{origin}: {e}"))?;
-    // Frequency ids are checked against Table XXV as they are deserialised (nav-types).
-    Ok(cfg)
-}
-
-/// The configuration as TOML (what `--print-config` writes).
-pub fn config_to_toml(cfg: &AppConfig) -> Result<String, String> {
-    toml::to_string(cfg).map_err(|e| format!("cannot write the configuration as TOML: {e}"))
-}
-
+/// The configuration of a run: the `--config` file laid over the default for the devices
+/// given, or that default; then the `--framing` override.
 fn load_config(args: &RunArgs) -> Result<AppConfig, String> {
     let mut cfg = match &args.config {
         Some(path) => {
             let origin = path.display().to_string();
             let text = std::fs::read_to_string(path)
                 .map_err(|e| format!("cannot read configuration {origin}: {e}"))?;
-            let base = default_config(args.sensors.len(), TmFraming::Ccsds)?;
-            let cfg = parse_config(&text, &origin, &base)?;
-            if cfg.sensors.len() != args.sensors.len() {
-                return Err(format!(
-                    "{origin}: configures {} sensor(s) but {} --sensor device(s) were given",
-                    cfg.sensors.len(),
-                    args.sensors.len()
-                ));
-            }
-            cfg
+            config::load(&text, &origin, args.sensors.len()).map_err(|e| e.to_string())?
         }
-        None => default_config(args.sensors.len(), TmFraming::Ccsds)?,
+        None => config::default_config(args.sensors.len(), TmFraming::Ccsds)
+            .map_err(|e| e.to_string())?,
     };
     if let Some(f) = args.framing.map(TmFraming::from) {
         cfg.telemetry.framing = f;
@@ -341,41 +203,131 @@ impl Commands {
     }
 }
 
+/// The telecommand link of `--commands`, if asked, accepting only the allowed source (the
+/// loopback address of the URL's family by default).
+fn open_commands(args: &RunArgs) -> Result<Commands, String> {
+    let Some(url) = &args.commands else {
+        return Ok(Commands::None(NoTelecommands));
+    };
+    let allowed = args.allow_commands_from.unwrap_or_else(|| {
+        if crate::link::parse_udp_url(url).is_some_and(|a| a.is_ipv6()) {
+            IpAddr::from(std::net::Ipv6Addr::LOCALHOST)
+        } else {
+            IpAddr::from(std::net::Ipv4Addr::LOCALHOST)
+        }
+    });
+    let c = UdpCommands::bind(url, allowed)?;
+    if let Some(a) = c.local_addr() {
+        eprintln!("fsw-app: telecommands on udp://{a}, accepted from {allowed}");
+    }
+    Ok(Commands::Udp(c))
+}
+
+/// Everything a running bench app talks to.
+struct Bench {
+    ports: Vec<TtyPort>,
+    telemetry: TelemetryOut,
+    commands: Commands,
+    gyro: NoChaserRate,
+    watchdog: NoWatchdog,
+}
+
+impl Bench {
+    /// Opens the devices and links before the app boots, so a bad device or address is
+    /// reported before anything runs.
+    fn open(args: &RunArgs, tm_url: &str, cfg: &AppConfig) -> Result<Self, String> {
+        let mut ports = Vec::with_capacity(args.sensors.len());
+        for (path, s) in args.sensors.iter().zip(cfg.sensors.iter()) {
+            ports.push(TtyPort::open(path, s.driver.baud)?);
+        }
+        Ok(Self {
+            ports,
+            telemetry: TelemetryOut::open(tm_url)?,
+            commands: open_commands(args)?,
+            gyro: NoChaserRate,
+            watchdog: NoWatchdog,
+        })
+    }
+
+    fn io(&mut self) -> Io<'_, TtyPort> {
+        Io {
+            ports: &mut self.ports,
+            telemetry: &mut self.telemetry,
+            commands: self.commands.source(),
+            gyro: &mut self.gyro,
+            watchdog: &mut self.watchdog,
+        }
+    }
+
+    /// Ticks `app` on the absolute grid of `period_us` until `stop` is set or the clock
+    /// reaches `end_us`; returns the ticks run.
+    fn run_until(
+        &mut self,
+        app: &mut App,
+        clock: &StdClock,
+        period_us: u64,
+        end_us: Option<u64>,
+        stop: &AtomicBool,
+    ) -> u64 {
+        let mut due_us = 0u64;
+        let mut ticks = 0u64;
+        while !stop.load(Ordering::SeqCst) && end_us.is_none_or(|e| due_us < e) {
+            let now = clock.now_us();
+            if now < due_us {
+                std::thread::sleep(clock.instant_at(due_us) - clock.instant_at(now));
+                continue;
+            }
+            app.tick(clock, &mut self.io());
+            ticks += 1;
+            due_us = next_deadline_us(due_us, clock.now_us(), period_us);
+        }
+        ticks
+    }
+
+    /// The one-line exit summary.
+    fn summary(&self, app: &App, ticks: u64) -> String {
+        let l = app.link_counters();
+        let s = app.cycle_stats();
+        let lines: Vec<String> = self
+            .ports
+            .iter()
+            .map(|p| {
+                let baud = p.speed().map_or("?".to_string(), |b| b.to_string());
+                match p.baud_errors() {
+                    0 => format!("{} at {baud} baud", p.path()),
+                    n => format!("{} at {baud} baud ({n} refused baud changes)", p.path()),
+                }
+            })
+            .collect();
+        format!(
+            "fsw-app: stopped after {ticks} ticks: mode {:?}, tm sent {} dropped {}, tc accepted {} rejected {}, \
+             datagrams from other sources {}, max cycle {} us, overruns {}, slips {}; {}",
+            app.mode(),
+            l.tm_sent,
+            l.tm_dropped,
+            l.tc_accepted,
+            l.tc_rejected,
+            self.commands.rejected_source(),
+            s.max_us,
+            s.overruns,
+            s.slips,
+            lines.join(", ")
+        )
+    }
+}
+
 /// `fsw-app run`.
 pub fn run(cmd: &RunCmd) -> Result<(), String> {
     if cmd.print_config {
-        let toml = config_to_toml(&default_config(cmd.sensor_count, TmFraming::Ccsds)?)?;
-        return crate::print(&toml);
+        let cfg = config::default_config(cmd.sensor_count, TmFraming::Ccsds)
+            .map_err(|e| e.to_string())?;
+        return crate::print(&config::config_to_toml(&cfg).map_err(|e| e.to_string())?);
     }
     let args = &cmd.args;
     // clap makes --telemetry required unless --print-config.
     let tm_url = args.telemetry.as_deref().ok_or("--telemetry is needed")?;
     let cfg = load_config(args)?;
-
-    // Everything outside is opened before the app boots, so a bad device or address is
-    // reported before anything runs.
-    let mut ports = Vec::with_capacity(args.sensors.len());
-    for (path, s) in args.sensors.iter().zip(cfg.sensors.iter()) {
-        ports.push(TtyPort::open(path, s.driver.baud)?);
-    }
-    let mut telemetry = TelemetryOut::open(tm_url)?;
-    let mut commands = match &args.commands {
-        Some(url) => {
-            let allowed = args.allow_commands_from.unwrap_or_else(|| {
-                if crate::link::parse_udp_url(url).is_some_and(|a| a.is_ipv6()) {
-                    IpAddr::from(std::net::Ipv6Addr::LOCALHOST)
-                } else {
-                    IpAddr::from(std::net::Ipv4Addr::LOCALHOST)
-                }
-            });
-            let c = UdpCommands::bind(url, allowed)?;
-            if let Some(a) = c.local_addr() {
-                eprintln!("fsw-app: telecommands on udp://{a}, accepted from {allowed}");
-            }
-            Commands::Udp(c)
-        }
-        None => Commands::None(NoTelecommands),
-    };
+    let mut bench = Bench::open(args, tm_url, &cfg)?;
     let period_us = cfg.rates.base_period_us();
     let mut app = App::new(cfg, &[]).map_err(|e| e.to_string())?;
 
@@ -391,65 +343,13 @@ pub fn run(cmd: &RunCmd) -> Result<(), String> {
         .map(|s| (s * 1e6).min(u64::MAX as f64) as u64);
     eprintln!(
         "fsw-app: running {} sensor(s), base tick {period_us} us, telemetry to {}",
-        ports.len(),
+        bench.ports.len(),
         tm_url
     );
-
-    let mut due_us = 0u64;
-    let mut ticks = 0u64;
-    while !stop.load(Ordering::SeqCst) && end_us.is_none_or(|e| due_us < e) {
-        let now = clock.now_us();
-        if now < due_us {
-            std::thread::sleep(clock.instant_at(due_us) - clock.instant_at(now));
-            continue;
-        }
-        let mut io = Io {
-            ports: &mut ports,
-            telemetry: &mut telemetry,
-            commands: commands.source(),
-            gyro: &mut NoChaserRate,
-            watchdog: &mut NoWatchdog,
-        };
-        app.tick(&clock, &mut io);
-        ticks += 1;
-        due_us = next_deadline_us(due_us, clock.now_us(), period_us);
-    }
-
-    let mut io = Io {
-        ports: &mut ports,
-        telemetry: &mut telemetry,
-        commands: commands.source(),
-        gyro: &mut NoChaserRate,
-        watchdog: &mut NoWatchdog,
-    };
-    app.shutdown(clock.now_us(), &mut io);
-    telemetry.flush()?;
-    let l = app.link_counters();
-    let s = app.cycle_stats();
-    let lines: Vec<String> = ports
-        .iter()
-        .map(|p| {
-            let baud = p.speed().map_or("?".to_string(), |b| b.to_string());
-            match p.baud_errors() {
-                0 => format!("{} at {baud} baud", p.path()),
-                n => format!("{} at {baud} baud ({n} refused baud changes)", p.path()),
-            }
-        })
-        .collect();
-    eprintln!(
-        "fsw-app: stopped after {ticks} ticks: mode {:?}, tm sent {} dropped {}, tc accepted {} rejected {}, \
-         datagrams from other sources {}, max cycle {} us, overruns {}, slips {}; {}",
-        app.mode(),
-        l.tm_sent,
-        l.tm_dropped,
-        l.tc_accepted,
-        l.tc_rejected,
-        commands.rejected_source(),
-        s.max_us,
-        s.overruns,
-        s.slips,
-        lines.join(", ")
-    );
+    let ticks = bench.run_until(&mut app, &clock, period_us, end_us, &stop);
+    app.shutdown(clock.now_us(), &mut bench.io());
+    bench.telemetry.flush()?;
+    eprintln!("{}", bench.summary(&app, ticks));
     Ok(())
 }
 
@@ -490,104 +390,6 @@ mod tests {
         ] {
             assert!(parse_args(bad).is_err(), "{bad}");
         }
-    }
-
-    #[test]
-    fn default_config_is_the_case_study_in_metres() {
-        let c = default_config(2, TmFraming::Ccsds).unwrap();
-        assert_eq!(c, AppConfig::case_study());
-        assert_eq!(c.sensors[0].position_m, [0.127, 0.0, 0.0]);
-        assert_eq!(c.sensors[1].position_m, [-0.127, 0.0, 0.0]);
-        assert_eq!(c.beacons[0].position_m, [0.0, 0.0, -0.127]);
-        assert_eq!(c.beacons[1].position_m, [-0.0635, 0.0, 0.0]);
-        assert_eq!(c.beacons.len(), 5);
-        assert_eq!(c.rates.nav_period_us(), 200_000);
-        assert_eq!(c.sensors[0].driver.baud, 115_200);
-        let one = default_config(1, TmFraming::Mavlink).unwrap();
-        assert_eq!(one.sensors[0].position_m, [0.0; 3]);
-        assert_eq!(one.health.sensor_count, 1);
-        let three = default_config(3, TmFraming::Ccsds).unwrap();
-        assert_eq!(three.sensors[2].position_m, [-0.254, 0.0, 0.0]);
-        assert_eq!(three.sensors[2].unit_id, 2);
-        assert_eq!(one.telemetry.framing, TmFraming::Mavlink);
-        assert!(default_config(0, TmFraming::Ccsds).is_err());
-        assert!(default_config(fsw_core::MAX_SENSORS + 1, TmFraming::Ccsds).is_err());
-    }
-
-    #[test]
-    fn config_round_trips_through_toml() {
-        let c = default_config(2, TmFraming::Ccsds).unwrap();
-        let text = config_to_toml(&c).unwrap();
-        assert_eq!(parse_config(&text, "x.toml", &c).unwrap(), c);
-    }
-
-    #[test]
-    fn example_config_file_is_the_default_for_two_sensors() {
-        let text = include_str!("../config/bench-2-sensors.toml");
-        let d = default_config(2, TmFraming::Ccsds).unwrap();
-        // Laid over the one-sensor default it must still give the two-sensor case study:
-        // the file carries the whole geometry.
-        let one = default_config(1, TmFraming::Ccsds).unwrap();
-        let mut c = parse_config(text, "bench-2-sensors.toml", &one).unwrap();
-        c.health.sensor_count = 2;
-        assert_eq!(c, d);
-    }
-
-    #[test]
-    fn a_partial_file_keeps_the_defaults_it_leaves_out() {
-        let base = default_config(2, TmFraming::Ccsds).unwrap();
-        let text = "[[sensors]]\nposition_m = [0.2, 0.0, 0.0]\n[[sensors]]\nunit_id = 7\n\
-                    [sensors.driver]\nbaud = 57600\n[telemetry]\nframing = \"Mavlink\"\n";
-        let c = parse_config(text, "p.toml", &base).unwrap();
-        assert_eq!(c.sensors[0].position_m, [0.2, 0.0, 0.0]);
-        assert_eq!(c.sensors[0].unit_id, 0);
-        assert_eq!(c.sensors[1].unit_id, 7);
-        assert_eq!(c.sensors[1].driver.baud, 57_600);
-        assert_eq!(c.sensors[1].driver.beacons, base.sensors[1].driver.beacons);
-        assert_eq!(c.sensors[1].position_m, base.sensors[1].position_m);
-        assert_eq!(c.telemetry.framing, TmFraming::Mavlink);
-        assert_eq!(c.filter, base.filter);
-        // One sensor in the file: one sensor configured (and health must say so).
-        let e = parse_config("[[sensors]]\nunit_id = 3\n", "p.toml", &base).unwrap_err();
-        assert!(e.contains("health.sensor_count"), "{e}");
-        let typo = parse_config(
-            "[[sensors]]\nposition = [0.0, 0.0, 0.0]\n[[sensors]]\n",
-            "p.toml",
-            &base,
-        );
-        assert!(typo
-            .unwrap_err()
-            .contains("unknown key(s) sensors[0].position"));
-    }
-
-    #[test]
-    fn config_errors_name_the_bad_field() {
-        let c = default_config(2, TmFraming::Ccsds).unwrap();
-        let text = config_to_toml(&c).unwrap();
-        let bad_type = text.replacen("base_rate_hz = 50", "base_rate_hz = \"fast\"", 1);
-        let e = parse_config(&bad_type, "x.toml", &c).unwrap_err();
-        assert!(e.contains("x.toml: rates.base_rate_hz"), "{e}");
-        assert!(!e.contains('\n'), "{e}");
-        let typo = text.replacen("nav_divisor", "nav_divisr", 1);
-        let e = parse_config(&typo, "x.toml", &c).unwrap_err();
-        assert!(e.contains("nav_divis"), "{e}");
-        let bad_baud = text.replacen("baud = 115200", "baud = 300", 1);
-        let e = parse_config(&bad_baud, "x.toml", &c).unwrap_err();
-        assert!(
-            e.contains("sensors[0].driver: baud rate 300 is not one of Table XI"),
-            "{e}"
-        );
-        let extra = format!("{text}\n[surprise]\nx = 1\n");
-        let e = parse_config(&extra, "x.toml", &c).unwrap_err();
-        assert!(e.contains("unknown key(s) surprise"), "{e}");
-        let bad_id = text
-            .replace("beacons = [0, 1, 2, 3, 4]", "beacons = [0, 1, 2, 3]")
-            .replacen("frequency = 4", "frequency = 200", 1);
-        let e = parse_config(&bad_id, "x.toml", &c).unwrap_err();
-        assert!(e.contains("beacons[4].frequency: frequency id 200"), "{e}");
-        let e = parse_config("rates = [", "x.toml", &c).unwrap_err();
-        assert!(e.starts_with("x.toml:1:"), "{e}");
-        assert!(!e.contains('\n'), "{e}");
     }
 
     #[test]
