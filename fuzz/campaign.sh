@@ -14,8 +14,10 @@ for t in "$@"; do
     mkdir -p "corpus/$t" "seeds/$t"
     limit=(-max_total_time="$seconds")
     [ -n "${RUNS:-}" ] && limit=(-runs="$RUNS")
+    dict=()
+    [ -f "dict/$t.dict" ] && dict=(-dict="dict/$t.dict")
     echo "== $t"
-    cargo +nightly fuzz run -O "$t" "corpus/$t" "seeds/$t" -- "${limit[@]}" \
+    cargo +nightly fuzz run -O "$t" "corpus/$t" "seeds/$t" -- "${limit[@]}" "${dict[@]}" \
         -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 >"corpus/$t.log" 2>&1
     grep -E '^MILESTONE|DONE|stat::number_of_executed_units' "corpus/$t.log" || true
 done

@@ -25,9 +25,10 @@ declare -A RUNS=(
     [scenario]=8000
     [cta_csv]=60000
     [campaign_json]=40000
+    [app_config]=3000
     [app]=2000
 )
-ORDER=(parser decode_stream table_file telecommand upload emulator driver scenario cta_csv campaign_json app)
+ORDER=(parser decode_stream table_file telecommand upload emulator driver scenario cta_csv campaign_json app_config app)
 targets=("$@")
 [ ${#targets[@]} -eq 0 ] && targets=("${ORDER[@]}")
 
