@@ -12,9 +12,9 @@ use northstar_model::table_file::{self, LevelFitRecord, UnitTableFile, MAX_FILE_
 use northstar_model::UnitCalibration;
 use std::sync::atomic::AtomicBool;
 use telemetry::calibration::{table_identifier, upload_chunks};
-use telemetry::NackReason;
 use telemetry::catalog::CAL_CHUNK_LEN;
 use telemetry::tc::{CalUploadBegin, CalUploadChunk, CalUploadCommit};
+use telemetry::NackReason;
 use telemetry::{decode_tc, encode_tc, CalibrationUpload, Telecommand, DEFAULT_TC_APID};
 
 static COMMITTED: AtomicBool = AtomicBool::new(false);
@@ -146,7 +146,11 @@ fn step<const N: usize>(
                 Model::Idle => Ok(()),
             };
             // The model judges by the ack the ground would see (the error's nack reason).
-            assert_eq!(up.begin(b).map_err(NackReason::from), expected, "begin {b:?}");
+            assert_eq!(
+                up.begin(b).map_err(NackReason::from),
+                expected,
+                "begin {b:?}"
+            );
             if expected.is_ok() {
                 *model = Model::Receiving {
                     begin: *b,
