@@ -375,7 +375,10 @@ impl Run {
             if let TmMessage::Event(e) = &m {
                 if e.code == HEALTH_BASE | 1 {
                     let to = (e.arg[1] & 0xFF) as u8;
-                    assert!(health::Mode::from_code(to).is_some(), "mode change to code {to}");
+                    assert!(
+                        health::Mode::from_code(to).is_some(),
+                        "mode change to code {to}"
+                    );
                 }
             }
             i += len;
