@@ -5,25 +5,33 @@
 //!   `seq`, `time_s` (packet time: the CUC for CCSDS, `time_us` for MAVLink), then every
 //!   element in wire order under its CSV name (`position_m[0]`). Integers keep their width
 //!   and signedness as Parquet INTEGER logical types (u32 and u64 are INT64, marked
-//!   unsigned for u64), floats are FLOAT/DOUBLE. Rows are buffered per message in column
-//!   vectors and written as row groups of [`ROW_GROUP`] rows, uncompressed and without
-//!   dictionaries (the bytes are mostly distinct floats; compressing is the reader's
-//!   choice). Telecommands go to `Telecommand.parquet` with their code, verdict and raw
-//!   argument length only (each command has its own layout).
+//!   unsigned for u64), floats are FLOAT/DOUBLE. Row groups of [`ROW_GROUP`] rows,
+//!   uncompressed, without dictionaries or statistics (the bytes are mostly distinct
+//!   floats; compressing is the reader's choice, and every one of these costs more CPU
+//!   than the rest of the decode: docs/telemetry.md). Telecommands go to
+//!   `Telecommand.parquet` with their code, command name and verdict only (each command
+//!   has its own layout).
 //! - Wide CSV (`DIR/NavSolution.csv`, ...): the same rows through [`crate::format`].
+//!
+//! The decoding thread only collects each row group (the header columns, and the payload
+//! bytes back to back); a second thread turns full row groups into columns and writes
+//! them, so on two cores decoding and writing overlap. At most [`IN_FLIGHT`] row groups
+//! wait between the two, which bounds the memory however long the input.
 
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::{channel, sync_channel, Receiver, Sender, SyncSender};
 use std::sync::Arc;
+use std::thread::JoinHandle;
 
 use parquet::basic::{LogicalType, Repetition, Type as Physical};
 use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, FloatType, Int32Type, Int64Type};
 use parquet::file::properties::{EnabledStatistics, WriterProperties, WriterVersion};
-use parquet::file::writer::SerializedFileWriter;
+use parquet::file::writer::{SerializedColumnWriter, SerializedFileWriter};
 use parquet::schema::types::Type;
-use telemetry::wire::{Value, WireType};
+use telemetry::wire::WireType;
 use telemetry::MessageDef;
 
 use crate::decode::{Decoded, Item};
@@ -32,7 +40,15 @@ use crate::format::{elements, Element, OutFormat, PacketWriter};
 /// Rows per Parquet row group.
 pub const ROW_GROUP: usize = 64 * 1024;
 
-/// One column's values.
+/// Full row groups waiting for the writing thread, at most.
+pub const IN_FLIGHT: usize = 4;
+
+/// Rows of payload bytes spread into columns at a time (at most 60 KB for the longest
+/// message: they stay in cache while each column takes its element from them).
+const TILE: usize = 256;
+
+/// One column's values: the columns every row has (offset, sequence count, time,
+/// telecommand fields) and one per payload element.
 enum Column {
     I32(Vec<i32>),
     I64(Vec<i64>),
@@ -42,6 +58,7 @@ enum Column {
 }
 
 impl Column {
+    /// The column of an element of type `ty` (Parquet has no 8- or 16-bit physical type).
     fn for_type(ty: WireType) -> Self {
         match ty {
             WireType::U8 | WireType::I8 | WireType::U16 | WireType::I16 | WireType::I32 => {
@@ -53,48 +70,35 @@ impl Column {
         }
     }
 
-    fn push(&mut self, v: Option<Value>) {
-        // Wrapping casts: u64 values above i64::MAX keep their bits (the column is marked
-        // unsigned); every other type fits its column exactly.
-        match (self, v.unwrap_or(Value::U(0))) {
-            (Column::I32(c), Value::U(x)) => c.push(x as i32),
-            (Column::I32(c), Value::I(x)) => c.push(x as i32),
-            (Column::I64(c), Value::U(x)) => c.push(x as i64),
-            (Column::I64(c), Value::I(x)) => c.push(x),
-            (Column::F32(c), Value::F32(x)) => c.push(x),
-            (Column::F64(c), Value::F64(x)) => c.push(x),
-            (c, other) => c.push_lossy(other.as_f64()),
-        }
-    }
-
-    /// Appends an element straight from its little-endian bytes (the hot path: no
-    /// intermediate `Value`). Bytes missing from a short payload count as zero.
-    fn push_le(&mut self, ty: WireType, b: &[u8]) {
-        let mut a = [0u8; 8];
-        let n = b.len().min(8);
-        a[..n].copy_from_slice(&b[..n]);
-        let u = u64::from_le_bytes(a);
-        match (self, ty) {
-            (Column::F32(c), WireType::F32) => c.push(f32::from_bits(u as u32)),
-            (Column::F64(c), WireType::F64) => c.push(f64::from_bits(u)),
-            (Column::I32(c), WireType::U8 | WireType::U16) => c.push(u as i32),
-            (Column::I32(c), WireType::I8) => c.push(i32::from(u as u8 as i8)),
-            (Column::I32(c), WireType::I16) => c.push(i32::from(u as u16 as i16)),
-            (Column::I32(c), WireType::I32) => c.push(u as u32 as i32),
-            (Column::I64(c), WireType::U32) => c.push(u as u32 as i64),
-            (Column::I64(c), _) => c.push(u as i64),
-            (c, ty) => c.push(Some(Value::from_le(ty, b))),
-        }
-    }
-
-    fn push_lossy(&mut self, x: f64) {
+    /// Appends an offset, sequence count or code (each fits its column: offsets are
+    /// INT64, counts and codes INT32).
+    fn push_int(&mut self, x: u64) {
         match self {
             Column::I32(c) => c.push(x as i32),
             Column::I64(c) => c.push(x as i64),
             Column::F32(c) => c.push(x as f32),
-            Column::F64(c) => c.push(x),
+            Column::F64(c) => c.push(x as f64),
             Column::Text(c) => c.push(ByteArray::from(x.to_string().as_str())),
         }
+    }
+
+    /// Writes the values as the column `w` and empties the buffer.
+    fn write(&mut self, w: &mut SerializedColumnWriter<'_>) -> parquet::errors::Result<()> {
+        match self {
+            Column::I32(v) => w.typed::<Int32Type>().write_batch(v, None, None),
+            Column::I64(v) => w.typed::<Int64Type>().write_batch(v, None, None),
+            Column::F32(v) => w.typed::<FloatType>().write_batch(v, None, None),
+            Column::F64(v) => w.typed::<DoubleType>().write_batch(v, None, None),
+            Column::Text(v) => w.typed::<ByteArrayType>().write_batch(v, None, None),
+        }?;
+        match self {
+            Column::I32(v) => v.clear(),
+            Column::I64(v) => v.clear(),
+            Column::F32(v) => v.clear(),
+            Column::F64(v) => v.clear(),
+            Column::Text(v) => v.clear(),
+        }
+        Ok(())
     }
 
     fn len(&self) -> usize {
@@ -137,10 +141,116 @@ fn parquet_error(e: parquet::errors::ParquetError) -> io::Error {
     io::Error::other(e.to_string())
 }
 
-/// The Parquet file of one message type.
+/// Appends the `N` bytes at `offset` of every row of `rows` (`stride` bytes each, a
+/// multiple of `stride` in all), converted.
+fn gather<T, const N: usize>(
+    rows: &[u8],
+    stride: usize,
+    offset: usize,
+    out: &mut Vec<T>,
+    convert: impl Fn([u8; N]) -> T,
+) {
+    out.extend(rows.chunks_exact(stride.max(1)).map(|row| {
+        let mut a = [0u8; N];
+        if let Some(b) = row.get(offset..offset + N) {
+            a.copy_from_slice(b);
+        }
+        convert(a)
+    }));
+}
+
+/// Appends element `e` of every row of `rows` to its column `col`.
+fn spread(col: &mut Column, e: &Element, rows: &[u8], stride: usize) {
+    let o = e.offset;
+    // Wrapping casts: u64 values above i64::MAX keep their bits (the column is marked
+    // unsigned); every other type fits its column exactly.
+    match (col, e.ty) {
+        (Column::I32(c), WireType::U8) => gather(rows, stride, o, c, |[b]| i32::from(b)),
+        (Column::I32(c), WireType::I8) => {
+            gather(rows, stride, o, c, |b| i32::from(i8::from_le_bytes(b)))
+        }
+        (Column::I32(c), WireType::U16) => {
+            gather(rows, stride, o, c, |b| i32::from(u16::from_le_bytes(b)))
+        }
+        (Column::I32(c), WireType::I16) => {
+            gather(rows, stride, o, c, |b| i32::from(i16::from_le_bytes(b)))
+        }
+        (Column::I32(c), _) => gather(rows, stride, o, c, i32::from_le_bytes),
+        (Column::I64(c), WireType::U32) => {
+            gather(rows, stride, o, c, |b| i64::from(u32::from_le_bytes(b)))
+        }
+        (Column::I64(c), _) => gather(rows, stride, o, c, i64::from_le_bytes),
+        (Column::F32(c), _) => gather(rows, stride, o, c, f32::from_le_bytes),
+        (Column::F64(c), _) => gather(rows, stride, o, c, f64::from_le_bytes),
+        // Element columns are made by `Column::for_type`, never text.
+        (Column::Text(_), _) => {}
+    }
+}
+
+/// The rows of one row group as the decoding thread collects them.
+struct Rows {
+    /// `offset`, `seq`, `time_s` (telemetry) or `offset`, `seq`, `code`, `command`,
+    /// `verdict` (telecommands).
+    head: Vec<Column>,
+    /// Payload bytes per row (the message's wire length; 0 for telecommands).
+    stride: usize,
+    tc: bool,
+    /// The payloads, `stride` bytes each.
+    payloads: Vec<u8>,
+}
+
+impl Rows {
+    fn new(stride: usize, tc: bool) -> Self {
+        let mut head = vec![Column::I64(Vec::new()), Column::I32(Vec::new())];
+        if tc {
+            head.push(Column::I32(Vec::new()));
+            head.push(Column::Text(Vec::new()));
+            head.push(Column::Text(Vec::new()));
+        } else {
+            head.push(Column::F64(Vec::new()));
+        }
+        Self {
+            head,
+            stride,
+            tc,
+            payloads: Vec::with_capacity(stride * ROW_GROUP),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.head.first().map_or(0, Column::len)
+    }
+
+    fn push_tm(&mut self, offset: u64, seq: u16, time_s: f64, payload: &[u8]) {
+        self.head[0].push_int(offset);
+        self.head[1].push_int(u64::from(seq));
+        if let Column::F64(c) = &mut self.head[2] {
+            c.push(time_s);
+        }
+        // Exactly `stride` bytes a row: a short payload is padded with zeros.
+        let take = payload.len().min(self.stride);
+        self.payloads.extend_from_slice(&payload[..take]);
+        self.payloads
+            .resize(self.payloads.len() + self.stride - take, 0);
+    }
+
+    fn push_tc(&mut self, offset: u64, seq: u16, code: u8, command: &str, verdict: &str) {
+        self.head[0].push_int(offset);
+        self.head[1].push_int(u64::from(seq));
+        self.head[2].push_int(u64::from(code));
+        for (i, text) in [(3, command), (4, verdict)] {
+            if let Column::Text(c) = &mut self.head[i] {
+                c.push(ByteArray::from(text));
+            }
+        }
+    }
+}
+
+/// The Parquet file of one message type, on the writing thread.
 struct Table {
-    writer: SerializedFileWriter<BufWriter<File>>,
+    writer: SerializedFileWriter<File>,
     elements: Vec<Element>,
+    /// One per element, reused from row group to row group.
     columns: Vec<Column>,
 }
 
@@ -153,22 +263,14 @@ impl Table {
             field_type("offset", WireType::U32),
             field_type("seq", WireType::U16),
         ];
-        let mut columns = vec![Column::I64(Vec::new()), Column::I32(Vec::new())];
         if tc {
             fields.push(field_type("code", WireType::U8));
             fields.push(text_type("command"));
             fields.push(text_type("verdict"));
-            columns.push(Column::I32(Vec::new()));
-            columns.push(Column::Text(Vec::new()));
-            columns.push(Column::Text(Vec::new()));
         } else {
             fields.push(field_type("time_s", WireType::F64));
-            columns.push(Column::F64(Vec::new()));
         }
-        for e in &elements {
-            fields.push(field_type(&e.column, e.ty));
-            columns.push(Column::for_type(e.ty));
-        }
+        fields.extend(elements.iter().map(|e| field_type(&e.column, e.ty)));
         let fields = fields
             .into_iter()
             .map(|f| f.map(Arc::new))
@@ -185,9 +287,12 @@ impl Table {
             // docs/telemetry.md); readers do not need them to load the columns.
             .set_statistics_enabled(EnabledStatistics::None)
             .build();
-        let file = BufWriter::with_capacity(1 << 20, File::create(path)?);
+        // No BufWriter of our own: the Parquet writer buffers its small writes itself and
+        // hands over whole pages, which a second buffer would only copy once more.
+        let file = File::create(path)?;
         let writer = SerializedFileWriter::new(file, Arc::new(schema), Arc::new(props))
             .map_err(parquet_error)?;
+        let columns = elements.iter().map(|e| Column::for_type(e.ty)).collect();
         Ok(Self {
             writer,
             elements,
@@ -195,175 +300,341 @@ impl Table {
         })
     }
 
-    fn rows(&self) -> usize {
-        self.columns.first().map_or(0, Column::len)
-    }
-
-    fn flush_group(&mut self) -> io::Result<()> {
-        if self.rows() == 0 {
+    /// Writes `rows` as one row group, leaving it empty.
+    fn write_group(&mut self, rows: &mut Rows) -> io::Result<()> {
+        if rows.len() == 0 {
             return Ok(());
         }
+        let tile = (TILE * rows.stride).max(1);
+        for chunk in rows.payloads.chunks(tile) {
+            for (col, e) in self.columns.iter_mut().zip(&self.elements) {
+                spread(col, e, chunk, rows.stride);
+            }
+        }
         let mut group = self.writer.next_row_group().map_err(parquet_error)?;
-        for col in &mut self.columns {
+        for col in rows.head.iter_mut().chain(&mut self.columns) {
             let Some(mut w) = group.next_column().map_err(parquet_error)? else {
                 break;
             };
-            let written = match col {
-                Column::I32(v) => w.typed::<Int32Type>().write_batch(v, None, None),
-                Column::I64(v) => w.typed::<Int64Type>().write_batch(v, None, None),
-                Column::F32(v) => w.typed::<FloatType>().write_batch(v, None, None),
-                Column::F64(v) => w.typed::<DoubleType>().write_batch(v, None, None),
-                Column::Text(v) => w.typed::<ByteArrayType>().write_batch(v, None, None),
-            };
-            written.map_err(parquet_error)?;
+            col.write(&mut w).map_err(parquet_error)?;
             w.close().map_err(parquet_error)?;
-            match col {
-                Column::I32(v) => v.clear(),
-                Column::I64(v) => v.clear(),
-                Column::F32(v) => v.clear(),
-                Column::F64(v) => v.clear(),
-                Column::Text(v) => v.clear(),
-            }
         }
         group.close().map_err(parquet_error)?;
+        rows.payloads.clear();
         Ok(())
     }
 
-    fn push_tm(&mut self, offset: u64, seq: u16, time_s: f64, payload: &[u8]) -> io::Result<()> {
-        let (head, rest) = self.columns.split_at_mut(3);
-        head[0].push(Some(Value::U(offset)));
-        head[1].push(Some(Value::U(u64::from(seq))));
-        head[2].push(Some(Value::F64(time_s)));
-        for (col, e) in rest.iter_mut().zip(&self.elements) {
-            let end = (e.offset + e.ty.size()).min(payload.len());
-            col.push_le(e.ty, payload.get(e.offset..end).unwrap_or(&[]));
-        }
-        self.maybe_flush()
-    }
-
-    fn push_tc(
-        &mut self,
-        offset: u64,
-        seq: u16,
-        code: u8,
-        command: &str,
-        verdict: &str,
-    ) -> io::Result<()> {
-        self.columns[0].push(Some(Value::U(offset)));
-        self.columns[1].push(Some(Value::U(u64::from(seq))));
-        self.columns[2].push(Some(Value::U(u64::from(code))));
-        for (i, text) in [(3, command), (4, verdict)] {
-            if let Column::Text(c) = &mut self.columns[i] {
-                c.push(ByteArray::from(text));
-            }
-        }
-        self.maybe_flush()
-    }
-
-    fn maybe_flush(&mut self) -> io::Result<()> {
-        if self.rows() >= ROW_GROUP {
-            self.flush_group()?;
-        }
-        Ok(())
-    }
-
-    fn close(mut self) -> io::Result<()> {
-        self.flush_group()?;
+    fn close(self) -> io::Result<()> {
         self.writer.close().map_err(parquet_error)?;
         Ok(())
     }
 }
 
-/// One output per message type.
-enum Output {
-    Parquet(Box<Table>),
-    Csv(Box<PacketWriter<BufWriter<File>>>),
+/// Which file a row belongs to: the telemetry APID, or `None` for telecommands (a number,
+/// not the name: this is looked up for every packet).
+type Key = Option<u16>;
+
+/// What the decoding thread hands the writing thread.
+enum Job {
+    /// A new message type's file.
+    Open(Key, Box<Table>),
+    /// A row group of a file opened before.
+    Rows(Key, Rows),
 }
 
-/// Writes each message type to its own file in a directory.
-pub struct SplitWriter {
-    dir: PathBuf,
-    format: OutFormat,
-    outputs: BTreeMap<&'static str, Output>,
+/// The writing thread: writes each row group as it comes, hands the emptied buffers back
+/// through `spare`, closes every file at the end.
+fn write_tables(jobs: Receiver<Job>, spare: Sender<(Key, Rows)>) -> io::Result<()> {
+    let mut tables: BTreeMap<Key, Box<Table>> = BTreeMap::new();
+    for job in jobs {
+        match job {
+            Job::Open(key, table) => {
+                tables.insert(key, table);
+            }
+            Job::Rows(key, mut rows) => {
+                let Some(t) = tables.get_mut(&key) else {
+                    return Err(io::Error::other("Parquet rows sent before their file"));
+                };
+                t.write_group(&mut rows)?;
+                // The decoding thread may have finished already: nobody to reuse them.
+                let _ = spare.send((key, rows));
+            }
+        }
+    }
+    tables.into_values().try_for_each(|t| t.close())
 }
 
-impl SplitWriter {
-    /// A writer into `dir` (created if missing); `format` is Parquet or wide CSV.
-    pub fn new(dir: &Path, format: OutFormat) -> io::Result<Self> {
-        std::fs::create_dir_all(dir)?;
+/// The row group one message type is collecting, and what it is called.
+struct Open {
+    name: &'static str,
+    rows: Rows,
+    /// Emptied row groups of this type, back from the writing thread.
+    spare: Vec<Rows>,
+}
+
+/// The Parquet files of a decode: the row group each message type is collecting, and the
+/// thread writing the full ones.
+struct ParquetFiles {
+    open: BTreeMap<Key, Open>,
+    jobs: Option<SyncSender<Job>>,
+    returned: Receiver<(Key, Rows)>,
+    thread: Option<JoinHandle<io::Result<()>>>,
+}
+
+impl ParquetFiles {
+    fn new() -> io::Result<Self> {
+        let (jobs, queue) = sync_channel(IN_FLIGHT);
+        let (spare, returned) = channel();
+        let thread = std::thread::Builder::new()
+            .name("parquet-writer".into())
+            .spawn(move || write_tables(queue, spare))?;
         Ok(Self {
-            dir: dir.to_path_buf(),
-            format,
-            outputs: BTreeMap::new(),
+            open: BTreeMap::new(),
+            jobs: Some(jobs),
+            returned,
+            thread: Some(thread),
         })
     }
 
-    fn output(
-        &mut self,
-        name: &'static str,
-        def: Option<&'static MessageDef>,
-    ) -> io::Result<&mut Output> {
-        if !self.outputs.contains_key(name) {
-            let out = match self.format {
-                OutFormat::Parquet => {
-                    let path = self.dir.join(format!("{name}.parquet"));
-                    let els = def.map(|d| elements(d.fields)).unwrap_or_default();
-                    Output::Parquet(Box::new(Table::create(&path, name, els, def.is_none())?))
-                }
-                _ => {
-                    let path = self.dir.join(format!("{name}.csv"));
-                    let file = BufWriter::with_capacity(1 << 20, File::create(path)?);
-                    Output::Csv(Box::new(PacketWriter::new(file, OutFormat::Csv, true)))
-                }
-            };
-            self.outputs.insert(name, out);
+    /// Hands `job` to the writing thread; if that thread has stopped, its error.
+    fn send(&mut self, job: Job) -> io::Result<()> {
+        let sent = self.jobs.as_ref().map(|j| j.send(job));
+        match sent {
+            Some(Ok(())) => Ok(()),
+            _ => Err(self
+                .join()
+                .err()
+                .unwrap_or_else(|| io::Error::other("the Parquet writer stopped"))),
         }
-        self.outputs
-            .get_mut(name)
-            .ok_or_else(|| io::Error::other("output just created"))
     }
 
-    /// Writes one packet.
-    pub fn write(&mut self, d: &Decoded) -> io::Result<()> {
-        match d.item {
+    /// Lets the writing thread finish; its result.
+    fn join(&mut self) -> io::Result<()> {
+        self.jobs = None;
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(io::Error::other("the Parquet writer thread panicked")),
+            None => Err(io::Error::other("the Parquet writer stopped")),
+        }
+    }
+
+    /// The row group `key` is collecting, its file created on first use.
+    fn rows(
+        &mut self,
+        dir: &Path,
+        key: Key,
+        name: &'static str,
+        def: Option<&'static MessageDef>,
+    ) -> io::Result<&mut Rows> {
+        if !self.open.contains_key(&key) {
+            let path = dir.join(format!("{name}.parquet"));
+            let els = def.map(|d| elements(d.fields)).unwrap_or_default();
+            let table = Table::create(&path, name, els, def.is_none())?;
+            self.send(Job::Open(key, Box::new(table)))?;
+            let stride = def.map_or(0, |d| d.wire_len);
+            let rows = Rows::new(stride, def.is_none());
+            let spare = Vec::new();
+            self.open.insert(key, Open { name, rows, spare });
+        }
+        self.open
+            .get_mut(&key)
+            .map(|o| &mut o.rows)
+            .ok_or_else(|| io::Error::other("row group just created"))
+    }
+
+    /// Sends the row group of `key` if it is full, going on in an emptied one (so the
+    /// buffers are allocated once, not for every row group).
+    fn maybe_send(&mut self, key: Key) -> io::Result<()> {
+        if self.open.get(&key).is_none_or(|o| o.rows.len() < ROW_GROUP) {
+            return Ok(());
+        }
+        while let Ok((k, rows)) = self.returned.try_recv() {
+            if let Some(o) = self.open.get_mut(&k) {
+                o.spare.push(rows);
+            }
+        }
+        let Some(o) = self.open.get_mut(&key) else {
+            return Ok(());
+        };
+        let next = o
+            .spare
+            .pop()
+            .unwrap_or_else(|| Rows::new(o.rows.stride, o.rows.tc));
+        let full = std::mem::replace(&mut o.rows, next);
+        self.send(Job::Rows(key, full))
+    }
+
+    fn write(&mut self, dir: &Path, d: &Decoded) -> io::Result<()> {
+        let key = match d.item {
             Item::Tm {
                 def,
                 seq,
                 time_s,
                 payload,
                 ..
-            } => match self.output(def.name, Some(def))? {
-                Output::Parquet(t) => t.push_tm(d.offset, seq, time_s, payload),
-                Output::Csv(w) => w.write(d),
-            },
+            } => {
+                let key = Some(def.apid);
+                self.rows(dir, key, def.name, Some(def))?
+                    .push_tm(d.offset, seq, time_s, payload);
+                key
+            }
             Item::Tc {
                 seq, code, result, ..
             } => {
                 let command = telemetry::tc::command_def(code).map_or("?", |c| c.name);
                 let verdict = crate::format::verdict(result);
-                match self.output("Telecommand", None)? {
-                    Output::Parquet(t) => t.push_tc(d.offset, seq, code, command, &verdict),
-                    // Each command has its own columns: the wide CSV keeps telemetry only.
-                    Output::Csv(_) => Ok(()),
-                }
+                self.rows(dir, None, "Telecommand", None)?
+                    .push_tc(d.offset, seq, code, command, &verdict);
+                None
             }
+        };
+        self.maybe_send(key)
+    }
+
+    /// Sends the last row groups, waits for every file to be closed; the message types,
+    /// by name.
+    fn close(mut self) -> io::Result<Vec<&'static str>> {
+        let mut names = Vec::new();
+        for (key, o) in std::mem::take(&mut self.open) {
+            names.push(o.name);
+            self.send(Job::Rows(key, o.rows))?;
+        }
+        self.join()?;
+        names.sort_unstable();
+        Ok(names)
+    }
+}
+
+/// Writes each message type to its own file in a directory.
+pub struct SplitWriter {
+    dir: PathBuf,
+    parquet: Option<ParquetFiles>,
+    csv: BTreeMap<&'static str, PacketWriter<BufWriter<File>>>,
+}
+
+impl SplitWriter {
+    /// A writer into `dir` (created if missing); `format` is Parquet or wide CSV.
+    pub fn new(dir: &Path, format: OutFormat) -> io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        let parquet = match format {
+            OutFormat::Parquet => Some(ParquetFiles::new()?),
+            _ => None,
+        };
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            parquet,
+            csv: BTreeMap::new(),
+        })
+    }
+
+    /// Writes one packet.
+    pub fn write(&mut self, d: &Decoded) -> io::Result<()> {
+        if let Some(p) = &mut self.parquet {
+            return p.write(&self.dir, d);
+        }
+        // Each command has its own columns: the wide CSV keeps telemetry only.
+        let Item::Tm { def, .. } = d.item else {
+            return Ok(());
+        };
+        if !self.csv.contains_key(def.name) {
+            let path = self.dir.join(format!("{}.csv", def.name));
+            let file = BufWriter::with_capacity(1 << 20, File::create(path)?);
+            self.csv
+                .insert(def.name, PacketWriter::new(file, OutFormat::Csv, true));
+        }
+        match self.csv.get_mut(def.name) {
+            Some(w) => w.write(d),
+            None => Ok(()),
         }
     }
 
     /// Finishes every file; returns their paths.
     pub fn close(self) -> io::Result<Vec<PathBuf>> {
-        let ext = match self.format {
-            OutFormat::Parquet => "parquet",
-            _ => "csv",
-        };
-        let mut paths = Vec::new();
-        for (name, out) in self.outputs {
-            match out {
-                Output::Parquet(t) => t.close()?,
-                Output::Csv(mut w) => w.flush()?,
+        let (names, ext) = match self.parquet {
+            Some(p) => (p.close()?, "parquet"),
+            None => {
+                let mut names = Vec::new();
+                for (name, mut w) in self.csv {
+                    w.flush()?;
+                    names.push(name);
+                }
+                (names, "csv")
             }
-            paths.push(self.dir.join(format!("{name}.{ext}")));
+        };
+        Ok(names
+            .into_iter()
+            .map(|n| self.dir.join(format!("{n}.{ext}")))
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::RowAccessor;
+    use telemetry::{Event, Message, TmMessage};
+
+    /// More than three row groups of one message type, so the writing thread's emptied
+    /// buffers come back and are filled again: every value of every row must survive that,
+    /// in order, with nothing left over from the previous row group.
+    #[test]
+    fn recycled_row_groups_keep_every_row_in_order() {
+        let dir = std::env::temp_dir().join(format!("ground-columnar-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let n = 3 * ROW_GROUP + 123;
+        let mut w = SplitWriter::new(&dir, OutFormat::Parquet).unwrap();
+        let mut payload = [0u8; Event::WIRE_LEN];
+        for i in 0..n as u64 {
+            let e = Event {
+                time_us: i * 10,
+                arg: [i as u32, (i as u32).wrapping_mul(7)],
+                code: (i % 65_521) as u16,
+                severity: (i % 3) as u8,
+            };
+            let len = e.encode_payload(&mut payload).unwrap();
+            let d = Decoded {
+                offset: i * 33,
+                item: Item::Tm {
+                    def: &Event::DEF,
+                    seq: (i % 16_384) as u16,
+                    time_s: i as f64 * 1e-5,
+                    message: TmMessage::Event(e),
+                    payload: &payload[..len],
+                },
+            };
+            w.write(&d).unwrap();
         }
-        Ok(paths)
+        let paths = w.close().unwrap();
+        assert_eq!(paths, vec![dir.join("Event.parquet")]);
+        let r = SerializedFileReader::new(File::open(&paths[0]).unwrap()).unwrap();
+        assert_eq!(r.metadata().num_row_groups(), 4);
+        let names: Vec<String> = r
+            .metadata()
+            .file_metadata()
+            .schema_descr()
+            .columns()
+            .iter()
+            .map(|c| c.name().to_string())
+            .collect();
+        assert_eq!(
+            names,
+            ["offset", "seq", "time_s", "time_us", "arg[0]", "arg[1]", "code", "severity"]
+        );
+        let mut rows = 0u64;
+        for (i, row) in r.get_row_iter(None).unwrap().enumerate() {
+            let (row, i) = (row.unwrap(), i as u64);
+            assert_eq!(row.get_long(0).unwrap() as u64, i * 33, "row {i}");
+            assert_eq!(u64::from(row.get_ushort(1).unwrap()), i % 16_384);
+            assert_eq!(row.get_double(2).unwrap(), i as f64 * 1e-5);
+            assert_eq!(row.get_ulong(3).unwrap(), i * 10);
+            assert_eq!(row.get_long(4).unwrap() as u64, i & 0xFFFF_FFFF);
+            assert_eq!(row.get_long(5).unwrap() as u32, (i as u32).wrapping_mul(7));
+            assert_eq!(u64::from(row.get_ushort(6).unwrap()), i % 65_521);
+            assert_eq!(u64::from(row.get_ubyte(7).unwrap()), i % 3);
+            rows += 1;
+        }
+        assert_eq!(rows, n as u64);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
