@@ -22,6 +22,7 @@ use nav_types::{FrequencyId, SensitivityLevel};
 use northstar_model::{forward_in, noise, CalibrationTable, LedEmitter, RawXyi, UnitCalibration};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha20Rng;
+use rand_distr::StandardNormal;
 
 use crate::csv::{CtaRow, LedPower};
 
@@ -157,15 +158,9 @@ pub struct SessionShift {
     pub i_factor: f64,
 }
 
-/// A standard normal draw (Box-Muller; deterministic for a seeded generator).
+/// A standard normal draw (rand_distr's ziggurat; deterministic for a seeded generator).
 pub fn standard_normal(rng: &mut ChaCha20Rng) -> f64 {
-    loop {
-        let u1: f64 = rng.random();
-        let u2: f64 = rng.random();
-        if u1 > 1e-300 {
-            return (-2.0 * u1.ln()).sqrt() * (2.0 * core::f64::consts::PI * u2).cos();
-        }
-    }
+    rng.sample(StandardNormal)
 }
 
 /// The simulated data set: the rows and the truth behind them.
@@ -348,7 +343,7 @@ impl Moments {
 /// +- 0.005, s_I x(1 +- 1 %), g x(1 +- 1 %), phi and rho +- 0.005 rad, beta_1..5
 /// x(1 +- 2 %), o x(1 +- 2 %), I_scale x(1 +- 2 %); the cell positions d (measured, Table
 /// XXIII) stay. Scale 1 moves the outputs by of order 1,000 raw units RMS over the CTA
-/// (seed 7, level 2: 1,490), ten times Table XVII's model residual; a smaller scale gives a
+/// (seed 7, level 2: 1,315), ten times Table XVII's model residual; a smaller scale gives a
 /// unit closer to Appendix B.
 /// The draws are clamped to 3 sigma so any `scale <= 1` passes `validate`.
 pub fn perturbed_unit(seed: u64, scale: f64) -> UnitCalibration {

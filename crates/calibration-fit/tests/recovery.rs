@@ -194,46 +194,95 @@ fn simulation_is_deterministic_and_raw_pools_to_means() {
 
 /// The end-to-end item's model-level part: for a unit whose parameters differ from
 /// Appendix B, the table fitted from its (simulated) CTA data, started from Appendix B,
-/// predicts its outputs far better than Appendix B does: the prediction error over the
-/// whole CTA volume (noiseless, 400 LEDs x 18 heights) drops to near the fit's noise
-/// floor. The before/after figures are printed.
+/// predicts its outputs over the whole CTA volume (noiseless, 400 LEDs x 18 heights) far
+/// better than Appendix B does, and as well as the data allow.
+///
+/// "As well as the data allow" is not "below the noise floor of the means": every session
+/// carries its own power-cycle shift (section V.A.2, sigma 46.5 / 50.3 raw), and the common
+/// part of them, their mean over the session count, cannot be told apart from the unit's
+/// own offset (eq 5.9's session offsets are relative). The fitted table therefore predicts
+/// the unit's outputs shifted by that mean, a random vector with sigma ~14 / 15 raw per axis
+/// for the 11 sessions here, as large as the noise floor of the means (about 18 raw): a
+/// bound on the plain RMS holds for about half the seeds. So, for several units and data
+/// sets, the mean prediction error must be that mean shift, and the error around it must
+/// be a small fraction of the noise floor. Points where the fitted model leaves the
+/// sensor's +-30,000 raw range while the truth is inside (next to the pole of the ratio
+/// model, about 1 point in 7,000) are outside anything the sensor reports; they are
+/// counted, not averaged.
 #[test]
 fn fitted_table_beats_appendix_b_for_a_perturbed_unit() {
     use calibration_fit::apparatus::{led_position_in, CTA_HEIGHTS_IN, CTA_LEDS};
     use northstar_model::{forward_in, LedEmitter};
+    const RANGE_RAW: f64 = 30000.0;
     let level = SensitivityLevel::L2;
-    let truth = perturbed_unit(7, 1.0);
-    let sim = simulate(&truth, &test_apparatus(&[level]), 5, false);
-    let points = pool_rows(&sim.rows, None).unwrap();
     let appendix_b = UnitCalibration::appendix_b();
-    let fit = fit_unit(&points, &appendix_b, &UnitFitOptions::default()).unwrap();
-    let fitted = fit.calibration.table(level);
     let led = LedEmitter::facing_sensor(1.0);
-    let (mut before, mut after, mut n) = (0.0, 0.0, 0.0);
-    for &h in &CTA_HEIGHTS_IN {
-        for id in 0..CTA_LEDS {
-            let p = led_position_in(id, h).unwrap();
-            let b = nalgebra::Vector3::new(p[0], p[1], p[2]);
-            let (Ok(t), Ok(a), Ok(f)) = (
-                forward_in(truth.table(level), &b, &led),
-                forward_in(appendix_b.table(level), &b, &led),
-                forward_in(fitted, &b, &led),
-            ) else {
-                continue;
-            };
-            if t.x.abs() > 30000.0 || t.y.abs() > 30000.0 {
-                continue;
+    for seed in 1..=6u64 {
+        let truth = perturbed_unit(seed, 1.0);
+        let sim = simulate(&truth, &test_apparatus(&[level]), seed, false);
+        let points = pool_rows(&sim.rows, None).unwrap();
+        let fit = fit_unit(&points, &appendix_b, &UnitFitOptions::default()).unwrap();
+        let fitted = fit.calibration.table(level);
+        // (Appendix B error^2, fitted error x, y) at every point both models can report.
+        let (mut errors, mut outside) = (Vec::new(), 0);
+        for &h in &CTA_HEIGHTS_IN {
+            for id in 0..CTA_LEDS {
+                let p = led_position_in(id, h).unwrap();
+                let b = nalgebra::Vector3::new(p[0], p[1], p[2]);
+                let (Ok(t), Ok(a), Ok(f)) = (
+                    forward_in(truth.table(level), &b, &led),
+                    forward_in(appendix_b.table(level), &b, &led),
+                    forward_in(fitted, &b, &led),
+                ) else {
+                    continue;
+                };
+                if t.x.abs() > RANGE_RAW || t.y.abs() > RANGE_RAW {
+                    continue;
+                }
+                if f.x.abs() > RANGE_RAW || f.y.abs() > RANGE_RAW {
+                    outside += 1;
+                    continue;
+                }
+                let before = (a.x - t.x).powi(2) + (a.y - t.y).powi(2);
+                errors.push((before, f.x - t.x, f.y - t.y));
             }
-            before += (a.x - t.x).powi(2) + (a.y - t.y).powi(2);
-            after += (f.x - t.x).powi(2) + (f.y - t.y).powi(2);
-            n += 1.0;
         }
+        let n = errors.len() as f64;
+        let before = (errors.iter().map(|e| e.0).sum::<f64>() / n).sqrt();
+        let (ex, ey) = (
+            errors.iter().map(|e| e.1).sum::<f64>() / n,
+            errors.iter().map(|e| e.2).sum::<f64>() / n,
+        );
+        let around = (errors
+            .iter()
+            .map(|e| (e.1 - ex).powi(2) + (e.2 - ey).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt();
+        let k = sim.shifts.len() as f64;
+        let sx = sim.shifts.iter().map(|s| s.dx_raw).sum::<f64>() / k;
+        let sy = sim.shifts.iter().map(|s| s.dy_raw).sum::<f64>() / k;
+        let floor = fit.levels[0].stage2.residuals.x_noise_floor_raw;
+        println!(
+            "seed {seed}: X/Y prediction error over the CTA: Appendix B {before:.1} raw RMS; \
+             fitted: mean ({ex:.2}, {ey:.2}) raw (mean session shift ({sx:.2}, {sy:.2})), \
+             {around:.2} raw RMS around it; noise floor of the means {floor:.2}; \
+             {outside} of {} points outside the range",
+            errors.len() + outside
+        );
+        assert!(
+            outside * 1000 <= errors.len(),
+            "seed {seed}: {outside} outside"
+        );
+        let off = ((ex - sx).powi(2) + (ey - sy).powi(2)).sqrt();
+        assert!(
+            off < floor / 4.0,
+            "seed {seed}: mean error {off} from the mean shift"
+        );
+        assert!(
+            around < floor / 4.0,
+            "seed {seed}: {around} vs floor {floor}"
+        );
+        assert!(around < before / 100.0, "seed {seed}: {around} vs {before}");
     }
-    let (before, after) = ((before / n).sqrt(), (after / n).sqrt());
-    let floor = fit.levels[0].stage2.residuals.x_noise_floor_raw;
-    println!(
-        "X/Y prediction error RMS over the CTA: Appendix B {before:.1} raw, fitted {after:.2} raw (noise floor of the means {floor:.2})"
-    );
-    assert!(after < before / 10.0);
-    assert!(after < floor, "{after} vs floor {floor}");
 }
