@@ -7,7 +7,6 @@
 //! The command line is declared with clap. Exit codes: 0 done, 1 the work failed (one line
 //! on stderr), 2 the command line was wrong (one line on stderr; `--help` shows the usage).
 
-use std::io::Write;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -34,45 +33,13 @@ enum Cmd {
     Run(run_cmd::RunCmd),
 }
 
-/// The one-line form of a clap usage error: its message and the usage line.
-fn usage_line(e: &clap::Error) -> String {
-    let text = e.render().to_string();
-    let first: Vec<&str> = text
-        .lines()
-        .map(str::trim)
-        .skip_while(|l| l.is_empty())
-        .take_while(|l| !l.is_empty())
-        .collect();
-    let first = first.join(" ");
-    let message = first.strip_prefix("error: ").unwrap_or(&first);
-    match text.lines().find_map(|l| l.trim().strip_prefix("Usage: ")) {
-        Some(u) => format!("{message} (usage: {u}; more with --help)"),
-        None => message.to_string(),
-    }
-}
-
-/// Writes `text` to stdout; a closed pipe (`fsw-app ... | head`) ends the process quietly
-/// with exit 0, as the reader asked for no more.
-pub fn print(text: &str) -> Result<(), String> {
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
-        r => r.map_err(|e| format!("writing output: {e}")),
-    }
-}
+/// Writes `text` to stdout; a closed pipe (`fsw-app ... | head`) ends the process quietly.
+pub use cli_support::print;
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
-        Err(e) if e.use_stderr() => {
-            eprintln!("fsw-app: error: {}", usage_line(&e));
-            return ExitCode::from(2);
-        }
-        Err(e) => {
-            // --help and --version; clap ignores a closed pipe.
-            let _ = e.print();
-            return ExitCode::SUCCESS;
-        }
+        Err(e) => return ExitCode::from(cli_support::report(&e, "fsw-app: ")),
     };
     let result = match &cli.cmd {
         None => sil_cmd::run_case_study(),

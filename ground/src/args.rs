@@ -1,8 +1,7 @@
 //! Command-line plumbing shared by every `ground` subcommand: value parsers that refuse
-//! what cannot be encoded (in words: the flag, the value found, the range allowed), the
-//! one-line form of a usage error, and stdout writing that ends quietly on a closed pipe.
-
-use std::io::{self, Write};
+//! what cannot be encoded (in words: the flag, the value found, the range allowed), and
+//! the exits on a usage error. The one-line usage error and the stdout writing that ends
+//! quietly on a closed pipe are `cli_support`'s, shared with `fsw-app`.
 
 /// Largest CCSDS APID (11 bits, CCSDS 133.0-B-2 section 4.1.3.3.4).
 pub const APID_MAX: u16 = 0x7FF;
@@ -90,70 +89,19 @@ pub fn finite_list<const N: usize>(text: &str) -> Result<[f64; N], String> {
     Ok(out)
 }
 
-/// The one-line form of a clap usage error: its message and the usage of the command it
-/// was about, e.g. `unexpected argument '--x' found (usage: ground decode [OPTIONS] <INPUT>)`.
-pub fn usage_line(e: &clap::Error) -> String {
-    let text = e.render().to_string();
-    // The message is the first paragraph (a list of missing arguments follows on its own
-    // lines), the usage line comes later; tips are left out.
-    let first: Vec<&str> = text
-        .lines()
-        .map(str::trim)
-        .skip_while(|l| l.is_empty())
-        .take_while(|l| !l.is_empty())
-        .collect();
-    let first = first.join(" ");
-    let message = first.strip_prefix("error: ").unwrap_or(&first);
-    match text.lines().find_map(|l| l.trim().strip_prefix("Usage: ")) {
-        Some(u) => format!("{message} (usage: {u}; more with --help)"),
-        None => message.to_string(),
-    }
-}
-
-/// Ends the process on a clap error: `--help` and `--version` print and exit 0; a usage
-/// error is one line on stderr and exit 2.
+/// Ends the process on a clap error the way every host binary does
+/// ([`cli_support::report`]): help and version exit 0, a usage error is one line and exit 2.
 pub fn exit_usage(e: &clap::Error) -> ! {
-    use clap::error::ErrorKind;
-    match e.kind() {
-        ErrorKind::DisplayHelp
-        | ErrorKind::DisplayVersion
-        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
-            // clap ignores a closed pipe here.
-            let _ = e.print();
-            std::process::exit(
-                if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
-                    2
-                } else {
-                    0
-                },
-            );
-        }
-        _ => exit_message(&usage_line(e)),
-    }
+    std::process::exit(i32::from(cli_support::report(e, "")));
 }
 
 /// Ends the process on a usage error found after parsing: one line on stderr, exit 2.
 pub fn exit_message(message: &str) -> ! {
     eprintln!("error: {message}");
-    std::process::exit(2);
+    std::process::exit(i32::from(cli_support::USAGE_EXIT));
 }
 
-/// An output error in words; a closed pipe (`ground ... | head`) ends the process quietly
-/// with exit 0, as the reader asked for no more.
-pub fn output_error(e: io::Error) -> String {
-    if e.kind() == io::ErrorKind::BrokenPipe {
-        std::process::exit(0);
-    }
-    format!("writing output: {e}")
-}
-
-/// Writes `text` to stdout (see [`output_error`] for a closed pipe).
-pub fn print(text: &str) -> Result<(), String> {
-    let mut out = io::stdout().lock();
-    out.write_all(text.as_bytes())
-        .and_then(|()| out.flush())
-        .map_err(output_error)
-}
+pub use cli_support::{output_error, print};
 
 #[cfg(test)]
 mod tests {
