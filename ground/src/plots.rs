@@ -52,136 +52,141 @@ fn xyz(name: &str, pts: &[(f64, [f32; 3])]) -> Series {
         .collect()
 }
 
-/// Writes every plot there is data for into `out`; returns the files written.
-pub fn write_all(msgs: &[TmMessage], out: &Path) -> Result<Vec<PathBuf>, String> {
-    let t = |us: u64| us as f64 * 1e-6;
-    let mut pos = Vec::new();
-    let mut vel = Vec::new();
-    let mut sigma: Series = ["pos x", "pos y", "pos z"]
-        .iter()
-        .map(|n| (n.to_string(), Vec::new()))
-        .collect();
-    let mut att: Series = ["q0", "q1", "q2", "q3"]
-        .iter()
-        .map(|n| (n.to_string(), Vec::new()))
-        .collect();
-    let mut glsdc: Series = vec![
-        ("max residual".into(), Vec::new()),
-        ("cost".into(), Vec::new()),
-    ];
-    let mut bias: BTreeMap<u8, (Points, Points)> = BTreeMap::new();
-    let mut restarts: BTreeMap<u8, Points> = BTreeMap::new();
-    let mut cycle: Series = vec![
-        ("cycle time".into(), Vec::new()),
-        ("max cycle time".into(), Vec::new()),
-    ];
-    for m in msgs {
+/// The series of every plot, gathered in one pass over the telemetry.
+struct Collected {
+    pos: Vec<(f64, [f32; 3])>,
+    vel: Vec<(f64, [f32; 3])>,
+    sigma: Series,
+    att: Series,
+    glsdc: Series,
+    bias: BTreeMap<u8, (Points, Points)>,
+    restarts: BTreeMap<u8, Points>,
+    cycle: Series,
+}
+
+/// Empty series under these names.
+fn named(names: &[&str]) -> Series {
+    names.iter().map(|n| (n.to_string(), Vec::new())).collect()
+}
+
+/// App time in seconds.
+fn seconds(us: u64) -> f64 {
+    us as f64 * 1e-6
+}
+
+impl Collected {
+    fn new() -> Self {
+        Self {
+            pos: Vec::new(),
+            vel: Vec::new(),
+            sigma: named(&["pos x", "pos y", "pos z"]),
+            att: named(&["q0", "q1", "q2", "q3"]),
+            glsdc: named(&["max residual", "cost"]),
+            bias: BTreeMap::new(),
+            restarts: BTreeMap::new(),
+            cycle: named(&["cycle time", "max cycle time"]),
+        }
+    }
+
+    fn add(&mut self, m: &TmMessage) {
         match m {
             TmMessage::NavSolution(n) => {
-                let s = t(n.time_us);
-                pos.push((s, n.position_m));
-                vel.push((s, n.velocity_mps));
-                for (series, var) in sigma.iter_mut().zip(n.cov_diag) {
+                let s = seconds(n.time_us);
+                self.pos.push((s, n.position_m));
+                self.vel.push((s, n.velocity_mps));
+                for (series, var) in self.sigma.iter_mut().zip(n.cov_diag) {
                     series.1.push((s, f64::from(var).max(0.0).sqrt()));
                 }
-                for (series, q) in att.iter_mut().zip(n.attitude_q) {
+                for (series, q) in self.att.iter_mut().zip(n.attitude_q) {
                     series.1.push((s, f64::from(q)));
                 }
             }
             TmMessage::GlsdcStatus(g) => {
-                glsdc[0].1.push((t(g.time_us), f64::from(g.max_residual)));
-                glsdc[1].1.push((t(g.time_us), f64::from(g.cost)));
+                let s = seconds(g.time_us);
+                self.glsdc[0].1.push((s, f64::from(g.max_residual)));
+                self.glsdc[1].1.push((s, f64::from(g.cost)));
             }
             TmMessage::SensorHealth(h) => {
-                let e = bias.entry(h.sensor).or_default();
-                e.0.push((t(h.time_us), f64::from(h.bias_x_raw)));
-                e.1.push((t(h.time_us), f64::from(h.bias_y_raw)));
-                restarts
-                    .entry(h.sensor)
-                    .or_default()
-                    .push((t(h.time_us), f64::from(h.restart_count)));
+                let s = seconds(h.time_us);
+                let e = self.bias.entry(h.sensor).or_default();
+                e.0.push((s, f64::from(h.bias_x_raw)));
+                e.1.push((s, f64::from(h.bias_y_raw)));
+                let r = self.restarts.entry(h.sensor).or_default();
+                r.push((s, f64::from(h.restart_count)));
             }
             TmMessage::Housekeeping(k) => {
-                cycle[0].1.push((t(k.time_us), f64::from(k.cycle_time_us)));
-                cycle[1]
-                    .1
-                    .push((t(k.time_us), f64::from(k.max_cycle_time_us)));
+                let s = seconds(k.time_us);
+                self.cycle[0].1.push((s, f64::from(k.cycle_time_us)));
+                self.cycle[1].1.push((s, f64::from(k.max_cycle_time_us)));
             }
             _ => {}
         }
     }
-    let mut w = Vec::new();
-    chart(
-        out,
-        "nav_position.png",
-        "Relative position",
-        "position [m]",
-        xyz("position", &pos),
-        &mut w,
-    )?;
-    chart(
-        out,
-        "nav_velocity.png",
-        "Relative velocity",
-        "velocity [m/s]",
-        xyz("velocity", &vel),
-        &mut w,
-    )?;
-    chart(
-        out,
-        "nav_sigma.png",
-        "Position one-sigma",
-        "sigma [m]",
-        sigma,
-        &mut w,
-    )?;
-    chart(
-        out,
-        "nav_attitude.png",
-        "Target attitude quaternion",
-        "component",
-        att,
-        &mut w,
-    )?;
-    chart(
-        out,
-        "glsdc.png",
-        "GLSDC residual and cost",
-        "value",
-        glsdc,
-        &mut w,
-    )?;
-    let b: Series = bias
-        .into_iter()
-        .flat_map(|(s, (x, y))| [(format!("sensor {s} x"), x), (format!("sensor {s} y"), y)])
-        .collect();
-    chart(
-        out,
-        "health_bias.png",
-        "Power-cycle bias estimate (section V.A.2)",
-        "bias [raw]",
-        b,
-        &mut w,
-    )?;
-    let r: Series = restarts
-        .into_iter()
-        .map(|(s, p)| (format!("sensor {s}"), p))
-        .collect();
-    chart(
-        out,
-        "health_restarts.png",
-        "Sensor restarts",
-        "count",
-        r,
-        &mut w,
-    )?;
-    chart(
-        out,
-        "housekeeping_cycle.png",
-        "Cycle time",
-        "time [us]",
-        cycle,
-        &mut w,
-    )?;
-    Ok(w)
+
+    /// (file, title, y label, series) of every plot, in the order they are written.
+    fn charts(self) -> Vec<(&'static str, &'static str, &'static str, Series)> {
+        let bias: Series = self
+            .bias
+            .into_iter()
+            .flat_map(|(s, (x, y))| [(format!("sensor {s} x"), x), (format!("sensor {s} y"), y)])
+            .collect();
+        let restarts: Series = self
+            .restarts
+            .into_iter()
+            .map(|(s, p)| (format!("sensor {s}"), p))
+            .collect();
+        vec![
+            (
+                "nav_position.png",
+                "Relative position",
+                "position [m]",
+                xyz("position", &self.pos),
+            ),
+            (
+                "nav_velocity.png",
+                "Relative velocity",
+                "velocity [m/s]",
+                xyz("velocity", &self.vel),
+            ),
+            (
+                "nav_sigma.png",
+                "Position one-sigma",
+                "sigma [m]",
+                self.sigma,
+            ),
+            (
+                "nav_attitude.png",
+                "Target attitude quaternion",
+                "component",
+                self.att,
+            ),
+            ("glsdc.png", "GLSDC residual and cost", "value", self.glsdc),
+            (
+                "health_bias.png",
+                "Power-cycle bias estimate (section V.A.2)",
+                "bias [raw]",
+                bias,
+            ),
+            ("health_restarts.png", "Sensor restarts", "count", restarts),
+            (
+                "housekeeping_cycle.png",
+                "Cycle time",
+                "time [us]",
+                self.cycle,
+            ),
+        ]
+    }
+}
+
+/// Writes every plot there is data for into `out`; returns the files written.
+pub fn write_all(msgs: &[TmMessage], out: &Path) -> Result<Vec<PathBuf>, String> {
+    let mut c = Collected::new();
+    for m in msgs {
+        c.add(m);
+    }
+    let mut written = Vec::new();
+    for (file, title, y, series) in c.charts() {
+        chart(out, file, title, y, series, &mut written)?;
+    }
+    Ok(written)
 }
