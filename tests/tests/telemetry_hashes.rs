@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2141395, 0xd61e15fc720fb1d4),
-    ("case-study", Framing::Mavlink, 2088885, 0x0f8e39148c577124),
+    ("case-study", Framing::Ccsds, 2139151, 0xbac6657269644493),
+    ("case-study", Framing::Mavlink, 2086733, 0x71712bc09063d634),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
         2119054,
-        0x8d683b8e1b82823f,
+        0x7c56b39b68016f0d,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
         2068229,
-        0x5f3fd14029f4813c,
+        0x574ae13bdaacb003,
     ),
-    ("docking", Framing::Ccsds, 2649916, 0x3cccf4deadab93e6),
-    ("docking", Framing::Mavlink, 2455629, 0x24bb24355786f9a0),
-    ("dropouts", Framing::Ccsds, 1105775, 0xe6f445cc49af26e5),
-    ("dropouts", Framing::Mavlink, 1075845, 0xfe82316a39a3f51d),
-    ("power-cycles", Framing::Ccsds, 790981, 0xcbce3dee693bf0d2),
-    ("power-cycles", Framing::Mavlink, 770731, 0x5efdf45af58a938a),
-    ("tumbling", Framing::Ccsds, 1322950, 0xc7ae30ca7aeaa72a),
-    ("tumbling", Framing::Mavlink, 1227308, 0x6a6f075b4f2016fa),
+    ("docking", Framing::Ccsds, 2651302, 0x055905a5c0f4e3fc),
+    ("docking", Framing::Mavlink, 2456257, 0x19b2ee7ef2cbf090),
+    ("dropouts", Framing::Ccsds, 1105841, 0x93506716f23c5adc),
+    ("dropouts", Framing::Mavlink, 1075908, 0x0844db7926af742f),
+    ("power-cycles", Framing::Ccsds, 790948, 0x77570b8accb7f67c),
+    ("power-cycles", Framing::Mavlink, 770700, 0x3aeb2dcf31020f61),
+    ("tumbling", Framing::Ccsds, 1322950, 0xba5088e087a25e18),
+    ("tumbling", Framing::Mavlink, 1227308, 0x4a2fdc9d0710fb24),
 ];
 
 fn scenario(name: &str) -> Scenario {
