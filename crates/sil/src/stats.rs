@@ -228,6 +228,14 @@ pub mod nan_null_inf {
     }
 }
 
+/// Box-Muller standard normal pair from two uniforms in (0, 1].
+pub fn box_muller(u1: f64, u2: f64) -> (f64, f64) {
+    let u1 = u1.max(f64::MIN_POSITIVE);
+    let r = (-2.0 * u1.ln()).sqrt();
+    let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
+    (r * c, r * s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -290,5 +298,22 @@ mod tests {
         t.merge(&s);
         assert_eq!(t.count, 4);
         assert!((t.rms() - s.rms()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn box_muller_moments() {
+        // A low-discrepancy grid of uniforms: mean 0, variance 1 within 1 %.
+        let n = 200;
+        let (mut m, mut v) = (0.0, 0.0);
+        for i in 0..n {
+            for j in 0..n {
+                let (a, b) = box_muller((i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64);
+                m += a + b;
+                v += a * a + b * b;
+            }
+        }
+        let count = (2 * n * n) as f64;
+        assert!((m / count).abs() < 1e-2);
+        assert!((v / count - 1.0).abs() < 1e-2, "{}", v / count);
     }
 }
