@@ -240,6 +240,10 @@ fn nav_and_pose(run: &RunOutput) -> Vec<&Observation> {
         .collect()
 }
 
+/// How much larger Appendix B's GLSDC attitude RMS must be than the fitted table's: four
+/// relative standard errors of an RMS over ~350 noise-dominated fixes (see the first test).
+const GLSDC_ATT_BETTER: f64 = 1.15;
+
 /// A: the emulator on sensor 0 simulates the perturbed unit, the app keeps Appendix B.
 /// B: the same, with the fitted table uploaded at 5 s. C (reference): the app booted with
 /// the unit's true table, the best any table can do.
@@ -305,10 +309,12 @@ fn fitted_table_uploaded_by_telecommand_improves_the_pose() {
     );
     // Clearly better after the upload. A single GLSDC fix is noise-dominated at 0.3 deg per
     // line of sight (about 2 mm and 1.5 deg here), so the bias shows most in position and
-    // in the filter, which averages the noise away.
+    // in the filter, which averages the noise away. The RMS of the ~350 noise-dominated
+    // GLSDC attitudes has a relative standard error of 1/sqrt(2 x 350) = 3.8 %: 1.15 is
+    // four of them, "better" beyond chance whatever the seeded unit.
     assert!(ea.glsdc_pos_m > 3.0 * eb.glsdc_pos_m, "{ea:?} vs {eb:?}");
     assert!(
-        ea.glsdc_att_deg > 1.3 * eb.glsdc_att_deg,
+        ea.glsdc_att_deg > GLSDC_ATT_BETTER * eb.glsdc_att_deg,
         "{ea:?} vs {eb:?}"
     );
     assert!(ea.filter_pos_m > 5.0 * eb.filter_pos_m, "{ea:?} vs {eb:?}");
@@ -429,26 +435,45 @@ fn every_unit_uploaded_then_filter_reset() {
         telecommands: sent,
         ..a.clone()
     };
-    let (ra, rb, rn) = (run(&a), run(&b), run(&no_reset));
+    let c = FswBackend {
+        app_tables: units.to_vec(),
+        ..a.clone()
+    };
+    let (ra, rb, rn, rc) = (run(&a), run(&b), run(&no_reset), run(&c));
     assert_all_accepted(&rb, &with_reset);
     let applied: Vec<(u32, u32)> = applied_events(&rb).iter().map(|e| (e.1, e.2)).collect();
     assert_eq!(applied, vec![(0, 0), (1, 1)]);
 
     let (ea, eb, en) = (pose_errors(&ra), pose_errors(&rb), pose_errors(&rn));
+    let ec = pose_errors(&rc);
     println!("units perturbed_unit(4, 1.0) and perturbed_unit(104, 1.0) on sensors 0 and 1:");
     print_row("A  Appendix B (no upload)", &ea, ra.report.glsdc_fixes.1);
     print_row("B  both tables + ResetFilter", &eb, rb.report.glsdc_fixes.1);
     print_row("   both tables, no reset", &en, rn.report.glsdc_fixes.1);
+    print_row(
+        "C  reference: booted with truth",
+        &ec,
+        rc.report.glsdc_fixes.1,
+    );
     assert_eq!(ra.report.glsdc_fixes.1, 0);
     assert_eq!(rb.report.glsdc_fixes.1, 0);
-    assert!(ea.glsdc_pos_m > 5.0 * eb.glsdc_pos_m, "{ea:?} vs {eb:?}");
+    // Clearly better than Appendix B, by the margins of the single-unit test: how much
+    // better depends on how far the seeded units happen to lie from Appendix B, and a
+    // GLSDC fix's attitude is noise-dominated (about 1.5 deg here) whatever the table.
+    assert!(ea.glsdc_pos_m > 3.0 * eb.glsdc_pos_m, "{ea:?} vs {eb:?}");
     assert!(
-        ea.glsdc_att_deg > 2.0 * eb.glsdc_att_deg,
+        ea.glsdc_att_deg > GLSDC_ATT_BETTER * eb.glsdc_att_deg,
         "{ea:?} vs {eb:?}"
     );
-    assert!(ea.filter_pos_m > 10.0 * eb.filter_pos_m, "{ea:?} vs {eb:?}");
+    assert!(ea.filter_pos_m > 5.0 * eb.filter_pos_m, "{ea:?} vs {eb:?}");
     assert!(
-        ea.filter_att_deg > 5.0 * eb.filter_att_deg,
+        ea.filter_att_deg > 3.0 * eb.filter_att_deg,
         "{ea:?} vs {eb:?}"
+    );
+    // And close to knowing both units' true parameters.
+    assert!(eb.glsdc_pos_m < 1.3 * ec.glsdc_pos_m, "{eb:?} vs {ec:?}");
+    assert!(
+        eb.glsdc_att_deg < 1.1 * ec.glsdc_att_deg,
+        "{eb:?} vs {ec:?}"
     );
 }
