@@ -332,7 +332,7 @@ pub fn decode(a: &DecodeArgs) -> Result<(), String> {
         read_up_to(&mut reader, &mut buf[..DETECT_LEN]).map_err(|e| format!("{input}: {e}"))?;
     let framing = choose_framing(&a.stream, &buf[..first]);
     let mut sink = Sink::new(&a.stream)?;
-    let mut dec = Decoder::new(framing, Some(a.stream.tc_apid));
+    let mut dec = Decoder::new(framing, Some(a.stream.tc_apid)).payloads_only();
     dec.push(&buf[..first], &mut |d| sink.accept(d));
     loop {
         let n = reader.read(&mut buf).map_err(|e| format!("{input}: {e}"))?;
@@ -803,7 +803,11 @@ pub fn plot(a: &PlotArgs) -> Result<(), String> {
         .framing
         .map_or_else(|| detect_framing(sample, None), Framing::from);
     let summary = decode_all(framing, None, &data, &mut |d| {
-        if let Item::Tm { message, .. } = d.item {
+        if let Item::Tm {
+            message: Some(message),
+            ..
+        } = d.item
+        {
             msgs.push(message)
         }
     });

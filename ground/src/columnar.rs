@@ -599,7 +599,7 @@ mod tests {
                     def: &Event::DEF,
                     seq: (i % 16_384) as u16,
                     time_s: i as f64 * 1e-5,
-                    message: TmMessage::Event(e),
+                    message: Some(TmMessage::Event(e)),
                     payload: &payload[..len],
                 },
             };

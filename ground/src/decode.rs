@@ -15,7 +15,8 @@ use telemetry::ccsds::{
 };
 use telemetry::mavlink::{HEADER_LEN, MAX_FRAME_LEN};
 use telemetry::{
-    def_by_apid, def_by_msg_id, Cuc, Framing, MessageDef, TcError, Telecommand, TmMessage,
+    def_by_apid, def_by_msg_id, CommandAck, Cuc, Event, Framing, Message, MessageDef, TcError,
+    Telecommand, TmMessage,
 };
 
 /// The counter a sequence number belongs to.
@@ -286,8 +287,9 @@ pub enum Item<'a> {
         seq: u16,
         /// Packet time: the CUC of a CCSDS packet, the message's `time_us` for MAVLink.
         time_s: f64,
-        /// The message.
-        message: TmMessage,
+        /// The message; `None` from a [`Decoder::payloads_only`] decoder, except for the
+        /// messages the summary reads (events and telecommand acknowledgements).
+        message: Option<TmMessage>,
         /// The full-length payload bytes (MAVLink truncation undone).
         payload: &'a [u8],
     },
@@ -323,6 +325,8 @@ pub struct Decoder {
     pending: Vec<u8>,
     offset: u64,
     counters: BTreeMap<SeqKey, Counter>,
+    /// Whether every CCSDS payload is decoded into its [`TmMessage`].
+    messages: bool,
     /// What has been seen so far.
     pub summary: Summary,
 }
@@ -336,8 +340,18 @@ impl Decoder {
             pending: Vec::new(),
             offset: 0,
             counters: BTreeMap::new(),
+            messages: true,
             summary: Summary::default(),
         }
+    }
+
+    /// The same decoder, leaving CCSDS payloads as bytes ([`Item::Tm`]'s `message` is
+    /// `None`) except the events and acknowledgements the summary reads: every output format
+    /// works from the payload bytes, and decoding every message into its struct costs a
+    /// tenth of a Parquet decode's CPU time (docs/telemetry.md).
+    pub fn payloads_only(mut self) -> Self {
+        self.messages = false;
+        self
     }
 
     /// Decodes as much of `data` as possible, calling `out` for each packet, and returns the
@@ -446,8 +460,17 @@ impl Decoder {
                     return;
                 };
                 let payload = &p[PRIMARY_HEADER_LEN + 6..p.len() - CRC_LEN];
-                let Ok(message) = TmMessage::decode_payload(h.apid, payload) else {
+                if payload.len() != def.wire_len {
                     return;
+                }
+                let summarised = h.apid == Event::DEF.apid || h.apid == CommandAck::DEF.apid;
+                let message = if self.messages || summarised {
+                    let Ok(m) = TmMessage::decode_payload(h.apid, payload) else {
+                        return;
+                    };
+                    Some(m)
+                } else {
+                    None
                 };
                 let mut t = [0u8; 6];
                 t.copy_from_slice(&p[PRIMARY_HEADER_LEN..PRIMARY_HEADER_LEN + 6]);
@@ -461,7 +484,9 @@ impl Decoder {
                     Some(time_s),
                     offset,
                 );
-                self.summary.activity.note(&message, time_s);
+                if let Some(m) = &message {
+                    self.summary.activity.note(m, time_s);
+                }
                 out(&Decoded {
                     offset,
                     item: Item::Tm {
@@ -527,7 +552,7 @@ impl Decoder {
                 def,
                 seq: u16::from(p[4]),
                 time_s,
-                message,
+                message: Some(message),
                 payload,
             },
         });
@@ -729,7 +754,11 @@ mod tests {
         }
         let mut got = Vec::new();
         let sum = decode_all(Framing::Mavlink, None, &s, &mut |d| {
-            if let Item::Tm { message, .. } = d.item {
+            if let Item::Tm {
+                message: Some(message),
+                ..
+            } = d.item
+            {
                 got.push(message.time_us())
             }
         });

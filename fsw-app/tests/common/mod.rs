@@ -367,7 +367,11 @@ impl Ground {
                     let at = Instant::now();
                     let packets = &mut self.packets;
                     self.decoder.push(&buf[..n], &mut |d| {
-                        if let ground::decode::Item::Tm { message, .. } = d.item {
+                        if let ground::decode::Item::Tm {
+                            message: Some(message),
+                            ..
+                        } = d.item
+                        {
                             packets.push(Tm { at, message });
                         }
                     });
