@@ -429,10 +429,10 @@ fn io_error(e: csv::Error) -> io::Error {
     }
 }
 
-/// What the flight side makes of a telecommand: `accepted` or the rejection's name
-/// (`TcError` has no data, so its Debug text is the variant name).
+/// What the flight side makes of a telecommand: `accepted` or the rejection in words
+/// (`TcError`'s Display, with the values that made it fail; not its Debug form).
 pub fn verdict(result: Result<telemetry::Telecommand, telemetry::TcError>) -> String {
-    result.map_or_else(|e| format!("{e:?}"), |_| "accepted".into())
+    result.map_or_else(|e| e.to_string(), |_| "accepted".into())
 }
 
 /// One packet as the CSV writer sees it.
