@@ -117,6 +117,7 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
     };
     let mut filter =
         fsw_core::config::filter_tuning(rates.nav_period_us(), setup.mean_motion_rad_s);
+    filter.lvlh_axes = setup.lvlh_axes;
     if let Some(t) = setup.filter {
         filter.accel_psd_m2_s3 = t.accel_psd_m2_s3;
         filter.angular_accel_psd_rad2_s3 = t.angular_accel_psd_rad2_s3;

@@ -22,6 +22,7 @@ use crate::scenario::{
 };
 use crate::stats::box_muller;
 use crate::truth::{BeaconInView, InitialOffsets, Truth, TruthState};
+use nav_filter::{LvlhAxes, SignedAxis};
 use nav_types::FrequencyId;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -200,6 +201,9 @@ pub struct FlightSetup {
     pub beacons: Vec<(FrequencyId, [f64; 3])>,
     /// Clohessy-Wiltshire mean motion the filter propagates with (0: constant velocity).
     pub mean_motion_rad_s: f64,
+    /// Which chaser axes the filter's Clohessy-Wiltshire model takes as radial and
+    /// along-track: the trajectory's `hill_to_chaser_mrp` (identity for other trajectories).
+    pub lvlh_axes: LvlhAxes,
     /// Noise model the app assumes (the same as the emulators').
     pub noise: NoiseModelName,
     /// Frequency-division noise inflation the app assumes.
@@ -248,11 +252,19 @@ impl FlightSetup {
             .iter()
             .filter_map(|b| FrequencyId::new(b.frequency_id).map(|f| (f, beacon_position_m(b))))
             .collect();
-        let mean_motion_rad_s = match s.trajectory {
+        let (mean_motion_rad_s, lvlh_axes) = match s.trajectory {
             crate::scenario::TrajectoryConfig::ClohessyWiltshire {
-                mean_motion_rad_s, ..
-            } => mean_motion_rad_s,
-            _ => 0.0,
+                mean_motion_rad_s,
+                hill_to_chaser_mrp,
+                ..
+            } => (
+                mean_motion_rad_s,
+                lvlh_axes_of(hill_to_chaser_mrp).ok_or_else(|| ScenarioError {
+                    path: "trajectory.hill_to_chaser_mrp".into(),
+                    reason: NOT_AXIS_ALIGNED.into(),
+                })?,
+            ),
+            _ => (0.0, LvlhAxes::IDENTITY),
         };
         let led_axis_target = s
             .beacons
@@ -266,10 +278,40 @@ impl FlightSetup {
             led_axis_target,
             filter: s.filter,
             mean_motion_rad_s,
+            lvlh_axes,
             noise: s.noise.model,
             frequency_division_inflation: s.noise.frequency_division_inflation,
         })
     }
+}
+
+/// Why a `hill_to_chaser_mrp` is refused.
+pub(crate) const NOT_AXIS_ALIGNED: &str = "must map the Hill axes onto chaser axes (a rotation by \
+     multiples of 90 deg): the filter's Clohessy-Wiltshire frame is given as signed chaser \
+     axes (nav-filter LvlhAxes)";
+
+/// The filter's LVLH axes for a trajectory whose Hill axes reach chaser components through
+/// `C(hill_to_chaser_mrp)` (the truth's convention: `r_chaser = C r_hill`), so the radial
+/// axis is C's first column and along-track its second; `None` unless both are (within
+/// 1e-6) signed chaser axes.
+pub fn lvlh_axes_of(hill_to_chaser_mrp: [f64; 3]) -> Option<LvlhAxes> {
+    let c = nav_types::Mrp(nalgebra::Vector3::from(hill_to_chaser_mrp)).to_dcm();
+    let signed = |v: nalgebra::Vector3<f64>| {
+        [
+            SignedAxis::PlusX,
+            SignedAxis::MinusX,
+            SignedAxis::PlusY,
+            SignedAxis::MinusY,
+            SignedAxis::PlusZ,
+            SignedAxis::MinusZ,
+        ]
+        .into_iter()
+        .find(|a| (a.unit() - v).norm() < 1e-6)
+    };
+    Some(LvlhAxes {
+        radial: signed(c.column(0).into_owned())?,
+        along_track: signed(c.column(1).into_owned())?,
+    })
 }
 
 /// A fault delivered to an emulated sensor at its start time.
@@ -578,4 +620,25 @@ pub fn run_scenario_with<B: SilBackend>(
         truth: truth_samples,
         report,
     })
+}
+
+#[cfg(test)]
+mod lvlh_tests {
+    use super::*;
+
+    #[test]
+    fn the_filter_frame_is_the_trajectorys_hill_frame() {
+        assert_eq!(lvlh_axes_of([0.0; 3]), Some(LvlhAxes::IDENTITY));
+        // docking.toml: -90 deg about X puts V-bar (Hill +Y) on the boresight, chaser +Z.
+        let tan = (-90.0_f64 / 4.0).to_radians().tan();
+        let docking = lvlh_axes_of([tan, 0.0, 0.0]).expect("axis aligned");
+        assert_eq!(docking.along_track, SignedAxis::PlusZ);
+        assert_eq!(docking.radial, SignedAxis::PlusX);
+        // And the filter's chaser-to-LVLH matrix undoes the truth's Hill-to-chaser one.
+        let c = nav_types::Mrp(nalgebra::Vector3::new(tan, 0.0, 0.0)).to_dcm();
+        let back = docking.chaser_to_lvlh().expect("perpendicular") * c;
+        assert!((back - nalgebra::Matrix3::identity()).norm() < 1e-12);
+        // A frame the signed axes cannot express is refused.
+        assert_eq!(lvlh_axes_of([0.1, 0.0, 0.0]), None);
+    }
 }

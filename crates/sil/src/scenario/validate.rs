@@ -400,6 +400,12 @@ impl Scenario {
                 }
                 finite_vector("trajectory.initial_position_m", *initial_position_m)?;
                 finite_vector("trajectory.hill_to_chaser_mrp", *hill_to_chaser_mrp)?;
+                if crate::run::lvlh_axes_of(*hill_to_chaser_mrp).is_none() {
+                    return Err(ScenarioError::new(
+                        "trajectory.hill_to_chaser_mrp",
+                        crate::run::NOT_AXIS_ALIGNED,
+                    ));
+                }
                 match (initial_velocity_m_s, arrive_position_m, arrive_s) {
                     (Some(v), None, None) => finite_vector("trajectory.initial_velocity_m_s", *v)?,
                     (None, Some(r), Some(t)) => {
