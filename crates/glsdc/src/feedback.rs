@@ -16,37 +16,24 @@
 //! pin-hole model `[X Y H]`; here the corrected raw values go through the same calibrated
 //! inverse as the uncorrected ones (the pin-hole form is its first iterate, eq 5.40), which
 //! keeps the Fresnel and cross-coupling calibration in the loop (see `docs/glsdc.md`).
+//!
+//! Generic over the scalar `T: Real` like the solver: the models run on a
+//! [`ModelTable<T>`] per sensor, narrowed from the `f64` calibration table once per solve.
 
 use crate::solver::solve;
 use crate::types::{Geometry, Observation, Pose, Solution, SolveStatus, SolverConfig};
 use crate::{MAX_OBS, MAX_SENSORS};
 use heapless::Vec;
 use nalgebra::{Matrix2, Vector3};
+use nav_types::Real;
 use northstar_model::{
-    forward_m_with_normals, inverse_with_normals, simplified_xy_with_normals, CalibrationTable,
-    InverseError, InverseOptions, LedEmitter, ModelError,
+    forward_m_table, inverse_table, simplified_xy_table, CalibrationTable, InverseError,
+    InverseOptions, LedEmitter, ModelError, ModelTable,
 };
-
-/// A sensor's calibration with its cell normals (eq 5.18) worked out once per solve: the
-/// model evaluates them on every call otherwise, 30 times per navigation cycle.
-#[derive(Clone, Copy)]
-struct SensorModel<'a> {
-    table: &'a CalibrationTable,
-    normals: [Vector3<f64>; 4],
-}
-
-impl<'a> SensorModel<'a> {
-    fn new(table: &'a CalibrationTable) -> Self {
-        Self {
-            table,
-            normals: table.cell_normals(),
-        }
-    }
-}
 
 /// Where a beacon's LED points, for the detailed model's radiation profile (eq 3.38).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum LedAxis {
+pub enum LedAxis<T: Real = f64> {
     /// Along the sensor's −Z (the CTA geometry: LEDs face straight down onto the sensor
     /// board, `LedEmitter::facing_sensor`).
     NFrameMinusZ,
@@ -54,7 +41,7 @@ pub enum LedAxis {
     TowardSensor,
     /// A fixed emission axis in the target frame (rotated with the pose), e.g. the
     /// target's −Z face normal.
-    TargetFrame(Vector3<f64>),
+    TargetFrame(Vector3<T>),
 }
 
 /// Why a correction could not be computed.
@@ -78,21 +65,21 @@ pub enum FeedbackError {
 
 /// The near-field correction of one measurement (eq 6.15).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct NearFieldCorrection {
+pub struct NearFieldCorrection<T: Real = f64> {
     /// `ΔX, ΔY`, raw units.
-    pub delta_raw: [f64; 2],
+    pub delta_raw: [T; 2],
     /// `X̃ + ΔX, Ỹ + ΔY`, raw units: the far-field-equivalent measurement to invert.
-    pub corrected_raw: [f64; 2],
+    pub corrected_raw: [T; 2],
 }
 
 /// The predicted beacon position in sensor `sensor`'s N frame, metres (eqs 6.1-6.2 measured
 /// from the N-frame origin `X_d`, not from the head).
-fn beacon_in_sensor_m(
-    geometry: &Geometry,
-    pose: &Pose,
+fn beacon_in_sensor_m<T: Real>(
+    geometry: &Geometry<T>,
+    pose: &Pose<T>,
     sensor: u8,
     beacon: u8,
-) -> Result<Vector3<f64>, FeedbackError> {
+) -> Result<Vector3<T>, FeedbackError> {
     let mount = geometry
         .sensors
         .get(sensor as usize)
@@ -113,43 +100,35 @@ fn beacon_in_sensor_m(
 /// `ΔX, ΔY` and the corrected measurement for one observation at `pose` (section V.D,
 /// eq 6.15). `table` is the calibration of the sensor at the level in force; its head
 /// `d_N` is the start of the simplified model's direction.
-pub fn near_field_correction(
-    geometry: &Geometry,
-    pose: &Pose,
+pub fn near_field_correction<T: Real>(
+    geometry: &Geometry<T>,
+    pose: &Pose<T>,
     sensor: u8,
     beacon: u8,
     table: &CalibrationTable,
-    xy_raw: [f64; 2],
-    led: LedAxis,
-) -> Result<NearFieldCorrection, FeedbackError> {
-    correction_with(
-        geometry,
-        pose,
-        sensor,
-        beacon,
-        &SensorModel::new(table),
-        xy_raw,
-        led,
-    )
+    xy_raw: [T; 2],
+    led: LedAxis<T>,
+) -> Result<NearFieldCorrection<T>, FeedbackError> {
+    let model = ModelTable::new(table);
+    correction_with(geometry, pose, sensor, beacon, &model, xy_raw, led)
 }
 
-fn correction_with(
-    geometry: &Geometry,
-    pose: &Pose,
+fn correction_with<T: Real>(
+    geometry: &Geometry<T>,
+    pose: &Pose<T>,
     sensor: u8,
     beacon: u8,
-    model: &SensorModel<'_>,
-    xy_raw: [f64; 2],
-    led: LedAxis,
-) -> Result<NearFieldCorrection, FeedbackError> {
-    let (table, normals) = (model.table, &model.normals);
+    table: &ModelTable<T>,
+    xy_raw: [T; 2],
+    led: LedAxis<T>,
+) -> Result<NearFieldCorrection<T>, FeedbackError> {
     if !(xy_raw[0].is_finite() && xy_raw[1].is_finite()) {
         return Err(FeedbackError::NonFinite);
     }
     let b_n = beacon_in_sensor_m(geometry, pose, sensor, beacon)?;
-    let from_head = b_n - table.head_position_m();
+    let from_head = b_n - table.head_position_m;
     let axis_n = match led {
-        LedAxis::NFrameMinusZ => Vector3::new(0.0, 0.0, -1.0),
+        LedAxis::NFrameMinusZ => Vector3::new(T::zero(), T::zero(), -T::one()),
         LedAxis::TowardSensor => -from_head,
         LedAxis::TargetFrame(a_t) => {
             let mount = geometry
@@ -160,11 +139,12 @@ fn correction_with(
         }
     };
     // X and Y are ratios of cell signals, independent of the LED power (eqs 5.10-5.11).
-    let emitter = LedEmitter { power: 1.0, axis_n };
-    let detailed =
-        forward_m_with_normals(table, normals, &b_n, &emitter).map_err(FeedbackError::Model)?;
-    let far =
-        simplified_xy_with_normals(table, normals, &from_head).map_err(FeedbackError::Model)?;
+    let emitter = LedEmitter {
+        power: T::one(),
+        axis_n,
+    };
+    let detailed = forward_m_table(table, &b_n, &emitter).map_err(FeedbackError::Model)?;
+    let far = simplified_xy_table(table, &from_head).map_err(FeedbackError::Model)?;
     let delta_raw = [far[0] - detailed.x, far[1] - detailed.y];
     Ok(NearFieldCorrection {
         delta_raw,
@@ -175,20 +155,32 @@ fn correction_with(
 /// One raw measurement with its X/Y covariance (raw units², e.g. eq 5.8's upper-left
 /// block, possibly inflated by eq 5.9).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RawObservation {
+pub struct RawObservation<T: Real = f64> {
     /// Index into [`Geometry::sensors`].
     pub sensor: u8,
     /// Index into the target's beacons.
     pub beacon: u8,
     /// Raw X, Y.
-    pub xy_raw: [f64; 2],
+    pub xy_raw: [T; 2],
     /// 2x2 covariance of X, Y, raw units².
-    pub r_xy_raw: Matrix2<f64>,
+    pub r_xy_raw: Matrix2<T>,
+}
+
+impl<T: Real> RawObservation<T> {
+    /// The same observation in precision `U`.
+    pub fn convert<U: Real>(&self) -> RawObservation<U> {
+        RawObservation {
+            sensor: self.sensor,
+            beacon: self.beacon,
+            xy_raw: self.xy_raw.map(|x| U::of(x.widen())),
+            r_xy_raw: self.r_xy_raw.map(|x| U::of(x.widen())),
+        }
+    }
 }
 
 /// Settings of [`solve_with_feedback`].
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FeedbackConfig {
+pub struct FeedbackConfig<T: Real = f64> {
     /// Feedback passes after the first solve (0: no feedback).
     pub passes: u8,
     /// Also correct the first solve's measurements from the initial pose (online use: the
@@ -197,19 +189,19 @@ pub struct FeedbackConfig {
     /// Relaxation of the corrections between passes, (0, 1]: `Δ ← Δ + a (Δ_new − Δ)`.
     /// Below 1 the feedback converges from poses with a 10 % range error that full
     /// corrections (a = 1) throw onto a wrong fixed point (see `docs/glsdc.md`).
-    pub relaxation: f64,
+    pub relaxation: T,
     /// LED axis model for the detailed forward model.
-    pub led: LedAxis,
+    pub led: LedAxis<T>,
     /// Options of the calibrated inverse.
     pub inverse: InverseOptions,
 }
 
-impl Default for FeedbackConfig {
+impl<T: Real> Default for FeedbackConfig<T> {
     fn default() -> Self {
         Self {
             passes: 20,
             correct_from_initial: false,
-            relaxation: 0.6,
+            relaxation: T::of(0.6),
             led: LedAxis::TowardSensor,
             inverse: InverseOptions::default(),
         }
@@ -218,37 +210,38 @@ impl Default for FeedbackConfig {
 
 /// The result of [`solve_with_feedback`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct FeedbackSolution {
+pub struct FeedbackSolution<T: Real = f64> {
     /// The last solve.
-    pub solution: Solution,
+    pub solution: Solution<T>,
     /// Solves performed (1 + feedback passes actually run).
     pub solves: u8,
     /// Measurements dropped in the last solve because the inverse or the correction failed.
     pub rejected: u8,
     /// The last `ΔX, ΔY` applied per raw observation (zeros where none), raw units.
-    pub corrections_raw: Vec<[f64; 2], MAX_OBS>,
+    pub corrections_raw: Vec<[T; 2], MAX_OBS>,
     /// The lines of sight of the last solve (for [`crate::covariance_at`]).
-    pub observations: Vec<Observation, MAX_OBS>,
+    pub observations: Vec<Observation<T>, MAX_OBS>,
 }
 
-/// Inverts the (corrected) raw observations; failed ones are dropped and counted.
-fn lines_of_sight(
-    models: &[SensorModel<'_>],
-    raw: &[RawObservation],
-    corrections: &[[f64; 2]],
+/// Inverts the (corrected) raw observations into `out` (cleared first); failed ones are
+/// dropped and counted.
+fn lines_of_sight<T: Real>(
+    models: &[ModelTable<T>],
+    raw: &[RawObservation<T>],
+    corrections: &[[T; 2]],
     opts: &InverseOptions,
-) -> (Vec<Observation, MAX_OBS>, u8) {
-    let mut out = Vec::new();
+    out: &mut Vec<Observation<T>, MAX_OBS>,
+) -> u8 {
+    out.clear();
     let mut rejected = 0u8;
     for (k, r) in raw.iter().enumerate() {
-        let d = corrections.get(k).copied().unwrap_or([0.0; 2]);
+        let d = corrections.get(k).copied().unwrap_or([T::zero(); 2]);
         let Some(m) = models.get(r.sensor as usize) else {
             rejected = rejected.saturating_add(1);
             continue;
         };
         let xy = [r.xy_raw[0] + d[0], r.xy_raw[1] + d[1]];
-        let los: Result<_, InverseError> =
-            inverse_with_normals(m.table, &m.normals, xy, &r.r_xy_raw, opts);
+        let los: Result<_, InverseError> = inverse_table(m, xy, &r.r_xy_raw, opts);
         match los {
             Ok(los) => {
                 let obs = Observation {
@@ -263,56 +256,82 @@ fn lines_of_sight(
             Err(_) => rejected = rejected.saturating_add(1),
         }
     }
-    (out, rejected)
+    rejected
 }
 
-fn corrections_at(
-    geometry: &Geometry,
-    models: &[SensorModel<'_>],
-    raw: &[RawObservation],
-    pose: &Pose,
-    led: LedAxis,
-) -> Vec<[f64; 2], MAX_OBS> {
-    let mut out = Vec::new();
-    for r in raw.iter().take(MAX_OBS) {
-        let d = models
+/// Moves `corrections` toward the corrections at `pose` by the relaxation `a` (a missing
+/// old correction counts as zero): `Δ ← Δ + a (Δ_new − Δ)`.
+fn relax_corrections_at<T: Real>(
+    geometry: &Geometry<T>,
+    models: &[ModelTable<T>],
+    raw: &[RawObservation<T>],
+    pose: &Pose<T>,
+    feedback: &FeedbackConfig<T>,
+    corrections: &mut Vec<[T; 2], MAX_OBS>,
+) {
+    let one = T::one();
+    let a = if feedback.relaxation > T::zero() && feedback.relaxation <= one {
+        feedback.relaxation
+    } else {
+        one
+    };
+    for (k, r) in raw.iter().take(MAX_OBS).enumerate() {
+        let n = models
             .get(r.sensor as usize)
             .ok_or(FeedbackError::InvalidIndex {
                 sensor: r.sensor,
                 beacon: r.beacon,
             })
-            .and_then(|m| correction_with(geometry, pose, r.sensor, r.beacon, m, r.xy_raw, led))
+            .and_then(|m| {
+                correction_with(
+                    geometry,
+                    pose,
+                    r.sensor,
+                    r.beacon,
+                    m,
+                    r.xy_raw,
+                    feedback.led,
+                )
+            })
             .map(|c| c.delta_raw)
-            .unwrap_or([0.0; 2]);
-        let _ = out.push(d);
+            .unwrap_or([T::zero(); 2]);
+        if k >= corrections.len() {
+            let _ = corrections.push([T::zero(); 2]);
+        }
+        if let Some(old) = corrections.get_mut(k) {
+            *old = [old[0] + a * (n[0] - old[0]), old[1] + a * (n[1] - old[1])];
+        }
     }
-    out
 }
 
 /// Inverse, GLSDC, then `passes` rounds of near-field feedback (section V.D): corrections
 /// from the latest pose, re-inversion, a warm-started solve. `tables[s]` is sensor `s`'s
 /// calibration at the level in force. A pass that does not converge ends the loop and its
 /// result is returned (its status says why).
-pub fn solve_with_feedback(
-    geometry: &Geometry,
+pub fn solve_with_feedback<T: Real>(
+    geometry: &Geometry<T>,
     tables: &[CalibrationTable],
-    raw: &[RawObservation],
-    initial: &Pose,
+    raw: &[RawObservation<T>],
+    initial: &Pose<T>,
     config: &SolverConfig,
-    feedback: &FeedbackConfig,
-) -> FeedbackSolution {
-    let models: Vec<SensorModel<'_>, MAX_SENSORS> = tables
+    feedback: &FeedbackConfig<T>,
+) -> FeedbackSolution<T> {
+    let models: Vec<ModelTable<T>, MAX_SENSORS> = tables
         .iter()
         .take(MAX_SENSORS)
-        .map(SensorModel::new)
+        .map(ModelTable::new)
         .collect();
-    let tables = models.as_slice();
-    let mut corrections = if feedback.correct_from_initial {
-        corrections_at(geometry, tables, raw, initial, feedback.led)
-    } else {
-        Vec::new()
-    };
-    let (mut obs, mut rejected) = lines_of_sight(tables, raw, &corrections, &feedback.inverse);
+    let mut corrections: Vec<[T; 2], MAX_OBS> = Vec::new();
+    if feedback.correct_from_initial {
+        // From zero with relaxation 1: the corrections at the initial pose themselves.
+        let full = FeedbackConfig {
+            relaxation: T::one(),
+            ..*feedback
+        };
+        relax_corrections_at(geometry, &models, raw, initial, &full, &mut corrections);
+    }
+    let mut obs = Vec::new();
+    let mut rejected = lines_of_sight(&models, raw, &corrections, &feedback.inverse, &mut obs);
     let mut solution = solve(geometry, &obs, initial, config);
     if raw.len() > MAX_OBS {
         solution.status = SolveStatus::InvalidInput;
@@ -322,27 +341,15 @@ pub fn solve_with_feedback(
         if solution.status != SolveStatus::Converged {
             break;
         }
-        let new = corrections_at(geometry, tables, raw, &solution.pose, feedback.led);
-        let a = if feedback.relaxation > 0.0 && feedback.relaxation <= 1.0 {
-            feedback.relaxation
-        } else {
-            1.0
-        };
-        let mut relaxed: Vec<[f64; 2], MAX_OBS> = Vec::new();
-        for (k, n) in new.iter().enumerate() {
-            let old = corrections.get(k).copied().unwrap_or([0.0; 2]);
-            let _ = relaxed.push([old[0] + a * (n[0] - old[0]), old[1] + a * (n[1] - old[1])]);
-        }
-        corrections = relaxed;
-        let (next, rej) = lines_of_sight(tables, raw, &corrections, &feedback.inverse);
-        obs = next;
-        rejected = rej;
-        solution = solve(geometry, &obs, &solution.pose, config);
+        let pose = solution.pose;
+        relax_corrections_at(geometry, &models, raw, &pose, feedback, &mut corrections);
+        rejected = lines_of_sight(&models, raw, &corrections, &feedback.inverse, &mut obs);
+        solution = solve(geometry, &obs, &pose, config);
         solves = solves.saturating_add(1);
     }
     let mut corrections_raw = Vec::new();
     for k in 0..raw.len().min(MAX_OBS) {
-        let _ = corrections_raw.push(corrections.get(k).copied().unwrap_or([0.0; 2]));
+        let _ = corrections_raw.push(corrections.get(k).copied().unwrap_or([T::zero(); 2]));
     }
     FeedbackSolution {
         solution,

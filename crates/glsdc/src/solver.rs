@@ -9,14 +9,20 @@
 //! projection `Tᵀ(b̃ − b̂)` would have), and to first order `e = Tᵀ(b̃ − b̂)`, the dissertation's
 //! `e_i = b̃_i − b̂_i` (eq 6.4) without its singular radial component. The weight is the inverse
 //! of the 2x2 tangent covariance (eq 5.8 mapped to the unit sphere by the inverse model).
+//!
+//! Precision: written once over `T: Real` (`f32` in flight). The normal matrix is
+//! accumulated in `T` and factored after Jacobi scaling (its condition number is 362 at
+//! 10 in and 2.5e5 at 300 in for the case study, 2.6-4.7 once scaled, issue 16), by a
+//! Cholesky of our own whose square roots are the FPU's ([`Real::fpu_sqrt`]).
+//! Tolerances that would sit below the precision's resolution are floored at a few units
+//! of it ([`floored`]); for `f64` every floor is below the configured value, so nothing
+//! changes there.
 
 use crate::types::{Geometry, Observation, Pose, Residual, Solution, SolveStatus, SolverConfig};
 use crate::{MAX_BEACONS, MAX_OBS};
 use heapless::Vec;
-use nalgebra::{
-    Cholesky, Matrix2, Matrix2x3, Matrix2x6, Matrix3, Matrix6, Vector2, Vector3, Vector6,
-};
-use nav_types::{skew, Mrp};
+use nalgebra::{Matrix2, Matrix2x3, Matrix2x6, Matrix3, Matrix6, Vector2, Vector3, Vector6};
+use nav_types::{fpu_norm, skew, Mrp, Real};
 use northstar_model::pinhole;
 
 /// Smallest beacon-to-head distance the model accepts, metres (a beacon on the head has no
@@ -26,66 +32,104 @@ const MIN_DISTANCE_M: f64 = 1e-9;
 const UNIT_TOLERANCE: f64 = 1e-6;
 /// A relative step below which a cost that no longer decreases counts as converged.
 const STAGNATION_STEP: f64 = 1e-7;
+/// A relative cost decrease below which a near-zero step has stalled.
+const STALL_COST: f64 = 1e-14;
+/// The relative rounding of the cost (eq 6.4, a sum of 2 x 10 squares each carrying a few
+/// roundings), in units of the precision's resolution.
+const COST_RESOLUTION_UNITS: f64 = 8.0;
+
+/// `x` in precision `T`.
+#[inline]
+fn k<T: Real>(x: f64) -> T {
+    T::of(x)
+}
+
+/// A relative tolerance in precision `T`, at least `units` times its resolution: a test
+/// finer than rounding could never pass.
+#[inline]
+pub(crate) fn floored<T: Real>(tolerance: f64, units: f64) -> T {
+    k::<T>(tolerance).max(T::default_epsilon() * k(units))
+}
 
 /// One observation reduced to what the iteration needs.
 #[derive(Clone, Copy, Debug)]
-struct Prepared {
+struct Prepared<T: Real> {
     beacon: usize,
     /// Head position in the chaser frame.
-    head_m: Vector3<f64>,
+    head_m: Vector3<T>,
     /// `Tᵀ A_d`: chaser-frame vector to tangent coordinates.
-    m: Matrix2x3<f64>,
+    m: Matrix2x3<T>,
     /// Measured direction in the chaser frame, `A_dᵀ b̃`.
-    b_chaser: Vector3<f64>,
+    b_chaser: Vector3<T>,
     /// Whitening: upper-triangular `L` with `LᵀL = R⁻¹`, so the weighted residual and
     /// Jacobian are `L e` and `L H` (eq 5.39 becomes plain least squares).
-    l: Matrix2<f64>,
+    l: Matrix2<T>,
 }
 
 /// Gauss-Newton quantities at one iterate.
 #[derive(Clone, Copy, Debug)]
-struct Linearization {
-    normal: Matrix6<f64>,
-    gradient: Vector6<f64>,
-    cost: f64,
+struct Linearization<T: Real> {
+    normal: Matrix6<T>,
+    gradient: Vector6<T>,
+    cost: T,
 }
 
 /// `∂(C(σ)ᵀR)/∂σ` (eq 6.8 with the sign that matches `C(σ)` chaser → target of nav-types:
 /// to first order `C(σ)ᵀ R = R − 4 R × σ`). `B(σ) = (1 − σᵀσ) I + 2[σ×] + 2σσᵀ`.
-pub fn rotated_beacon_partial(sigma: &Mrp, ct_r: &Vector3<f64>) -> Matrix3<f64> {
+pub fn rotated_beacon_partial<T: Real>(sigma: &Mrp<T>, ct_r: &Vector3<T>) -> Matrix3<T> {
     skew(ct_r) * beacon_partial_factor(sigma)
 }
 
 /// The beacon-independent factor of eq 6.8, `−4 B(σ) / (1 + σᵀσ)²`: evaluated once per
 /// iterate, not once per beacon.
-fn beacon_partial_factor(sigma: &Mrp) -> Matrix3<f64> {
+fn beacon_partial_factor<T: Real>(sigma: &Mrp<T>) -> Matrix3<T> {
     let s = sigma.vector();
     let s2 = s.norm_squared();
-    let d = (1.0 + s2) * (1.0 + s2);
-    Mrp(*s).kinematics_matrix() * (-4.0 / d)
+    let d = (T::one() + s2) * (T::one() + s2);
+    Mrp(*s).kinematics_matrix() * (k::<T>(-4.0) / d)
 }
 
 /// Converts a `[X_r; σ]` covariance to `[X_r; δθ]` (see [`Solution::covariance`]).
-pub fn mrp_covariance_to_rotation_vector(sigma: &Mrp, p_mrp: &Matrix6<f64>) -> Matrix6<f64> {
+pub fn mrp_covariance_to_rotation_vector<T: Real>(
+    sigma: &Mrp<T>,
+    p_mrp: &Matrix6<T>,
+) -> Matrix6<T> {
     let mut j = Matrix6::identity();
     j.fixed_view_mut::<3, 3>(3, 3)
         .copy_from(&sigma.rotation_vector_jacobian());
     j * p_mrp * j.transpose()
 }
 
-fn finite3(v: &Vector3<f64>) -> bool {
+fn finite3<T: Real>(v: &Vector3<T>) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
+/// Whether a line of sight's tangent basis is orthonormal and perpendicular to its
+/// direction, and its covariance symmetric positive definite.
+fn valid_line_of_sight<T: Real>(los: &northstar_model::LineOfSight<T>) -> bool {
+    let t = &los.tangent_basis;
+    let p = &los.tangent_covariance;
+    let unit = floored::<T>(UNIT_TOLERANCE, 64.0);
+    let basis_ok = (fpu_norm(&los.unit_n) - T::one()).abs() < unit
+        && (t.transpose() * t - Matrix2::identity()).amax() < unit
+        && (t.transpose() * los.unit_n).amax() < unit;
+    let sym = (p + p.transpose()) * k::<T>(0.5);
+    let det = sym.determinant();
+    basis_ok
+        && sym.m11 > T::zero()
+        && det > T::zero()
+        && (p - p.transpose()).amax() <= k::<T>(1e-9) * sym.amax()
+}
+
 /// Checks and reduces the observations. Errors are the status to report.
-fn prepare(
-    geometry: &Geometry,
-    obs: &[Observation],
-) -> Result<Vec<Prepared, MAX_OBS>, SolveStatus> {
+fn prepare<T: Real>(
+    geometry: &Geometry<T>,
+    obs: &[Observation<T>],
+) -> Result<Vec<Prepared<T>, MAX_OBS>, SolveStatus> {
     if obs.len() > MAX_OBS {
         return Err(SolveStatus::InvalidInput);
     }
-    let mut out: Vec<Prepared, MAX_OBS> = Vec::new();
+    let mut out: Vec<Prepared<T>, MAX_OBS> = Vec::new();
     let mut beacon_mask: u32 = 0;
     for o in obs {
         let sensor = geometry
@@ -97,35 +141,24 @@ fn prepare(
             return Err(SolveStatus::InvalidInput);
         }
         let los = &o.los;
-        let t = &los.tangent_basis;
-        let p = &los.tangent_covariance;
         if !finite3(&los.unit_n)
-            || !t.iter().all(|x| x.is_finite())
-            || !p.iter().all(|x| x.is_finite())
+            || !los.tangent_basis.iter().all(|x| x.is_finite())
+            || !los.tangent_covariance.iter().all(|x| x.is_finite())
         {
             return Err(SolveStatus::NonFinite);
         }
-        // The tangent basis must be orthonormal and perpendicular to the direction.
-        let basis_ok = (los.unit_n.norm() - 1.0).abs() < UNIT_TOLERANCE
-            && (t.transpose() * t - Matrix2::identity()).abs().max() < UNIT_TOLERANCE
-            && (t.transpose() * los.unit_n).abs().max() < UNIT_TOLERANCE;
-        if !basis_ok {
+        if !valid_line_of_sight(los) {
             return Err(SolveStatus::InvalidInput);
         }
-        // Symmetric positive definite covariance.
-        let sym = 0.5 * (p + p.transpose());
-        let det = sym.determinant();
-        if !(sym.m11 > 0.0 && det > 0.0) || (p - p.transpose()).abs().max() > 1e-9 * sym.abs().max()
-        {
-            return Err(SolveStatus::InvalidInput);
-        }
+        let p = &los.tangent_covariance;
+        let sym = (p + p.transpose()) * k::<T>(0.5);
         let w = sym.try_inverse().ok_or(SolveStatus::InvalidInput)?;
         let l = whitening(&w).ok_or(SolveStatus::NonFinite)?;
         let a = &sensor.attitude_chaser_to_sensor;
         let prepared = Prepared {
             beacon,
             head_m: sensor.head_position_chaser_m(),
-            m: t.transpose() * a,
+            m: los.tangent_basis.transpose() * a,
             b_chaser: a.transpose() * los.unit_n,
             l,
         };
@@ -146,23 +179,24 @@ fn prepare(
 
 /// The upper-triangular `L` with `LᵀL = w` for a symmetric positive definite 2x2 `w`:
 /// `[√a  b/√a; 0  √(c − b²/a)]` for `w = [a b; b c]`.
-fn whitening(w: &Matrix2<f64>) -> Option<Matrix2<f64>> {
+fn whitening<T: Real>(w: &Matrix2<T>) -> Option<Matrix2<T>> {
     let (a, b, c) = (w[(0, 0)], w[(0, 1)], w[(1, 1)]);
-    if !(a > 0.0) {
+    let zero = T::zero();
+    if !(a > zero) {
         return None;
     }
-    let sa = libm::sqrt(a);
+    let sa = a.fpu_sqrt();
     let schur = c - b * b / a;
-    if !(schur > 0.0) {
+    if !(schur > zero) {
         return None;
     }
-    let l = Matrix2::new(sa, b / sa, 0.0, libm::sqrt(schur));
+    let l = Matrix2::new(sa, b / sa, zero, schur.fpu_sqrt());
     l.iter().all(|x| x.is_finite()).then_some(l)
 }
 
 /// Adds `JᵀJ` to the lower triangle of `n` (21 of the 36 entries; the upper triangle is
 /// filled from it once per linearisation).
-fn add_gram_lower(n: &mut Matrix6<f64>, j: &Matrix2x6<f64>) {
+fn add_gram_lower<T: Real>(n: &mut Matrix6<T>, j: &Matrix2x6<T>) {
     for c in 0..6 {
         for r in c..6 {
             n[(r, c)] += j[(0, r)] * j[(0, c)] + j[(1, r)] * j[(1, c)];
@@ -171,10 +205,10 @@ fn add_gram_lower(n: &mut Matrix6<f64>, j: &Matrix2x6<f64>) {
 }
 
 /// `C(σ)ᵀ R_i` and its σ-partial for every beacon.
-fn rotated_beacons(
-    geometry: &Geometry,
-    pose: &Pose,
-) -> ([Vector3<f64>; MAX_BEACONS], [Matrix3<f64>; MAX_BEACONS]) {
+fn rotated_beacons<T: Real>(
+    geometry: &Geometry<T>,
+    pose: &Pose<T>,
+) -> ([Vector3<T>; MAX_BEACONS], [Matrix3<T>; MAX_BEACONS]) {
     let r = rotated_beacon_positions(geometry, pose);
     let factor = beacon_partial_factor(&pose.attitude);
     let mut d = [Matrix3::zeros(); MAX_BEACONS];
@@ -189,7 +223,10 @@ fn rotated_beacons(
 }
 
 /// `C(σ)ᵀ R_i` for every beacon (eq 6.2).
-fn rotated_beacon_positions(geometry: &Geometry, pose: &Pose) -> [Vector3<f64>; MAX_BEACONS] {
+fn rotated_beacon_positions<T: Real>(
+    geometry: &Geometry<T>,
+    pose: &Pose<T>,
+) -> [Vector3<T>; MAX_BEACONS] {
     let ct = pose.attitude.to_dcm().transpose();
     let mut r = [Vector3::zeros(); MAX_BEACONS];
     for (ri, b) in r.iter_mut().zip(geometry.target.beacons_m.iter()) {
@@ -200,40 +237,40 @@ fn rotated_beacon_positions(geometry: &Geometry, pose: &Pose) -> [Vector3<f64>; 
 
 /// Per-observation prediction, whitened by `L` (`LᵀL = R⁻¹`): the residual `L e` (log map,
 /// see the module doc) and the tangent Jacobian `L ∂h/∂[X_r; σ]` (2x6).
-struct Predicted {
-    e_w: Vector2<f64>,
-    jac_w: Matrix2x6<f64>,
+struct Predicted<T: Real> {
+    e_w: Vector2<T>,
+    jac_w: Matrix2x6<T>,
 }
 
 /// The predicted direction of one observation and its log map at the measurement.
-struct LogMap {
+struct LogMap<T: Real> {
     /// Distance from the head, metres (eq 6.3).
-    r: f64,
+    r: T,
     /// Predicted chaser-frame direction `b̂`.
-    r_hat: Vector3<f64>,
+    r_hat: Vector3<T>,
     /// `Tᵀb̂`, the projection on the tangent plane.
-    p_t: Vector2<f64>,
+    p_t: Vector2<T>,
     /// `|Tᵀb̂| = sin θ` and `b̃·b̂ = cos θ`.
-    sin_t: f64,
-    cos_t: f64,
+    sin_t: T,
+    cos_t: T,
     /// The angle between measurement and prediction.
-    theta: f64,
+    theta: T,
 }
 
 /// Below this `sin θ` the residual falls back to first order (θ = 0, or π where the
 /// direction of the error is undefined).
 const SMALL_SIN: f64 = 1e-12;
 
-impl LogMap {
-    fn at(p: &Prepared, position_m: &Vector3<f64>, ct_r: &Vector3<f64>) -> Option<Self> {
+impl<T: Real> LogMap<T> {
+    fn at(p: &Prepared<T>, position_m: &Vector3<T>, ct_r: &Vector3<T>) -> Option<Self> {
         let rel = position_m + ct_r - p.head_m; // eq 6.2 numerator, from the head
-        let r = rel.norm(); // eq 6.3
-        if !(r > MIN_DISTANCE_M) || !r.is_finite() {
+        let r = fpu_norm(&rel); // eq 6.3
+        if !(r > k(MIN_DISTANCE_M)) || !r.is_finite() {
             return None;
         }
         let r_hat = rel / r;
         let p_t = p.m * r_hat;
-        let sin_t = p_t.norm();
+        let sin_t = fpu_norm(&p_t);
         let cos_t = p.b_chaser.dot(&r_hat);
         Some(Self {
             r,
@@ -241,18 +278,18 @@ impl LogMap {
             p_t,
             sin_t,
             cos_t,
-            theta: libm::atan2(sin_t, cos_t),
+            theta: sin_t.portable_atan2(cos_t),
         })
     }
 
     /// `u = Tᵀb̂/|Tᵀb̂|`, the direction of the error on the tangent plane; `None` where
     /// `sin θ` is too small to give one.
-    fn error_direction(&self) -> Option<Vector2<f64>> {
-        (self.sin_t > SMALL_SIN).then(|| self.p_t / self.sin_t)
+    fn error_direction(&self) -> Option<Vector2<T>> {
+        (self.sin_t > k(SMALL_SIN)).then(|| self.p_t / self.sin_t)
     }
 
     /// The residual `e = −θ u` (module doc), to first order `−Tᵀb̂` without a direction.
-    fn residual(&self) -> Vector2<f64> {
+    fn residual(&self) -> Vector2<T> {
         match self.error_direction() {
             Some(u) => -u * self.theta,
             None => -self.p_t,
@@ -260,12 +297,12 @@ impl LogMap {
     }
 }
 
-fn predict(
-    p: &Prepared,
-    position_m: &Vector3<f64>,
-    ct_r: &Vector3<f64>,
-    d: &Matrix3<f64>,
-) -> Option<Predicted> {
+fn predict<T: Real>(
+    p: &Prepared<T>,
+    position_m: &Vector3<T>,
+    ct_r: &Vector3<T>,
+    d: &Matrix3<T>,
+) -> Option<Predicted<T>> {
     let lm = LogMap::at(p, position_m, ct_r)?;
     let (r, r_hat, sin_t, cos_t, theta) = (lm.r, lm.r_hat, lm.sin_t, lm.cos_t, lm.theta);
     // The exact derivative of the log map with respect to r̂ (|Tᵀb̂|² + (b̃·b̂)² = 1):
@@ -289,16 +326,21 @@ fn predict(
     })
 }
 
-fn linearize(geometry: &Geometry, prepared: &[Prepared], pose: &Pose) -> Option<Linearization> {
+fn linearize<T: Real>(
+    geometry: &Geometry<T>,
+    prepared: &[Prepared<T>],
+    pose: &Pose<T>,
+) -> Option<Linearization<T>> {
     let (ct_r, d) = rotated_beacons(geometry, pose);
     let mut normal = Matrix6::zeros();
     let mut gradient = Vector6::zeros();
-    let mut cost = 0.0;
+    let mut cost = T::zero();
+    let half = k::<T>(0.5);
     for p in prepared {
         let pr = predict(p, &pose.position_m, ct_r.get(p.beacon)?, d.get(p.beacon)?)?;
         add_gram_lower(&mut normal, &pr.jac_w);
         gradient += pr.jac_w.transpose() * pr.e_w;
-        cost += 0.5 * pr.e_w.norm_squared(); // eq 6.4
+        cost += half * pr.e_w.norm_squared(); // eq 6.4
     }
     normal.fill_upper_triangle_with_lower_triangle();
     if !cost.is_finite() || !normal.iter().all(|x| x.is_finite()) {
@@ -311,55 +353,127 @@ fn linearize(geometry: &Geometry, prepared: &[Prepared], pose: &Pose) -> Option<
     })
 }
 
-/// Jacobi-scaled Cholesky of the normal matrix: `N = S⁻¹ (L Lᵀ) S⁻¹`, `S = diag(1/√N_jj)`.
-/// Returns the factor, the scaling and the reciprocal condition estimate
-/// `(min L_jj / max L_jj)²` of the scaled matrix.
-fn factor(normal: &Matrix6<f64>) -> Option<(Cholesky<f64, nalgebra::Const<6>>, Vector6<f64>, f64)> {
-    let mut s = Vector6::zeros();
-    for (j, sj) in s.iter_mut().enumerate() {
-        let njj = normal[(j, j)];
-        if !(njj > 0.0) || !njj.is_finite() {
+/// The Cholesky factor `L` (`L Lᵀ = A`, lower triangle, in place of `a`'s) of a symmetric
+/// positive definite 6x6 matrix, column by column with the FPU's square root; `None` when
+/// a pivot is not positive. The operations are in the order of nalgebra's `Cholesky`.
+fn cholesky_in_place<T: Real>(a: &mut Matrix6<T>) -> Option<()> {
+    for j in 0..6 {
+        for c in 0..j {
+            let f = a[(j, c)];
+            for r in j..6 {
+                a[(r, j)] = a[(r, j)] - f * a[(r, c)];
+            }
+        }
+        let d = a[(j, j)];
+        if !(d > T::zero()) {
             return None;
         }
-        *sj = 1.0 / libm::sqrt(njj);
+        let root = d.fpu_sqrt();
+        a[(j, j)] = root;
+        for r in (j + 1)..6 {
+            a[(r, j)] = a[(r, j)] / root;
+        }
     }
-    let scaled = scale_both_sides(normal, &s);
-    let chol = Cholesky::new(scaled)?;
-    let l = chol.l_dirty();
-    let mut lo = f64::INFINITY;
-    let mut hi = 0.0f64;
-    for j in 0..6 {
-        let v = l[(j, j)];
-        lo = lo.min(v);
-        hi = hi.max(v);
+    Some(())
+}
+
+/// Solves `L Lᵀ x = b` in place of `b`, with `L` the lower triangle of `l`: forward then
+/// back substitution.
+fn cholesky_solve_in_place<T: Real>(l: &Matrix6<T>, b: &mut Vector6<T>) {
+    for i in 0..6 {
+        let coeff = b[i] / l[(i, i)];
+        b[i] = coeff;
+        for r in (i + 1)..6 {
+            b[r] = b[r] - coeff * l[(r, i)];
+        }
     }
-    let rcond = if hi > 0.0 { (lo / hi) * (lo / hi) } else { 0.0 };
-    Some((chol, s, rcond))
+    for i in (0..6).rev() {
+        let mut dot = T::zero();
+        for r in (i + 1)..6 {
+            dot += l[(r, i)] * b[r];
+        }
+        b[i] = (b[i] - dot) / l[(i, i)];
+    }
+}
+
+/// Jacobi-scaled Cholesky factor of a normal matrix: `N = S⁻¹ (L Lᵀ) S⁻¹`,
+/// `S = diag(1/√N_jj)`.
+struct Factor<T: Real> {
+    /// `L` in the lower triangle.
+    l: Matrix6<T>,
+    /// The scaling `S`.
+    s: Vector6<T>,
+    /// The reciprocal condition estimate `(min L_jj / max L_jj)²` of the scaled matrix.
+    rcond: T,
+}
+
+impl<T: Real> Factor<T> {
+    fn of(normal: &Matrix6<T>) -> Option<Self> {
+        let mut s = Vector6::zeros();
+        for (j, sj) in s.iter_mut().enumerate() {
+            let njj = normal[(j, j)];
+            if !(njj > T::zero()) || !njj.is_finite() {
+                return None;
+            }
+            *sj = T::one() / njj.fpu_sqrt();
+        }
+        let mut l = scale_both_sides(normal, &s);
+        cholesky_in_place(&mut l)?;
+        let mut lo = T::max_value()?;
+        let mut hi = T::zero();
+        for j in 0..6 {
+            let v = l[(j, j)];
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        let rcond = if hi > T::zero() {
+            (lo / hi) * (lo / hi)
+        } else {
+            T::zero()
+        };
+        Some(Self { l, s, rcond })
+    }
+
+    /// `N⁻¹ g`, solved in the scaled variables: `S (L Lᵀ)⁻¹ S g`.
+    fn solve(&self, g: &Vector6<T>) -> Vector6<T> {
+        let mut x = g.component_mul(&self.s);
+        cholesky_solve_in_place(&self.l, &mut x);
+        x.component_mul(&self.s)
+    }
+
+    /// `N⁻¹ = S (L Lᵀ)⁻¹ S`, column by column.
+    fn inverse(&self) -> Matrix6<T> {
+        let mut inv = Matrix6::identity();
+        for mut column in inv.column_iter_mut() {
+            let mut x: Vector6<T> = column.clone_owned();
+            cholesky_solve_in_place(&self.l, &mut x);
+            column.copy_from(&x);
+        }
+        scale_both_sides(&inv, &self.s)
+    }
 }
 
 /// `S M S` for the diagonal `S = diag(s)`: entry `(i, j)` is `m_ij s_i s_j`, multiplied in
 /// that order.
-fn scale_both_sides(m: &Matrix6<f64>, s: &Vector6<f64>) -> Matrix6<f64> {
+fn scale_both_sides<T: Real>(m: &Matrix6<T>, s: &Vector6<T>) -> Matrix6<T> {
     let mut out = *m;
     for (mut column, sj) in out.column_iter_mut().zip(s.iter()) {
         for (x, si) in column.iter_mut().zip(s.iter()) {
-            *x = *x * si * sj;
+            *x = *x * *si * *sj;
         }
     }
     out
 }
 
-fn covariance_from(chol: &Cholesky<f64, nalgebra::Const<6>>, s: &Vector6<f64>) -> Matrix6<f64> {
-    scale_both_sides(&chol.inverse(), s)
-}
-
 /// The position and MRP parts of a `[X_r; σ]` step.
-fn split_step(dx: &Vector6<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let [p0, p1, p2, s0, s1, s2]: [f64; 6] = (*dx).into();
-    (Vector3::new(p0, p1, p2), Vector3::new(s0, s1, s2))
+fn split_step<T: Real>(dx: &Vector6<T>) -> (Vector3<T>, Vector3<T>) {
+    (
+        dx.fixed_rows::<3>(0).into_owned(),
+        dx.fixed_rows::<3>(3).into_owned(),
+    )
 }
 
-fn apply_step(pose: &Pose, dx: &Vector6<f64>, alpha: f64) -> Pose {
+fn apply_step<T: Real>(pose: &Pose<T>, dx: &Vector6<T>, alpha: T) -> Pose<T> {
     let (dp, ds) = split_step(dx);
     let dp = dp * alpha;
     let ds = ds * alpha;
@@ -370,12 +484,27 @@ fn apply_step(pose: &Pose, dx: &Vector6<f64>, alpha: f64) -> Pose {
     )
 }
 
-fn residuals(
-    geometry: &Geometry,
-    obs: &[Observation],
-    prepared: &[Prepared],
-    pose: &Pose,
-) -> Vec<Residual, MAX_OBS> {
+/// One observation's residual in raw units through the pin-hole model.
+fn raw_residual<T: Real>(
+    measured_n: &Vector3<T>,
+    predicted_n: &Vector3<T>,
+    h: T,
+) -> Option<[T; 2]> {
+    match (
+        pinhole::project(measured_n, h),
+        pinhole::project(predicted_n, h),
+    ) {
+        (Some(m), Some(p)) => Some([m[0] - p[0], m[1] - p[1]]),
+        _ => None,
+    }
+}
+
+fn residuals<T: Real>(
+    geometry: &Geometry<T>,
+    obs: &[Observation<T>],
+    prepared: &[Prepared<T>],
+    pose: &Pose<T>,
+) -> Vec<Residual<T>, MAX_OBS> {
     let ct_r = rotated_beacon_positions(geometry, pose);
     let mut out = Vec::new();
     for (o, p) in obs.iter().zip(prepared.iter()) {
@@ -388,25 +517,18 @@ fn residuals(
         };
         let e = lm.residual();
         let b_hat_n = sensor.attitude_chaser_to_sensor * lm.r_hat;
-        let raw = match (
-            pinhole::project(&o.los.unit_n, sensor.pinhole_h_raw),
-            pinhole::project(&b_hat_n, sensor.pinhole_h_raw),
-        ) {
-            (Some(m), Some(h)) => Some([m[0] - h[0], m[1] - h[1]]),
-            _ => None,
-        };
         let _ = out.push(Residual {
             sensor: o.sensor,
             beacon: o.beacon,
             tangent_rad: e,
-            raw,
+            raw: raw_residual(&o.los.unit_n, &b_hat_n, sensor.pinhole_h_raw),
             normalized_sq: (p.l * e).norm_squared(),
         });
     }
     out
 }
 
-fn failed(pose: Pose, status: SolveStatus, iterations: u8, cost: f64) -> Solution {
+fn failed<T: Real>(pose: Pose<T>, status: SolveStatus, iterations: u8, cost: T) -> Solution<T> {
     Solution {
         pose,
         covariance: Matrix6::zeros(),
@@ -414,7 +536,7 @@ fn failed(pose: Pose, status: SolveStatus, iterations: u8, cost: f64) -> Solutio
         status,
         iterations,
         cost,
-        rcond: 0.0,
+        rcond: T::zero(),
         residuals: Vec::new(),
     }
 }
@@ -422,18 +544,22 @@ fn failed(pose: Pose, status: SolveStatus, iterations: u8, cost: f64) -> Solutio
 /// The covariance `(HᵀR⁻¹H)⁻¹` of a normal matrix at `pose`, in `[X_r; σ]` and in
 /// `[X_r; δθ]`, with the reciprocal condition estimate; `None` when it is below the
 /// configured limit (or the matrix is not positive definite).
-fn covariances(
-    normal: &Matrix6<f64>,
-    pose: &Pose,
+fn covariances<T: Real>(
+    normal: &Matrix6<T>,
+    pose: &Pose<T>,
     config: &SolverConfig,
-) -> Option<(Matrix6<f64>, Matrix6<f64>, f64)> {
-    let (chol, s, rcond) = factor(normal)?;
-    if !(rcond >= config.min_rcond) {
+) -> Option<(Matrix6<T>, Matrix6<T>, T)> {
+    let f = Factor::of(normal)?;
+    if !(f.rcond >= k(config.min_rcond)) {
         return None;
     }
-    let covariance_mrp = covariance_from(&chol, &s);
+    let covariance_mrp = f.inverse();
     let covariance = mrp_covariance_to_rotation_vector(&pose.attitude, &covariance_mrp);
-    Some((covariance_mrp, covariance, rcond))
+    Some((covariance_mrp, covariance, f.rcond))
+}
+
+fn finite_pose<T: Real>(pose: &Pose<T>) -> bool {
+    finite3(&pose.position_m) && finite3(pose.attitude.vector())
 }
 
 /// The GLSDC covariance `(HᵀR⁻¹H)⁻¹` (section V.C; `H` of eqs 6.5-6.9) of `observations`
@@ -444,14 +570,14 @@ fn covariances(
 ///
 /// Errors are the status [`solve`] would report for the same input: bad observations, a
 /// non-finite linearisation, or an ill-conditioned normal matrix.
-pub fn covariance_at(
-    geometry: &Geometry,
-    observations: &[Observation],
-    pose: &Pose,
+pub fn covariance_at<T: Real>(
+    geometry: &Geometry<T>,
+    observations: &[Observation<T>],
+    pose: &Pose<T>,
     config: &SolverConfig,
-) -> Result<Matrix6<f64>, SolveStatus> {
+) -> Result<Matrix6<T>, SolveStatus> {
     let pose = Pose::new(pose.position_m, pose.attitude.canonical());
-    if !finite3(&pose.position_m) || !finite3(pose.attitude.vector()) {
+    if !finite_pose(&pose) {
         return Err(SolveStatus::NonFinite);
     }
     let prepared = prepare(geometry, observations)?;
@@ -466,30 +592,32 @@ pub fn covariance_at(
 ///
 /// Never panics; every failure is a [`SolveStatus`]. On failure the pose is the last valid
 /// iterate (or `initial`) and the covariance is zero.
-pub fn solve(
-    geometry: &Geometry,
-    observations: &[Observation],
-    initial: &Pose,
+pub fn solve<T: Real>(
+    geometry: &Geometry<T>,
+    observations: &[Observation<T>],
+    initial: &Pose<T>,
     config: &SolverConfig,
-) -> Solution {
+) -> Solution<T> {
     let start = Pose::new(initial.position_m, initial.attitude.canonical());
+    let infinite = T::max_value().map_or(T::zero(), |m| m + m);
     if config.validate().is_err() {
-        return failed(start, SolveStatus::InvalidInput, 0, f64::INFINITY);
+        return failed(start, SolveStatus::InvalidInput, 0, infinite);
     }
-    if !finite3(&start.position_m) || !finite3(start.attitude.vector()) {
-        return failed(start, SolveStatus::NonFinite, 0, f64::INFINITY);
+    if !finite_pose(&start) {
+        return failed(start, SolveStatus::NonFinite, 0, infinite);
     }
     let prepared = match prepare(geometry, observations) {
         Ok(p) => p,
-        Err(status) => return failed(start, status, 0, f64::INFINITY),
+        Err(status) => return failed(start, status, 0, infinite),
     };
     let Some(mut lin) = linearize(geometry, &prepared, &start) else {
-        return failed(start, SolveStatus::NonFinite, 0, f64::INFINITY);
+        return failed(start, SolveStatus::NonFinite, 0, infinite);
     };
     let problem = Problem {
         geometry,
         prepared: &prepared,
         config,
+        limits: Limits::of(config),
     };
     let mut pose = start;
     let mut status = SolveStatus::MaxIterations;
@@ -522,45 +650,82 @@ pub fn solve(
     }
 }
 
-/// What the iteration holds fixed: the geometry, the reduced observations, the limits.
-struct Problem<'a> {
-    geometry: &'a Geometry,
-    prepared: &'a [Prepared],
-    config: &'a SolverConfig,
+/// The solver configuration's numbers in precision `T`, narrowed once per solve.
+struct Limits<T: Real> {
+    tolerance: T,
+    step_sigma_sq: T,
+    max_mrp_step: T,
+    max_position_step_ratio: T,
+    max_range_m: T,
+    min_rcond: T,
+    stagnation_step: T,
+    stall_cost: T,
+    cost_resolution: T,
 }
 
-impl Problem<'_> {
+impl<T: Real> Limits<T> {
+    fn of(c: &SolverConfig) -> Self {
+        let sigma = k::<T>(c.step_sigma_tolerance);
+        Self {
+            tolerance: k(c.tolerance),
+            step_sigma_sq: sigma * sigma,
+            max_mrp_step: k(c.max_mrp_step),
+            max_position_step_ratio: k(c.max_position_step_ratio),
+            max_range_m: k(c.max_range_m),
+            min_rcond: k(c.min_rcond),
+            stagnation_step: floored(STAGNATION_STEP, 8.0),
+            stall_cost: floored(STALL_COST, 8.0),
+            cost_resolution: T::default_epsilon() * k(COST_RESOLUTION_UNITS),
+        }
+    }
+}
+
+/// What the iteration holds fixed: the geometry, the reduced observations, the limits.
+struct Problem<'a, T: Real> {
+    geometry: &'a Geometry<T>,
+    prepared: &'a [Prepared<T>],
+    config: &'a SolverConfig,
+    limits: Limits<T>,
+}
+
+impl<T: Real> Problem<'_, T> {
     /// One guarded Gauss-Newton step (eq 5.39) from `pose`, whose linearisation is `lin`;
     /// both move to the accepted iterate. `Ok(true)` when the solve has converged, `Err`
     /// with the status to report when it cannot go on (`pose` and `lin` are then the
     /// iterate to report with it).
-    fn step(&self, pose: &mut Pose, lin: &mut Linearization) -> Result<bool, SolveStatus> {
-        let config = self.config;
-        let (chol, s, rcond) = factor(&lin.normal).ok_or(SolveStatus::IllConditioned)?;
-        if !(rcond >= config.min_rcond) {
+    fn step(&self, pose: &mut Pose<T>, lin: &mut Linearization<T>) -> Result<bool, SolveStatus> {
+        let lim = &self.limits;
+        let f = Factor::of(&lin.normal).ok_or(SolveStatus::IllConditioned)?;
+        if !(f.rcond >= lim.min_rcond) {
             return Err(SolveStatus::IllConditioned);
         }
         // eq 5.39: Δx = (HᵀR⁻¹H)⁻¹ HᵀR⁻¹ Δy, solved in the scaled variables.
-        let scaled_g = lin.gradient.component_mul(&s);
-        let dx = chol.solve(&scaled_g).component_mul(&s);
+        let dx = f.solve(&lin.gradient);
         if !dx.iter().all(|x| x.is_finite()) {
             return Err(SolveStatus::NonFinite);
         }
         let (dp, ds) = split_step(&dx);
-        let (dp, ds) = (dp.norm(), ds.norm());
-        let range = pose.position_m.norm();
+        let (dp, ds) = (fpu_norm(&dp), fpu_norm(&ds));
+        let range = fpu_norm(&pose.position_m);
+        let range_floor = range.max(k(1e-3));
         // Δxᵀ N Δx = Δxᵀ g (Δx = N⁻¹ g): the squared step length in standard deviations of
         // the solution's own covariance (section V.C).
         let step_sigma_sq = lin.gradient.dot(&dx);
-        let converged = (ds <= config.tolerance && dp <= config.tolerance * range.max(1e-3))
-            || step_sigma_sq <= config.step_sigma_tolerance * config.step_sigma_tolerance;
+        // The full step would lower the cost by ½ Δxᵀ N Δx; when that is below the
+        // rounding of the cost itself, no line search can tell a better iterate from
+        // noise (single precision: a step of about 4e-3 sigma at the case study's cost,
+        // docs/glsdc.md), so the step is as converged as the precision allows.
+        let unresolvable = k::<T>(0.5) * step_sigma_sq <= lim.cost_resolution * lin.cost;
+        let converged = (ds <= lim.tolerance && dp <= lim.tolerance * range_floor)
+            || step_sigma_sq <= lim.step_sigma_sq
+            || unresolvable;
         // At the floor of floating-point resolution the cost stops falling before the step
         // meets a tight tolerance; a step this small is then accepted as converged.
-        let near = ds <= STAGNATION_STEP && dp <= STAGNATION_STEP * range.max(1e-3);
+        let near = ds <= lim.stagnation_step && dp <= lim.stagnation_step * range_floor;
         let alpha = self.step_limit(dp, ds, range);
         let stagnated = match self.halve_until_descent(pose, lin, &dx, alpha) {
             Some((trial, l)) => {
-                let stalled = near && lin.cost - l.cost <= 1e-14 * lin.cost;
+                let stalled = near && lin.cost - l.cost <= lim.stall_cost * lin.cost;
                 *pose = trial;
                 *lin = l;
                 stalled
@@ -568,7 +733,7 @@ impl Problem<'_> {
             None if converged || near => return Ok(true),
             None => return Err(SolveStatus::Diverged),
         };
-        if !(pose.position_m.norm() <= config.max_range_m) {
+        if !(fpu_norm(&pose.position_m) <= lim.max_range_m) {
             return Err(SolveStatus::Diverged);
         }
         Ok(converged || stagnated)
@@ -576,13 +741,13 @@ impl Problem<'_> {
 
     /// Step guard, part 1: the fraction of the step that keeps the MRP step and the
     /// position step (relative to the range) within their limits.
-    fn step_limit(&self, dp: f64, ds: f64, range: f64) -> f64 {
-        let config = self.config;
-        let mut alpha = 1.0f64;
-        if ds > config.max_mrp_step {
-            alpha = alpha.min(config.max_mrp_step / ds);
+    fn step_limit(&self, dp: T, ds: T, range: T) -> T {
+        let lim = &self.limits;
+        let mut alpha = T::one();
+        if ds > lim.max_mrp_step {
+            alpha = alpha.min(lim.max_mrp_step / ds);
         }
-        let max_dp = config.max_position_step_ratio * range.max(1e-2);
+        let max_dp = lim.max_position_step_ratio * range.max(k(1e-2));
         if dp > max_dp {
             alpha = alpha.min(max_dp / dp);
         }
@@ -593,11 +758,12 @@ impl Problem<'_> {
     /// the accepted iterate and its linearisation, or `None` after `max_halvings`.
     fn halve_until_descent(
         &self,
-        pose: &Pose,
-        lin: &Linearization,
-        dx: &Vector6<f64>,
-        mut alpha: f64,
-    ) -> Option<(Pose, Linearization)> {
+        pose: &Pose<T>,
+        lin: &Linearization<T>,
+        dx: &Vector6<T>,
+        mut alpha: T,
+    ) -> Option<(Pose<T>, Linearization<T>)> {
+        let half = k::<T>(0.5);
         for _ in 0..=self.config.max_halvings {
             let trial = apply_step(pose, dx, alpha);
             if let Some(l) = linearize(self.geometry, self.prepared, &trial) {
@@ -605,7 +771,7 @@ impl Problem<'_> {
                     return Some((trial, l));
                 }
             }
-            alpha *= 0.5;
+            alpha *= half;
         }
         None
     }

@@ -1,9 +1,14 @@
 //! Inputs and outputs of the solver: geometry, observations, configuration, solution.
+//!
+//! Everything the solver computes with is generic over the scalar `T: Real` (`f32` in
+//! flight, `f64` the default and the reference). The configuration ([`SolverConfig`]) is
+//! plain `f64` data; the geometry is validated in `f64` ([`Geometry::new`]) and narrowed
+//! once to the flight precision ([`Geometry::convert`]).
 
 use crate::{LineOfSight, MAX_BEACONS, MAX_OBS, MAX_SENSORS};
 use heapless::Vec;
 use nalgebra::{Matrix3, Matrix6, Vector2, Vector3};
-use nav_types::Mrp;
+use nav_types::{convert3, Mrp, Real};
 use serde::{Deserialize, Serialize};
 
 /// Largest departure of a sensor attitude from a proper rotation: `|A Aᵀ − I|` per entry
@@ -60,15 +65,33 @@ pub enum ConfigError {
 /// [`SensorMount::head_position_chaser_m`] `= X_d + A_dᵀ d_N`. `pinhole_h_raw` is the
 /// pin-hole constant H (Table XVI) used only to express post-fit residuals in raw units.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SensorMount {
+pub struct SensorMount<T: Real = f64> {
     /// `X_d`, chaser frame, metres.
-    pub position_m: Vector3<f64>,
+    pub position_m: Vector3<T>,
     /// `A_d`, chaser-frame to sensor N-frame components.
-    pub attitude_chaser_to_sensor: Matrix3<f64>,
+    pub attitude_chaser_to_sensor: Matrix3<T>,
     /// `d_N`, sensor N frame, metres.
-    pub head_offset_m: Vector3<f64>,
+    pub head_offset_m: Vector3<T>,
     /// Pin-hole H of Table XVI, raw units per unit of tan(angle).
-    pub pinhole_h_raw: f64,
+    pub pinhole_h_raw: T,
+}
+
+impl<T: Real> SensorMount<T> {
+    /// Chaser-frame position of the optical head, `X_d + A_dᵀ d_N` (eq 5.27 moved to the
+    /// chaser frame): where the measured lines of sight start.
+    pub fn head_position_chaser_m(&self) -> Vector3<T> {
+        self.position_m + self.attitude_chaser_to_sensor.transpose() * self.head_offset_m
+    }
+
+    /// The same mount in precision `U` (validated in `f64` before).
+    pub fn convert<U: Real>(&self) -> SensorMount<U> {
+        SensorMount {
+            position_m: convert3(&self.position_m),
+            attitude_chaser_to_sensor: self.attitude_chaser_to_sensor.map(|x| U::of(x.widen())),
+            head_offset_m: convert3(&self.head_offset_m),
+            pinhole_h_raw: U::of(self.pinhole_h_raw.widen()),
+        }
+    }
 }
 
 impl SensorMount {
@@ -135,19 +158,22 @@ impl SensorMount {
         }
         Ok(())
     }
-
-    /// Chaser-frame position of the optical head, `X_d + A_dᵀ d_N` (eq 5.27 moved to the
-    /// chaser frame): where the measured lines of sight start.
-    pub fn head_position_chaser_m(&self) -> Vector3<f64> {
-        self.position_m + self.attitude_chaser_to_sensor.transpose() * self.head_offset_m
-    }
 }
 
 /// The target's beacons `R_i` in the target frame, metres (eqs 6.10-6.14 for the case study).
 #[derive(Clone, Debug, PartialEq)]
-pub struct Target {
+pub struct Target<T: Real = f64> {
     /// Beacon positions; the index is the beacon index used by [`Observation::beacon`].
-    pub beacons_m: Vec<Vector3<f64>, MAX_BEACONS>,
+    pub beacons_m: Vec<Vector3<T>, MAX_BEACONS>,
+}
+
+impl<T: Real> Target<T> {
+    /// The same target in precision `U`.
+    pub fn convert<U: Real>(&self) -> Target<U> {
+        Target {
+            beacons_m: self.beacons_m.iter().map(convert3).collect(),
+        }
+    }
 }
 
 impl Target {
@@ -172,11 +198,22 @@ impl Target {
 
 /// Everything known and fixed: the sensors on the chaser and the beacons on the target.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Geometry {
+pub struct Geometry<T: Real = f64> {
     /// Sensors; the index is [`Observation::sensor`].
-    pub sensors: Vec<SensorMount, MAX_SENSORS>,
+    pub sensors: Vec<SensorMount<T>, MAX_SENSORS>,
     /// The target's beacons.
-    pub target: Target,
+    pub target: Target<T>,
+}
+
+impl<T: Real> Geometry<T> {
+    /// The same geometry in precision `U`: validate in `f64` with [`Geometry::new`], then
+    /// narrow once to the precision the solver runs in.
+    pub fn convert<U: Real>(&self) -> Geometry<U> {
+        Geometry {
+            sensors: self.sensors.iter().map(SensorMount::convert).collect(),
+            target: self.target.convert(),
+        }
+    }
 }
 
 impl Geometry {
@@ -198,28 +235,39 @@ impl Geometry {
 /// One measured line of sight: sensor `sensor` saw beacon `beacon` along `los`
 /// (N-frame unit vector from the head, with its tangent-plane covariance).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Observation {
+pub struct Observation<T: Real = f64> {
     /// Index into [`Geometry::sensors`].
     pub sensor: u8,
     /// Index into [`Target::beacons_m`].
     pub beacon: u8,
     /// The calibrated line of sight (the output of `northstar_model::inverse`).
-    pub los: LineOfSight,
+    pub los: LineOfSight<T>,
+}
+
+impl<T: Real> Observation<T> {
+    /// The same observation in precision `U`.
+    pub fn convert<U: Real>(&self) -> Observation<U> {
+        Observation {
+            sensor: self.sensor,
+            beacon: self.beacon,
+            los: self.los.convert(),
+        }
+    }
 }
 
 /// Target pose relative to the chaser: `X_r` (chaser frame, metres) and `σ` with
 /// `C(σ)` chaser → target (eqs 6.2-6.3).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pose {
+pub struct Pose<T: Real = f64> {
     /// `X_r`, target-frame origin in chaser-frame components, metres.
-    pub position_m: Vector3<f64>,
+    pub position_m: Vector3<T>,
     /// `σ`, chaser → target.
-    pub attitude: Mrp,
+    pub attitude: Mrp<T>,
 }
 
-impl Pose {
+impl<T: Real> Pose<T> {
     /// Builds a pose.
-    pub fn new(position_m: Vector3<f64>, attitude: Mrp) -> Self {
+    pub fn new(position_m: Vector3<T>, attitude: Mrp<T>) -> Self {
         Self {
             position_m,
             attitude,
@@ -227,8 +275,13 @@ impl Pose {
     }
 
     /// Chaser-frame position of beacon `r_target_m` (target frame): `X_r + C(σ)ᵀ R_i` (eq 6.2).
-    pub fn beacon_in_chaser_m(&self, r_target_m: &Vector3<f64>) -> Vector3<f64> {
+    pub fn beacon_in_chaser_m(&self, r_target_m: &Vector3<T>) -> Vector3<T> {
         self.position_m + self.attitude.to_dcm().transpose() * r_target_m
+    }
+
+    /// The same pose in precision `U`.
+    pub fn convert<U: Real>(&self) -> Pose<U> {
+        Pose::new(convert3(&self.position_m), self.attitude.convert())
     }
 }
 
@@ -364,42 +417,42 @@ impl SolveStatus {
 
 /// Post-fit residual of one observation, for the health monitor.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Residual {
+pub struct Residual<T: Real = f64> {
     /// Sensor index.
     pub sensor: u8,
     /// Beacon index.
     pub beacon: u8,
     /// Measured minus predicted direction in the observation's tangent basis, radians.
-    pub tangent_rad: Vector2<f64>,
+    pub tangent_rad: Vector2<T>,
     /// The same residual in raw Northstar X, Y units through the pin-hole model
     /// (eq 4.1 with H of Table XVI): `H·(b̃x/b̃z − b̂x/b̂z, b̃y/b̃z − b̂y/b̂z)`;
     /// `None` when either direction is not in front of the sensor.
-    pub raw: Option<[f64; 2]>,
+    pub raw: Option<[T; 2]>,
     /// Squared Mahalanobis norm `eᵀ R⁻¹ e` (chi-square with 2 dof for a correct model).
-    pub normalized_sq: f64,
+    pub normalized_sq: T,
 }
 
 /// The result of [`crate::solve`].
 #[derive(Clone, Debug, PartialEq)]
-pub struct Solution {
+pub struct Solution<T: Real = f64> {
     /// The final iterate (σ canonical, `|σ| ≤ 1`).
-    pub pose: Pose,
+    pub pose: Pose<T>,
     /// 6x6 covariance `(HᵀR⁻¹H)⁻¹` of the error `[X̂_r − X_r (m); δθ (rad)]`, where `δθ` is
     /// the small-angle rotation vector in target-frame components with
     /// `C(σ̂) ≈ (I − [δθ×]) C_true`. Equivalently, the covariance of the MEKF error state
     /// `[X_r − X̂_r; δθ']` with `C_true ≈ (I − [δθ'×]) C(σ̂)` (both signs flip together).
     /// Zero when the status has no covariance (not invertible).
-    pub covariance: Matrix6<f64>,
+    pub covariance: Matrix6<T>,
     /// The same covariance in the solved parameters `[X_r; σ]` (MRP).
-    pub covariance_mrp: Matrix6<f64>,
+    pub covariance_mrp: Matrix6<T>,
     /// How the solve ended.
     pub status: SolveStatus,
     /// Iterations of eq 5.39 performed.
     pub iterations: u8,
     /// Final cost `J = ½ Σ eᵀ R⁻¹ e` (eq 6.4).
-    pub cost: f64,
+    pub cost: T,
     /// Reciprocal condition estimate of the last scaled normal matrix.
-    pub rcond: f64,
+    pub rcond: T,
     /// Post-fit residuals, in the order of the observations.
-    pub residuals: Vec<Residual, MAX_OBS>,
+    pub residuals: Vec<Residual<T>, MAX_OBS>,
 }

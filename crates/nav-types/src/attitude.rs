@@ -19,6 +19,12 @@ pub fn skew<T: Real>(r: &Vector3<T>) -> Matrix3<T> {
     Matrix3::new(z, -r.z, r.y, r.z, z, -r.x, -r.y, r.x, z)
 }
 
+/// A vector in precision `U`: every component through `f64` (exact widening, one
+/// rounding when narrowing).
+pub fn convert3<T: Real, U: Real>(v: &Vector3<T>) -> Vector3<U> {
+    v.map(|x| U::of(x.widen()))
+}
+
 /// Modified Rodrigues Parameters `σ = ê tan(Φ/4)`, in the precision `T` (double unless
 /// named).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,6 +39,12 @@ impl<T: Real> Mrp<T> {
     /// The MRP vector.
     pub fn vector(&self) -> &Vector3<T> {
         &self.0
+    }
+
+    /// The same MRP in precision `U` (each component rounded to nearest; exact when `U`
+    /// is at least as wide).
+    pub fn convert<U: Real>(&self) -> Mrp<U> {
+        Mrp(convert3(&self.0))
     }
 
     /// The shadow set `-σ / σᵀσ`, the same attitude by the other rotation (undefined,

@@ -24,7 +24,7 @@ pub mod measurement;
 pub mod real;
 pub mod units;
 
-pub use attitude::{skew, Mrp, Quaternion};
+pub use attitude::{convert3, skew, Mrp, Quaternion};
 pub use ids::{FrequencyId, Sensitivity, SensitivityLevel, SensorId, UnknownFrequency};
 pub use measurement::BeaconMeasurement;
-pub use real::Real;
+pub use real::{fpu_norm, fpu_normalize, Real};

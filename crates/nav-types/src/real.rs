@@ -23,7 +23,7 @@
 //! Where a computation needs double precision whatever the flight scalar is (for example
 //! accumulating long sums), it says so by using `f64` explicitly, not `T`.
 
-use nalgebra::RealField;
+use nalgebra::{RealField, SVector};
 
 /// A floating-point scalar the navigation math runs in: `f32` (flight) or `f64`.
 pub trait Real: RealField + Copy + Default + core::fmt::Debug + Send + Sync + 'static {
@@ -58,6 +58,34 @@ pub trait Real: RealField + Copy + Default + core::fmt::Debug + Send + Sync + 's
     fn portable_exp(self) -> Self;
     /// Natural logarithm (libm's).
     fn portable_ln(self) -> Self;
+
+    /// Radians to degrees: `self * (180 / π)`, the constant rounded once to this
+    /// precision (the same bits as `f64::to_degrees` in double precision).
+    #[inline]
+    fn to_deg(self) -> Self {
+        self * Self::of(180.0 / core::f64::consts::PI)
+    }
+
+    /// Degrees to radians: `self * (π / 180)` (the same bits as `f64::to_radians`).
+    #[inline]
+    fn to_rad(self) -> Self {
+        self * Self::of(core::f64::consts::PI / 180.0)
+    }
+}
+
+/// The Euclidean norm of a vector by [`Real::fpu_sqrt`]: nalgebra's `norm` calls the
+/// scalar's `sqrt`, which is libm's software routine on the flight part. The same bits as
+/// `norm` (both are the correctly rounded root of `norm_squared`).
+#[inline]
+pub fn fpu_norm<T: Real, const N: usize>(v: &SVector<T, N>) -> T {
+    v.norm_squared().fpu_sqrt()
+}
+
+/// `v / |v|` with [`fpu_norm`], and the norm.
+#[inline]
+pub fn fpu_normalize<T: Real, const N: usize>(v: &SVector<T, N>) -> (SVector<T, N>, T) {
+    let n = fpu_norm(v);
+    (v / n, n)
 }
 
 impl Real for f64 {
@@ -265,6 +293,18 @@ mod tests {
             let xf = <f32 as Real>::of(x);
             assert_eq!(xf.portable_cos().to_bits(), libm::cosf(xf).to_bits());
             assert_eq!(xf.portable_ln().to_bits(), libm::logf(xf).to_bits());
+        }
+    }
+
+    #[test]
+    fn degrees_and_norms_match_the_std_functions_in_double_precision() {
+        for x in [0.1_f64, -2.5, 3.0e-5, 1.0e3] {
+            assert_eq!(x.to_deg().to_bits(), x.to_degrees().to_bits());
+            assert_eq!(Real::to_rad(x).to_bits(), x.to_radians().to_bits());
+            let v = nalgebra::Vector3::new(x, 0.3, -1.7);
+            assert_eq!(fpu_norm(&v).to_bits(), v.norm().to_bits());
+            let vf = v.map(<f32 as Real>::of);
+            assert_eq!(fpu_norm(&vf).to_bits(), vf.norm().to_bits());
         }
     }
 

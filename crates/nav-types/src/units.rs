@@ -4,19 +4,22 @@
 //! the flight software's public interfaces are in metres and radians. Conversions happen
 //! only through these functions so the unit is always visible at the call site.
 
+use crate::Real;
+
 /// Metres in one inch (exact, by definition of the international inch).
 pub const METRES_PER_INCH: f64 = 0.0254;
 
-/// Converts a length in inches to metres.
+/// Converts a length in inches to metres (in either precision: the factor is rounded once
+/// to it).
 #[inline]
-pub fn inches_to_metres(inches: f64) -> f64 {
-    inches * METRES_PER_INCH
+pub fn inches_to_metres<T: Real>(inches: T) -> T {
+    inches * T::of(METRES_PER_INCH)
 }
 
 /// Converts a length in metres to inches.
 #[inline]
-pub fn metres_to_inches(metres: f64) -> f64 {
-    metres / METRES_PER_INCH
+pub fn metres_to_inches<T: Real>(metres: T) -> T {
+    metres / T::of(METRES_PER_INCH)
 }
 
 #[cfg(test)]

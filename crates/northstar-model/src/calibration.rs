@@ -8,7 +8,7 @@
 
 use nalgebra::Vector3;
 use nav_types::units::METRES_PER_INCH;
-use nav_types::SensitivityLevel;
+use nav_types::{Real, SensitivityLevel};
 use serde::{Deserialize, Serialize};
 
 /// Why a calibration table was rejected: which level's table, which coefficient (its
@@ -289,11 +289,17 @@ impl CalibrationTable {
     /// evaluate the model many times with one table keep the result and use
     /// [`crate::forward::forward_in_with_normals`].
     pub fn cell_normals(&self) -> [Vector3<f64>; 4] {
+        self.cell_normals_in()
+    }
+
+    /// [`Self::cell_normals`] evaluated in precision `T` (the angles narrowed first; the
+    /// same bits as `cell_normals` for `f64`).
+    pub fn cell_normals_in<T: Real>(&self) -> [Vector3<T>; 4] {
         let mut normals = [Vector3::zeros(); 4];
         let angles = self.phi_rad.iter().zip(&self.rho_rad);
         for (n, (phi, rho)) in normals.iter_mut().zip(angles) {
-            let (sin_phi, cos_phi) = libm::sincos(*phi);
-            let (sin_rho, cos_rho) = libm::sincos(*rho);
+            let (sin_phi, cos_phi) = T::of(*phi).portable_sin_cos();
+            let (sin_rho, cos_rho) = T::of(*rho).portable_sin_cos();
             *n = Vector3::new(cos_phi * cos_rho, cos_phi * sin_rho, sin_phi);
         }
         normals

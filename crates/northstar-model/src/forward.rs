@@ -8,12 +8,18 @@
 //! cell sees nothing, so the `o` term goes too). Then `I*_i = g_i I_i` (eq 5.14 linearised),
 //! `b = L I*` (eq 5.13), `X = b1/b3`, `Y = b2/b3`, `I = b3` (eqs 5.10-5.12), scaled to raw
 //! units by eqs B.2-B.4. Lengths are inches inside the model.
+//!
+//! Each model is written once over the scalar `T: Real` and reads a [`ModelTable<T>`]
+//! (`forward_in_table`, `simplified_xy_table`); the `f64` functions taking a
+//! [`CalibrationTable`] are those with `T = f64`, bit for bit as before.
 
 use crate::calibration::CalibrationTable;
+use crate::model_table::ModelTable;
 use crate::optics::{king_polynomial, led_relative_power};
 use crate::{LedEmitter, RawXyi};
 use nalgebra::{Matrix3, Vector3};
 use nav_types::units::metres_to_inches;
+use nav_types::{fpu_norm, Real};
 
 /// Raw X and Y units per unit of the model's X, Y (eqs B.2-B.3).
 pub const XY_RAW_PER_MODEL: f64 = 32768.0;
@@ -46,8 +52,12 @@ pub enum ModelError {
     NoSignal,
 }
 
+fn finite3<T: Real>(v: &Vector3<T>) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
 /// The map `L` of eq 5.13 / 5.31 applied to the four amplified cell signals `I*`.
-pub(crate) fn apply_l(table: &CalibrationTable, i_star: &[f64; 4]) -> Vector3<f64> {
+pub(crate) fn apply_l<T: Real>(table: &ModelTable<T>, i_star: &[T; 4]) -> Vector3<T> {
     let e = &table.epsilon;
     let s = &table.s_i;
     Vector3::new(
@@ -59,25 +69,26 @@ pub(crate) fn apply_l(table: &CalibrationTable, i_star: &[f64; 4]) -> Vector3<f6
 
 /// Column `cell` of `L G` (eqs 5.13-5.14, 5.31-5.32): `L` applied to the amplified signal of
 /// that one cell at unit strength. A `cell` beyond the fourth gives the zero column.
-pub(crate) fn lg_column(table: &CalibrationTable, cell: usize) -> Vector3<f64> {
+pub(crate) fn lg_column<T: Real>(table: &ModelTable<T>, cell: usize) -> Vector3<T> {
     let mut unit = table.g;
     for (k, u) in unit.iter_mut().enumerate() {
         if k != cell {
-            *u = 0.0;
+            *u = T::zero();
         }
     }
     apply_l(table, &unit)
 }
 
 /// `b^NS` (eq 5.13) to raw X, Y, I (eqs 5.10-5.12 with B.2-B.4).
-fn to_raw(table: &CalibrationTable, b: &Vector3<f64>) -> Result<RawXyi, ModelError> {
-    if !(b.z > 0.0) {
+fn to_raw<T: Real>(table: &ModelTable<T>, b: &Vector3<T>) -> Result<RawXyi<T>, ModelError> {
+    if !(b.z > T::zero()) {
         return Err(ModelError::NoSignal);
     }
+    let xy = T::of(XY_RAW_PER_MODEL);
     let raw = RawXyi {
-        x: XY_RAW_PER_MODEL * b.x / b.z,
-        y: XY_RAW_PER_MODEL * b.y / b.z,
-        i: b.z * table.i_scale * I_RAW_PER_MODEL,
+        x: xy * b.x / b.z,
+        y: xy * b.y / b.z,
+        i: b.z * table.i_scale * T::of(I_RAW_PER_MODEL),
     };
     if raw.x.is_finite() && raw.y.is_finite() && raw.i.is_finite() {
         Ok(raw)
@@ -86,10 +97,23 @@ fn to_raw(table: &CalibrationTable, b: &Vector3<f64>) -> Result<RawXyi, ModelErr
     }
 }
 
+/// `x` clamped to [-1, 1] (NaN stays NaN, as `f64::clamp`).
+#[inline]
+fn clamp_unit<T: Real>(x: T) -> T {
+    let one = T::one();
+    if x < -one {
+        -one
+    } else if x > one {
+        one
+    } else {
+        x
+    }
+}
+
 /// Incidence angle in degrees from the cosine `n.r` (eq 3.14), clamped against rounding.
 #[inline]
-pub(crate) fn incidence_deg(cos_incidence: f64) -> f64 {
-    libm::acos(cos_incidence.clamp(-1.0, 1.0)).to_degrees()
+pub(crate) fn incidence_deg<T: Real>(cos_incidence: T) -> T {
+    clamp_unit(cos_incidence).portable_acos().to_deg()
 }
 
 /// Detailed forward model, eqs 5.10-5.18: a beacon at `beacon_n_in` (inches, N frame) with
@@ -112,32 +136,47 @@ pub fn forward_in_with_normals(
     beacon_n_in: &Vector3<f64>,
     led: &LedEmitter,
 ) -> Result<RawXyi, ModelError> {
-    if !beacon_n_in.iter().all(|v| v.is_finite())
-        || !led.power.is_finite()
-        || !led.axis_n.iter().all(|v| v.is_finite())
-    {
+    forward_in_table(&ModelTable::with_normals(table, normals), beacon_n_in, led)
+}
+
+/// [`forward_in`] in precision `T`, from a [`ModelTable`].
+pub fn forward_in_table<T: Real>(
+    table: &ModelTable<T>,
+    beacon_n_in: &Vector3<T>,
+    led: &LedEmitter<T>,
+) -> Result<RawXyi<T>, ModelError> {
+    if !finite3(beacon_n_in) || !led.power.is_finite() || !finite3(&led.axis_n) {
         return Err(ModelError::NonFinite);
     }
-    let axis_len = led.axis_n.norm();
-    if !(led.power >= 0.0) || !(axis_len > 0.0) || !axis_len.is_finite() {
+    let zero = T::zero();
+    let axis_len = fpu_norm(&led.axis_n);
+    if !(led.power >= zero) || !(axis_len > zero) || !axis_len.is_finite() {
         return Err(ModelError::InvalidEmitter);
     }
     let axis = led.axis_n / axis_len;
-    let mut i_star = [0.0; 4];
-    let cells = i_star.iter_mut().zip(normals.iter().zip(&table.g));
+    let mut i_star = [zero; 4];
+    let cells = i_star.iter_mut().zip(table.normals.iter().zip(&table.g));
     for (cell, (out, (normal, gain))) in cells.enumerate() {
-        let r_vec = beacon_n_in - table.cell_position_vec_in(cell); // eq 5.16
-        let r = r_vec.norm();
-        if !(r >= MIN_RANGE_IN) {
+        let d = table
+            .cell_position_in
+            .get(cell)
+            .copied()
+            .unwrap_or_default();
+        let r_vec = beacon_n_in - d; // eq 5.16
+        let r = fpu_norm(&r_vec);
+        if !(r >= T::of(MIN_RANGE_IN)) {
             return Err(if r.is_finite() {
-                ModelError::TooClose { cell, range_in: r }
+                ModelError::TooClose {
+                    cell,
+                    range_in: r.widen(),
+                }
             } else {
                 ModelError::NonFinite
             });
         }
         let r_hat = r_vec / r;
         let cos_inc = normal.dot(&r_hat);
-        if cos_inc <= 0.0 {
+        if cos_inc <= zero {
             continue; // eq 3.9: a cell facing away contributes nothing, o included
         }
         let p_t = king_polynomial(&table.beta, incidence_deg(cos_inc)); // eqs 3.13-3.14
@@ -145,7 +184,7 @@ pub fn forward_in_with_normals(
         let gamma_deg = incidence_deg(-axis.dot(&r_hat));
         let p0_i = led.power * led_relative_power(gamma_deg);
         let signal = p0_i * (p_t * cos_inc + table.o) / (r * r); // eq 5.15
-        *out = gain * signal; // eq 5.14, linear term
+        *out = *gain * signal; // eq 5.14, linear term
     }
     to_raw(table, &apply_l(table, &i_star))
 }
@@ -170,15 +209,24 @@ pub fn forward_m_with_normals(
     forward_in_with_normals(table, normals, &beacon_n_m.map(metres_to_inches), led)
 }
 
+/// [`forward_m`] in precision `T`, from a [`ModelTable`].
+pub fn forward_m_table<T: Real>(
+    table: &ModelTable<T>,
+    beacon_n_m: &Vector3<T>,
+    led: &LedEmitter<T>,
+) -> Result<RawXyi<T>, ModelError> {
+    forward_in_table(table, &beacon_n_m.map(metres_to_inches), led)
+}
+
 /// The simplified (far-field, eqs 5.27-5.29) model linearised around a direction: the
 /// matrices `T = L G F S^T` (eq 5.34) and `B = L G o` (eq 5.33) with the King factors `F`
 /// (eq 3.29) and the set of lit cells (eq 3.9) frozen at that direction.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SimplifiedModel {
+pub struct SimplifiedModel<T: Real = f64> {
     /// `T = L G F S^T`, eq 5.34.
-    pub t: Matrix3<f64>,
+    pub t: Matrix3<T>,
     /// `B = L G o`, eq 5.33 (lit cells only).
-    pub b: Vector3<f64>,
+    pub b: Vector3<T>,
 }
 
 impl SimplifiedModel {
@@ -193,11 +241,18 @@ impl SimplifiedModel {
         normals: &[Vector3<f64>; 4],
         unit_n: &Vector3<f64>,
     ) -> Self {
+        Self::at_table(&ModelTable::with_normals(table, normals), unit_n)
+    }
+}
+
+impl<T: Real> SimplifiedModel<T> {
+    /// [`SimplifiedModel::at`] in precision `T`, from a [`ModelTable`].
+    pub fn at_table(table: &ModelTable<T>, unit_n: &Vector3<T>) -> Self {
         let mut t = Matrix3::zeros();
         let mut b = Vector3::zeros();
-        for (cell, n) in normals.iter().enumerate() {
+        for (cell, n) in table.normals.iter().enumerate() {
             let cos_inc = n.dot(unit_n);
-            if !(cos_inc > 0.0) {
+            if !(cos_inc > T::zero()) {
                 continue; // eq 3.9
             }
             let f = king_polynomial(&table.beta, incidence_deg(cos_inc));
@@ -210,7 +265,7 @@ impl SimplifiedModel {
 
     /// `b^NS` up to the common factor `P0/r^2` (eq 5.30).
     #[inline]
-    pub fn b_ns(&self, unit_n: &Vector3<f64>) -> Vector3<f64> {
+    pub fn b_ns(&self, unit_n: &Vector3<T>) -> Vector3<T> {
         self.t * unit_n + self.b
     }
 }
@@ -231,15 +286,23 @@ pub fn simplified_xy_with_normals(
     normals: &[Vector3<f64>; 4],
     unit_n: &Vector3<f64>,
 ) -> Result<[f64; 2], ModelError> {
-    if !unit_n.iter().all(|v| v.is_finite()) {
+    simplified_xy_table(&ModelTable::with_normals(table, normals), unit_n)
+}
+
+/// [`simplified_xy`] in precision `T`, from a [`ModelTable`].
+pub fn simplified_xy_table<T: Real>(
+    table: &ModelTable<T>,
+    unit_n: &Vector3<T>,
+) -> Result<[T; 2], ModelError> {
+    if !finite3(unit_n) {
         return Err(ModelError::NonFinite);
     }
-    let len = unit_n.norm();
-    if !(len > 0.0) || !len.is_finite() {
+    let len = fpu_norm(unit_n);
+    if !(len > T::zero()) || !len.is_finite() {
         return Err(ModelError::NonFinite);
     }
     let u = unit_n / len;
-    let b = SimplifiedModel::at_with_normals(table, normals, &u).b_ns(&u);
+    let b = SimplifiedModel::at_table(table, &u).b_ns(&u);
     let raw = to_raw(table, &b)?;
     Ok([raw.x, raw.y])
 }

@@ -18,12 +18,18 @@
 //! re-evaluate `F` and repeat (the successive re-evaluation of eq 3.32) until a pass no
 //! longer moves the solution. The returned covariance is `(J^T R^-1 J)^-1` mapped from
 //! `(u, v)` to an orthonormal tangent basis of the unit sphere at the solution.
+//!
+//! Written once over the scalar `T: Real` ([`inverse_table`], from a [`ModelTable<T>`]):
+//! the flight cycle runs it in single precision. The step tolerance is floored at a few
+//! units of the precision's resolution, below which a step cannot be told from rounding
+//! (for `f64` the floor is far under the default tolerance, so nothing changes there).
 
 use crate::calibration::CalibrationTable;
 use crate::forward::{incidence_deg, lg_column, SimplifiedModel, XY_RAW_PER_MODEL};
+use crate::model_table::ModelTable;
 use crate::optics::{king_derivative, king_polynomial};
-use crate::pinhole;
 use nalgebra::{Matrix2, Matrix3x2, Vector2, Vector3};
+use nav_types::{fpu_norm, fpu_normalize, Real};
 
 /// Largest angle off the boresight the inverse accepts, degrees: `90 deg - alpha` with the
 /// cells tilted `alpha ~ 30 deg` (eq 3.8-3.9); beyond it a cell goes dark and the output
@@ -116,52 +122,75 @@ impl Default for InverseOptions {
     }
 }
 
+/// Units of a precision's resolution (`T::default_epsilon()`) below which a step of the
+/// iteration is rounding, not progress: the floor of the step tolerance. A unit vector's
+/// components carry about one unit each, so the angle between two successive iterates
+/// cannot resolve less than a few.
+const RESOLUTION_STEPS: f64 = 8.0;
+
+/// The step tolerance in precision `T`: the configured one, floored at the precision's
+/// resolution (1.8e-15 rad for `f64`, 9.5e-7 rad for `f32`: 0.2 arcsec, 1/5000 of the
+/// case study's 0.3 deg noise).
+fn step_tolerance<T: Real>(opts: &InverseOptions) -> T {
+    T::of(opts.tolerance_rad).max(T::default_epsilon() * T::of(RESOLUTION_STEPS))
+}
+
 /// A line of sight from the sensor head `d_N`, N frame, with its covariance.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LineOfSight {
+pub struct LineOfSight<T: Real = f64> {
     /// Unit vector from `d_N` toward the beacon, N frame.
-    pub unit_n: Vector3<f64>,
+    pub unit_n: Vector3<T>,
     /// Orthonormal tangent-plane basis (two unit columns, both perpendicular to `unit_n`).
-    pub tangent_basis: Matrix3x2<f64>,
+    pub tangent_basis: Matrix3x2<T>,
     /// Covariance of the direction error in that tangent basis, rad^2.
-    pub tangent_covariance: Matrix2<f64>,
+    pub tangent_covariance: Matrix2<T>,
     /// Gauss-Newton iterations used, summed over all passes.
     pub iterations: u8,
 }
 
-impl LineOfSight {
+impl<T: Real> LineOfSight<T> {
     /// The covariance of `unit_n` as a 3x3 matrix (rank 2), `E P E^T`.
-    pub fn covariance_3x3(&self) -> nalgebra::Matrix3<f64> {
+    pub fn covariance_3x3(&self) -> nalgebra::Matrix3<T> {
         self.tangent_basis * self.tangent_covariance * self.tangent_basis.transpose()
+    }
+
+    /// The same line of sight in precision `U` (each number rounded to nearest).
+    pub fn convert<U: Real>(&self) -> LineOfSight<U> {
+        let c = |x: &T| U::of(x.widen());
+        LineOfSight {
+            unit_n: self.unit_n.map(|x| c(&x)),
+            tangent_basis: self.tangent_basis.map(|x| c(&x)),
+            tangent_covariance: self.tangent_covariance.map(|x| c(&x)),
+            iterations: self.iterations,
+        }
     }
 }
 
 /// The unit direction of gnomonic coordinates `p = (u, v)`, and `|[u v 1]|`.
 #[inline]
-fn direction_of(p: &Vector2<f64>) -> (Vector3<f64>, f64) {
-    let w = Vector3::new(p.x, p.y, 1.0);
-    let n = w.norm();
-    (w / n, n)
+fn direction_of<T: Real>(p: &Vector2<T>) -> (Vector3<T>, T) {
+    fpu_normalize(&Vector3::new(p.x, p.y, T::one()))
 }
 
 /// Angle between two unit vectors, radians (accurate for small angles).
 #[inline]
-fn angle_between(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    libm::atan2(a.cross(b).norm(), a.dot(b))
+fn angle_between<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> T {
+    fpu_norm(&a.cross(b)).portable_atan2(a.dot(b))
 }
 
 /// Checks and inverts the caller's 2x2 covariance.
-fn weight_matrix(r: &Matrix2<f64>) -> Result<Matrix2<f64>, InverseError> {
+fn weight_matrix<T: Real>(r: &Matrix2<T>) -> Result<Matrix2<T>, InverseError> {
     if !r.iter().all(|v| v.is_finite()) {
         return Err(InverseError::NonFinite);
     }
+    let zero = T::zero();
     let (a, b, c, d) = (r[(0, 0)], r[(0, 1)], r[(1, 0)], r[(1, 1)]);
-    let scale = libm::fabs(b) + libm::fabs(c);
-    if libm::fabs(b - c) > 1e-9 * scale || !(a > 0.0 && d > 0.0) {
+    let scale = b.abs() + c.abs();
+    if (b - c).abs() > T::of(1e-9) * scale || !(a > zero && d > zero) {
         return Err(InverseError::SingularCovariance);
     }
     let det = a * d - b * c;
-    if !(det > 1e-12 * a * d) {
+    if !(det > T::of(1e-12) * a * d) {
         return Err(InverseError::SingularCovariance);
     }
     let w = Matrix2::new(d, -b, -c, a) / det;
@@ -172,49 +201,55 @@ fn weight_matrix(r: &Matrix2<f64>) -> Result<Matrix2<f64>, InverseError> {
     }
 }
 
-/// Everything about the table the iteration needs, evaluated once per call.
-struct Cells {
-    normals: [Vector3<f64>; 4],
-    /// Columns of `L G` (eqs 5.31-5.32).
-    columns: [Vector3<f64>; 4],
+/// The columns of `L G` (eqs 5.31-5.32), evaluated once per call.
+struct Cells<T: Real> {
+    columns: [Vector3<T>; 4],
 }
 
-impl Cells {
-    fn new(table: &CalibrationTable, normals: &[Vector3<f64>; 4]) -> Self {
-        let normals = *normals;
-        let columns = core::array::from_fn(|i| lg_column(table, i));
-        Self { normals, columns }
+impl<T: Real> Cells<T> {
+    fn new(table: &ModelTable<T>) -> Self {
+        Self {
+            columns: core::array::from_fn(|i| lg_column(table, i)),
+        }
     }
+}
+
+/// `d r / du` and `d r / dv` of the gnomonic direction `r` of norm factor `n`.
+#[inline]
+fn direction_partials<T: Real>(r: &Vector3<T>, n: T) -> (Vector3<T>, Vector3<T>) {
+    ((Vector3::x() - r * r.x) / n, (Vector3::y() - r * r.y) / n)
 }
 
 /// Predicted raw X, Y at `p` and their Jacobian with respect to `(u, v)` of the full
 /// simplified model (eqs 5.30-5.36), the King factors `F` evaluated at `p` itself and their
 /// derivative included (eq 3.13 differentiated; `theta_i` in degrees).
-fn predict_king_aware(
-    table: &CalibrationTable,
-    cells: &Cells,
-    p: &Vector2<f64>,
-) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+fn predict_king_aware<T: Real>(
+    table: &ModelTable<T>,
+    cells: &Cells<T>,
+    p: &Vector2<T>,
+) -> Option<Prediction<T>> {
     let (r, n) = direction_of(p);
-    let dr_du = (Vector3::x() - r * r.x) / n;
-    let dr_dv = (Vector3::y() - r * r.y) / n;
+    let (dr_du, dr_dv) = direction_partials(&r, n);
+    let zero = T::zero();
     let mut b = Vector3::zeros();
     let mut db_du = Vector3::zeros();
     let mut db_dv = Vector3::zeros();
-    for (normal, col) in cells.normals.iter().zip(cells.columns.iter()) {
+    // d theta_deg / d c = -(180 / pi) / sin(theta).
+    let deg_per_rad = T::of(180.0 / core::f64::consts::PI);
+    for (normal, col) in table.normals.iter().zip(cells.columns.iter()) {
         let c = normal.dot(&r);
-        if !(c > 0.0) {
+        if !(c > zero) {
             continue; // eq 3.9
         }
         let theta_deg = incidence_deg(c);
         let f = king_polynomial(&table.beta, theta_deg);
-        // d theta_deg / d c = -(180 / pi) / sin(theta); zero at the cusp theta = 0, where
-        // the derivative's direction is undefined but its size stays bounded.
-        let sin_t = libm::sqrt((1.0 - c * c).max(0.0));
-        let dtheta_dc = if sin_t > 1e-12 {
-            -(180.0 / core::f64::consts::PI) / sin_t
+        // Zero at the cusp theta = 0, where the derivative's direction is undefined but its
+        // size stays bounded.
+        let sin_t = (T::one() - c * c).max(zero).fpu_sqrt();
+        let dtheta_dc = if sin_t > T::of(1e-12) {
+            -deg_per_rad / sin_t
         } else {
-            0.0
+            zero
         };
         let dfc_dc = f + c * king_derivative(&table.beta, theta_deg) * dtheta_dc;
         b += col * (f * c + table.o);
@@ -226,28 +261,24 @@ fn predict_king_aware(
 
 /// Predicted raw X, Y at `p` and the Jacobian with respect to `(u, v)` with `F` frozen in
 /// `model` (the literal scheme of section V.B.3, eqs 5.35-5.38).
-fn predict_frozen(
-    model: &SimplifiedModel,
-    p: &Vector2<f64>,
-) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+fn predict_frozen<T: Real>(model: &SimplifiedModel<T>, p: &Vector2<T>) -> Option<Prediction<T>> {
     let (r, n) = direction_of(p);
-    let dr_du = (Vector3::x() - r * r.x) / n;
-    let dr_dv = (Vector3::y() - r * r.y) / n;
+    let (dr_du, dr_dv) = direction_partials(&r, n);
     ratios(&model.b_ns(&r), &(model.t * dr_du), &(model.t * dr_dv))
 }
 
 /// Eqs 5.35-5.36 and their partials (eq 5.38) from `b^NS` and its derivatives.
-fn ratios(
-    b: &Vector3<f64>,
-    db_du: &Vector3<f64>,
-    db_dv: &Vector3<f64>,
-) -> Option<(Vector2<f64>, Matrix2<f64>)> {
-    if !(b.z > 0.0) {
+fn ratios<T: Real>(
+    b: &Vector3<T>,
+    db_du: &Vector3<T>,
+    db_dv: &Vector3<T>,
+) -> Option<Prediction<T>> {
+    if !(b.z > T::zero()) {
         return None;
     }
-    let c = XY_RAW_PER_MODEL;
+    let c = T::of(XY_RAW_PER_MODEL);
     let pred = Vector2::new(c * b.x / b.z, c * b.y / b.z);
-    let q = |num: f64, dnum: f64, dden: f64| c * (dnum * b.z - num * dden) / (b.z * b.z);
+    let q = |num: T, dnum: T, dden: T| c * (dnum * b.z - num * dden) / (b.z * b.z);
     let jac = Matrix2::new(
         q(b.x, db_du.x, db_du.z),
         q(b.x, db_dv.x, db_dv.z),
@@ -297,7 +328,23 @@ pub fn inverse_with_normals(
     r_xy_raw: &Matrix2<f64>,
     opts: &InverseOptions,
 ) -> Result<LineOfSight, InverseError> {
-    solve(table, normals, xy_raw, r_xy_raw, opts, KingScheme::Aware)
+    inverse_table(
+        &ModelTable::with_normals(table, normals),
+        xy_raw,
+        r_xy_raw,
+        opts,
+    )
+}
+
+/// [`inverse`] in precision `T`, from a [`ModelTable`] (the flight cycle's entry: one
+/// table per sensor per solve, every measurement inverted with it).
+pub fn inverse_table<T: Real>(
+    table: &ModelTable<T>,
+    xy_raw: [T; 2],
+    r_xy_raw: &Matrix2<T>,
+    opts: &InverseOptions,
+) -> Result<LineOfSight<T>, InverseError> {
+    solve(table, xy_raw, r_xy_raw, opts, KingScheme::Aware)
 }
 
 /// The inverse exactly as section V.B.3 describes it: `F` frozen during each Gauss-Newton
@@ -311,8 +358,7 @@ pub fn inverse_frozen_king(
     opts: &InverseOptions,
 ) -> Result<LineOfSight, InverseError> {
     solve(
-        table,
-        &table.cell_normals(),
+        &ModelTable::new(table),
         xy_raw,
         r_xy_raw,
         opts,
@@ -321,17 +367,17 @@ pub fn inverse_frozen_king(
 }
 
 /// Predicted raw X, Y at a gnomonic point `(u, v)` and their Jacobian with respect to it.
-type Prediction = (Vector2<f64>, Matrix2<f64>);
+type Prediction<T> = (Vector2<T>, Matrix2<T>);
 
 /// The weighted least-squares objective of eq 5.39: the measurement and its weight.
-struct Objective {
-    meas: Vector2<f64>,
-    w: Matrix2<f64>,
+struct Objective<T: Real> {
+    meas: Vector2<T>,
+    w: Matrix2<T>,
 }
 
-impl Objective {
+impl<T: Real> Objective<T> {
     /// `(z - h)^T W (z - h)` for the prediction `h`.
-    fn cost(&self, pred: &Vector2<f64>) -> f64 {
+    fn cost(&self, pred: &Vector2<T>) -> T {
         let dy = self.meas - pred;
         (dy.transpose() * self.w * dy).x
     }
@@ -339,17 +385,21 @@ impl Objective {
 
 /// The measurement as a vector once it is finite, within the sensor's output range and
 /// the options are usable.
-fn checked_measurement(
-    xy_raw: [f64; 2],
+fn checked_measurement<T: Real>(
+    xy_raw: [T; 2],
     opts: &InverseOptions,
-) -> Result<Vector2<f64>, InverseError> {
+) -> Result<Vector2<T>, InverseError> {
     let [x, y] = xy_raw;
     if !(x.is_finite() && y.is_finite()) {
         return Err(InverseError::NonFinite);
     }
-    if libm::fabs(x) > XY_LIMIT_RAW || libm::fabs(y) > XY_LIMIT_RAW {
+    let limit = T::of(XY_LIMIT_RAW);
+    if x.abs() > limit || y.abs() > limit {
         return Err(InverseError::OutOfRange {
-            cause: RangeCause::BeyondOutput { x_raw: x, y_raw: y },
+            cause: RangeCause::BeyondOutput {
+                x_raw: x.widen(),
+                y_raw: y.widen(),
+            },
         });
     }
     if opts.max_iterations == 0 || opts.king_passes == 0 || !(opts.tolerance_rad > 0.0) {
@@ -358,36 +408,35 @@ fn checked_measurement(
     Ok(Vector2::new(x, y))
 }
 
-fn solve(
-    table: &CalibrationTable,
-    normals: &[Vector3<f64>; 4],
-    xy_raw: [f64; 2],
-    r_xy_raw: &Matrix2<f64>,
+fn solve<T: Real>(
+    table: &ModelTable<T>,
+    xy_raw: [T; 2],
+    r_xy_raw: &Matrix2<T>,
     opts: &InverseOptions,
     scheme: KingScheme,
-) -> Result<LineOfSight, InverseError> {
+) -> Result<LineOfSight<T>, InverseError> {
     let meas = checked_measurement(xy_raw, opts)?;
     let objective = Objective {
         meas,
         w: weight_matrix(r_xy_raw)?,
     };
+    let tolerance = step_tolerance::<T>(opts);
     // Eq 5.40 in gnomonic form: r0 ~ [X Y H], so (u, v) = (X, Y) / H.
-    let h = pinhole::h_for(table.level);
-    let mut p = meas / h;
-    let max_tan = libm::tan(FOV_LIMIT_DEG.to_radians() + 0.2);
-    let cells = Cells::new(table, normals);
+    let mut p = meas / table.pinhole_h;
+    let max_tan = (T::of(FOV_LIMIT_DEG).to_rad() + T::of(0.2)).portable_tan();
+    let cells = Cells::new(table);
     let mut iterations: u32 = 0;
     let mut converged = false;
     // With the King-aware scheme, the prediction and Jacobian at the current `p` (a pure
     // function of `p`): carried into the next pass and to the final check instead of being
     // evaluated again at the same point (same bits, two model evaluations fewer per call).
-    let mut aware_at_p: Option<Prediction> = None;
+    let mut aware_at_p: Option<Prediction<T>> = None;
     for _pass in 0..opts.king_passes {
         let (pass_start, _) = direction_of(&p);
         // Only the frozen scheme uses the frozen model.
-        let frozen = (scheme == KingScheme::Frozen)
-            .then(|| SimplifiedModel::at_with_normals(table, &cells.normals, &pass_start));
-        let predict = |q: &Vector2<f64>| match &frozen {
+        let frozen =
+            (scheme == KingScheme::Frozen).then(|| SimplifiedModel::at_table(table, &pass_start));
+        let predict = |q: &Vector2<T>| match &frozen {
             Some(model) => predict_frozen(model, q),
             None => predict_king_aware(table, &cells, q),
         };
@@ -399,6 +448,7 @@ fn solve(
             objective: &objective,
             predict: &predict,
             max_tan,
+            tolerance,
         };
         let at_end;
         (p, at_end) = search.gauss_newton_pass(p, at_p, opts, &mut iterations)?;
@@ -414,7 +464,7 @@ fn solve(
         }
         let (pass_end, _) = direction_of(&p);
         // The pass started where F was last evaluated; if it did not move, F is current.
-        if angle_between(&pass_start, &pass_end) < opts.tolerance_rad {
+        if angle_between(&pass_start, &pass_end) < tolerance {
             converged = true;
             break;
         }
@@ -432,24 +482,26 @@ fn solve(
 }
 
 /// One pass of Gauss-Newton with a backtracking line search on a fixed prediction model.
-struct LineSearch<'a, P> {
-    objective: &'a Objective,
+struct LineSearch<'a, T: Real, P> {
+    objective: &'a Objective<T>,
     predict: &'a P,
     /// Largest `|(u, v)|` a trial point may have (the field of view plus a margin).
-    max_tan: f64,
+    max_tan: T,
+    /// The step tolerance ([`step_tolerance`]).
+    tolerance: T,
 }
 
-impl<P: Fn(&Vector2<f64>) -> Option<Prediction>> LineSearch<'_, P> {
+impl<T: Real, P: Fn(&Vector2<T>) -> Option<Prediction<T>>> LineSearch<'_, T, P> {
     /// Gauss-Newton steps (eq 5.39) from `p`, whose prediction is `at_p`, until a step
     /// turns the line of sight by less than the tolerance or the search stalls at a minimum
     /// of the residual. Returns the last point and its prediction; counts the iterations.
     fn gauss_newton_pass(
         &self,
-        mut p: Vector2<f64>,
-        at_p: Prediction,
+        mut p: Vector2<T>,
+        at_p: Prediction<T>,
         opts: &InverseOptions,
         iterations: &mut u32,
-    ) -> Result<(Vector2<f64>, Prediction), InverseError> {
+    ) -> Result<(Vector2<T>, Prediction<T>), InverseError> {
         let (mut pred, mut jac) = at_p;
         let mut cost = self.objective.cost(&pred);
         for _ in 0..opts.max_iterations {
@@ -463,15 +515,15 @@ impl<P: Fn(&Vector2<f64>) -> Option<Prediction>> LineSearch<'_, P> {
                     cause: RangeCause::NoStep,
                 })?;
             // Trust region: never jump more than one unit of gnomonic coordinate at once.
-            let len = step.norm();
-            let step = if len > 1.0 { step / len } else { step };
+            let len = fpu_norm(&step);
+            let step = if len > T::one() { step / len } else { step };
             let Some((q, (pr, jc), c)) = self.backtrack(&p, &step, cost) else {
                 return Ok((p, (pred, jac))); // stalled at a minimum of the residual
             };
             let (before, _) = direction_of(&p);
             let (after, _) = direction_of(&q);
             (p, pred, jac, cost) = (q, pr, jc, c);
-            if angle_between(&before, &after) < opts.tolerance_rad {
+            if angle_between(&before, &after) < self.tolerance {
                 return Ok((p, (pred, jac)));
             }
         }
@@ -484,14 +536,15 @@ impl<P: Fn(&Vector2<f64>) -> Option<Prediction>> LineSearch<'_, P> {
     /// at the end reports the measurement as out of range.
     fn backtrack(
         &self,
-        p: &Vector2<f64>,
-        step: &Vector2<f64>,
-        cost: f64,
-    ) -> Option<(Vector2<f64>, Prediction, f64)> {
-        let mut scale = 1.0;
+        p: &Vector2<T>,
+        step: &Vector2<T>,
+        cost: T,
+    ) -> Option<(Vector2<T>, Prediction<T>, T)> {
+        let mut scale = T::one();
+        let half = T::of(0.5);
         for _ in 0..12 {
             let q = p + step * scale;
-            if q.norm() <= self.max_tan {
+            if fpu_norm(&q) <= self.max_tan {
                 if let Some((pr, jc)) = (self.predict)(&q) {
                     let c = self.objective.cost(&pr);
                     if c <= cost {
@@ -499,7 +552,7 @@ impl<P: Fn(&Vector2<f64>) -> Option<Prediction>> LineSearch<'_, P> {
                     }
                 }
             }
-            scale *= 0.5;
+            scale *= half;
         }
         None
     }
@@ -507,40 +560,41 @@ impl<P: Fn(&Vector2<f64>) -> Option<Prediction>> LineSearch<'_, P> {
 
 /// The converged point `p` as a line of sight: its residual and field-of-view checks, and
 /// the covariance `(J^T W J)^-1` in `(u, v)` mapped to the tangent plane by `d r / d(u, v)`.
-fn line_of_sight(
-    objective: &Objective,
-    p: &Vector2<f64>,
-    pred: &Vector2<f64>,
-    jac: &Matrix2<f64>,
+fn line_of_sight<T: Real>(
+    objective: &Objective<T>,
+    p: &Vector2<T>,
+    pred: &Vector2<T>,
+    jac: &Matrix2<T>,
     iterations: u32,
-) -> Result<LineOfSight, InverseError> {
+) -> Result<LineOfSight<T>, InverseError> {
     let (r, n) = direction_of(p);
-    let residual_raw = (objective.meas - pred).norm();
-    if residual_raw > MAX_RESIDUAL_RAW {
+    let residual_raw = fpu_norm(&(objective.meas - pred));
+    if residual_raw > T::of(MAX_RESIDUAL_RAW) {
         return Err(InverseError::OutOfRange {
-            cause: RangeCause::Residual { residual_raw },
+            cause: RangeCause::Residual {
+                residual_raw: residual_raw.widen(),
+            },
         });
     }
     let off_axis = angle_between(&r, &Vector3::z());
-    if off_axis > FOV_LIMIT_DEG.to_radians() {
+    if off_axis > T::of(FOV_LIMIT_DEG).to_rad() {
         return Err(InverseError::OutOfRange {
             cause: RangeCause::OutsideFieldOfView {
-                off_axis_deg: off_axis.to_degrees(),
+                off_axis_deg: off_axis.to_deg().widen(),
             },
         });
     }
     let p_uv = (jac.transpose() * objective.w * jac)
         .try_inverse()
         .ok_or(InverseError::NoConvergence)?;
-    let dr_du = (Vector3::x() - r * r.x) / n;
-    let dr_dv = (Vector3::y() - r * r.y) / n;
-    let e1 = dr_du.normalize();
+    let (dr_du, dr_dv) = direction_partials(&r, n);
+    let (e1, _) = fpu_normalize(&dr_du);
     let e2 = r.cross(&e1);
     let basis = Matrix3x2::from_columns(&[e1, e2]);
     let dr_dp = Matrix3x2::from_columns(&[dr_du, dr_dv]);
-    let m: Matrix2<f64> = basis.transpose() * dr_dp;
+    let m: Matrix2<T> = basis.transpose() * dr_dp;
     let cov = m * p_uv * m.transpose();
-    let cov = (cov + cov.transpose()) * 0.5;
+    let cov = (cov + cov.transpose()) * T::of(0.5);
     let ok = r
         .iter()
         .chain(basis.iter())

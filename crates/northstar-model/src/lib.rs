@@ -10,6 +10,8 @@
 //!   model (eqs 5.27-5.36).
 //! - [`pinhole`]: eqs 4.1-4.2 with H of Table XVI (the inverse's start, eq 5.40).
 //! - [`inverse`]: raw X, Y to a unit line of sight with covariance (eqs 5.35-5.40).
+//! - [`model_table`]: a table's coefficients in the precision the model runs in (the
+//!   models and the inverse are generic over the scalar `T: Real`: `f32` in flight).
 //! - [`noise`]: eqs 5.2, 5.6-5.9, Tables XIII-XV, saturation (section V.A.3).
 //!
 //! Units: the model works in the dissertation's inches internally; functions taking or
@@ -28,6 +30,7 @@ extern crate std;
 pub mod calibration;
 pub mod forward;
 pub mod inverse;
+pub mod model_table;
 pub mod noise;
 pub mod optics;
 pub mod pinhole;
@@ -35,17 +38,21 @@ pub mod table_file;
 
 pub use calibration::{CalibrationError, CalibrationTable, UnitCalibration};
 pub use forward::{
-    forward_in, forward_in_with_normals, forward_m, forward_m_with_normals, simplified_xy,
-    simplified_xy_with_normals, ModelError, SimplifiedModel,
+    forward_in, forward_in_table, forward_in_with_normals, forward_m, forward_m_table,
+    forward_m_with_normals, simplified_xy, simplified_xy_table, simplified_xy_with_normals,
+    ModelError, SimplifiedModel,
 };
 pub use inverse::{
-    inverse, inverse_with_normals, InverseError, InverseOptions, LineOfSight, RangeCause,
+    inverse, inverse_table, inverse_with_normals, InverseError, InverseOptions, LineOfSight,
+    RangeCause,
 };
+pub use model_table::ModelTable;
 /// The linear-algebra crate of the public API, for callers that do not depend on it.
 pub use nalgebra;
 pub use nav_types::SensitivityLevel;
 
 use nalgebra::Vector3;
+use nav_types::Real;
 
 /// The beacon LED: power `P0` and its emission axis in the sensor N frame.
 ///
@@ -54,31 +61,31 @@ use nalgebra::Vector3;
 /// `sum_i s_Ii g_i (P_T n_i.r + o)`, about 1.9 for Appendix B level 1). The radiation
 /// profile is eq 3.38 with gamma in degrees.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LedEmitter {
+pub struct LedEmitter<T: Real = f64> {
     /// Source power `P0`, model units (>= 0).
-    pub power: f64,
+    pub power: T,
     /// Emission axis, N frame (normalised by the model; must be non-zero).
-    pub axis_n: Vector3<f64>,
+    pub axis_n: Vector3<T>,
 }
 
-impl LedEmitter {
+impl<T: Real> LedEmitter<T> {
     /// An LED of power `power` pointing along -Z, i.e. straight down at a sensor looking up
     /// (the CTA geometry of section IV.D).
-    pub fn facing_sensor(power: f64) -> Self {
+    pub fn facing_sensor(power: T) -> Self {
         Self {
             power,
-            axis_n: Vector3::new(0.0, 0.0, -1.0),
+            axis_n: Vector3::new(T::zero(), T::zero(), -T::one()),
         }
     }
 }
 
 /// Raw Northstar X, Y, I (eqs B.2-B.4) before quantisation and saturation.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RawXyi {
+pub struct RawXyi<T: Real = f64> {
     /// Raw X, Northstar units.
-    pub x: f64,
+    pub x: T,
     /// Raw Y, Northstar units.
-    pub y: f64,
+    pub y: T,
     /// Raw intensity, Northstar units.
-    pub i: f64,
+    pub i: T,
 }

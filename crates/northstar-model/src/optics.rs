@@ -20,6 +20,7 @@
 //! zero error while all four cells are lit.
 
 use nalgebra::Vector3;
+use nav_types::Real;
 
 /// Eq 3.2 with eq 3.9: `I = k P0 n.b`, zero when the cell faces away (`n.b <= 0`).
 pub fn cosine_cell_signal(k: f64, p0: f64, n: &Vector3<f64>, b_hat: &Vector3<f64>) -> f64 {
@@ -80,15 +81,20 @@ pub fn fresnel_transmission(theta_i_rad: f64, n1: f64, n2: f64) -> f64 {
 
 /// Eq 3.13: King's incidence-angle modifier `sum beta_n theta^n`, `theta` in DEGREES
 /// (Table XXII's `beta_5 ~ 1e-9` only makes sense so).
-pub fn king_polynomial(beta: &[f64; 6], theta_deg: f64) -> f64 {
+pub fn king_polynomial<T: Real>(beta: &[T; 6], theta_deg: T) -> T {
     // Horner form.
-    beta.iter().rev().fold(0.0, |acc, b| acc * theta_deg + b)
+    beta.iter()
+        .rev()
+        .fold(T::zero(), |acc, b| acc * theta_deg + *b)
 }
 
 /// Derivative of eq 3.13 with respect to `theta_deg` (per degree).
-pub fn king_derivative(beta: &[f64; 6], theta_deg: f64) -> f64 {
+pub fn king_derivative<T: Real>(beta: &[T; 6], theta_deg: T) -> T {
     let t = theta_deg;
-    beta[1] + t * (2.0 * beta[2] + t * (3.0 * beta[3] + t * (4.0 * beta[4] + t * 5.0 * beta[5])))
+    let k = |n: f64| T::of(n);
+    beta[1]
+        + t * (k(2.0) * beta[2]
+            + t * (k(3.0) * beta[3] + t * (k(4.0) * beta[4] + t * k(5.0) * beta[5])))
 }
 
 /// Eq 3.14: the incidence angle `acos(n.b)` in degrees (input need not be normalised;
@@ -104,16 +110,17 @@ pub fn incidence_angle_deg(n: &Vector3<f64>, b: &Vector3<f64>) -> Option<f64> {
 /// Eq 3.38: relative radiant intensity of the Vishay VSML4710 LED at `gamma_deg` off its
 /// axis. The quartic turns negative near 79 deg and is meaningless beyond; this returns
 /// `max(0, poly)` for `|gamma| < 90` and 0 behind the LED (documented in docs/model.md).
-pub fn led_relative_power(gamma_deg: f64) -> f64 {
-    let g = libm::fabs(gamma_deg);
-    if !(g < 90.0) {
-        return 0.0;
+pub fn led_relative_power<T: Real>(gamma_deg: T) -> T {
+    let k = |c: f64| T::of(c);
+    let g = gamma_deg.abs();
+    if !(g < k(90.0)) {
+        return T::zero();
     }
-    let p = 1.0 + g * (-1.6e-3 + g * (5e-5 + g * (-4e-6 + g * 2e-8)));
-    if p > 0.0 {
+    let p = k(1.0) + g * (k(-1.6e-3) + g * (k(5e-5) + g * (k(-4e-6) + g * k(2e-8))));
+    if p > T::zero() {
         p
     } else {
-        0.0
+        T::zero()
     }
 }
 
@@ -364,11 +371,11 @@ mod tests {
         let beta = [1.0, -0.003262, 3.408e-4, -1.317e-5, 2.457e-7, -1.777e-9];
         assert_eq!(king_polynomial(&beta, 0.0), 1.0);
         // Fig 54: close to 1 out to ~60 deg, then falling toward 0 near grazing.
-        assert!((king_polynomial(&beta, 30.0) - 1.0).abs() < 0.03);
+        assert!((king_polynomial(&beta, 30.0_f64) - 1.0).abs() < 0.03);
         assert!(king_polynomial(&beta, 85.0) < 0.1);
         // Eq 3.38: half power near 60 deg.
         assert_eq!(led_relative_power(0.0), 1.0);
-        assert!((led_relative_power(60.0) - 0.5).abs() < 0.05);
+        assert!((led_relative_power(60.0_f64) - 0.5).abs() < 0.05);
         assert_eq!(led_relative_power(85.0), 0.0);
         assert_eq!(led_relative_power(f64::NAN), 0.0);
         assert_eq!(led_relative_power(120.0), 0.0);

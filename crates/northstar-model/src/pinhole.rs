@@ -6,7 +6,7 @@
 //! caller; the inverse needs only the direction.
 
 use nalgebra::Vector3;
-use nav_types::SensitivityLevel;
+use nav_types::{Real, SensitivityLevel};
 
 /// Table XVI, "H value at 30" or 100D", levels 1-4.
 pub const H_TABLE_XVI: [f64; 4] = [17645.0, 17645.0, 17557.0, 17561.0];
@@ -29,8 +29,9 @@ pub fn direction(x_raw: f64, y_raw: f64, h: f64) -> Option<Vector3<f64>> {
 
 /// The inverse of eq 4.1: raw X, Y of a direction (`None` unless the direction is finite
 /// and in front of the sensor, `z > 0`).
-pub fn project(unit_n: &Vector3<f64>, h: f64) -> Option<[f64; 2]> {
-    if !(unit_n.iter().all(|v| v.is_finite()) && h.is_finite() && h > 0.0 && unit_n.z > 0.0) {
+pub fn project<T: Real>(unit_n: &Vector3<T>, h: T) -> Option<[T; 2]> {
+    let zero = T::zero();
+    if !(unit_n.iter().all(|v| v.is_finite()) && h.is_finite() && h > zero && unit_n.z > zero) {
         return None;
     }
     let xy = [h * unit_n.x / unit_n.z, h * unit_n.y / unit_n.z];
