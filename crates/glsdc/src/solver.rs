@@ -361,7 +361,8 @@ fn cholesky_in_place<T: Real>(a: &mut Matrix6<T>) -> Option<()> {
         for c in 0..j {
             let f = a[(j, c)];
             for r in j..6 {
-                a[(r, j)] = a[(r, j)] - f * a[(r, c)];
+                let x = f * a[(r, c)];
+                a[(r, j)] -= x;
             }
         }
         let d = a[(j, j)];
@@ -371,7 +372,7 @@ fn cholesky_in_place<T: Real>(a: &mut Matrix6<T>) -> Option<()> {
         let root = d.fpu_sqrt();
         a[(j, j)] = root;
         for r in (j + 1)..6 {
-            a[(r, j)] = a[(r, j)] / root;
+            a[(r, j)] /= root;
         }
     }
     Some(())
@@ -384,7 +385,7 @@ fn cholesky_solve_in_place<T: Real>(l: &Matrix6<T>, b: &mut Vector6<T>) {
         let coeff = b[i] / l[(i, i)];
         b[i] = coeff;
         for r in (i + 1)..6 {
-            b[r] = b[r] - coeff * l[(r, i)];
+            b[r] -= coeff * l[(r, i)];
         }
     }
     for i in (0..6).rev() {
@@ -421,10 +422,9 @@ impl<T: Real> Factor<T> {
         cholesky_in_place(&mut l)?;
         let mut lo = T::max_value()?;
         let mut hi = T::zero();
-        for j in 0..6 {
-            let v = l[(j, j)];
-            lo = lo.min(v);
-            hi = hi.max(v);
+        for v in l.diagonal().iter() {
+            lo = lo.min(*v);
+            hi = hi.max(*v);
         }
         let rcond = if hi > T::zero() {
             (lo / hi) * (lo / hi)

@@ -28,9 +28,9 @@ mod tests {
 
     #[test]
     fn round_trip_is_identity() {
-        for x in [-30.5, 0.0, 0.56, 5.5, 1.0e4] {
+        for x in [-30.5_f64, 0.0, 0.56, 5.5, 1.0e4] {
             assert!((metres_to_inches(inches_to_metres(x)) - x).abs() < 1e-12 * (1.0 + x.abs()));
         }
-        assert_eq!(inches_to_metres(100.0), 2.54);
+        assert_eq!(inches_to_metres(100.0_f64), 2.54);
     }
 }
