@@ -33,11 +33,12 @@ use crate::hal::{ChaserRateSource, MonotonicClock, TelecommandSource, TelemetryS
 use crate::modes::ModeManager;
 use crate::navigation::{NavCycle, NavPipeline};
 use crate::sensors::SensorManager;
-use crate::MAX_BEACONS;
+use crate::{FlightReal, MAX_BEACONS};
 use glsdc::{Geometry, SensorMount};
 use health::{HealthMonitor, HealthOutput};
 use heapless::Vec;
 use nalgebra::Vector3;
+use nav_types::Real;
 use northstar_driver::DriverState;
 use northstar_model::UnitCalibration;
 use telemetry::codes::{EventCode, Severity};
@@ -93,13 +94,15 @@ enum Ack {
     Deferred,
 }
 
-/// The relative-navigation application.
-pub struct App {
+/// The relative-navigation application, its navigation numerics in precision `T`
+/// ([`FlightReal`] unless named: the SIL and the flight image run that; the precision test
+/// also runs `App<f64>`, booted by [`App::boot`]).
+pub struct App<T: Real = FlightReal> {
     cfg: AppConfig,
     groups: RateGroups,
     stats: CycleStats,
     sensors: SensorManager,
-    nav: NavPipeline,
+    nav: NavPipeline<T>,
     modes: ModeManager,
     downlink: Downlink,
     commanding: Commanding,
@@ -132,17 +135,25 @@ fn geometry(cfg: &AppConfig, sensors: &SensorManager) -> Result<Geometry, BootEr
 }
 
 impl App {
-    /// Boots the app: validates the configuration, takes each sensor's calibration
-    /// (`calibrations[i]` for sensor `i`; the Appendix B tables when absent), builds the
-    /// GLSDC geometry and the drivers. Sensors are configured by their drivers from the
-    /// first tick on; the mode machine starts in Init and goes to Acquire on the first
-    /// report.
+    /// Boots the app in the flight precision: validates the configuration, takes each
+    /// sensor's calibration (`calibrations[i]` for sensor `i`; the Appendix B tables when
+    /// absent), builds the GLSDC geometry and the drivers. Sensors are configured by their
+    /// drivers from the first tick on; the mode machine starts in Init and goes to Acquire
+    /// on the first report.
     pub fn new(cfg: AppConfig, calibrations: &[UnitCalibration]) -> Result<Self, BootError> {
+        Self::boot(cfg, calibrations)
+    }
+}
+
+impl<T: Real> App<T> {
+    /// [`App::new`] in the precision `T` (`App::<f64>::boot` for the double-precision
+    /// reference).
+    pub fn boot(cfg: AppConfig, calibrations: &[UnitCalibration]) -> Result<Self, BootError> {
         cfg.validate().map_err(BootError::Config)?;
         let sensors = SensorManager::new(&cfg, calibrations)?;
         let geometry = geometry(&cfg, &sensors)?;
         let groups = RateGroups::new(cfg.rates).map_err(AppConfigError::Rates)?;
-        let nav = NavPipeline::new(&cfg, geometry).map_err(AppConfigError::Filter)?;
+        let nav = NavPipeline::new(&cfg, &geometry).map_err(AppConfigError::Filter)?;
         let monitor = HealthMonitor::new(cfg.health).map_err(AppConfigError::Health)?;
         let mut modes = ModeManager::new(monitor);
         for (sensor, mode) in sensors.sensitivity_modes() {

@@ -3,7 +3,8 @@
 //! - [`executive`]: rate groups and the cycle budget monitor;
 //! - [`hal`]: the hardware seams (clock, telemetry sink, telecommand source, gyro, watchdog);
 //! - [`config`]: [`AppConfig`], plain data validated at boot;
-//! - [`app`]: [`App`], the fixed-rate cycle wiring the components below;
+//! - [`app`]: [`App`], the fixed-rate cycle wiring the components below, generic over the
+//!   navigation scalar (single precision, [`FlightReal`], unless named);
 //! - [`sensors`]: the sensor manager (drivers, per-sensor state, calibrated observations);
 //! - [`navigation`]: the navigation pipeline (GLSDC with near-field feedback, the filter);
 //! - [`modes`]: the health monitor and the mode in force;
@@ -34,3 +35,10 @@ pub use config::{
 };
 
 pub use interface::{MAX_BEACONS, MAX_SENSORS};
+
+/// The scalar the navigation numerics (GLSDC, the calibrated inverse, the near-field
+/// feedback) run in on the flight part: single precision, which the Cortex-M4F's FPU
+/// executes in hardware (double precision is software there, about 40x the instructions;
+/// issue 16, docs/port.md). The SIL and the flight image run it; [`App::boot`] names
+/// another (`App::<f64>`) for the double-precision reference of the precision test.
+pub type FlightReal = f32;

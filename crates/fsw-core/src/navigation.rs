@@ -7,19 +7,27 @@
 //! usable fix goes to the MEKF (`nav-filter`) when the mode feeds it. The post-fit residuals
 //! go back, per sensor and in raw units, to the health monitor's bias estimator (section
 //! V.A.2). The component owns the filter, the geometry and the last pose.
+//!
+//! Precision: the pipeline is generic over the scalar `T` GLSDC, the calibrated inverse
+//! and the near-field feedback run in ([`crate::FlightReal`], single precision, in
+//! flight; `f64` for the reference run of the precision test, docs/port.md). The
+//! observations arrive in `f64` and are narrowed once per cycle; the filter is `f64`
+//! here, and [`fix_for_filter`] / [`pose_from_filter`] are the only places the two
+//! precisions meet it (the filter boundary).
 
 use crate::config::{AppConfig, NavTuning};
 use crate::sensors::{ObsMeta, Observations};
-use crate::{MAX_BEACONS, MAX_SENSORS};
+use crate::{FlightReal, MAX_BEACONS, MAX_SENSORS};
 use glsdc::{
-    FeedbackConfig, FeedbackSolution, Geometry, LedAxis, Pose, Solution, SolveStatus, SolverConfig,
+    FeedbackConfig, FeedbackSolution, Geometry, LedAxis, Pose, RawObservation, Solution,
+    SolveStatus, SolverConfig,
 };
 use health::{FilterStatus, FixOutcome, GlsdcStatus};
 use heapless::Vec;
 use interface::wire::{index_u8, to_f32};
 use nalgebra::{Matrix6, SMatrix, Vector3};
-use nav_filter::{NavFilter, PoseFix, Quality, UpdateOutcome};
-use nav_types::Mrp;
+use nav_filter::{FilterOutput, NavFilter, PoseFix, Quality, UpdateOutcome};
+use nav_types::{convert3, Mrp, Real};
 
 /// Most filter steps one navigation cycle propagates to catch up; beyond that the
 /// filter restarts at the current time (the app was stalled for over a second).
@@ -65,25 +73,55 @@ pub struct NavCycle {
     pub glsdc_blocks: Option<[f32; 12]>,
 }
 
-/// The navigation pipeline component.
-pub struct NavPipeline {
-    geometry: Geometry,
+/// The navigation pipeline component, its GLSDC in precision `T`.
+pub struct NavPipeline<T: Real = FlightReal> {
+    geometry: Geometry<T>,
     filter: NavFilter,
     filter_started: bool,
-    last_pose: Option<Pose>,
+    last_pose: Option<Pose<T>>,
     solves: u64,
     fixes_used: u8,
     snapshot: NavSnapshot,
 }
 
+// The filter boundary (issue 16). The filter runs `f64` on this branch while GLSDC runs
+// `T`; these two functions are the only conversions between them. When the filter is
+// generic (`NavFilter<T>`), `filter` becomes `NavFilter<T>` and both become plain
+// constructions without `convert`.
+
+/// The fix the filter is given: GLSDC's pose and the covariance it is weighed with, in the
+/// filter's precision.
+fn fix_for_filter<T: Real>(time_us: u64, pose: &Pose<T>, covariance: &Matrix6<T>) -> PoseFix {
+    let pose: Pose<f64> = pose.convert();
+    PoseFix {
+        time_us,
+        position_m: pose.position_m,
+        attitude: pose.attitude.to_quaternion(),
+        covariance: covariance.map(Real::widen),
+    }
+}
+
+/// The filter's predicted pose, in GLSDC's precision (its warm start, and where the fix's
+/// covariance is evaluated).
+fn pose_from_filter<T: Real>(out: &FilterOutput) -> Pose<T> {
+    Pose::new(
+        convert3(&out.position_m),
+        Mrp::from_quaternion(&out.attitude).convert(),
+    )
+}
+
 /// The upper triangle `xx xy xz yy yz zz` of the 3x3 diagonal block of `m` at `at`.
-fn upper_triangle<const N: usize>(m: &SMatrix<f64, N, N>, at: usize) -> [f32; 6] {
-    let g = |i: usize, j: usize| to_f32(m.get((at + i, at + j)).copied().unwrap_or(0.0));
+fn upper_triangle<T: Real, const N: usize>(m: &SMatrix<T, N, N>, at: usize) -> [f32; 6] {
+    let g = |i: usize, j: usize| to_f32(m.get((at + i, at + j)).map_or(0.0, |x| x.widen()));
     [g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)]
 }
 
-fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
-    [to_f32(v.x), to_f32(v.y), to_f32(v.z)]
+fn f32x3<T: Real>(v: &Vector3<T>) -> [f32; 3] {
+    [
+        to_f32(v.x.widen()),
+        to_f32(v.y.widen()),
+        to_f32(v.z.widen()),
+    ]
 }
 
 /// The health monitor's view of a GLSDC status.
@@ -101,7 +139,7 @@ fn glsdc_status(s: SolveStatus) -> GlsdcStatus {
 
 /// The feedback configuration of a solve: warm solves correct from the prediction (the
 /// online calibration of section VI.B), cold ones iterate from the first solution.
-fn feedback(n: &NavTuning, warm: bool) -> FeedbackConfig {
+fn feedback<T: Real>(n: &NavTuning, warm: bool) -> FeedbackConfig<T> {
     FeedbackConfig {
         passes: if warm {
             n.warm_feedback_passes
@@ -109,9 +147,9 @@ fn feedback(n: &NavTuning, warm: bool) -> FeedbackConfig {
             n.feedback_passes
         },
         correct_from_initial: warm && n.feedback_passes > 0,
-        relaxation: n.feedback_relaxation,
+        relaxation: T::of(n.feedback_relaxation),
         led: n.led_axis_target.map_or(LedAxis::TowardSensor, |a| {
-            LedAxis::TargetFrame(Vector3::from(a))
+            LedAxis::TargetFrame(convert3(&Vector3::from(a)))
         }),
         inverse: northstar_model::InverseOptions::default(),
     }
@@ -119,13 +157,16 @@ fn feedback(n: &NavTuning, warm: bool) -> FeedbackConfig {
 
 /// Post-fit residuals in raw units per sensor, with their RMS tangent error per sensor and
 /// the largest one, rad.
-fn residuals(sol: &Solution, meta: &[ObsMeta]) -> (SensorResiduals, [f32; MAX_SENSORS], f32) {
+fn residuals<T: Real>(
+    sol: &Solution<T>,
+    meta: &[ObsMeta],
+) -> (SensorResiduals, [f32; MAX_SENSORS], f32) {
     let mut out: SensorResiduals = Default::default();
     let mut rms = [0.0f32; MAX_SENSORS];
     let mut counts = [0u32; MAX_SENSORS];
     let mut max_res = 0.0f32;
     for r in &sol.residuals {
-        let e = to_f32(r.tangent_rad.norm());
+        let e = to_f32(nav_types::fpu_norm(&r.tangent_rad).widen());
         max_res = max_res.max(e);
         let s = usize::from(r.sensor);
         if let (Some(acc), Some(c)) = (rms.get_mut(s), counts.get_mut(s)) {
@@ -142,8 +183,8 @@ fn residuals(sol: &Solution, meta: &[ObsMeta]) -> (SensorResiduals, [f32; MAX_SE
         if let Some(v) = out.get_mut(s) {
             let _ = v.push(power_cycle::Residual {
                 frequency: m.frequency,
-                dx_raw: raw_res[0],
-                dy_raw: raw_res[1],
+                dx_raw: raw_res[0].widen(),
+                dy_raw: raw_res[1].widen(),
                 sigma_x_raw: m.sigma_raw[0],
                 sigma_y_raw: m.sigma_raw[1],
             });
@@ -169,11 +210,12 @@ fn fix_outcome(outcome: UpdateOutcome) -> (FixOutcome, f64) {
     }
 }
 
-impl NavPipeline {
-    /// The pipeline for a geometry; the filter starts on the first navigation cycle.
-    pub fn new(cfg: &AppConfig, geometry: Geometry) -> Result<Self, nav_filter::ConfigError> {
+impl<T: Real> NavPipeline<T> {
+    /// The pipeline for a geometry (validated in `f64`, narrowed here once to `T`); the
+    /// filter starts on the first navigation cycle.
+    pub fn new(cfg: &AppConfig, geometry: &Geometry) -> Result<Self, nav_filter::ConfigError> {
         Ok(Self {
-            geometry,
+            geometry: geometry.convert(),
             filter: NavFilter::new(cfg.filter, 0)?,
             filter_started: false,
             last_pose: None,
@@ -207,21 +249,18 @@ impl NavPipeline {
         }
     }
 
-    fn initial_pose(&self, cfg: &AppConfig, warm_start: bool) -> (Pose, bool) {
+    fn initial_pose(&self, cfg: &AppConfig, warm_start: bool) -> (Pose<T>, bool) {
         if warm_start {
             let out = self.filter.output();
             if out.quality != Quality::Uninitialised {
-                return (
-                    Pose::new(out.position_m, Mrp::from_quaternion(&out.attitude)),
-                    true,
-                );
+                return (pose_from_filter(&out), true);
             }
             if let Some(p) = self.last_pose {
                 return (p, true);
             }
         }
         let cold = Pose::new(
-            Vector3::from(cfg.nav.cold_start_position_m),
+            convert3(&Vector3::from(cfg.nav.cold_start_position_m)),
             Mrp::identity(),
         );
         (cold, false)
@@ -266,10 +305,13 @@ impl NavPipeline {
         let (initial, warm) = self.initial_pose(cfg, mode.use_warm_start);
         let n = &cfg.nav;
         let tables = obs.tables.get(..sensors).unwrap_or(&[]);
+        // The cycle's observations in GLSDC's precision (narrowed once).
+        let raw: Vec<RawObservation<T>, { crate::sensors::MAX_OBS }> =
+            obs.raw.iter().map(RawObservation::convert).collect();
         let result = glsdc::solve_with_feedback(
             &self.geometry,
             tables,
-            &obs.raw,
+            &raw,
             &initial,
             &n.solver,
             &feedback(n, warm),
@@ -283,7 +325,7 @@ impl NavPipeline {
             observations,
             iterations: sol.iterations,
             solves: result.solves,
-            cost: sol.cost,
+            cost: sol.cost.widen(),
             fix: FixOutcome::NoFix,
         };
         self.solves += 1;
@@ -297,7 +339,7 @@ impl NavPipeline {
         let p = sol.pose;
         let msg = telemetry::GlsdcStatus {
             time_us: now,
-            cost: to_f32(sol.cost),
+            cost: to_f32(sol.cost.widen()),
             residual_rms: rms,
             max_residual: max_res,
             position_m: f32x3(&p.position_m),
@@ -313,13 +355,13 @@ impl NavPipeline {
     /// The covariance the filter weighs a fix with: GLSDC's `(HᵀR⁻¹H)⁻¹` evaluated at the
     /// filter's prediction once it has one (docs/filter.md, "Covariance at the prior"),
     /// the fix's own before that or when the prediction gives no usable linearisation.
-    fn fusion_covariance(&self, result: &FeedbackSolution, solver: &SolverConfig) -> Matrix6<f64> {
+    fn fusion_covariance(&self, result: &FeedbackSolution<T>, solver: &SolverConfig) -> Matrix6<T> {
         let own = result.solution.covariance;
         let prior = self.filter.output();
         if prior.quality == Quality::Uninitialised {
             return own;
         }
-        let at = Pose::new(prior.position_m, Mrp::from_quaternion(&prior.attitude));
+        let at = pose_from_filter(&prior);
         glsdc::covariance_at(&self.geometry, &result.observations, &at, solver).unwrap_or(own)
     }
 
@@ -328,7 +370,7 @@ impl NavPipeline {
         &mut self,
         now: u64,
         obs: &Observations,
-        result: &FeedbackSolution,
+        result: &FeedbackSolution<T>,
         solver: &SolverConfig,
         mode: &health::ModeOutput,
         out: &mut NavCycle,
@@ -339,7 +381,7 @@ impl NavPipeline {
         pos.copy_from_slice(&upper_triangle(&sol.covariance, 0));
         att.copy_from_slice(&upper_triangle(&sol.covariance, 3));
         out.glsdc_blocks = Some(b);
-        out.snapshot.pose = Some(sol.pose);
+        out.snapshot.pose = Some(sol.pose.convert());
         self.last_pose = Some(sol.pose);
         if !mode.feed_filter {
             return;
@@ -348,12 +390,7 @@ impl NavPipeline {
             .mean_arrival_us
             .unwrap_or(now)
             .min(self.filter.time_us());
-        let fix = PoseFix {
-            time_us: fix_time,
-            position_m: sol.pose.position_m,
-            attitude: sol.pose.attitude.to_quaternion(),
-            covariance: self.fusion_covariance(result, solver),
-        };
+        let fix = fix_for_filter(fix_time, &sol.pose, &self.fusion_covariance(result, solver));
         let (fix, nis) = fix_outcome(self.filter.update(&fix));
         out.filter.fix = fix;
         if fix.was_gated() {

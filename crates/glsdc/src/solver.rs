@@ -36,7 +36,7 @@ const STAGNATION_STEP: f64 = 1e-7;
 const STALL_COST: f64 = 1e-14;
 /// The relative rounding of the cost (eq 6.4, a sum of 2 x 10 squares each carrying a few
 /// roundings), in units of the precision's resolution.
-const COST_RESOLUTION_UNITS: f64 = 8.0;
+const COST_RESOLUTION_UNITS: f64 = 32.0;
 
 /// `x` in precision `T`.
 #[inline]
@@ -555,6 +555,9 @@ fn covariances<T: Real>(
     }
     let covariance_mrp = f.inverse();
     let covariance = mrp_covariance_to_rotation_vector(&pose.attitude, &covariance_mrp);
+    // `J P Jᵀ` is symmetric only to rounding, a few 1e-7 in single precision: consumers
+    // (the filter's fix check) require a symmetric matrix, so make it exactly so.
+    let covariance = (covariance + covariance.transpose()) * k::<T>(0.5);
     Some((covariance_mrp, covariance, f.rcond))
 }
 
@@ -713,7 +716,7 @@ impl<T: Real> Problem<'_, T> {
         let step_sigma_sq = lin.gradient.dot(&dx);
         // The full step would lower the cost by ½ Δxᵀ N Δx; when that is below the
         // rounding of the cost itself, no line search can tell a better iterate from
-        // noise (single precision: a step of about 4e-3 sigma at the case study's cost,
+        // noise (single precision: a step of about 7e-3 sigma at the case study's cost,
         // docs/glsdc.md), so the step is as converged as the precision allows.
         let unresolvable = k::<T>(0.5) * step_sigma_sq <= lim.cost_resolution * lin.cost;
         let converged = (ds <= lim.tolerance && dp <= lim.tolerance * range_floor)
@@ -725,7 +728,10 @@ impl<T: Real> Problem<'_, T> {
         let alpha = self.step_limit(dp, ds, range);
         let stagnated = match self.halve_until_descent(pose, lin, &dx, alpha) {
             Some((trial, l)) => {
-                let stalled = near && lin.cost - l.cost <= lim.stall_cost * lin.cost;
+                // A step the precision cannot represent (the accepted iterate is the
+                // current one) has nowhere further to go.
+                let stalled =
+                    (near && lin.cost - l.cost <= lim.stall_cost * lin.cost) || trial == *pose;
                 *pose = trial;
                 *lin = l;
                 stalled

@@ -34,12 +34,17 @@ use rand::{Rng, SeedableRng};
 fn uniform(rng: &mut ChaCha8Rng) -> f64 {
     (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
 }
+use fsw_core::FlightReal;
+use nav_types::Real;
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
+use std::marker::PhantomData;
 
-/// The real flight software, emulator and decoder.
-#[derive(Clone, Debug, Default)]
-pub struct FswBackend {
+/// The real flight software, emulator and decoder; the app's navigation numerics in
+/// precision `T` (the flight precision, [`fsw_core::FlightReal`], unless named: the
+/// precision test also runs `FswBackend::<f64>`).
+#[derive(Clone, Debug)]
+pub struct FswBackend<T: Real = FlightReal> {
     /// The units the emulators simulate (Appendix B when empty; index = sensor).
     pub sensor_units: Vec<UnitCalibration>,
     /// The tables the app boots with (Appendix B when empty; index = sensor).
@@ -49,6 +54,29 @@ pub struct FswBackend {
     /// Changes to the app configuration a scenario implies (studies and tests, e.g. the
     /// near-field feedback off).
     pub tweak: Option<fn(&mut AppConfig)>,
+    /// The app's navigation scalar.
+    pub scalar: PhantomData<T>,
+}
+
+impl<T: Real> FswBackend<T> {
+    /// The backend with the Appendix B units, no telecommands and no tweak, its app in
+    /// precision `T`.
+    pub fn in_precision() -> Self {
+        Self {
+            sensor_units: Vec::new(),
+            app_tables: Vec::new(),
+            telecommands: Vec::new(),
+            tweak: None,
+            scalar: PhantomData,
+        }
+    }
+}
+
+/// The flight precision's backend.
+impl Default for FswBackend {
+    fn default() -> Self {
+        Self::in_precision()
+    }
 }
 
 /// The noise factor on the eq 5.8 standard deviations for a scenario's noise model.
@@ -211,19 +239,19 @@ impl fsw_core::SensorPort for SimSerialPort {
 }
 
 /// The flight core under test.
-pub struct FswFlight {
-    app: fsw_core::App,
+pub struct FswFlight<T: Real = FlightReal> {
+    app: fsw_core::App<T>,
     commands: TimedCommands,
 }
 
-impl FswFlight {
+impl<T: Real> FswFlight<T> {
     /// The app inside.
-    pub fn app(&self) -> &fsw_core::App {
+    pub fn app(&self) -> &fsw_core::App<T> {
         &self.app
     }
 }
 
-impl FlightUnderTest for FswFlight {
+impl<T: Real> FlightUnderTest for FswFlight<T> {
     fn step(&mut self, now_us: u64, ports: &mut [SimSerialPort], telemetry: &mut Vec<u8>) {
         self.commands.now = now_us;
         let mut sink = AppendSink(telemetry);
@@ -471,17 +499,17 @@ impl TelemetryDecoder for TmDecoder {
     }
 }
 
-impl SilBackend for FswBackend {
-    type Flight = FswFlight;
+impl<T: Real> SilBackend for FswBackend<T> {
+    type Flight = FswFlight<T>;
     type Sensor = EmuSensor;
     type Decoder = TmDecoder;
 
-    fn flight(&self, setup: &FlightSetup, framing: Framing) -> Result<FswFlight, SilError> {
+    fn flight(&self, setup: &FlightSetup, framing: Framing) -> Result<FswFlight<T>, SilError> {
         let mut cfg = app_config(setup, framing)?;
         if let Some(t) = self.tweak {
             t(&mut cfg);
         }
-        let app = fsw_core::App::new(cfg, &self.app_tables)
+        let app = fsw_core::App::<T>::boot(cfg, &self.app_tables)
             .map_err(|e| SilError::Setup(format!("the app did not boot: {e}")))?;
         Ok(FswFlight {
             app,
