@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0xbac6657269644493),
-    ("case-study", Framing::Mavlink, 2086733, 0x71712bc09063d634),
+    ("case-study", Framing::Ccsds, 2139151, 0x3d64d50e38633baa),
+    ("case-study", Framing::Mavlink, 2086787, 0x6d1bd586f8c9430d),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119054,
-        0x7c56b39b68016f0d,
+        2119813,
+        0x4a40b55a3d708588,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2068229,
-        0x574ae13bdaacb003,
+        2067700,
+        0x685e0ffdcf639b8a,
     ),
-    ("docking", Framing::Ccsds, 2651302, 0x055905a5c0f4e3fc),
-    ("docking", Framing::Mavlink, 2456257, 0x19b2ee7ef2cbf090),
-    ("dropouts", Framing::Ccsds, 1105841, 0x93506716f23c5adc),
-    ("dropouts", Framing::Mavlink, 1075908, 0x0844db7926af742f),
-    ("power-cycles", Framing::Ccsds, 790948, 0x77570b8accb7f67c),
-    ("power-cycles", Framing::Mavlink, 770700, 0x3aeb2dcf31020f61),
-    ("tumbling", Framing::Ccsds, 1322950, 0xba5088e087a25e18),
-    ("tumbling", Framing::Mavlink, 1227308, 0x4a2fdc9d0710fb24),
+    ("docking", Framing::Ccsds, 2648860, 0x0c2f0d82c36349b3),
+    ("docking", Framing::Mavlink, 2457379, 0x40f113733c632845),
+    ("dropouts", Framing::Ccsds, 1106897, 0x6032deadf92906c8),
+    ("dropouts", Framing::Mavlink, 1075278, 0x9b8bb254f95a57a1),
+    ("power-cycles", Framing::Ccsds, 791245, 0x0b009e64a23fd61f),
+    ("power-cycles", Framing::Mavlink, 770497, 0x56b348cec458686c),
+    ("tumbling", Framing::Ccsds, 1322950, 0x715575d22605df1a),
+    ("tumbling", Framing::Mavlink, 1227308, 0xbabd54a4d3b380e5),
 ];
 
 fn scenario(name: &str) -> Scenario {
