@@ -1,0 +1,134 @@
+//! The flight precision against the double-precision reference (issue 16 item 3): the
+//! case study and the docking scenario run side by side with the app's navigation numerics
+//! in single precision (`fsw_core::FlightReal`, what the SIL and the flight image run) and
+//! in double precision (`App::<f64>`), same scenarios, same seeds, same emulated sensors.
+//!
+//! - Band RMS: pooled over [`SEEDS`] seeds (one run's band can swing by more than 5 % on a
+//!   single fix the filter gates differently, in either precision), the flight
+//!   precision's RMS error is within 5 % of the double run's in every range band where
+//!   the filter tracks ([`LOST_ATTITUDE_DEG`]), filter and GLSDC, position and attitude.
+//! - GLSDC failure range: the range of the first non-converged solve after settling, the
+//!   median over the seeds, is within one sensor baseline of the double run's.
+
+use sil::backend::FswBackend;
+use sil::report::RunReport;
+use sil::stats::ErrorStats;
+use sil::{run_scenario_with, Framing, Scenario, SilBackend};
+use std::path::PathBuf;
+
+/// Largest relative difference of a band's RMS error between the precisions.
+const RMS_TOLERANCE: f64 = 0.05;
+/// Bands where the double-precision filter's attitude RMS is above this, degrees, are
+/// printed and not judged: the filter has lost the attitude there (docking beyond 4 m:
+/// 16 deg), and its error follows which fixes it happened to gate, in either precision.
+const LOST_ATTITUDE_DEG: f64 = 10.0;
+/// Seeds per scenario: the scenario's own and the next ones.
+const SEEDS: u64 = 3;
+
+fn reports<B: SilBackend>(backend: &B, name: &str) -> Vec<RunReport> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"));
+    let s = Scenario::from_file(&path).unwrap();
+    (0..SEEDS)
+        .map(|k| {
+            run_scenario_with(backend, &s, s.seed + k, Framing::Ccsds)
+                .unwrap()
+                .report
+        })
+        .collect()
+}
+
+/// The judged errors of band `b`, pooled over the runs: (name, RMS, samples).
+fn pooled(runs: &[RunReport], b: usize) -> [(&'static str, f64, u64); 4] {
+    let pick: [(&'static str, fn(&sil::report::BandStats) -> &ErrorStats); 4] = [
+        ("filter position m", |s| &s.position_m),
+        ("filter attitude deg", |s| &s.attitude_deg),
+        ("GLSDC position m", |s| &s.glsdc_position_m),
+        ("GLSDC attitude deg", |s| &s.glsdc_attitude_deg),
+    ];
+    pick.map(|(name, f)| {
+        let (mut sum_sq, mut count) = (0.0, 0u64);
+        for r in runs {
+            let e = f(&r.bands[b]);
+            sum_sq += e.sum_sq;
+            count += e.count;
+        }
+        (name, (sum_sq / count.max(1) as f64).sqrt(), count)
+    })
+}
+
+/// The GLSDC failure range of a set of runs: the median over the runs of the range, in
+/// sensor baselines, of each run's first non-converged solve after settling (infinite for a
+/// run without one). The median, because a single solve at the iteration limit can fail in
+/// one precision and not the other.
+fn glsdc_failure_baselines(runs: &[RunReport]) -> f64 {
+    let mut at: Vec<f64> = runs
+        .iter()
+        .map(|r| {
+            r.glsdc_first_failure
+                .as_ref()
+                .map_or(f64::INFINITY, |f| f.baselines)
+        })
+        .collect();
+    at.sort_by(f64::total_cmp);
+    at[at.len() / 2]
+}
+
+fn compare(name: &str) {
+    let single = reports(&FswBackend::default(), name);
+    let double = reports(&FswBackend::<f64>::in_precision(), name);
+    let mut judged_bands = 0;
+    for (i, band) in double[0].bands.iter().enumerate() {
+        let (lo, hi) = (band.range_min_m, band.range_max_m);
+        let [_, (_, att64, _), _, _] = pooled(&double, i);
+        let tracking = att64 <= LOST_ATTITUDE_DEG;
+        if !tracking {
+            println!("{name} {lo:.3}-{hi:.3} m: filter attitude {att64:.1} deg in f64, not judged");
+        }
+        for ((what, a, na), (_, b, nb)) in pooled(&single, i).into_iter().zip(pooled(&double, i)) {
+            if na == 0 && nb == 0 {
+                continue;
+            }
+            println!(
+                "{name} {lo:.3}-{hi:.3} m {what}: f32 {a:.6} f64 {b:.6} ({:+.2} %), samples {na} / {nb}",
+                100.0 * (a - b) / b
+            );
+            if !tracking {
+                continue;
+            }
+            assert!(
+                (a - b).abs() <= RMS_TOLERANCE * b,
+                "{name}, band {lo:.3}-{hi:.3} m, {what}: f32 RMS {a} against f64 {b}"
+            );
+        }
+        judged_bands += usize::from(tracking);
+    }
+    assert!(
+        judged_bands >= 3,
+        "{name}: {judged_bands} bands with samples"
+    );
+    for (a, b) in single.iter().zip(&double) {
+        println!(
+            "{name} seed {}: first non-converged GLSDC f32 {:?}, f64 {:?}",
+            a.seed, a.glsdc_first_failure, b.glsdc_first_failure
+        );
+    }
+    let (r32, r64) = (
+        glsdc_failure_baselines(&single),
+        glsdc_failure_baselines(&double),
+    );
+    println!("{name}: GLSDC failure range {r32:.2} baselines in f32, {r64:.2} in f64");
+    assert!(
+        r32 == r64 || (r32 - r64).abs() <= 1.0,
+        "{name}: GLSDC failure range {r32} baselines in f32, {r64} in f64"
+    );
+}
+
+#[test]
+fn case_study_in_flight_precision_matches_double_in_every_band() {
+    compare("case-study");
+}
+
+#[test]
+fn docking_in_flight_precision_matches_double_in_every_band() {
+    compare("docking");
+}
