@@ -39,7 +39,8 @@ fn reports<B: SilBackend>(backend: &B, name: &str) -> Vec<RunReport> {
 
 /// The judged errors of band `b`, pooled over the runs: (name, RMS, samples).
 fn pooled(runs: &[RunReport], b: usize) -> [(&'static str, f64, u64); 4] {
-    let pick: [(&'static str, fn(&sil::report::BandStats) -> &ErrorStats); 4] = [
+    type Pick = fn(&sil::report::BandStats) -> &ErrorStats;
+    let pick: [(&'static str, Pick); 4] = [
         ("filter position m", |s| &s.position_m),
         ("filter attitude deg", |s| &s.attitude_deg),
         ("GLSDC position m", |s| &s.glsdc_position_m),

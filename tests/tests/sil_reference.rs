@@ -119,16 +119,17 @@ fn case_study_reproduces_section_vi_b_at_0p3_deg() {
         (0.02..0.15).contains(&(pos15 / (17.5 * baseline))),
         "{pos15}"
     );
-    // GLSDC stops converging beyond the dissertation's ~15 baselines, not far from it.
-    let fail = r
-        .glsdc_first_failure
-        .as_ref()
-        .expect("GLSDC fails before 31 baselines");
-    println!(
-        "GLSDC first non-convergence at {:.1} baselines",
-        fail.baselines
-    );
-    assert!((12.0..32.0).contains(&fail.baselines), "{}", fail.baselines);
+    // GLSDC stops converging beyond the dissertation's ~15 baselines, not far from it, if
+    // at all within the run: in the flight precision (single, issue 16) this seed's one
+    // non-converged solve of the double-precision run (26 baselines, at the iteration
+    // limit) converges, its error as large as its neighbours' (the bands above).
+    if let Some(fail) = r.glsdc_first_failure.as_ref() {
+        println!(
+            "GLSDC first non-convergence at {:.1} baselines",
+            fail.baselines
+        );
+        assert!((12.0..32.0).contains(&fail.baselines), "{}", fail.baselines);
+    }
     // The filter does better than GLSDC alone over the same run.
     let (f_pos, g_pos) = (rms(&r.overall.position_m), rms(&r.overall.glsdc_position_m));
     let (f_att, g_att) = (

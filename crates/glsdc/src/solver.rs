@@ -36,7 +36,7 @@ const STAGNATION_STEP: f64 = 1e-7;
 const STALL_COST: f64 = 1e-14;
 /// The relative rounding of the cost (eq 6.4, a sum of 2 x 10 squares each carrying a few
 /// roundings), in units of the precision's resolution.
-const COST_RESOLUTION_UNITS: f64 = 32.0;
+const COST_RESOLUTION_UNITS: f64 = 16.0;
 
 /// `x` in precision `T`.
 #[inline]
@@ -716,7 +716,7 @@ impl<T: Real> Problem<'_, T> {
         let step_sigma_sq = lin.gradient.dot(&dx);
         // The full step would lower the cost by ½ Δxᵀ N Δx; when that is below the
         // rounding of the cost itself, no line search can tell a better iterate from
-        // noise (single precision: a step of about 7e-3 sigma at the case study's cost,
+        // noise (single precision: a step of about 6e-3 sigma at the case study's cost,
         // docs/glsdc.md), so the step is as converged as the precision allows.
         let unresolvable = k::<T>(0.5) * step_sigma_sq <= lim.cost_resolution * lin.cost;
         let converged = (ds <= lim.tolerance && dp <= lim.tolerance * range_floor)
