@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0x3d64d50e38633baa),
-    ("case-study", Framing::Mavlink, 2086787, 0x6d1bd586f8c9430d),
+    ("case-study", Framing::Ccsds, 2139151, 0x84e15098661e7ac0),
+    ("case-study", Framing::Mavlink, 2086787, 0x07d072cc10aaa6e5),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119813,
-        0x4a40b55a3d708588,
+        2120902,
+        0xe57194a4ecdbe001,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2067700,
-        0x685e0ffdcf639b8a,
+        2067055,
+        0x8080da36c831ce04,
     ),
-    ("docking", Framing::Ccsds, 2648860, 0x0c2f0d82c36349b3),
-    ("docking", Framing::Mavlink, 2457379, 0x40f113733c632845),
-    ("dropouts", Framing::Ccsds, 1106897, 0x6032deadf92906c8),
-    ("dropouts", Framing::Mavlink, 1075278, 0x9b8bb254f95a57a1),
-    ("power-cycles", Framing::Ccsds, 791245, 0x0b009e64a23fd61f),
-    ("power-cycles", Framing::Mavlink, 770497, 0x56b348cec458686c),
-    ("tumbling", Framing::Ccsds, 1322950, 0x715575d22605df1a),
-    ("tumbling", Framing::Mavlink, 1227308, 0xbabd54a4d3b380e5),
+    ("docking", Framing::Ccsds, 2648860, 0xc8204748ff1820a7),
+    ("docking", Framing::Mavlink, 2457219, 0x3404af83c8126baf),
+    ("dropouts", Framing::Ccsds, 1107458, 0xbc5b929c789a85d8),
+    ("dropouts", Framing::Mavlink, 1074781, 0x3ac256c9e9134b37),
+    ("power-cycles", Framing::Ccsds, 791872, 0xe73256ee6c9dddf9),
+    ("power-cycles", Framing::Mavlink, 770056, 0xf7eb76454a68858c),
+    ("tumbling", Framing::Ccsds, 1323049, 0x477e42a98a6968c0),
+    ("tumbling", Framing::Mavlink, 1227239, 0xf7631e22ca2fb314),
 ];
 
 fn scenario(name: &str) -> Scenario {
