@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0xe11d66e042b53aee),
-    ("case-study", Framing::Mavlink, 2086110, 0x257b969c15118c8f),
+    ("case-study", Framing::Ccsds, 2139151, 0x84e15098661e7ac0),
+    ("case-study", Framing::Mavlink, 2086787, 0x07d072cc10aaa6e5),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119252,
-        0x782dcb4be5606275,
+        2120902,
+        0xe57194a4ecdbe001,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2067172,
-        0xc89c07bd43ca70b0,
+        2067055,
+        0x8080da36c831ce04,
     ),
-    ("docking", Framing::Ccsds, 2651071, 0xd36a092176de9b9d),
-    ("docking", Framing::Mavlink, 2456426, 0x336f03bdd48c1122),
-    ("dropouts", Framing::Ccsds, 1105841, 0x88a285a751a45c25),
-    ("dropouts", Framing::Mavlink, 1075441, 0x02e26aefb8b343d4),
-    ("power-cycles", Framing::Ccsds, 790948, 0xc673949909aa1552),
-    ("power-cycles", Framing::Mavlink, 770125, 0x6a3a63a99f011228),
-    ("tumbling", Framing::Ccsds, 1322950, 0xf6cdb76625a2da6f),
-    ("tumbling", Framing::Mavlink, 1226479, 0x5b88f22a45bcf6d4),
+    ("docking", Framing::Ccsds, 2648860, 0xc8204748ff1820a7),
+    ("docking", Framing::Mavlink, 2457219, 0x3404af83c8126baf),
+    ("dropouts", Framing::Ccsds, 1107458, 0xbc5b929c789a85d8),
+    ("dropouts", Framing::Mavlink, 1074781, 0x3ac256c9e9134b37),
+    ("power-cycles", Framing::Ccsds, 791872, 0xe73256ee6c9dddf9),
+    ("power-cycles", Framing::Mavlink, 770056, 0xf7eb76454a68858c),
+    ("tumbling", Framing::Ccsds, 1323049, 0x477e42a98a6968c0),
+    ("tumbling", Framing::Mavlink, 1227239, 0xf7631e22ca2fb314),
 ];
 
 fn scenario(name: &str) -> Scenario {

@@ -29,7 +29,7 @@ use glsdc::{FeedbackSolution, Geometry, Pose, RawObservation, SolveStatus};
 use heapless::Vec;
 use interface::wire::to_f32;
 use nalgebra::Vector3;
-use nav_types::Mrp;
+use nav_types::{convert3, Mrp, Real};
 use northstar_model::CalibrationTable;
 
 /// Most GLSDC solves (each an inversion of every observation and one Gauss-Newton solve,
@@ -41,22 +41,22 @@ pub const MAX_SOLVES_PER_CYCLE: u8 = 2;
 
 /// Where the acquisition's feedback iteration stands.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum AcquisitionState {
+pub enum AcquisitionState<T: Real = crate::FlightReal> {
     /// No pose to continue from: the next solve starts at the configured cold guess with
     /// no correction (the iteration's pass 0).
     Cold,
     /// Fewer feedback passes than configured have run: the pose is not yet a fix.
-    Refining(Iterate),
+    Refining(Iterate<T>),
     /// Every configured pass has run: the pose is a fix, and each cycle continues with one
     /// more pass from it.
-    Refined(Iterate),
+    Refined(Iterate<T>),
 }
 
 /// The iteration's latest pose.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Iterate {
+pub struct Iterate<T: Real = crate::FlightReal> {
     /// The pose of the latest converged solve.
-    pub pose: Pose,
+    pub pose: Pose<T>,
     /// Feedback passes behind it (saturating).
     pub passes: u8,
     /// A pass has changed no correction by more than `feedback_settle_sigma` standard
@@ -67,9 +67,9 @@ pub struct Iterate {
 }
 
 /// One cycle of the acquisition solve.
-pub struct AcquisitionStep {
+pub struct AcquisitionStep<T: Real = crate::FlightReal> {
     /// The cycle's last solve.
-    pub result: FeedbackSolution,
+    pub result: FeedbackSolution<T>,
     /// Solves this cycle did (1 to [`MAX_SOLVES_PER_CYCLE`]).
     pub solves: u8,
     /// Feedback passes behind the pose (saturating).
@@ -79,33 +79,33 @@ pub struct AcquisitionStep {
 }
 
 /// The acquisition solve's state: the iteration's position and its relaxed corrections.
-pub struct Acquisition {
-    state: AcquisitionState,
+pub struct Acquisition<T: Real = crate::FlightReal> {
+    state: AcquisitionState<T>,
     /// `ΔX, ΔY` in force per sensor and beacon, raw units. Single precision keeps the app's
     /// static RAM within its 16 KiB (160 B instead of 320 B); a correction is a few raw
     /// units, far above `f32`'s resolution.
     corrections: [[[f32; 2]; MAX_BEACONS]; MAX_SENSORS],
 }
 
-impl Default for Acquisition {
+impl<T: Real> Default for Acquisition<T> {
     fn default() -> Self {
         Self::new()
     }
 }
 
 /// Where the cycle's next solve stands.
-struct Next {
+struct Next<T: Real> {
     /// The pose its corrections are evaluated at; `None`: the cold solve, uncorrected.
-    at: Option<Pose>,
+    at: Option<Pose<T>>,
     /// The pose it starts from.
-    start: Pose,
+    start: Pose<T>,
     /// Feedback passes behind the pose it will give.
     passes: u8,
     /// A pass so far has settled the corrections.
     settled: bool,
 }
 
-impl Next {
+impl<T: Real> Next<T> {
     /// The iteration has run `target` passes or its corrections have settled.
     fn refined(&self, target: u8) -> bool {
         self.passes >= target || self.settled
@@ -141,7 +141,7 @@ fn plan(resumed: Option<u8>, target: u8) -> Plan {
     }
 }
 
-impl Acquisition {
+impl<T: Real> Acquisition<T> {
     /// At `Cold`, no corrections.
     pub const fn new() -> Self {
         Self {
@@ -151,7 +151,7 @@ impl Acquisition {
     }
 
     /// Where the iteration stands.
-    pub fn state(&self) -> &AcquisitionState {
+    pub fn state(&self) -> &AcquisitionState<T> {
         &self.state
     }
 
@@ -162,7 +162,7 @@ impl Acquisition {
 
     /// The iteration's latest pose, unless it is cold or older than `max_age_us` (the
     /// target may have moved since).
-    fn resume(&self, now: u64, max_age_us: u64) -> Option<Iterate> {
+    fn resume(&self, now: u64, max_age_us: u64) -> Option<Iterate<T>> {
         match self.state {
             AcquisitionState::Cold => None,
             AcquisitionState::Refining(it) | AcquisitionState::Refined(it) => {
@@ -178,12 +178,13 @@ impl Acquisition {
     #[inline(never)]
     pub fn step(
         &mut self,
-        geometry: &Geometry,
+        geometry: &Geometry<T>,
         obs: &Observations,
+        raw: &[RawObservation<T>],
         sensors: usize,
         n: &NavTuning,
         now: u64,
-    ) -> AcquisitionStep {
+    ) -> AcquisitionStep<T> {
         let resumed = self.resume(now, n.max_report_age_us);
         let done = resumed.map(|it| if it.settled { u8::MAX } else { it.passes });
         let plan = plan(done, n.feedback_passes);
@@ -191,7 +192,10 @@ impl Acquisition {
         // Every cycle's first solve starts at the cold guess, as a cold solve always did:
         // only the corrections carry over, so one noisy pose (at long range) does not
         // become the next cycle's starting point.
-        let cold = Pose::new(Vector3::from(n.cold_start_position_m), Mrp::identity());
+        let cold = Pose::new(
+            convert3(&Vector3::from(n.cold_start_position_m)),
+            Mrp::identity(),
+        );
         let mut next = match resumed.filter(|_| !plan.cold) {
             Some(it) => Next {
                 at: Some(it.pose),
@@ -212,7 +216,7 @@ impl Acquisition {
         // The solution is built in place and replaced by each pass (each is 4.5 kB of the
         // tick's stack; the replacement still takes a second one on the M4F).
         let mut out = AcquisitionStep {
-            result: self.solve(geometry, tables, &obs.raw, &mut next, n),
+            result: self.solve(geometry, tables, raw, &mut next, n),
             solves: 1,
             passes: 0,
             is_fix: false,
@@ -224,7 +228,7 @@ impl Acquisition {
             let pose = out.result.solution.pose;
             next.at = Some(pose);
             next.start = pose;
-            out.result = self.solve(geometry, tables, &obs.raw, &mut next, n);
+            out.result = self.solve(geometry, tables, raw, &mut next, n);
             out.solves += 1;
         }
         let refined = next.refined(n.feedback_passes);
@@ -241,7 +245,7 @@ impl Acquisition {
     /// nowhere keeps the iteration where it was: its corrections are still those of a
     /// converged pose, and every cycle starts at the cold guess anyway; only a pose older
     /// than `max_report_age_us` makes it cold again. Feedback off: always cold.
-    fn finish(&mut self, pose: &Pose, next: &Next, target: u8, now: u64) {
+    fn finish(&mut self, pose: &Pose<T>, next: &Next<T>, target: u8, now: u64) {
         let it = Iterate {
             pose: *pose,
             passes: next.passes,
@@ -258,12 +262,12 @@ impl Acquisition {
     /// The next solve of the cycle: the cold one, or a pass.
     fn solve(
         &mut self,
-        geometry: &Geometry,
+        geometry: &Geometry<T>,
         tables: &[CalibrationTable],
-        raw: &[RawObservation],
-        next: &mut Next,
+        raw: &[RawObservation<T>],
+        next: &mut Next<T>,
         n: &NavTuning,
-    ) -> FeedbackSolution {
+    ) -> FeedbackSolution<T> {
         let Some(at) = next.at else {
             return solve_once(geometry, tables, raw, &next.start, n);
         };
@@ -278,13 +282,13 @@ impl Acquisition {
     /// deviations of its measurement.
     fn relax(
         &mut self,
-        geometry: &Geometry,
+        geometry: &Geometry<T>,
         tables: &[CalibrationTable],
-        raw: &[RawObservation],
-        at: &Pose,
+        raw: &[RawObservation<T>],
+        at: &Pose<T>,
         n: &NavTuning,
     ) -> bool {
-        let led = feedback_config(n, 0, false).led;
+        let led = feedback_config::<T>(n, 0, false).led;
         let a = n.feedback_relaxation;
         let mut largest = 0.0f64;
         for r in raw {
@@ -300,13 +304,14 @@ impl Acquisition {
             let fresh = glsdc::near_field_correction(
                 geometry, at, r.sensor, r.beacon, table, r.xy_raw, led,
             )
-            .map_or([0.0; 2], |c| c.delta_raw);
+            .map_or([T::zero(); 2], |c| c.delta_raw);
             let variances = r.r_xy_raw.diagonal();
             for ((s, d), var) in slot.iter_mut().zip(fresh).zip(variances.iter()) {
+                // The relaxation in double: the stored correction is single precision.
                 let old = f64::from(*s);
-                let step = a * (d - old);
+                let step = a * (d.widen() - old);
                 *s = to_f32(old + step);
-                let ratio = libm::fabs(step) / libm::sqrt(*var);
+                let ratio = libm::fabs(step) / libm::sqrt(var.widen());
                 // A non-finite step or variance never counts as settled.
                 largest = largest.max(if ratio.is_finite() {
                     ratio
@@ -322,13 +327,13 @@ impl Acquisition {
     /// measurements, and a solve started at `start`.
     fn pass(
         &self,
-        geometry: &Geometry,
+        geometry: &Geometry<T>,
         tables: &[CalibrationTable],
-        raw: &[RawObservation],
-        start: &Pose,
+        raw: &[RawObservation<T>],
+        start: &Pose<T>,
         n: &NavTuning,
-    ) -> FeedbackSolution {
-        let mut corrected: Vec<RawObservation, { glsdc::MAX_OBS }> = Vec::new();
+    ) -> FeedbackSolution<T> {
+        let mut corrected: Vec<RawObservation<T>, { glsdc::MAX_OBS }> = Vec::new();
         for r in raw {
             let d = self
                 .corrections
@@ -336,7 +341,10 @@ impl Acquisition {
                 .and_then(|s| s.get(usize::from(r.beacon)))
                 .copied()
                 .unwrap_or([0.0; 2]);
-            let xy_raw = [r.xy_raw[0] + f64::from(d[0]), r.xy_raw[1] + f64::from(d[1])];
+            let xy_raw = [
+                r.xy_raw[0] + T::of(f64::from(d[0])),
+                r.xy_raw[1] + T::of(f64::from(d[1])),
+            ];
             let _ = corrected.push(RawObservation { xy_raw, ..*r });
         }
         solve_once(geometry, tables, &corrected, start, n)
@@ -344,13 +352,13 @@ impl Acquisition {
 }
 
 /// One inversion of `raw` and one GLSDC solve from `from`, no feedback.
-fn solve_once(
-    geometry: &Geometry,
+fn solve_once<T: Real>(
+    geometry: &Geometry<T>,
     tables: &[CalibrationTable],
-    raw: &[RawObservation],
-    from: &Pose,
+    raw: &[RawObservation<T>],
+    from: &Pose<T>,
     n: &NavTuning,
-) -> FeedbackSolution {
+) -> FeedbackSolution<T> {
     glsdc::solve_with_feedback(
         geometry,
         tables,

@@ -7,20 +7,28 @@
 //! usable fix goes to the MEKF (`nav-filter`) when the mode feeds it. The post-fit residuals
 //! go back, per sensor and in raw units, to the health monitor's bias estimator (section
 //! V.A.2). The component owns the filter, the geometry and the last pose.
+//!
+//! Precision: the pipeline is generic over the scalar `T` GLSDC, the calibrated inverse
+//! and the near-field feedback run in ([`crate::FlightReal`], single precision, in
+//! flight; `f64` for the reference run of the precision test, docs/port.md). The
+//! observations arrive in `f64` and are narrowed once per cycle; the filter is `f64`
+//! here, and [`fix_for_filter`] / [`pose_from_filter`] are the only places the two
+//! precisions meet it (the filter boundary).
 
 use crate::acquisition::{Acquisition, AcquisitionState, AcquisitionStep};
 use crate::config::{AppConfig, NavTuning};
 use crate::sensors::{ObsMeta, Observations};
-use crate::{MAX_BEACONS, MAX_SENSORS};
+use crate::{FlightReal, MAX_BEACONS, MAX_SENSORS};
 use glsdc::{
-    FeedbackConfig, FeedbackSolution, Geometry, LedAxis, Pose, Solution, SolveStatus, SolverConfig,
+    FeedbackConfig, FeedbackSolution, Geometry, LedAxis, Pose, RawObservation, Solution,
+    SolveStatus, SolverConfig,
 };
 use health::{FilterStatus, FixOutcome, GlsdcStatus};
 use heapless::Vec;
 use interface::wire::{index_u8, to_f32};
 use nalgebra::{Matrix6, SMatrix, Vector3};
-use nav_filter::{NavFilter, PoseFix, Quality, UpdateOutcome};
-use nav_types::Mrp;
+use nav_filter::{FilterOutput, NavFilter, PoseFix, Quality, UpdateOutcome};
+use nav_types::{convert3, Mrp, Real};
 
 /// Most filter steps one navigation cycle propagates (one in the nominal cycle, more to
 /// catch up after late ticks); a filter further behind restarts at the current time
@@ -68,26 +76,49 @@ pub struct NavCycle {
     pub glsdc_blocks: Option<[f32; 12]>,
 }
 
-/// The navigation pipeline component.
-pub struct NavPipeline {
-    geometry: Geometry,
-    filter: NavFilter,
+/// The navigation pipeline component, its GLSDC in precision `T`.
+pub struct NavPipeline<T: Real = FlightReal> {
+    geometry: Geometry<T>,
+    filter: NavFilter<T>,
     filter_started: bool,
-    last_pose: Option<Pose>,
+    last_pose: Option<Pose<T>>,
     solves: u64,
     fixes_used: u8,
     snapshot: NavSnapshot,
-    acquisition: Acquisition,
+    acquisition: Acquisition<T>,
+}
+
+// GLSDC and the filter run in the same precision `T`: the fix and the prediction pass
+// between them without conversion.
+
+/// The fix the filter is given: GLSDC's pose and the covariance it is weighed with.
+fn fix_for_filter<T: Real>(time_us: u64, pose: &Pose<T>, covariance: &Matrix6<T>) -> PoseFix<T> {
+    PoseFix {
+        time_us,
+        position_m: pose.position_m,
+        attitude: pose.attitude.to_quaternion(),
+        covariance: *covariance,
+    }
+}
+
+/// The filter's predicted pose (GLSDC's warm start, and where the fix's covariance is
+/// evaluated).
+fn pose_from_filter<T: Real>(out: &FilterOutput<T>) -> Pose<T> {
+    Pose::new(out.position_m, Mrp::from_quaternion(&out.attitude))
 }
 
 /// The upper triangle `xx xy xz yy yz zz` of the 3x3 diagonal block of `m` at `at`.
-fn upper_triangle<const N: usize>(m: &SMatrix<f64, N, N>, at: usize) -> [f32; 6] {
-    let g = |i: usize, j: usize| to_f32(m.get((at + i, at + j)).copied().unwrap_or(0.0));
+fn upper_triangle<T: Real, const N: usize>(m: &SMatrix<T, N, N>, at: usize) -> [f32; 6] {
+    let g = |i: usize, j: usize| to_f32(m.get((at + i, at + j)).map_or(0.0, |x| x.widen()));
     [g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)]
 }
 
-fn f32x3(v: &Vector3<f64>) -> [f32; 3] {
-    [to_f32(v.x), to_f32(v.y), to_f32(v.z)]
+fn f32x3<T: Real>(v: &Vector3<T>) -> [f32; 3] {
+    [
+        to_f32(v.x.widen()),
+        to_f32(v.y.widen()),
+        to_f32(v.z.widen()),
+    ]
 }
 
 /// The health monitor's view of a GLSDC status.
@@ -106,17 +137,17 @@ fn glsdc_status(s: SolveStatus) -> GlsdcStatus {
 /// The feedback configuration of `passes` passes in one `glsdc::solve_with_feedback`, the
 /// first solve corrected from the initial pose when `correct_from_initial` (the online
 /// calibration of section VI.B).
-pub(crate) fn feedback_config(
+pub(crate) fn feedback_config<T: Real>(
     n: &NavTuning,
     passes: u8,
     correct_from_initial: bool,
-) -> FeedbackConfig {
+) -> FeedbackConfig<T> {
     FeedbackConfig {
         passes,
         correct_from_initial,
-        relaxation: n.feedback_relaxation,
+        relaxation: T::of(n.feedback_relaxation),
         led: n.led_axis_target.map_or(LedAxis::TowardSensor, |a| {
-            LedAxis::TargetFrame(Vector3::from(a))
+            LedAxis::TargetFrame(convert3(&Vector3::from(a)))
         }),
         inverse: northstar_model::InverseOptions::default(),
     }
@@ -124,13 +155,16 @@ pub(crate) fn feedback_config(
 
 /// Post-fit residuals in raw units per sensor, with their RMS tangent error per sensor and
 /// the largest one, rad.
-fn residuals(sol: &Solution, meta: &[ObsMeta]) -> (SensorResiduals, [f32; MAX_SENSORS], f32) {
+fn residuals<T: Real>(
+    sol: &Solution<T>,
+    meta: &[ObsMeta],
+) -> (SensorResiduals, [f32; MAX_SENSORS], f32) {
     let mut out: SensorResiduals = Default::default();
     let mut rms = [0.0f32; MAX_SENSORS];
     let mut counts = [0u32; MAX_SENSORS];
     let mut max_res = 0.0f32;
     for r in &sol.residuals {
-        let e = to_f32(r.tangent_rad.norm());
+        let e = to_f32(nav_types::fpu_norm(&r.tangent_rad).widen());
         max_res = max_res.max(e);
         let s = usize::from(r.sensor);
         if let (Some(acc), Some(c)) = (rms.get_mut(s), counts.get_mut(s)) {
@@ -147,8 +181,8 @@ fn residuals(sol: &Solution, meta: &[ObsMeta]) -> (SensorResiduals, [f32; MAX_SE
         if let Some(v) = out.get_mut(s) {
             let _ = v.push(power_cycle::Residual {
                 frequency: m.frequency,
-                dx_raw: raw_res[0],
-                dy_raw: raw_res[1],
+                dx_raw: raw_res[0].widen(),
+                dy_raw: raw_res[1].widen(),
                 sigma_x_raw: m.sigma_raw[0],
                 sigma_y_raw: m.sigma_raw[1],
             });
@@ -174,11 +208,12 @@ fn fix_outcome(outcome: UpdateOutcome) -> (FixOutcome, f64) {
     }
 }
 
-impl NavPipeline {
-    /// The pipeline for a geometry; the filter starts on the first navigation cycle.
-    pub fn new(cfg: &AppConfig, geometry: Geometry) -> Result<Self, nav_filter::ConfigError> {
+impl<T: Real> NavPipeline<T> {
+    /// The pipeline for a geometry (validated in `f64`, narrowed here once to `T`); the
+    /// filter starts on the first navigation cycle.
+    pub fn new(cfg: &AppConfig, geometry: &Geometry) -> Result<Self, nav_filter::ConfigError> {
         Ok(Self {
-            geometry,
+            geometry: geometry.convert(),
             filter: NavFilter::new(cfg.filter, 0)?,
             filter_started: false,
             last_pose: None,
@@ -191,7 +226,7 @@ impl NavPipeline {
 
     /// Brings the filter's clock up to `now` by whole steps: at most [`MAX_CATCHUP_STEPS`]
     /// of them; a filter further behind starts again at `now`.
-    pub fn propagate_to(&mut self, cfg: &AppConfig, now: u64, gyro: Option<Vector3<f64>>) {
+    pub fn propagate_to(&mut self, cfg: &AppConfig, now: u64, gyro: Option<Vector3<T>>) {
         let step = cfg.filter.step_us.max(1);
         let behind = now.saturating_sub(self.filter.time_us()) / step;
         if !self.filter_started || behind > u64::from(MAX_CATCHUP_STEPS) {
@@ -209,16 +244,13 @@ impl NavPipeline {
 
     /// The pose a warm-starting mode starts GLSDC from: the filter's prediction, or the
     /// last fix while the filter has none; `None` means a cold start (the acquisition).
-    fn warm_pose(&self, warm_start: bool) -> Option<Pose> {
+    fn warm_pose(&self, warm_start: bool) -> Option<Pose<T>> {
         if !warm_start {
             return None;
         }
         let out = self.filter.output();
         if out.quality != Quality::Uninitialised {
-            return Some(Pose::new(
-                out.position_m,
-                Mrp::from_quaternion(&out.attitude),
-            ));
+            return Some(pose_from_filter(&out));
         }
         self.last_pose
     }
@@ -258,12 +290,13 @@ impl NavPipeline {
         &mut self,
         n: &NavTuning,
         obs: &Observations,
+        raw: &[RawObservation<T>],
         sensors: usize,
         warm_start: bool,
         now: u64,
-    ) -> AcquisitionStep {
+    ) -> AcquisitionStep<T> {
         let Some(initial) = self.warm_pose(warm_start) else {
-            return self.acquisition.step(&self.geometry, obs, sensors, n, now);
+            return self.acquisition.step(&self.geometry, obs, raw, sensors, n, now);
         };
         self.acquisition.reset();
         let tables = obs.tables.get(..sensors).unwrap_or(&[]);
@@ -272,7 +305,7 @@ impl NavPipeline {
             result: glsdc::solve_with_feedback(
                 &self.geometry,
                 tables,
-                &obs.raw,
+                raw,
                 &initial,
                 &n.solver,
                 &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
@@ -296,7 +329,10 @@ impl NavPipeline {
         sensors: usize,
         out: &mut NavCycle,
     ) {
-        let step = self.solve(&cfg.nav, obs, sensors, mode.use_warm_start, now);
+        // The cycle's observations in GLSDC's precision (narrowed once).
+        let raw: Vec<RawObservation<T>, { crate::sensors::MAX_OBS }> =
+            obs.raw.iter().map(RawObservation::convert).collect();
+        let step = self.solve(&cfg.nav, obs, &raw, sensors, mode.use_warm_start, now);
         let result = &step.result;
         let sol = &result.solution;
         let observations = index_u8(obs.raw.len());
@@ -307,7 +343,7 @@ impl NavPipeline {
             observations,
             iterations: sol.iterations,
             solves: step.solves,
-            cost: sol.cost,
+            cost: sol.cost.widen(),
             fix: FixOutcome::NoFix,
         };
         self.solves += 1;
@@ -328,7 +364,7 @@ impl NavPipeline {
         let p = sol.pose;
         let msg = telemetry::GlsdcStatus {
             time_us: now,
-            cost: to_f32(sol.cost),
+            cost: to_f32(sol.cost.widen()),
             residual_rms: rms,
             max_residual: max_res,
             position_m: f32x3(&p.position_m),
@@ -344,13 +380,13 @@ impl NavPipeline {
     /// The covariance the filter weighs a fix with: GLSDC's `(HᵀR⁻¹H)⁻¹` evaluated at the
     /// filter's prediction once it has one (docs/filter.md, "Covariance at the prior"),
     /// the fix's own before that or when the prediction gives no usable linearisation.
-    fn fusion_covariance(&self, result: &FeedbackSolution, solver: &SolverConfig) -> Matrix6<f64> {
+    fn fusion_covariance(&self, result: &FeedbackSolution<T>, solver: &SolverConfig) -> Matrix6<T> {
         let own = result.solution.covariance;
         let prior = self.filter.output();
         if prior.quality == Quality::Uninitialised {
             return own;
         }
-        let at = Pose::new(prior.position_m, Mrp::from_quaternion(&prior.attitude));
+        let at = pose_from_filter(&prior);
         glsdc::covariance_at(&self.geometry, &result.observations, &at, solver).unwrap_or(own)
     }
 
@@ -359,7 +395,7 @@ impl NavPipeline {
         &mut self,
         now: u64,
         obs: &Observations,
-        result: &FeedbackSolution,
+        result: &FeedbackSolution<T>,
         solver: &SolverConfig,
         mode: &health::ModeOutput,
         out: &mut NavCycle,
@@ -370,7 +406,7 @@ impl NavPipeline {
         pos.copy_from_slice(&upper_triangle(&sol.covariance, 0));
         att.copy_from_slice(&upper_triangle(&sol.covariance, 3));
         out.glsdc_blocks = Some(b);
-        out.snapshot.pose = Some(sol.pose);
+        out.snapshot.pose = Some(sol.pose.convert());
         self.last_pose = Some(sol.pose);
         if !mode.feed_filter {
             return;
@@ -379,12 +415,7 @@ impl NavPipeline {
             .mean_arrival_us
             .unwrap_or(now)
             .min(self.filter.time_us());
-        let fix = PoseFix {
-            time_us: fix_time,
-            position_m: sol.pose.position_m,
-            attitude: sol.pose.attitude.to_quaternion(),
-            covariance: self.fusion_covariance(result, solver),
-        };
+        let fix = fix_for_filter(fix_time, &sol.pose, &self.fusion_covariance(result, solver));
         let (fix, nis) = fix_outcome(self.filter.update(&fix));
         out.filter.fix = fix;
         if fix.was_gated() {
@@ -420,12 +451,12 @@ impl NavPipeline {
     }
 
     /// Where the acquisition's feedback iteration stands.
-    pub fn acquisition(&self) -> &AcquisitionState {
+    pub fn acquisition(&self) -> &AcquisitionState<T> {
         self.acquisition.state()
     }
 
     /// The filter's current output.
-    pub fn filter_output(&self) -> nav_filter::FilterOutput {
+    pub fn filter_output(&self) -> nav_filter::FilterOutput<T> {
         self.filter.output()
     }
 
@@ -435,7 +466,7 @@ impl NavPipeline {
         let q = out.attitude;
         let mut cov = [0f32; 12];
         for (c, v) in cov.iter_mut().zip(out.covariance_diagonal.iter()) {
-            *c = to_f32(*v);
+            *c = to_f32(v.widen());
         }
         let quality = match out.quality {
             Quality::Uninitialised => interface::Quality::Invalid,
@@ -447,7 +478,12 @@ impl NavPipeline {
             time_us: now,
             position_m: f32x3(&out.position_m),
             velocity_mps: f32x3(&out.velocity_m_s),
-            attitude_q: [to_f32(q.q0), to_f32(q.qv.x), to_f32(q.qv.y), to_f32(q.qv.z)],
+            attitude_q: [
+                to_f32(q.q0.widen()),
+                to_f32(q.qv.x.widen()),
+                to_f32(q.qv.y.widen()),
+                to_f32(q.qv.z.widen()),
+            ],
             rate_radps: f32x3(&out.rate_wrt_chaser_rad_s),
             cov_diag: cov,
             time_since_fix_s: out
@@ -490,7 +526,7 @@ mod tests {
         let cfg = AppConfig::case_study();
         let sensors = SensorManager::new(&cfg, &[]).unwrap();
         let geometry = crate::app::geometry(&cfg, &sensors).unwrap();
-        let mut nav = NavPipeline::new(&cfg, geometry).unwrap();
+        let mut nav = NavPipeline::<f64>::new(&cfg, &geometry).unwrap();
         let step = cfg.filter.step_us;
         nav.propagate_to(&cfg, 0, None);
         let fix = PoseFix {
