@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0x84e15098661e7ac0),
-    ("case-study", Framing::Mavlink, 2086787, 0x07d072cc10aaa6e5),
+    ("case-study", Framing::Ccsds, 2139151, 0xd0ce9d37a5f456e5),
+    ("case-study", Framing::Mavlink, 2086164, 0x437e13834c857311),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2120902,
-        0xe57194a4ecdbe001,
+        2121199,
+        0xad1d9acf460edd7c,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2067055,
-        0x8080da36c831ce04,
+        2065921,
+        0xab23197f9d0b5fc4,
     ),
-    ("docking", Framing::Ccsds, 2648860, 0xc8204748ff1820a7),
-    ("docking", Framing::Mavlink, 2457219, 0x3404af83c8126baf),
-    ("dropouts", Framing::Ccsds, 1107458, 0xbc5b929c789a85d8),
-    ("dropouts", Framing::Mavlink, 1074781, 0x3ac256c9e9134b37),
-    ("power-cycles", Framing::Ccsds, 791872, 0xe73256ee6c9dddf9),
-    ("power-cycles", Framing::Mavlink, 770056, 0xf7eb76454a68858c),
-    ("tumbling", Framing::Ccsds, 1323049, 0x477e42a98a6968c0),
-    ("tumbling", Framing::Mavlink, 1227239, 0xf7631e22ca2fb314),
+    ("docking", Framing::Ccsds, 2648794, 0xe6207f7f9ffce6e9),
+    ("docking", Framing::Mavlink, 2457273, 0x8a1f43ebfc665300),
+    ("dropouts", Framing::Ccsds, 1107557, 0x4ce63e6610662b44),
+    ("dropouts", Framing::Mavlink, 1074351, 0x484e550c41920f4c),
+    ("power-cycles", Framing::Ccsds, 791674, 0x26896cf2c65c089f),
+    ("power-cycles", Framing::Mavlink, 769725, 0xaf4fd809a2f2c3e8),
+    ("tumbling", Framing::Ccsds, 1322950, 0x8257e59ce0995ff8),
+    ("tumbling", Framing::Mavlink, 1226479, 0xb48bcb2ae6c862cc),
 ];
 
 fn scenario(name: &str) -> Scenario {

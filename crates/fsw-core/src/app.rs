@@ -300,7 +300,8 @@ impl<T: Real> App<T> {
     fn navigation<P: SensorPort>(&mut self, now: u64, io: &mut Io<'_, P>) {
         self.nav_cycles += 1;
         let gyro = io.gyro.rate_radps().map(Vector3::from);
-        self.nav.propagate_to(&self.cfg, now, gyro.map(|w| convert3(&w)));
+        self.nav
+            .propagate_to(&self.cfg, now, gyro.map(|w| convert3(&w)));
         let obs = self.sensors.observations(now, &self.cfg);
         let cycle = self.nav.cycle(
             &self.cfg,

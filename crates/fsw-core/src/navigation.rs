@@ -296,7 +296,9 @@ impl<T: Real> NavPipeline<T> {
         now: u64,
     ) -> AcquisitionStep<T> {
         let Some(initial) = self.warm_pose(warm_start) else {
-            return self.acquisition.step(&self.geometry, obs, raw, sensors, n, now);
+            return self
+                .acquisition
+                .step(&self.geometry, obs, raw, sensors, n, now);
         };
         self.acquisition.reset();
         let tables = obs.tables.get(..sensors).unwrap_or(&[]);
