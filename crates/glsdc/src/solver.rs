@@ -670,7 +670,7 @@ impl<T: Real> Limits<T> {
     fn of(c: &SolverConfig) -> Self {
         let sigma = k::<T>(c.step_sigma_tolerance);
         Self {
-            tolerance: k(c.tolerance),
+            tolerance: floored(c.tolerance, 64.0),
             step_sigma_sq: sigma * sigma,
             max_mrp_step: k(c.max_mrp_step),
             max_position_step_ratio: k(c.max_position_step_ratio),
