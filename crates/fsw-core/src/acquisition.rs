@@ -30,7 +30,7 @@ use heapless::Vec;
 use interface::wire::to_f32;
 use nalgebra::Vector3;
 use nav_types::{convert3, Mrp, Real};
-use northstar_model::CalibrationTable;
+use northstar_model::{CalibrationTable, ModelTable};
 
 /// Most GLSDC solves (each an inversion of every observation and one Gauss-Newton solve,
 /// `glsdc::solve_with_feedback` without passes) one navigation cycle does, in any mode. The
@@ -290,19 +290,25 @@ impl<T: Real> Acquisition<T> {
     ) -> bool {
         let led = feedback_config::<T>(n, 0, false).led;
         let a = n.feedback_relaxation;
+        // Each sensor's table in precision `T` once per pass, not once per observation.
+        let models: Vec<ModelTable<T>, MAX_SENSORS> = tables
+            .iter()
+            .take(MAX_SENSORS)
+            .map(ModelTable::new)
+            .collect();
         let mut largest = 0.0f64;
         for r in raw {
             let slot = self
                 .corrections
                 .get_mut(usize::from(r.sensor))
                 .and_then(|s| s.get_mut(usize::from(r.beacon)));
-            let (Some(slot), Some(table)) = (slot, tables.get(usize::from(r.sensor))) else {
+            let (Some(slot), Some(model)) = (slot, models.get(usize::from(r.sensor))) else {
                 continue;
             };
             // Where the model has no output at the pose the new correction is zero, as in
             // glsdc's own loop.
-            let fresh = glsdc::near_field_correction(
-                geometry, at, r.sensor, r.beacon, table, r.xy_raw, led,
+            let fresh = glsdc::near_field_correction_in(
+                geometry, at, r.sensor, r.beacon, model, r.xy_raw, led,
             )
             .map_or([T::zero(); 2], |c| c.delta_raw);
             let variances = r.r_xy_raw.diagonal();

@@ -110,10 +110,13 @@ pub fn near_field_correction<T: Real>(
     led: LedAxis<T>,
 ) -> Result<NearFieldCorrection<T>, FeedbackError> {
     let model = ModelTable::new(table);
-    correction_with(geometry, pose, sensor, beacon, &model, xy_raw, led)
+    near_field_correction_in(geometry, pose, sensor, beacon, &model, xy_raw, led)
 }
 
-fn correction_with<T: Real>(
+/// [`near_field_correction`] with the sensor's table already in precision `T`: a caller
+/// correcting many observations builds each sensor's [`ModelTable`] once, not once per
+/// observation.
+pub fn near_field_correction_in<T: Real>(
     geometry: &Geometry<T>,
     pose: &Pose<T>,
     sensor: u8,
@@ -283,7 +286,7 @@ fn relax_corrections_at<T: Real>(
                 beacon: r.beacon,
             })
             .and_then(|m| {
-                correction_with(
+                near_field_correction_in(
                     geometry,
                     pose,
                     r.sensor,
