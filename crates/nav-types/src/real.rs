@@ -88,6 +88,50 @@ pub fn fpu_normalize<T: Real, const N: usize>(v: &SVector<T, N>) -> (SVector<T, 
     (v / n, n)
 }
 
+/// The `portable_*` methods of [`Real`] for one precision, each the libm function named in
+/// the same order as the trait declares them.
+macro_rules! portable_from_libm {
+    ($sin:ident, $cos:ident, $sincos:ident, $tan:ident, $atan:ident, $atan2:ident,
+     $acos:ident, $exp:ident, $ln:ident) => {
+        #[inline]
+        fn portable_sin(self) -> Self {
+            libm::$sin(self)
+        }
+        #[inline]
+        fn portable_cos(self) -> Self {
+            libm::$cos(self)
+        }
+        #[inline]
+        fn portable_sin_cos(self) -> (Self, Self) {
+            libm::$sincos(self)
+        }
+        #[inline]
+        fn portable_tan(self) -> Self {
+            libm::$tan(self)
+        }
+        #[inline]
+        fn portable_atan(self) -> Self {
+            libm::$atan(self)
+        }
+        #[inline]
+        fn portable_atan2(self, x: Self) -> Self {
+            libm::$atan2(self, x)
+        }
+        #[inline]
+        fn portable_acos(self) -> Self {
+            libm::$acos(self)
+        }
+        #[inline]
+        fn portable_exp(self) -> Self {
+            libm::$exp(self)
+        }
+        #[inline]
+        fn portable_ln(self) -> Self {
+            libm::$ln(self)
+        }
+    };
+}
+
 impl Real for f64 {
     const NAME: &'static str = "f64";
 
@@ -108,50 +152,7 @@ impl Real for f64 {
         libm::sqrt(self)
     }
 
-    #[inline]
-    fn portable_sin(self) -> Self {
-        libm::sin(self)
-    }
-
-    #[inline]
-    fn portable_cos(self) -> Self {
-        libm::cos(self)
-    }
-
-    #[inline]
-    fn portable_sin_cos(self) -> (Self, Self) {
-        libm::sincos(self)
-    }
-
-    #[inline]
-    fn portable_tan(self) -> Self {
-        libm::tan(self)
-    }
-
-    #[inline]
-    fn portable_atan(self) -> Self {
-        libm::atan(self)
-    }
-
-    #[inline]
-    fn portable_atan2(self, x: Self) -> Self {
-        libm::atan2(self, x)
-    }
-
-    #[inline]
-    fn portable_acos(self) -> Self {
-        libm::acos(self)
-    }
-
-    #[inline]
-    fn portable_exp(self) -> Self {
-        libm::exp(self)
-    }
-
-    #[inline]
-    fn portable_ln(self) -> Self {
-        libm::log(self)
-    }
+    portable_from_libm!(sin, cos, sincos, tan, atan, atan2, acos, exp, log);
 }
 
 impl Real for f32 {
@@ -173,50 +174,7 @@ impl Real for f32 {
         sqrt_f32(self)
     }
 
-    #[inline]
-    fn portable_sin(self) -> Self {
-        libm::sinf(self)
-    }
-
-    #[inline]
-    fn portable_cos(self) -> Self {
-        libm::cosf(self)
-    }
-
-    #[inline]
-    fn portable_sin_cos(self) -> (Self, Self) {
-        libm::sincosf(self)
-    }
-
-    #[inline]
-    fn portable_tan(self) -> Self {
-        libm::tanf(self)
-    }
-
-    #[inline]
-    fn portable_atan(self) -> Self {
-        libm::atanf(self)
-    }
-
-    #[inline]
-    fn portable_atan2(self, x: Self) -> Self {
-        libm::atan2f(self, x)
-    }
-
-    #[inline]
-    fn portable_acos(self) -> Self {
-        libm::acosf(self)
-    }
-
-    #[inline]
-    fn portable_exp(self) -> Self {
-        libm::expf(self)
-    }
-
-    #[inline]
-    fn portable_ln(self) -> Self {
-        libm::logf(self)
-    }
+    portable_from_libm!(sinf, cosf, sincosf, tanf, atanf, atan2f, acosf, expf, logf);
 }
 
 /// Single-precision square root by the VFP's `vsqrt.f32` (ARM hard-float ABI: every such
