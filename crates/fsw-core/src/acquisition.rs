@@ -23,7 +23,6 @@
 
 use crate::config::NavTuning;
 use crate::navigation::feedback_config;
-use crate::sensors::Observations;
 use crate::{MAX_BEACONS, MAX_SENSORS};
 use glsdc::{FeedbackSolution, Geometry, Pose, RawObservation, SolveStatus};
 use heapless::Vec;
@@ -85,6 +84,19 @@ pub struct Acquisition<T: Real = crate::FlightReal> {
     /// static RAM within its 16 KiB (160 B instead of 320 B); a correction is a few raw
     /// units, far above `f32`'s resolution.
     corrections: [[[f32; 2]; MAX_BEACONS]; MAX_SENSORS],
+}
+
+impl<T: Real> AcquisitionStep<T> {
+    /// Nothing solved yet: the buffer [`Acquisition::step`] and the warm solve write into,
+    /// in the caller's frame.
+    pub fn empty() -> Self {
+        Self {
+            result: FeedbackSolution::empty(),
+            solves: 0,
+            passes: 0,
+            is_fix: false,
+        }
+    }
 }
 
 impl<T: Real> Default for Acquisition<T> {
@@ -171,24 +183,24 @@ impl<T: Real> Acquisition<T> {
         }
     }
 
-    /// One navigation cycle of the acquisition solve on `obs` (`sensors` configured): at
-    /// most [`MAX_SOLVES_PER_CYCLE`] solves, ending early at one that does not converge or
-    /// once the iteration is refined. Not inlined, so its frame (the solution and the
-    /// scratch of a pass) shows apart in the image's frame sizes.
+    /// One navigation cycle of the acquisition solve on `raw` (`tables[s]` sensor `s`'s
+    /// calibration at the level in force), into `out`: at most [`MAX_SOLVES_PER_CYCLE`]
+    /// solves, ending early at one that does not converge or once the iteration is refined.
+    /// Not inlined, so its frame (the scratch of a pass) shows apart in the image's frame
+    /// sizes; the solution is the caller's.
     #[inline(never)]
     pub fn step(
         &mut self,
         geometry: &Geometry<T>,
-        obs: &Observations,
+        tables: &[CalibrationTable],
         raw: &[RawObservation<T>],
-        sensors: usize,
         n: &NavTuning,
         now: u64,
-    ) -> AcquisitionStep<T> {
+        out: &mut AcquisitionStep<T>,
+    ) {
         let resumed = self.resume(now, n.max_report_age_us);
         let done = resumed.map(|it| if it.settled { u8::MAX } else { it.passes });
         let plan = plan(done, n.feedback_passes);
-        let tables = obs.tables.get(..sensors).unwrap_or(&[]);
         // Every cycle's first solve starts at the cold guess, as a cold solve always did:
         // only the corrections carry over, so one noisy pose (at long range) does not
         // become the next cycle's starting point.
@@ -213,14 +225,10 @@ impl<T: Real> Acquisition<T> {
                 }
             }
         };
-        // The solution is built in place and replaced by each pass (each is 4.5 kB of the
-        // tick's stack; the replacement still takes a second one on the M4F).
-        let mut out = AcquisitionStep {
-            result: self.solve(geometry, tables, raw, &mut next, n),
-            solves: 1,
-            passes: 0,
-            is_fix: false,
-        };
+        // One solution, the caller's: each pass writes over the last one's (glsdc's
+        // `solve_with_feedback_into`), so no second copy sits on the tick's stack.
+        out.solves = 1;
+        self.solve(geometry, tables, raw, &mut next, n, &mut out.result);
         while out.solves < plan.solves
             && out.result.solution.status == SolveStatus::Converged
             && !next.refined(n.feedback_passes)
@@ -228,7 +236,7 @@ impl<T: Real> Acquisition<T> {
             let pose = out.result.solution.pose;
             next.at = Some(pose);
             next.start = pose;
-            out.result = self.solve(geometry, tables, raw, &mut next, n);
+            self.solve(geometry, tables, raw, &mut next, n, &mut out.result);
             out.solves += 1;
         }
         let refined = next.refined(n.feedback_passes);
@@ -238,7 +246,6 @@ impl<T: Real> Acquisition<T> {
         }
         out.passes = next.passes;
         out.is_fix = usable && refined;
-        out
     }
 
     /// The state after a cycle whose last solve converged at `pose`. A cycle that converged
@@ -259,7 +266,7 @@ impl<T: Real> Acquisition<T> {
         };
     }
 
-    /// The next solve of the cycle: the cold one, or a pass.
+    /// The next solve of the cycle, the cold one or a pass, into `out`.
     fn solve(
         &mut self,
         geometry: &Geometry<T>,
@@ -267,19 +274,22 @@ impl<T: Real> Acquisition<T> {
         raw: &[RawObservation<T>],
         next: &mut Next<T>,
         n: &NavTuning,
-    ) -> FeedbackSolution<T> {
+        out: &mut FeedbackSolution<T>,
+    ) {
         let Some(at) = next.at else {
-            return solve_once(geometry, tables, raw, &next.start, n);
+            return solve_once(geometry, tables, raw, &next.start, n, out);
         };
         next.passes = next.passes.saturating_add(1);
         next.settled |= self.relax(geometry, tables, raw, &at, n);
-        self.pass(geometry, tables, raw, &next.start, n)
+        self.pass(geometry, tables, raw, &next.start, n, out);
     }
 
     /// The first half of a feedback pass (the loop body of `glsdc::solve_with_feedback`,
     /// carried across cycles): the corrections at `at` relaxed into those in force, for each
     /// observed beacon. True when none moved by more than `feedback_settle_sigma` standard
-    /// deviations of its measurement.
+    /// deviations of its measurement. Not inlined: its model tables are off the stack by
+    /// the time the pass solves.
+    #[inline(never)]
     fn relax(
         &mut self,
         geometry: &Geometry<T>,
@@ -330,7 +340,7 @@ impl<T: Real> Acquisition<T> {
     }
 
     /// The second half of a feedback pass: the corrections in force added to this cycle's
-    /// measurements, and a solve started at `start`.
+    /// measurements, and a solve started at `start`, into `out`.
     fn pass(
         &self,
         geometry: &Geometry<T>,
@@ -338,7 +348,8 @@ impl<T: Real> Acquisition<T> {
         raw: &[RawObservation<T>],
         start: &Pose<T>,
         n: &NavTuning,
-    ) -> FeedbackSolution<T> {
+        out: &mut FeedbackSolution<T>,
+    ) {
         let mut corrected: Vec<RawObservation<T>, { glsdc::MAX_OBS }> = Vec::new();
         for r in raw {
             let d = self
@@ -353,26 +364,28 @@ impl<T: Real> Acquisition<T> {
             ];
             let _ = corrected.push(RawObservation { xy_raw, ..*r });
         }
-        solve_once(geometry, tables, &corrected, start, n)
+        solve_once(geometry, tables, &corrected, start, n, out);
     }
 }
 
-/// One inversion of `raw` and one GLSDC solve from `from`, no feedback.
+/// One inversion of `raw` and one GLSDC solve from `from`, no feedback, into `out`.
 fn solve_once<T: Real>(
     geometry: &Geometry<T>,
     tables: &[CalibrationTable],
     raw: &[RawObservation<T>],
     from: &Pose<T>,
     n: &NavTuning,
-) -> FeedbackSolution<T> {
-    glsdc::solve_with_feedback(
+    out: &mut FeedbackSolution<T>,
+) {
+    glsdc::solve_with_feedback_into(
         geometry,
         tables,
         raw,
         from,
         &n.solver,
         &feedback_config(n, 0, false),
-    )
+        out,
+    );
 }
 
 #[cfg(test)]

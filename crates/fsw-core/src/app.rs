@@ -34,7 +34,7 @@ use crate::executive::{CycleStats, RateGroups};
 use crate::hal::{ChaserRateSource, MonotonicClock, TelecommandSource, TelemetrySink, Watchdog};
 use crate::modes::ModeManager;
 use crate::navigation::{NavCycle, NavPipeline};
-use crate::sensors::SensorManager;
+use crate::sensors::{Observations, SensorManager};
 use crate::{FlightReal, MAX_BEACONS};
 use glsdc::{Geometry, SensorMount};
 use health::{HealthMonitor, HealthOutput};
@@ -257,17 +257,14 @@ impl<T: Real> App<T> {
             self.boot_us = Some(now);
         }
         let due = self.groups.advance();
-        self.handle_telecommands(now, io);
-        self.sensors
-            .drain(now, io.ports, &mut self.downlink, io.telemetry);
+        self.links(now, io);
         if due.navigation {
             self.navigation(now, io);
         }
         if due.housekeeping {
             self.housekeeping(now, io.telemetry);
         }
-        self.commanding
-            .dump_step(now, &self.sensors, &mut self.downlink, io.telemetry);
+        self.dump_step(now, io.telemetry);
         let end = clock.now_us();
         let verdict = self
             .stats
@@ -297,12 +294,33 @@ impl<T: Real> App<T> {
         self.downlink.send(&msg, now, sink);
     }
 
+    // The tick's steps below are not inlined (`#[inline(never)]`): each one's temporaries
+    // then sit on the stack only while it runs, instead of all of them in one frame under
+    // the navigation cycle's GLSDC (the flight image's stack budget, docs/performance.md
+    // "Stack"). Structure only: the same calls in the same order.
+
+    /// The telecommands and the sensor links of a tick, before its navigation cycle.
+    #[inline(never)]
+    fn links<P: SensorPort>(&mut self, now: u64, io: &mut Io<'_, P>) {
+        self.handle_telecommands(now, io);
+        self.sensors
+            .drain(now, io.ports, &mut self.downlink, io.telemetry);
+    }
+
+    /// The table dump's step of a tick, after its navigation and housekeeping.
+    #[inline(never)]
+    fn dump_step(&mut self, now: u64, sink: &mut dyn TelemetrySink) {
+        self.commanding
+            .dump_step(now, &self.sensors, &mut self.downlink, sink);
+    }
+
+    #[inline(never)]
     fn navigation<P: SensorPort>(&mut self, now: u64, io: &mut Io<'_, P>) {
         self.nav_cycles += 1;
         let gyro = io.gyro.rate_radps().map(Vector3::from);
         self.nav
             .propagate_to(&self.cfg, now, gyro.map(|w| convert3(&w)));
-        let obs = self.sensors.observations(now, &self.cfg);
+        let obs = self.observations(now);
         let cycle = self.nav.cycle(
             &self.cfg,
             now,
@@ -310,17 +328,31 @@ impl<T: Real> App<T> {
             self.modes.mode_output(),
             self.sensors.len(),
         );
-        let converged = cycle.glsdc == health::GlsdcStatus::Converged;
-        self.sensors.estimate_bias(now, &cycle.residuals, converged);
-        let cycles = self.sensors.health_cycles();
-        let hout = self.modes.step(now, &cycles, cycle.glsdc, cycle.filter);
-        drop(cycles);
-        self.apply_health(now, &hout, io.telemetry);
+        self.health_step(now, &cycle, io.telemetry);
         self.nav.set_snapshot(cycle.snapshot);
         self.navigation_telemetry(now, &cycle, io.telemetry);
         self.sensors.end_cycle();
     }
 
+    /// The cycle's observations (the sensor manager's noise model runs in this frame).
+    #[inline(never)]
+    fn observations(&mut self, now: u64) -> Observations {
+        self.sensors.observations(now, &self.cfg)
+    }
+
+    /// The bias estimate from the cycle's residuals, the health monitor's step and what it
+    /// decided.
+    #[inline(never)]
+    fn health_step(&mut self, now: u64, cycle: &NavCycle, sink: &mut dyn TelemetrySink) {
+        let converged = cycle.glsdc == health::GlsdcStatus::Converged;
+        self.sensors.estimate_bias(now, &cycle.residuals, converged);
+        let cycles = self.sensors.health_cycles();
+        let hout = self.modes.step(now, &cycles, cycle.glsdc, cycle.filter);
+        drop(cycles);
+        self.apply_health(now, &hout, sink);
+    }
+
+    #[inline(never)]
     fn navigation_telemetry(&mut self, now: u64, cycle: &NavCycle, sink: &mut dyn TelemetrySink) {
         if let Some((msg, solves)) = cycle.glsdc_message {
             if self.downlink.due(Periodic::Glsdc, solves) {
@@ -370,6 +402,7 @@ impl<T: Real> App<T> {
         self.modes.set_mode(h.mode);
     }
 
+    #[inline(never)]
     fn housekeeping(&mut self, now: u64, sink: &mut dyn TelemetrySink) {
         self.hk_cycles += 1;
         self.stats.close_window(now);

@@ -29,6 +29,7 @@ use interface::wire::{index_u8, to_f32};
 use nalgebra::{Matrix6, SMatrix, Vector3};
 use nav_filter::{FilterOutput, NavFilter, PoseFix, Quality, UpdateOutcome};
 use nav_types::{convert3, Mrp, Real};
+use northstar_model::CalibrationTable;
 
 /// Most filter steps one navigation cycle propagates (one in the nominal cycle, more to
 /// catch up after late ticks); a filter further behind restarts at the current time
@@ -153,13 +154,14 @@ pub(crate) fn feedback_config<T: Real>(
     }
 }
 
-/// Post-fit residuals in raw units per sensor, with their RMS tangent error per sensor and
-/// the largest one, rad.
+/// Post-fit residuals in raw units per sensor into `out` (cleared first), and their RMS
+/// tangent error per sensor and the largest one, rad.
 fn residuals<T: Real>(
     sol: &Solution<T>,
     meta: &[ObsMeta],
-) -> (SensorResiduals, [f32; MAX_SENSORS], f32) {
-    let mut out: SensorResiduals = Default::default();
+    out: &mut SensorResiduals,
+) -> ([f32; MAX_SENSORS], f32) {
+    out.iter_mut().for_each(Vec::clear);
     let mut rms = [0.0f32; MAX_SENSORS];
     let mut counts = [0u32; MAX_SENSORS];
     let mut max_res = 0.0f32;
@@ -193,7 +195,7 @@ fn residuals<T: Real>(
             *acc = libm::sqrtf(*acc / *c as f32);
         }
     }
-    (out, rms, max_res)
+    (rms, max_res)
 }
 
 /// What the filter did with a fix, and its NIS when it judged it.
@@ -282,46 +284,44 @@ impl<T: Real> NavPipeline<T> {
         out
     }
 
-    /// The cycle's GLSDC: warm from the prediction in Track and Coast (one solve, corrected
-    /// from the prediction, and `warm_feedback_passes`), else the acquisition's cycle. Not
-    /// inlined, so the solve's frames stack on the tick's apart (docs/performance.md).
+    /// The cycle's GLSDC into `out`: warm from the prediction in Track and Coast (one solve,
+    /// corrected from the prediction, and `warm_feedback_passes`), else the acquisition's
+    /// cycle. Not inlined, so the solve's frames stack on the tick's apart
+    /// (docs/performance.md).
     #[inline(never)]
     fn solve(
         &mut self,
         n: &NavTuning,
-        obs: &Observations,
+        tables: &[CalibrationTable],
         raw: &[RawObservation<T>],
-        sensors: usize,
         warm_start: bool,
         now: u64,
-    ) -> AcquisitionStep<T> {
+        out: &mut AcquisitionStep<T>,
+    ) {
         let Some(initial) = self.warm_pose(warm_start) else {
             return self
                 .acquisition
-                .step(&self.geometry, obs, raw, sensors, n, now);
+                .step(&self.geometry, tables, raw, n, now, out);
         };
         self.acquisition.reset();
-        let tables = obs.tables.get(..sensors).unwrap_or(&[]);
-        // Built in place: the solution is the one copy in the cycle.
-        let mut out = AcquisitionStep {
-            result: glsdc::solve_with_feedback(
-                &self.geometry,
-                tables,
-                raw,
-                &initial,
-                &n.solver,
-                &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
-            ),
-            solves: 0,
-            passes: 0,
-            is_fix: false,
-        };
+        // Into the caller's: the solution is the one copy in the cycle.
+        glsdc::solve_with_feedback_into(
+            &self.geometry,
+            tables,
+            raw,
+            &initial,
+            &n.solver,
+            &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
+            &mut out.result,
+        );
         out.solves = out.result.solves;
         out.passes = out.result.solves.saturating_sub(1);
         out.is_fix = out.result.solution.status.is_usable();
-        out
     }
 
+    /// Not inlined: the cycle's narrowed observations and its solution live in this frame,
+    /// not in the app's navigation frame under everything else it calls.
+    #[inline(never)]
     fn solve_and_fuse(
         &mut self,
         cfg: &AppConfig,
@@ -334,7 +334,10 @@ impl<T: Real> NavPipeline<T> {
         // The cycle's observations in GLSDC's precision (narrowed once).
         let raw: Vec<RawObservation<T>, { crate::sensors::MAX_OBS }> =
             obs.raw.iter().map(RawObservation::convert).collect();
-        let step = self.solve(&cfg.nav, obs, &raw, sensors, mode.use_warm_start, now);
+        let tables = obs.tables.get(..sensors).unwrap_or(&[]);
+        let mut step = AcquisitionStep::empty();
+        let warm = mode.use_warm_start;
+        self.solve(&cfg.nav, tables, &raw, warm, now, &mut step);
         let result = &step.result;
         let sol = &result.solution;
         let observations = index_u8(obs.raw.len());
@@ -357,8 +360,7 @@ impl<T: Real> NavPipeline<T> {
         } else {
             glsdc_status(sol.status)
         };
-        let (residuals, rms, max_res) = residuals(sol, &obs.meta);
-        out.residuals = residuals;
+        let (rms, max_res) = residuals(sol, &obs.meta, &mut out.residuals);
         if step.is_fix {
             self.fuse(now, obs, result, &cfg.nav.solver, mode, out);
         }
@@ -382,6 +384,8 @@ impl<T: Real> NavPipeline<T> {
     /// The covariance the filter weighs a fix with: GLSDC's `(HᵀR⁻¹H)⁻¹` evaluated at the
     /// filter's prediction once it has one (docs/filter.md, "Covariance at the prior"),
     /// the fix's own before that or when the prediction gives no usable linearisation.
+    /// Not inlined: its linearisation is off the stack when the filter updates.
+    #[inline(never)]
     fn fusion_covariance(&self, result: &FeedbackSolution<T>, solver: &SolverConfig) -> Matrix6<T> {
         let own = result.solution.covariance;
         let prior = self.filter.output();
@@ -392,7 +396,10 @@ impl<T: Real> NavPipeline<T> {
         glsdc::covariance_at(&self.geometry, &result.observations, &at, solver).unwrap_or(own)
     }
 
-    /// A usable fix: its covariance blocks for telemetry, and the filter update.
+    /// A usable fix: its covariance blocks for telemetry, and the filter update. Not
+    /// inlined: the filter update's matrices and `covariance_at`'s linearisation are on the
+    /// stack only while it runs, not during the solve.
+    #[inline(never)]
     fn fuse(
         &mut self,
         now: u64,
@@ -418,7 +425,7 @@ impl<T: Real> NavPipeline<T> {
             .unwrap_or(now)
             .min(self.filter.time_us());
         let fix = fix_for_filter(fix_time, &sol.pose, &self.fusion_covariance(result, solver));
-        let (fix, nis) = fix_outcome(self.filter.update(&fix));
+        let (fix, nis) = self.update_filter(&fix);
         out.filter.fix = fix;
         if fix.was_gated() {
             out.filter.nis = nis;
@@ -426,6 +433,13 @@ impl<T: Real> NavPipeline<T> {
         if fix.was_used() {
             self.fixes_used = self.fixes_used.saturating_add(1);
         }
+    }
+
+    /// The filter update with a fix, and what it did. Not inlined: the update's matrices
+    /// are on the stack only while it runs, apart from `fusion_covariance`'s linearisation.
+    #[inline(never)]
+    fn update_filter(&mut self, fix: &PoseFix<T>) -> (FixOutcome, f64) {
+        fix_outcome(self.filter.update(fix))
     }
 
     /// Records the cycle's snapshot (after the health step, as the tests read it).

@@ -20,7 +20,7 @@
 //! Generic over the scalar `T: Real` like the solver: the models run on a
 //! [`ModelTable<T>`] per sensor, narrowed from the `f64` calibration table once per solve.
 
-use crate::solver::solve;
+use crate::solver::solve_into;
 use crate::types::{Geometry, Observation, Pose, Solution, SolveStatus, SolverConfig};
 use crate::{MAX_OBS, MAX_SENSORS};
 use heapless::Vec;
@@ -226,6 +226,20 @@ pub struct FeedbackSolution<T: Real = f64> {
     pub observations: Vec<Observation<T>, MAX_OBS>,
 }
 
+impl<T: Real> FeedbackSolution<T> {
+    /// Nothing solved yet ([`Solution::empty`], no solves): the buffer
+    /// [`solve_with_feedback_into`] writes.
+    pub fn empty() -> Self {
+        Self {
+            solution: Solution::empty(),
+            solves: 0,
+            rejected: 0,
+            corrections_raw: Vec::new(),
+            observations: Vec::new(),
+        }
+    }
+}
+
 /// Inverts the (corrected) raw observations into `out` (cleared first); failed ones are
 /// dropped and counted.
 fn lines_of_sight<T: Real>(
@@ -310,7 +324,8 @@ fn relax_corrections_at<T: Real>(
 /// Inverse, GLSDC, then `passes` rounds of near-field feedback (section V.D): corrections
 /// from the latest pose, re-inversion, a warm-started solve. `tables[s]` is sensor `s`'s
 /// calibration at the level in force. A pass that does not converge ends the loop and its
-/// result is returned (its status says why).
+/// result is returned (its status says why). Returns by value; the flight form is
+/// [`solve_with_feedback_into`].
 pub fn solve_with_feedback<T: Real>(
     geometry: &Geometry<T>,
     tables: &[CalibrationTable],
@@ -319,46 +334,95 @@ pub fn solve_with_feedback<T: Real>(
     config: &SolverConfig,
     feedback: &FeedbackConfig<T>,
 ) -> FeedbackSolution<T> {
+    let mut out = FeedbackSolution::empty();
+    solve_with_feedback_into(geometry, tables, raw, initial, config, feedback, &mut out);
+    out
+}
+
+/// [`solve_with_feedback`] writing into `out`, every field of which it sets. The
+/// corrections are relaxed in place in `out.corrections_raw` and the lines of sight
+/// inverted into `out.observations`, and each solve writes `out.solution`: no second
+/// solution or buffer on the stack (docs/performance.md, "Stack").
+pub fn solve_with_feedback_into<T: Real>(
+    geometry: &Geometry<T>,
+    tables: &[CalibrationTable],
+    raw: &[RawObservation<T>],
+    initial: &Pose<T>,
+    config: &SolverConfig,
+    feedback: &FeedbackConfig<T>,
+    out: &mut FeedbackSolution<T>,
+) {
     let models: Vec<ModelTable<T>, MAX_SENSORS> = tables
         .iter()
         .take(MAX_SENSORS)
         .map(ModelTable::new)
         .collect();
-    let mut corrections: Vec<[T; 2], MAX_OBS> = Vec::new();
+    out.corrections_raw.clear();
     if feedback.correct_from_initial {
         // From zero with relaxation 1: the corrections at the initial pose themselves.
         let full = FeedbackConfig {
             relaxation: T::one(),
             ..*feedback
         };
-        relax_corrections_at(geometry, &models, raw, initial, &full, &mut corrections);
+        relax_corrections_at(
+            geometry,
+            &models,
+            raw,
+            initial,
+            &full,
+            &mut out.corrections_raw,
+        );
     }
-    let mut obs = Vec::new();
-    let mut rejected = lines_of_sight(&models, raw, &corrections, &feedback.inverse, &mut obs);
-    let mut solution = solve(geometry, &obs, initial, config);
+    let inverse = &feedback.inverse;
+    out.rejected = lines_of_sight(
+        &models,
+        raw,
+        &out.corrections_raw,
+        inverse,
+        &mut out.observations,
+    );
+    solve_into(
+        geometry,
+        &out.observations,
+        initial,
+        config,
+        &mut out.solution,
+    );
     if raw.len() > MAX_OBS {
-        solution.status = SolveStatus::InvalidInput;
+        out.solution.status = SolveStatus::InvalidInput;
     }
-    let mut solves = 1u8;
+    out.solves = 1;
     for _ in 0..feedback.passes {
-        if solution.status != SolveStatus::Converged {
+        if out.solution.status != SolveStatus::Converged {
             break;
         }
-        let pose = solution.pose;
-        relax_corrections_at(geometry, &models, raw, &pose, feedback, &mut corrections);
-        rejected = lines_of_sight(&models, raw, &corrections, &feedback.inverse, &mut obs);
-        solution = solve(geometry, &obs, &pose, config);
-        solves = solves.saturating_add(1);
+        let pose = out.solution.pose;
+        relax_corrections_at(
+            geometry,
+            &models,
+            raw,
+            &pose,
+            feedback,
+            &mut out.corrections_raw,
+        );
+        out.rejected = lines_of_sight(
+            &models,
+            raw,
+            &out.corrections_raw,
+            inverse,
+            &mut out.observations,
+        );
+        solve_into(
+            geometry,
+            &out.observations,
+            &pose,
+            config,
+            &mut out.solution,
+        );
+        out.solves = out.solves.saturating_add(1);
     }
-    let mut corrections_raw = Vec::new();
-    for k in 0..raw.len().min(MAX_OBS) {
-        let _ = corrections_raw.push(corrections.get(k).copied().unwrap_or([T::zero(); 2]));
-    }
-    FeedbackSolution {
-        solution,
-        solves,
-        rejected,
-        corrections_raw,
-        observations: obs,
+    // One correction per raw observation (zeros where none was computed).
+    while out.corrections_raw.len() < raw.len().min(MAX_OBS) {
+        let _ = out.corrections_raw.push([T::zero(); 2]);
     }
 }

@@ -26,11 +26,11 @@ pub mod solver;
 pub mod types;
 
 pub use feedback::{
-    near_field_correction, near_field_correction_in, solve_with_feedback, FeedbackConfig,
-    FeedbackError, FeedbackSolution, LedAxis, NearFieldCorrection, RawObservation,
+    near_field_correction, near_field_correction_in, solve_with_feedback, solve_with_feedback_into,
+    FeedbackConfig, FeedbackError, FeedbackSolution, LedAxis, NearFieldCorrection, RawObservation,
 };
 pub use northstar_model::LineOfSight;
-pub use solver::{covariance_at, mrp_covariance_to_rotation_vector, solve};
+pub use solver::{covariance_at, mrp_covariance_to_rotation_vector, solve, solve_into};
 pub use types::{
     ConfigError, Geometry, Observation, Pose, Residual, SensorMount, Solution, SolveStatus,
     SolverConfig, Target,

@@ -121,15 +121,17 @@ fn valid_line_of_sight<T: Real>(los: &northstar_model::LineOfSight<T>) -> bool {
         && (p - p.transpose()).amax() <= k::<T>(1e-9) * sym.amax()
 }
 
-/// Checks and reduces the observations. Errors are the status to report.
+/// Checks and reduces the observations into `out` (cleared first; built in the caller's
+/// frame, not returned by value). Errors are the status to report.
 fn prepare<T: Real>(
     geometry: &Geometry<T>,
     obs: &[Observation<T>],
-) -> Result<Vec<Prepared<T>, MAX_OBS>, SolveStatus> {
+    out: &mut Vec<Prepared<T>, MAX_OBS>,
+) -> Result<(), SolveStatus> {
+    out.clear();
     if obs.len() > MAX_OBS {
         return Err(SolveStatus::InvalidInput);
     }
-    let mut out: Vec<Prepared<T>, MAX_OBS> = Vec::new();
     let mut beacon_mask: u32 = 0;
     for o in obs {
         let sensor = geometry
@@ -174,7 +176,7 @@ fn prepare<T: Real>(
     if out.len() < 3 || beacon_mask.count_ones() < 3 {
         return Err(SolveStatus::TooFewObservations);
     }
-    Ok(out)
+    Ok(())
 }
 
 /// The upper-triangular `L` with `LᵀL = w` for a symmetric positive definite 2x2 `w`:
@@ -499,14 +501,17 @@ fn raw_residual<T: Real>(
     }
 }
 
-fn residuals<T: Real>(
+/// The post-fit residuals at `pose` into `out` (cleared first), in the order of the
+/// observations.
+fn residuals_into<T: Real>(
     geometry: &Geometry<T>,
     obs: &[Observation<T>],
     prepared: &[Prepared<T>],
     pose: &Pose<T>,
-) -> Vec<Residual<T>, MAX_OBS> {
+    out: &mut Vec<Residual<T>, MAX_OBS>,
+) {
     let ct_r = rotated_beacon_positions(geometry, pose);
-    let mut out = Vec::new();
+    out.clear();
     for (o, p) in obs.iter().zip(prepared.iter()) {
         let (Some(c), Some(sensor)) = (ct_r.get(p.beacon), geometry.sensors.get(o.sensor as usize))
         else {
@@ -525,20 +530,24 @@ fn residuals<T: Real>(
             normalized_sq: (p.l * e).norm_squared(),
         });
     }
-    out
 }
 
-fn failed<T: Real>(pose: Pose<T>, status: SolveStatus, iterations: u8, cost: T) -> Solution<T> {
-    Solution {
-        pose,
-        covariance: Matrix6::zeros(),
-        covariance_mrp: Matrix6::zeros(),
-        status,
-        iterations,
-        cost,
-        rcond: T::zero(),
-        residuals: Vec::new(),
-    }
+/// A failed solve written into `out`: the pose to report, zero covariance, no residuals.
+fn fail_into<T: Real>(
+    out: &mut Solution<T>,
+    pose: Pose<T>,
+    status: SolveStatus,
+    iterations: u8,
+    cost: T,
+) {
+    out.pose = pose;
+    out.covariance = Matrix6::zeros();
+    out.covariance_mrp = Matrix6::zeros();
+    out.status = status;
+    out.iterations = iterations;
+    out.cost = cost;
+    out.rcond = T::zero();
+    out.residuals.clear();
 }
 
 /// The covariance `(HᵀR⁻¹H)⁻¹` of a normal matrix at `pose`, in `[X_r; σ]` and in
@@ -583,7 +592,8 @@ pub fn covariance_at<T: Real>(
     if !finite_pose(&pose) {
         return Err(SolveStatus::NonFinite);
     }
-    let prepared = prepare(geometry, observations)?;
+    let mut prepared = Vec::new();
+    prepare(geometry, observations, &mut prepared)?;
     let lin = linearize(geometry, &prepared, &pose).ok_or(SolveStatus::NonFinite)?;
     covariances(&lin.normal, &pose, config)
         .map(|(_, covariance, _)| covariance)
@@ -594,27 +604,43 @@ pub fn covariance_at<T: Real>(
 /// (MRP and position step limits, then halving until the cost eq 6.4 does not increase).
 ///
 /// Never panics; every failure is a [`SolveStatus`]. On failure the pose is the last valid
-/// iterate (or `initial`) and the covariance is zero.
+/// iterate (or `initial`) and the covariance is zero. Returns the solution by value: in
+/// flight, where the stack is counted, [`solve_into`] writes into the caller's.
 pub fn solve<T: Real>(
     geometry: &Geometry<T>,
     observations: &[Observation<T>],
     initial: &Pose<T>,
     config: &SolverConfig,
 ) -> Solution<T> {
+    let mut out = Solution::empty();
+    solve_into(geometry, observations, initial, config, &mut out);
+    out
+}
+
+/// [`solve`] writing into `out`, every field of which it sets: the flight form. The
+/// solution (about 0.9 kB in `f32`) is not built on this frame and then copied out
+/// (docs/performance.md, "Stack").
+pub fn solve_into<T: Real>(
+    geometry: &Geometry<T>,
+    observations: &[Observation<T>],
+    initial: &Pose<T>,
+    config: &SolverConfig,
+    out: &mut Solution<T>,
+) {
     let start = Pose::new(initial.position_m, initial.attitude.canonical());
     let infinite = T::max_value().map_or(T::zero(), |m| m + m);
     if config.validate().is_err() {
-        return failed(start, SolveStatus::InvalidInput, 0, infinite);
+        return fail_into(out, start, SolveStatus::InvalidInput, 0, infinite);
     }
     if !finite_pose(&start) {
-        return failed(start, SolveStatus::NonFinite, 0, infinite);
+        return fail_into(out, start, SolveStatus::NonFinite, 0, infinite);
     }
-    let prepared = match prepare(geometry, observations) {
-        Ok(p) => p,
-        Err(status) => return failed(start, status, 0, infinite),
-    };
+    let mut prepared = Vec::new();
+    if let Err(status) = prepare(geometry, observations, &mut prepared) {
+        return fail_into(out, start, status, 0, infinite);
+    }
     let Some(mut lin) = linearize(geometry, &prepared, &start) else {
-        return failed(start, SolveStatus::NonFinite, 0, infinite);
+        return fail_into(out, start, SolveStatus::NonFinite, 0, infinite);
     };
     let problem = Problem {
         geometry,
@@ -633,24 +659,21 @@ pub fn solve<T: Real>(
                 status = SolveStatus::Converged;
                 break;
             }
-            Err(failure) => return failed(pose, failure, iterations, lin.cost),
+            Err(failure) => return fail_into(out, pose, failure, iterations, lin.cost),
         }
     }
     // Covariance (HᵀR⁻¹H)⁻¹ at the final iterate (section V.C).
     let Some((covariance_mrp, covariance, rcond)) = covariances(&lin.normal, &pose, config) else {
-        return failed(pose, SolveStatus::IllConditioned, iterations, lin.cost);
+        return fail_into(out, pose, SolveStatus::IllConditioned, iterations, lin.cost);
     };
-    let residuals = residuals(geometry, observations, &prepared, &pose);
-    Solution {
-        pose,
-        covariance,
-        covariance_mrp,
-        status,
-        iterations,
-        cost: lin.cost,
-        rcond,
-        residuals,
-    }
+    residuals_into(geometry, observations, &prepared, &pose, &mut out.residuals);
+    out.pose = pose;
+    out.covariance = covariance;
+    out.covariance_mrp = covariance_mrp;
+    out.status = status;
+    out.iterations = iterations;
+    out.cost = lin.cost;
+    out.rcond = rcond;
 }
 
 /// The solver configuration's numbers in precision `T`, narrowed once per solve.

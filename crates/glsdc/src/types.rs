@@ -456,3 +456,20 @@ pub struct Solution<T: Real = f64> {
     /// Post-fit residuals, in the order of the observations.
     pub residuals: Vec<Residual<T>, MAX_OBS>,
 }
+
+impl<T: Real> Solution<T> {
+    /// A solution not solved yet (status [`SolveStatus::InvalidInput`], the identity pose at
+    /// the origin, zero covariance, no residuals): the buffer [`crate::solve_into`] writes.
+    pub fn empty() -> Self {
+        Self {
+            pose: Pose::new(Vector3::zeros(), Mrp::identity()),
+            covariance: Matrix6::zeros(),
+            covariance_mrp: Matrix6::zeros(),
+            status: SolveStatus::InvalidInput,
+            iterations: 0,
+            cost: T::zero(),
+            rcond: T::zero(),
+            residuals: Vec::new(),
+        }
+    }
+}

@@ -8,11 +8,11 @@
 
 use core::fmt::Write as _;
 use cortex_m_rt::entry;
-use fsw_core::{App, MAX_SENSORS};
+use fsw_core::{App, BootError, MAX_SENSORS};
 use fsw_mps2_an386::board::{self, Board};
 use fsw_mps2_an386::figures::{Figures, TickKind};
 use fsw_mps2_an386::stack;
-use pil_replay::{BootFailure, Recording, ReplayPort, Replayer};
+use pil_replay::{Recording, ReplayPort, Replayer};
 
 const RECORDING_LEN: usize = include_bytes!(concat!(env!("OUT_DIR"), "/recording.bin")).len();
 
@@ -26,6 +26,30 @@ fn fail(b: &mut Board, what: &dyn core::fmt::Display) -> ! {
     board::exit(false)
 }
 
+/// A boot failure in words, without the numbers the error's own `Display` prints: those
+/// are `f64`, and formatting one would link core's float formatting (about 20 KB of flash)
+/// into an image that prints no float otherwise. The host replay of the same recording
+/// (`pil-host replay`, which tests/pil/run.sh runs first) boots the same configuration
+/// and prints the whole error.
+struct BootFailureOnTarget(BootError);
+
+impl core::fmt::Display for BootFailureOnTarget {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "the recorded configuration does not boot: ")?;
+        match &self.0 {
+            BootError::Config(_) => write!(f, "the configuration is invalid")?,
+            BootError::Calibration { sensor, .. } => {
+                write!(f, "sensors[{sensor}] calibration table is invalid")?
+            }
+            BootError::Geometry(_) => write!(f, "the GLSDC geometry is refused")?,
+            BootError::TooManySensors { found } => {
+                write!(f, "{found} sensors configured, more than the app holds")?
+            }
+        }
+        write!(f, " (`pil-host replay` of the recording says why)")
+    }
+}
+
 /// Boots the app into its static. Not inlined: the `App` (15 KB) is built on the stack and
 /// moved, and that frame must be gone before the cycle's stack is measured.
 #[inline(never)]
@@ -36,7 +60,7 @@ fn boot(b: &mut Board, rec: &Recording<'_>) -> &'static mut App {
     };
     let app = match App::new(cfg, &[]) {
         Ok(a) => cortex_m::singleton!(: App = a),
-        Err(e) => fail(b, &BootFailure(e)),
+        Err(e) => fail(b, &BootFailureOnTarget(e)),
     };
     match app {
         Some(app) => app,
