@@ -321,6 +321,27 @@ fn relax_corrections_at<T: Real>(
     }
 }
 
+/// The raw observations with the corrections in force (`out.corrections_raw`) inverted
+/// into `out.observations`, and one solve from `from` into `out.solution`.
+fn invert_and_solve<T: Real>(
+    geometry: &Geometry<T>,
+    models: &[ModelTable<T>],
+    raw: &[RawObservation<T>],
+    from: &Pose<T>,
+    config: &SolverConfig,
+    inverse: &InverseOptions,
+    out: &mut FeedbackSolution<T>,
+) {
+    out.rejected = lines_of_sight(
+        models,
+        raw,
+        &out.corrections_raw,
+        inverse,
+        &mut out.observations,
+    );
+    solve_into(geometry, &out.observations, from, config, &mut out.solution);
+}
+
 /// Inverse, GLSDC, then `passes` rounds of near-field feedback (section V.D): corrections
 /// from the latest pose, re-inversion, a warm-started solve. `tables[s]` is sensor `s`'s
 /// calibration at the level in force. A pass that does not converge ends the loop and its
@@ -374,20 +395,7 @@ pub fn solve_with_feedback_into<T: Real>(
         );
     }
     let inverse = &feedback.inverse;
-    out.rejected = lines_of_sight(
-        &models,
-        raw,
-        &out.corrections_raw,
-        inverse,
-        &mut out.observations,
-    );
-    solve_into(
-        geometry,
-        &out.observations,
-        initial,
-        config,
-        &mut out.solution,
-    );
+    invert_and_solve(geometry, &models, raw, initial, config, inverse, out);
     if raw.len() > MAX_OBS {
         out.solution.status = SolveStatus::InvalidInput;
     }
@@ -405,20 +413,7 @@ pub fn solve_with_feedback_into<T: Real>(
             feedback,
             &mut out.corrections_raw,
         );
-        out.rejected = lines_of_sight(
-            &models,
-            raw,
-            &out.corrections_raw,
-            inverse,
-            &mut out.observations,
-        );
-        solve_into(
-            geometry,
-            &out.observations,
-            &pose,
-            config,
-            &mut out.solution,
-        );
+        invert_and_solve(geometry, &models, raw, &pose, config, inverse, out);
         out.solves = out.solves.saturating_add(1);
     }
     // One correction per raw observation (zeros where none was computed).
