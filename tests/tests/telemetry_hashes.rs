@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0xd0ce9d37a5f456e5),
-    ("case-study", Framing::Mavlink, 2086164, 0x437e13834c857311),
+    ("case-study", Framing::Ccsds, 2139151, 0x04f66672a9665477),
+    ("case-study", Framing::Mavlink, 2086164, 0x049849f28ad4bcbd),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
         2119351,
-        0x753d1400c300f9d7,
+        0x8c325b17f010f3c3,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
         2067103,
-        0xbeb5f1b414ada131,
+        0x02d91eb0e74ebbc0,
     ),
-    ("docking", Framing::Ccsds, 2648794, 0x724097309e51f9be),
-    ("docking", Framing::Mavlink, 2457273, 0xbd0b040f9e8450c5),
-    ("dropouts", Framing::Ccsds, 1106006, 0xce4fa8fd20e88ad7),
-    ("dropouts", Framing::Mavlink, 1075432, 0x17cd1f440ac234c6),
-    ("power-cycles", Framing::Ccsds, 790948, 0x83ad2dc1a2601ffd),
-    ("power-cycles", Framing::Mavlink, 770125, 0x504abc7d36cb63b2),
-    ("tumbling", Framing::Ccsds, 1322983, 0x8ca04d1ba0a2c4d3),
-    ("tumbling", Framing::Mavlink, 1226456, 0x5db3d63fab14a3d9),
+    ("docking", Framing::Ccsds, 2648860, 0x08e6f865304d32d8),
+    ("docking", Framing::Mavlink, 2457281, 0x9b7d266b35fe4458),
+    ("dropouts", Framing::Ccsds, 1105940, 0x73af2a51529104e4),
+    ("dropouts", Framing::Mavlink, 1075372, 0x1473b3100c3bd36d),
+    ("power-cycles", Framing::Ccsds, 791014, 0x1daca82322355c2e),
+    ("power-cycles", Framing::Mavlink, 770079, 0xebb5cd2838708017),
+    ("tumbling", Framing::Ccsds, 1322983, 0x7f3057104d24183d),
+    ("tumbling", Framing::Mavlink, 1226456, 0xfb88eb47322bee70),
 ];
 
 fn scenario(name: &str) -> Scenario {

@@ -302,11 +302,13 @@ impl<T: Real> App<T> {
         let gyro = io.gyro.rate_radps().map(Vector3::from);
         self.nav
             .propagate_to(&self.cfg, now, gyro.map(|w| convert3(&w)));
-        let obs = self.sensors.observations(now, &self.cfg);
+        let mut raw = heapless::Vec::new();
+        let obs = self.sensors.observations::<T>(now, &self.cfg, &mut raw);
         let cycle = self.nav.cycle(
             &self.cfg,
             now,
             &obs,
+            &raw,
             self.modes.mode_output(),
             self.sensors.len(),
         );

@@ -11,9 +11,8 @@
 //! Precision: the pipeline is generic over the scalar `T` GLSDC, the calibrated inverse
 //! and the near-field feedback run in ([`crate::FlightReal`], single precision, in
 //! flight; `f64` for the reference run of the precision test, docs/port.md). The
-//! observations arrive in `f64` and are narrowed once per cycle; the filter is `f64`
-//! here, and [`fix_for_filter`] / [`pose_from_filter`] are the only places the two
-//! precisions meet it (the filter boundary).
+//! observations arrive in `T` (the sensor manager's eq 5.8 noise model runs in `T` too),
+//! and the filter runs in `T`.
 
 use crate::acquisition::{Acquisition, AcquisitionState, AcquisitionStep};
 use crate::config::{AppConfig, NavTuning};
@@ -190,7 +189,7 @@ fn residuals<T: Real>(
     }
     for (acc, c) in rms.iter_mut().zip(counts.iter()) {
         if *c > 0 {
-            *acc = libm::sqrtf(*acc / *c as f32);
+            *acc = (*acc / *c as f32).fpu_sqrt();
         }
     }
     (out, rms, max_res)
@@ -262,6 +261,7 @@ impl<T: Real> NavPipeline<T> {
         cfg: &AppConfig,
         now: u64,
         obs: &Observations,
+        raw: &[RawObservation<T>],
         mode: &health::ModeOutput,
         sensors: usize,
     ) -> NavCycle {
@@ -274,7 +274,7 @@ impl<T: Real> NavPipeline<T> {
             glsdc_blocks: None,
         };
         if obs.any_fresh {
-            self.solve_and_fuse(cfg, now, obs, mode, sensors, &mut out);
+            self.solve_and_fuse(cfg, now, obs, raw, mode, sensors, &mut out);
         }
         let f = self.filter.output();
         out.filter.state_finite = f.position_m.iter().all(|x| x.is_finite())
@@ -322,22 +322,21 @@ impl<T: Real> NavPipeline<T> {
         out
     }
 
+    #[allow(clippy::too_many_arguments)] // the cycle's inputs, each borrowed
     fn solve_and_fuse(
         &mut self,
         cfg: &AppConfig,
         now: u64,
         obs: &Observations,
+        raw: &[RawObservation<T>],
         mode: &health::ModeOutput,
         sensors: usize,
         out: &mut NavCycle,
     ) {
-        // The cycle's observations in GLSDC's precision (narrowed once).
-        let raw: Vec<RawObservation<T>, { crate::sensors::MAX_OBS }> =
-            obs.raw.iter().map(RawObservation::convert).collect();
-        let step = self.solve(&cfg.nav, obs, &raw, sensors, mode.use_warm_start, now);
+        let step = self.solve(&cfg.nav, obs, raw, sensors, mode.use_warm_start, now);
         let result = &step.result;
         let sol = &result.solution;
-        let observations = index_u8(obs.raw.len());
+        let observations = index_u8(raw.len());
         out.snapshot = NavSnapshot {
             solved: true,
             glsdc: Some(sol.status),

@@ -19,7 +19,7 @@ use health::{HealthOutput, SensitivityMode, SensorCycle};
 use heapless::Vec;
 use interface::wire::{index_u8, to_f32};
 use nalgebra::Matrix2;
-use nav_types::{BeaconMeasurement, FrequencyId, SensitivityLevel, SensorId};
+use nav_types::{BeaconMeasurement, FrequencyId, Real, SensitivityLevel, SensorId};
 use northstar_driver::{Driver, DriverEvent, DriverOutput, DriverState, Sensitivity};
 use northstar_model::noise;
 use northstar_model::table_file::UnitTableFile;
@@ -83,11 +83,10 @@ pub struct ObsMeta {
     pub sigma_raw: [f64; 2],
 }
 
-/// One navigation cycle's observations.
+/// One navigation cycle's observations, beside their GLSDC input (which is in the
+/// navigation precision: [`SensorManager::observations`]).
 pub struct Observations {
-    /// GLSDC input.
-    pub raw: Vec<RawObservation, MAX_OBS>,
-    /// Bookkeeping, in the same order.
+    /// Bookkeeping, in the order of the GLSDC input.
     pub meta: Vec<ObsMeta, MAX_OBS>,
     /// Each sensor's calibration table at its level in force.
     pub tables: [CalibrationTable; MAX_SENSORS],
@@ -223,12 +222,19 @@ impl SensorManager {
         }
     }
 
-    /// The GLSDC observations of the fresh reports (see the module docs).
-    pub fn observations(&mut self, now: u64, cfg: &AppConfig) -> Observations {
+    /// The GLSDC observations of the fresh reports (see the module docs), written to `raw`
+    /// in the navigation precision `T`: the eq 5.8 noise model runs in `T` (single
+    /// precision in flight, docs/performance.md).
+    pub fn observations<T: Real>(
+        &mut self,
+        now: u64,
+        cfg: &AppConfig,
+        raw: &mut Vec<RawObservation<T>, MAX_OBS>,
+    ) -> Observations {
         let scale = sigma_scale(&cfg.nav, self.division);
-        let scale2 = scale * scale;
+        let scale2 = T::of(scale * scale);
+        raw.clear();
         let mut obs = Observations {
-            raw: Vec::new(),
             meta: Vec::new(),
             tables: [CalibrationTable::appendix_b(SensitivityLevel::L1); MAX_SENSORS],
             mean_arrival_us: None,
@@ -244,7 +250,7 @@ impl SensorManager {
             }
             t_sum += slot.latest_arrival_us;
             t_n += 1;
-            slot.observe(index_u8(s), cfg, scale2, &mut obs.raw, &mut obs.meta);
+            slot.observe(index_u8(s), cfg, scale2, raw, &mut obs.meta);
         }
         obs.mean_arrival_us = t_sum.checked_div(t_n);
         obs
@@ -537,14 +543,18 @@ impl SensorSlot {
     }
 
     /// Appends this sensor's usable beacons of its latest report.
-    fn observe(
+    fn observe<T: Real>(
         &mut self,
         sensor: u8,
         cfg: &AppConfig,
-        scale2: f64,
-        raw: &mut Vec<RawObservation, MAX_OBS>,
+        scale2: T,
+        raw: &mut Vec<RawObservation<T>, MAX_OBS>,
         meta: &mut Vec<ObsMeta, MAX_OBS>,
     ) {
+        // What the bias estimator put in force (f64, crate `power-cycle`), narrowed once.
+        let infl = self.bias.inflation_raw2.map(T::of);
+        let c = self.bias.correction_raw.map(T::of);
+        let r_bias = Matrix2::new(infl[0], T::zero(), T::zero(), infl[1]);
         for m in &self.latest {
             if m.intensity_raw == 0 {
                 continue;
@@ -553,21 +563,19 @@ impl SensorSlot {
             let Some(beacon) = cfg.beacon_index(m.frequency) else {
                 continue;
             };
-            let i = f64::from(m.intensity_raw);
-            if i >= noise::saturation_intensity_raw(m.sensitivity) {
+            let i = T::of(f64::from(m.intensity_raw));
+            if i >= noise::saturation_intensity_in(m.sensitivity) {
                 // Saturated X, Y are not trusted (section V.A.3); health switches level.
                 self.saturations = self.saturations.saturating_add(1);
                 continue;
             }
             let xyi = RawXyi {
-                x: f64::from(m.x_raw),
-                y: f64::from(m.y_raw),
+                x: T::of(f64::from(m.x_raw)),
+                y: T::of(f64::from(m.y_raw)),
                 i,
             };
             let r_noise = noise::xy_covariance_raw(m.sensitivity, &xyi) * scale2;
-            let infl = self.bias.inflation_raw2;
-            let r = r_noise + Matrix2::new(infl[0], 0.0, 0.0, infl[1]);
-            let c = self.bias.correction_raw;
+            let r = r_noise + r_bias;
             let ok = raw
                 .push(RawObservation {
                     sensor,
@@ -581,7 +589,10 @@ impl SensorSlot {
                     sensor,
                     beacon,
                     frequency: m.frequency,
-                    sigma_raw: [libm::sqrt(r_noise.m11), libm::sqrt(r_noise.m22)],
+                    sigma_raw: [
+                        r_noise.m11.fpu_sqrt().widen(),
+                        r_noise.m22.fpu_sqrt().widen(),
+                    ],
                 });
             }
         }

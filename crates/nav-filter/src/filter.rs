@@ -17,7 +17,7 @@
 //! normal in chaser axes), or zero without a gyro sample.
 
 use nalgebra::{Cholesky, Const, Matrix3, Matrix6, SMatrix, SVector, Vector3};
-use nav_types::{skew, Mrp, Quaternion, Real};
+use nav_types::{fpu_cholesky, fpu_norm, skew, Mrp, Quaternion, Real};
 
 use crate::chi2::chi_square_quantile;
 use crate::config::{ConfigError, FilterConfig, FixRange};
@@ -288,7 +288,7 @@ fn position_innovation<T: Real>(
         return Some(measured - predicted);
     }
     let (dm, dp) = (measured - origin, predicted - origin);
-    let (rho_m, rho_p) = (dm.norm(), dp.norm());
+    let (rho_m, rho_p) = (fpu_norm(&dm), fpu_norm(&dp));
     // The inputs are finite (checked), so the ranges are not NaN.
     if rho_m <= T::zero() || rho_p <= T::zero() {
         return None;
@@ -450,7 +450,9 @@ impl<T: Real> NavFilter<T> {
         let mut status = PropagateStatus::Ok;
         let chaser_rate = match gyro_rad_s {
             None => Vector3::zeros(),
-            Some(g) if g.iter().all(|x| x.is_finite()) && g.norm() <= self.tuning.max_gyro_rate => {
+            Some(g)
+                if g.iter().all(|x| x.is_finite()) && fpu_norm(&g) <= self.tuning.max_gyro_rate =>
+            {
                 g - self.reference_rate_rad_s
             }
             Some(_) => {
@@ -559,7 +561,7 @@ impl<T: Real> NavFilter<T> {
         }
         let r = &fix.covariance;
         let asym = (r - r.transpose()).amax();
-        if asym > symmetry_tolerance::<T>() * r.amax() || r.cholesky().is_none() {
+        if asym > symmetry_tolerance::<T>() * r.amax() || fpu_cholesky(*r).is_none() {
             return Err(Rejection::BadCovariance);
         }
         let age_s = self.check_time(fix.time_us, false)?;
@@ -592,7 +594,7 @@ impl<T: Real> NavFilter<T> {
         gate: f64,
     ) -> Result<(Cholesky<T, Const<D>>, f64), UpdateOutcome> {
         let s = (s + s.transpose()) * T::of(0.5);
-        let Some(chol) = s.cholesky() else {
+        let Some(chol) = fpu_cholesky(s) else {
             return Err(self.reject(Rejection::Numerical));
         };
         let nis = y.dot(&chol.solve(y)).widen();

@@ -22,7 +22,7 @@
 //! build and the f64 reference); constants are narrowed with `T::of`, exact in f64.
 
 use nalgebra::{Matrix3, Matrix6, Vector3};
-use nav_types::{skew, Quaternion, Real};
+use nav_types::{fpu_norm, skew, Quaternion, Real};
 
 /// `sin(θ)/θ`, `(1 − cos θ)/θ²` and `(θ − sin θ)/θ³` without cancellation near θ = 0.
 fn trig_ratios<T: Real>(theta: T) -> (T, T, T) {
@@ -159,7 +159,7 @@ pub fn cw_process_noise<T: Real>(
 
 /// `exp(−[φ×])`: the passive DCM of a rotation by the vector `φ` (Rodrigues' formula).
 pub fn rotation_dcm<T: Real>(phi_rad: &Vector3<T>) -> Matrix3<T> {
-    let th = phi_rad.norm();
+    let th = fpu_norm(phi_rad);
     let (sinc, vers, _) = trig_ratios(th);
     let k = skew(phi_rad);
     Matrix3::identity() - k * sinc + k * k * vers
@@ -170,7 +170,7 @@ pub fn rotation_dcm<T: Real>(phi_rad: &Vector3<T>) -> Matrix3<T> {
 /// `Φθω = ∫₀ᵗ exp(−[ω×]u) du = t I − t²(1 − cos wt)/(wt)² [ω×] + t³(wt − sin wt)/(wt)³ [ω×]²`.
 pub fn attitude_error_stm<T: Real>(rate_rad_s: &Vector3<T>, t_s: T) -> (Matrix3<T>, Matrix3<T>) {
     let phi = rate_rad_s * t_s;
-    let th = phi.norm();
+    let th = fpu_norm(&phi);
     let (sinc, vers, rest) = trig_ratios(th);
     let k = skew(rate_rad_s);
     let k2 = k * k;
@@ -220,8 +220,10 @@ pub fn propagate_attitude<T: Real>(
     chaser_rate_rad_s: &Vector3<T>,
     dt_s: T,
 ) -> Quaternion<T> {
-    let q_target = Quaternion::from_axis_angle(target_rate_rad_s, target_rate_rad_s.norm() * dt_s);
-    let q_chaser = Quaternion::from_axis_angle(chaser_rate_rad_s, chaser_rate_rad_s.norm() * dt_s);
+    let q_target =
+        Quaternion::from_axis_angle(target_rate_rad_s, fpu_norm(target_rate_rad_s) * dt_s);
+    let q_chaser =
+        Quaternion::from_axis_angle(chaser_rate_rad_s, fpu_norm(chaser_rate_rad_s) * dt_s);
     q_target
         .compose(q)
         .compose(&q_chaser.conjugate())

@@ -9,7 +9,7 @@
 //! shadow set `σˢ = -σ / |σ|²` describes the same attitude, and switching whenever
 //! `|σ| > 1` keeps `|σ| ≤ 1` (rotation ≤ 180°).
 
-use crate::real::Real;
+use crate::real::{fpu_norm, Real};
 use nalgebra::{Matrix3, Vector3};
 
 /// The cross-product matrix `[r×]` of eq 6.9: `skew(a) * b == a × b`.
@@ -78,7 +78,7 @@ impl<T: Real> Mrp<T> {
 
     /// The rotation angle Φ in radians, in [0, π] for a canonical set.
     pub fn angle_rad(&self) -> T {
-        T::of(4.0) * self.0.norm().portable_atan()
+        T::of(4.0) * fpu_norm(&self.0).portable_atan()
     }
 
     /// Scalar-first unit quaternion of the same attitude.
@@ -143,7 +143,7 @@ impl<T: Real> Quaternion<T> {
 
     /// The rotation of angle `angle_rad` about the unit axis `axis`.
     pub fn from_axis_angle(axis: &Vector3<T>, angle_rad: T) -> Self {
-        let n = axis.norm();
+        let n = fpu_norm(axis);
         if n == T::zero() || !n.is_finite() {
             return Self::identity();
         }
@@ -193,7 +193,7 @@ impl<T: Real> Quaternion<T> {
     /// The rotation angle Φ in radians, in [0, π].
     pub fn angle_rad(&self) -> T {
         let q = self.normalized();
-        T::of(2.0) * q.qv.norm().portable_atan2(q.q0.abs())
+        T::of(2.0) * fpu_norm(&q.qv).portable_atan2(q.q0.abs())
     }
 
     /// The rotation vector `φ` (angle times axis, angle in [0, π]).
@@ -204,7 +204,7 @@ impl<T: Real> Quaternion<T> {
         } else {
             (-q.q0, -q.qv)
         };
-        let s = v.norm();
+        let s = fpu_norm(&v);
         let two = T::of(2.0);
         // Below this the series limit is exact to the precision (1e-12 in double).
         if s < T::default_epsilon().fpu_sqrt() * T::of(1e-4) {
@@ -217,7 +217,7 @@ impl<T: Real> Quaternion<T> {
 
     /// The quaternion of the rotation vector `φ`, whose DCM is `exp(−[φ×])`.
     pub fn from_rotation_vector(phi: &Vector3<T>) -> Self {
-        Self::from_axis_angle(phi, phi.norm())
+        Self::from_axis_angle(phi, fpu_norm(phi))
     }
 }
 

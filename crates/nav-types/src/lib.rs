@@ -27,4 +27,4 @@ pub mod units;
 pub use attitude::{convert3, skew, Mrp, Quaternion};
 pub use ids::{FrequencyId, Sensitivity, SensitivityLevel, SensorId, UnknownFrequency};
 pub use measurement::BeaconMeasurement;
-pub use real::{fpu_norm, fpu_normalize, Real};
+pub use real::{fpu_cholesky, fpu_norm, fpu_normalize, Real};

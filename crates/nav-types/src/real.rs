@@ -23,7 +23,7 @@
 //! Where a computation needs double precision whatever the flight scalar is (for example
 //! accumulating long sums), it says so by using `f64` explicitly, not `T`.
 
-use nalgebra::{RealField, SVector};
+use nalgebra::{Cholesky, Const, RealField, SMatrix, SVector};
 
 /// A floating-point scalar the navigation math runs in: `f32` (flight) or `f64`.
 pub trait Real: RealField + Copy + Default + core::fmt::Debug + Send + Sync + 'static {
@@ -88,46 +88,77 @@ pub fn fpu_normalize<T: Real, const N: usize>(v: &SVector<T, N>) -> (SVector<T, 
     (v / n, n)
 }
 
+/// The Cholesky factor of a symmetric positive definite `m` (its lower triangle read), by
+/// [`Real::fpu_sqrt`]; `None` when a pivot is zero, negative or NaN. nalgebra's
+/// `cholesky()` takes its square roots by the scalar's `sqrt`, libm's software routine on
+/// the flight part; this is its recurrence (`Cholesky::new`) step for step, so the factor
+/// has the same bits, with the FPU's root.
+pub fn fpu_cholesky<T: Real, const D: usize>(
+    mut m: SMatrix<T, D, D>,
+) -> Option<Cholesky<T, Const<D>>> {
+    for j in 0..D {
+        for k in 0..j {
+            // Column j, rows j.., minus L[j,k] times column k (nalgebra's `axpy`).
+            let factor = m.get((j, k)).copied().unwrap_or_else(T::zero);
+            let (mut col_j, col_k) = m.columns_range_pair_mut(j, k);
+            for (a, b) in col_j.iter_mut().zip(col_k.iter()).skip(j) {
+                *a = -factor * *b + *a;
+            }
+        }
+        let diag = m.get((j, j)).copied().unwrap_or_else(T::zero);
+        // Zero, negative and NaN pivots refused, as nalgebra's `try_sqrt` refuses them.
+        if diag.partial_cmp(&T::zero()) != Some(core::cmp::Ordering::Greater) {
+            return None;
+        }
+        let root = diag.fpu_sqrt();
+        let mut col = m.column_mut(j);
+        for (i, v) in col.iter_mut().enumerate().skip(j) {
+            *v = if i == j { root } else { *v / root };
+        }
+    }
+    Some(Cholesky::pack_dirty(m))
+}
+
 /// The `portable_*` methods of [`Real`] for one precision, each the libm function named in
 /// the same order as the trait declares them.
 macro_rules! portable_from_libm {
-    ($sin:ident, $cos:ident, $sincos:ident, $tan:ident, $atan:ident, $atan2:ident,
-     $acos:ident, $exp:ident, $ln:ident) => {
+    ($sin:path, $cos:path, $sincos:path, $tan:path, $atan:path, $atan2:path,
+     $acos:path, $exp:path, $ln:path) => {
         #[inline]
         fn portable_sin(self) -> Self {
-            libm::$sin(self)
+            $sin(self)
         }
         #[inline]
         fn portable_cos(self) -> Self {
-            libm::$cos(self)
+            $cos(self)
         }
         #[inline]
         fn portable_sin_cos(self) -> (Self, Self) {
-            libm::$sincos(self)
+            $sincos(self)
         }
         #[inline]
         fn portable_tan(self) -> Self {
-            libm::$tan(self)
+            $tan(self)
         }
         #[inline]
         fn portable_atan(self) -> Self {
-            libm::$atan(self)
+            $atan(self)
         }
         #[inline]
         fn portable_atan2(self, x: Self) -> Self {
-            libm::$atan2(self, x)
+            $atan2(self, x)
         }
         #[inline]
         fn portable_acos(self) -> Self {
-            libm::$acos(self)
+            $acos(self)
         }
         #[inline]
         fn portable_exp(self) -> Self {
-            libm::$exp(self)
+            $exp(self)
         }
         #[inline]
         fn portable_ln(self) -> Self {
-            libm::$ln(self)
+            $ln(self)
         }
     };
 }
@@ -152,7 +183,17 @@ impl Real for f64 {
         libm::sqrt(self)
     }
 
-    portable_from_libm!(sin, cos, sincos, tan, atan, atan2, acos, exp, log);
+    portable_from_libm!(
+        libm::sin,
+        libm::cos,
+        libm::sincos,
+        libm::tan,
+        libm::atan,
+        libm::atan2,
+        libm::acos,
+        libm::exp,
+        libm::log
+    );
 }
 
 impl Real for f32 {
@@ -174,7 +215,72 @@ impl Real for f32 {
         sqrt_f32(self)
     }
 
-    portable_from_libm!(sinf, cosf, sincosf, tanf, atanf, atan2f, acosf, expf, logf);
+    portable_from_libm!(
+        libm::sinf,
+        libm::cosf,
+        libm::sincosf,
+        libm::tanf,
+        libm::atanf,
+        libm::atan2f,
+        acos_f32,
+        libm::expf,
+        libm::logf
+    );
+}
+
+/// `libm::acosf` with its square root on the FPU: the same algorithm and constants (FreeBSD's
+/// `e_acosf.c`, Sun Microsystems 1993, as the `libm` crate ports it), so the same bits, as
+/// its only square root is correctly rounded either way. libm's calls its software `sqrtf`,
+/// about a hundred instructions on the flight part, for every |x| >= 0.5: the forward
+/// model's incidence angles (eq 5.18) are all there, several hundred a cycle.
+fn acos_f32(x: f32) -> f32 {
+    // libm's constants, by their bits.
+    const PIO2_HI: f32 = f32::from_bits(0x3fc90fda);
+    const PIO2_LO: f32 = f32::from_bits(0x33a22168);
+    const P_S0: f32 = f32::from_bits(0x3e2aaa75);
+    const P_S1: f32 = f32::from_bits(0xbd2f13ba);
+    const P_S2: f32 = f32::from_bits(0xbc0dd36b);
+    const Q_S1: f32 = f32::from_bits(0xbf34e5ae);
+    let r = |z: f32| {
+        let p = z * (P_S0 + z * (P_S1 + z * P_S2));
+        let q = 1.0 + z * Q_S1;
+        p / q
+    };
+    let x1p_120 = f32::from_bits(0x0380_0000); // 2^-120
+    let hx = x.to_bits();
+    let ix = hx & 0x7fff_ffff;
+    if ix >= 0x3f80_0000 {
+        // |x| >= 1 or NaN.
+        if ix == 0x3f80_0000 {
+            return if (hx >> 31) != 0 {
+                2.0 * PIO2_HI + x1p_120
+            } else {
+                0.0
+            };
+        }
+        return f32::NAN; // |x| > 1 or NaN
+    }
+    if ix < 0x3f00_0000 {
+        // |x| < 0.5.
+        if ix <= 0x3280_0000 {
+            return PIO2_HI + x1p_120;
+        }
+        return PIO2_HI - (x - (PIO2_LO - x * r(x * x)));
+    }
+    if (hx >> 31) != 0 {
+        // x <= -0.5.
+        let z = (1.0 + x) * 0.5;
+        let s = sqrt_f32(z);
+        let w = r(z) * s - PIO2_LO;
+        return 2.0 * (PIO2_HI - (s + w));
+    }
+    // x >= 0.5.
+    let z = (1.0 - x) * 0.5;
+    let s = sqrt_f32(z);
+    let df = f32::from_bits(s.to_bits() & 0xffff_f000);
+    let c = (z - df * df) / (s + df);
+    let w = r(z) * s + c;
+    2.0 * (df + w)
 }
 
 /// Single-precision square root by the VFP's `vsqrt.f32` (ARM hard-float ABI: every such
@@ -255,6 +361,36 @@ mod tests {
     }
 
     #[test]
+    fn single_precision_acos_has_libms_bits() {
+        // Every branch: |x| tiny, < 0.5, the two tails, +-1, beyond 1, NaN; and a sweep.
+        let mut xs = alloc_free_sweep();
+        xs[0] = 1e-9;
+        xs[1] = -0.5;
+        xs[2] = 0.5;
+        xs[3] = 1.0;
+        xs[4] = -1.0;
+        xs[5] = 1.5;
+        xs[6] = f32::NAN;
+        xs[7] = 0.999_999_94;
+        for x in xs {
+            let (ours, theirs) = (x.portable_acos(), libm::acosf(x));
+            assert!(
+                ours.to_bits() == theirs.to_bits() || (ours.is_nan() && theirs.is_nan()),
+                "acos({x}): {ours} against libm's {theirs}"
+            );
+        }
+    }
+
+    /// 4001 points over [-1.0005, 1.0005].
+    fn alloc_free_sweep() -> [f32; 4001] {
+        let mut xs = [0.0f32; 4001];
+        for (k, x) in xs.iter_mut().enumerate() {
+            *x = -1.0005 + 2.001 * (k as f32) / 4000.0;
+        }
+        xs
+    }
+
+    #[test]
     fn degrees_and_norms_match_the_std_functions_in_double_precision() {
         for x in [0.1_f64, -2.5, 3.0e-5, 1.0e3] {
             assert_eq!(x.to_deg().to_bits(), x.to_degrees().to_bits());
@@ -264,6 +400,29 @@ mod tests {
             let vf = v.map(<f32 as Real>::of);
             assert_eq!(fpu_norm(&vf).to_bits(), vf.norm().to_bits());
         }
+    }
+
+    #[test]
+    fn fpu_cholesky_has_nalgebras_bits_and_refuses_what_it_refuses() {
+        // A 6x6 SPD matrix with entries over several decades, in both precisions.
+        let b = nalgebra::Matrix6::from_fn(|i, j| {
+            let (i, j) = (i as f64, j as f64);
+            libm::sin(1.3 * i + 0.7 * j + 0.1) * libm::pow(10.0, i - 2.0)
+        });
+        let a = b * b.transpose() + nalgebra::Matrix6::identity() * 1e-3;
+        let ours = fpu_cholesky(a).unwrap();
+        let theirs = a.cholesky().unwrap();
+        assert_eq!(ours.l_dirty(), theirs.l_dirty());
+        let af = a.map(<f32 as Real>::of);
+        let (ours, theirs) = (fpu_cholesky(af).unwrap(), af.cholesky().unwrap());
+        for (x, y) in ours.l_dirty().iter().zip(theirs.l_dirty().iter()) {
+            assert_eq!(x.to_bits(), y.to_bits());
+        }
+        // Not positive definite, zero pivot, NaN: refused as nalgebra refuses them.
+        let indefinite = nalgebra::Matrix2::new(1.0, 2.0, 2.0, 1.0);
+        assert!(fpu_cholesky(indefinite).is_none() && indefinite.cholesky().is_none());
+        assert!(fpu_cholesky(nalgebra::Matrix2::<f64>::zeros()).is_none());
+        assert!(fpu_cholesky(nalgebra::Matrix2::new(f64::NAN, 0.0, 0.0, 1.0)).is_none());
     }
 
     #[test]

@@ -18,7 +18,7 @@
 
 use crate::RawXyi;
 use nalgebra::{Matrix2, Matrix3, Vector3};
-use nav_types::SensitivityLevel;
+use nav_types::{Real, SensitivityLevel};
 
 /// Table XIII `I_sigma0`, raw intensity units, levels 1-4.
 pub const I_SIGMA0_RAW: [f64; 4] = [7.238, 10.916, 34.127, 35.895];
@@ -49,53 +49,60 @@ pub const CASE_STUDY_INTENSITY_RAW: f64 = 5000.0;
 /// Section VI.B: the noise the case study says intensity 5000 gives, degrees.
 pub const CASE_STUDY_NOISE_DEG: f64 = 0.3;
 
-fn sanitize(raw: &RawXyi) -> (f64, f64, f64) {
-    let xy = |v: f64| {
+fn sanitize<T: Real>(raw: &RawXyi<T>) -> (T, T, T) {
+    let full_scale = T::of(32768.0);
+    let xy = |v: T| {
         if v.is_finite() {
-            v.clamp(-32768.0, 32768.0)
+            v.clamp(-full_scale, full_scale)
         } else {
-            0.0
+            T::zero()
         }
     };
     let i = if raw.i.is_finite() {
-        raw.i.clamp(1.0, 1e7)
+        raw.i.clamp(T::one(), T::of(1e7))
     } else {
-        1.0
+        T::one()
     };
     (xy(raw.x), xy(raw.y), i)
 }
 
+/// A level's entry of a Table XIII-XV constant, in precision `T`.
+#[inline]
+fn per_level<T: Real>(level: SensitivityLevel, table: &[f64; 4]) -> T {
+    T::of(*level.pick(table))
+}
+
 /// Eq 5.2 with Table XIII: standard deviation of the raw intensity at `i_raw`.
-pub fn intensity_sigma_raw(level: SensitivityLevel, i_raw: f64) -> f64 {
+pub fn intensity_sigma_raw<T: Real>(level: SensitivityLevel, i_raw: T) -> T {
     let (_, _, i) = sanitize(&RawXyi {
-        x: 0.0,
-        y: 0.0,
+        x: T::zero(),
+        y: T::zero(),
         i: i_raw,
     });
-    let s0 = *level.pick(&I_SIGMA0_RAW);
-    libm::sqrt(s0 * s0 + (K_I * i) * (K_I * i))
+    let s0: T = per_level(level, &I_SIGMA0_RAW);
+    let ki = T::of(K_I) * i;
+    (s0 * s0 + ki * ki).fpu_sqrt()
 }
 
 /// Eq 5.8 with Tables XIII-XIV: the X, Y, I covariance in raw units^2 (with the (3,3)
-/// entry `I_sigma0^2 + (k_I I)^2`, see the module doc).
-pub fn xyi_covariance_raw(level: SensitivityLevel, raw: &RawXyi) -> Matrix3<f64> {
+/// entry `I_sigma0^2 + (k_I I)^2`, see the module doc), in the precision of `raw`: the
+/// flight scalar on the navigation cycle (the numbers are O(1e9) at most and need no more
+/// than single precision), `f64` in the emulators and the ground tools.
+pub fn xyi_covariance_raw<T: Real>(level: SensitivityLevel, raw: &RawXyi<T>) -> Matrix3<T> {
     let (x, y, i) = sanitize(raw);
-    let (s, num, s0) = (
-        *level.pick(&S_SIGMA),
-        *level.pick(&SIGMA_NUM),
-        *level.pick(&I_SIGMA0_RAW),
+    let (s, num, s0): (T, T, T) = (
+        per_level(level, &S_SIGMA),
+        per_level(level, &SIGMA_NUM),
+        per_level(level, &I_SIGMA0_RAW),
     );
     let v = Vector3::new(x * s / i, y * s / i, -s0);
-    let diag = Vector3::new(
-        num * num / (i * i),
-        num * num / (i * i),
-        (K_I * i) * (K_I * i),
-    );
+    let ki = T::of(K_I) * i;
+    let diag = Vector3::new(num * num / (i * i), num * num / (i * i), ki * ki);
     Matrix3::from_diagonal(&diag) + v * v.transpose()
 }
 
 /// The upper-left 2x2 block of eq 5.8 (eqs 5.6-5.7 on the diagonal).
-pub fn xy_covariance_raw(level: SensitivityLevel, raw: &RawXyi) -> Matrix2<f64> {
+pub fn xy_covariance_raw<T: Real>(level: SensitivityLevel, raw: &RawXyi<T>) -> Matrix2<T> {
     xyi_covariance_raw(level, raw)
         .fixed_view::<2, 2>(0, 0)
         .into_owned()
@@ -124,11 +131,17 @@ pub fn intensity_scale_factor(level: SensitivityLevel) -> f64 {
 /// levels 1-2 at [`SATURATION_LEVEL1_SCALE_RAW`] on the level-1 scale (so level 2 reports
 /// `9000 / 1.285`), levels 3-4 only at the 16-bit full scale.
 pub fn saturation_intensity_raw(level: SensitivityLevel) -> f64 {
+    saturation_intensity_in(level)
+}
+
+/// [`saturation_intensity_raw`] in precision `T` (the sensor manager's test of every
+/// beacon, on the navigation cycle).
+pub fn saturation_intensity_in<T: Real>(level: SensitivityLevel) -> T {
     match level {
         SensitivityLevel::L1 | SensitivityLevel::L2 => {
-            SATURATION_LEVEL1_SCALE_RAW / intensity_scale_factor(level)
+            T::of(SATURATION_LEVEL1_SCALE_RAW) / per_level(level, &NS_SF)
         }
-        SensitivityLevel::L3 | SensitivityLevel::L4 => FULL_SCALE_INTENSITY_RAW,
+        SensitivityLevel::L3 | SensitivityLevel::L4 => T::of(FULL_SCALE_INTENSITY_RAW),
     }
 }
 
@@ -248,6 +261,42 @@ mod tests {
                     assert!((r[(2, 2)] - si * si).abs() < 1e-9 * si * si);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn flight_precision_eq_5_8_agrees_with_double_to_single_resolution() {
+        // The sensor manager's noise model runs in f32 on the flight part: every entry
+        // within a few single-precision roundings of the double result (relative to the
+        // matrix, the off-diagonal entry can be small), over the reported range.
+        for level in SensitivityLevel::ALL {
+            for &(x, y, i) in &[
+                (0.0, 0.0, 1.0),
+                (120.0, -40.0, 5000.0),
+                (15000.0, -12000.0, 500.0),
+                (-30000.0, 30000.0, 60000.0),
+            ] {
+                let r64 = xy_covariance_raw(level, &RawXyi { x, y, i });
+                let narrow = |v: f64| <f32 as Real>::of(v);
+                let r32 = xy_covariance_raw(
+                    level,
+                    &RawXyi {
+                        x: narrow(x),
+                        y: narrow(y),
+                        i: narrow(i),
+                    },
+                );
+                let tol = 8.0 * f64::from(f32::EPSILON) * r64.amax();
+                for (a, b) in r64.iter().zip(r32.iter()) {
+                    assert!(
+                        (a - f64::from(*b)).abs() <= tol,
+                        "{level:?} {x} {y} {i}: {a} {b}"
+                    );
+                }
+            }
+            let s64 = saturation_intensity_raw(level);
+            let s32: f32 = saturation_intensity_in(level);
+            assert!((s64 - f64::from(s32)).abs() <= f64::from(f32::EPSILON) * s64);
         }
     }
 
