@@ -96,24 +96,28 @@ pub fn fpu_normalize<T: Real, const N: usize>(v: &SVector<T, N>) -> (SVector<T, 
 pub fn fpu_cholesky<T: Real, const D: usize>(
     mut m: SMatrix<T, D, D>,
 ) -> Option<Cholesky<T, Const<D>>> {
+    // Column-major storage: column j is the j-th run of D entries.
+    let data = m.as_mut_slice();
     for j in 0..D {
-        for k in 0..j {
+        let (done, rest) = data.split_at_mut(j * D);
+        let col_j = rest.chunks_exact_mut(D).next()?;
+        for col_k in done.chunks_exact(D) {
             // Column j, rows j.., minus L[j,k] times column k (nalgebra's `axpy`).
-            let factor = m.get((j, k)).copied().unwrap_or_else(T::zero);
-            let (mut col_j, col_k) = m.columns_range_pair_mut(j, k);
+            let factor = col_k.get(j).copied().unwrap_or_else(T::zero);
             for (a, b) in col_j.iter_mut().zip(col_k.iter()).skip(j) {
                 *a = -factor * *b + *a;
             }
         }
-        let diag = m.get((j, j)).copied().unwrap_or_else(T::zero);
+        let mut below = col_j.iter_mut().skip(j);
+        let pivot = below.next()?;
         // Zero, negative and NaN pivots refused, as nalgebra's `try_sqrt` refuses them.
-        if diag.partial_cmp(&T::zero()) != Some(core::cmp::Ordering::Greater) {
+        if (*pivot).partial_cmp(&T::zero()) != Some(core::cmp::Ordering::Greater) {
             return None;
         }
-        let root = diag.fpu_sqrt();
-        let mut col = m.column_mut(j);
-        for (i, v) in col.iter_mut().enumerate().skip(j) {
-            *v = if i == j { root } else { *v / root };
+        let root = pivot.fpu_sqrt();
+        *pivot = root;
+        for v in below {
+            *v /= root;
         }
     }
     Some(Cholesky::pack_dirty(m))
