@@ -35,6 +35,7 @@ use crate::hal::{ChaserRateSource, MonotonicClock, TelecommandSource, TelemetryS
 use crate::modes::ModeManager;
 use crate::navigation::{NavCycle, NavPipeline};
 use crate::sensors::{Observations, SensorManager};
+use glsdc::RawObservation;
 use crate::{FlightReal, MAX_BEACONS};
 use glsdc::{Geometry, SensorMount};
 use health::{HealthMonitor, HealthOutput};
@@ -320,11 +321,13 @@ impl<T: Real> App<T> {
         let gyro = io.gyro.rate_radps().map(Vector3::from);
         self.nav
             .propagate_to(&self.cfg, now, gyro.map(|w| convert3(&w)));
-        let obs = self.observations(now);
+        let mut raw = heapless::Vec::new();
+        let obs = self.observations(now, &mut raw);
         let cycle = self.nav.cycle(
             &self.cfg,
             now,
             &obs,
+            &raw,
             self.modes.mode_output(),
             self.sensors.len(),
         );
@@ -336,8 +339,12 @@ impl<T: Real> App<T> {
 
     /// The cycle's observations (the sensor manager's noise model runs in this frame).
     #[inline(never)]
-    fn observations(&mut self, now: u64) -> Observations {
-        self.sensors.observations(now, &self.cfg)
+    fn observations(
+        &mut self,
+        now: u64,
+        raw: &mut heapless::Vec<RawObservation<T>, { crate::sensors::MAX_OBS }>,
+    ) -> Observations {
+        self.sensors.observations::<T>(now, &self.cfg, raw)
     }
 
     /// The bias estimate from the cycle's residuals, the health monitor's step and what it

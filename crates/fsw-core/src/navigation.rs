@@ -11,9 +11,8 @@
 //! Precision: the pipeline is generic over the scalar `T` GLSDC, the calibrated inverse
 //! and the near-field feedback run in ([`crate::FlightReal`], single precision, in
 //! flight; `f64` for the reference run of the precision test, docs/port.md). The
-//! observations arrive in `f64` and are narrowed once per cycle; the filter is `f64`
-//! here, and [`fix_for_filter`] / [`pose_from_filter`] are the only places the two
-//! precisions meet it (the filter boundary).
+//! observations arrive in `T` (the sensor manager's eq 5.8 noise model runs in `T` too),
+//! and the filter runs in `T`.
 
 use crate::acquisition::{Acquisition, AcquisitionState, AcquisitionStep};
 use crate::config::{AppConfig, NavTuning};
@@ -192,7 +191,7 @@ fn residuals<T: Real>(
     }
     for (acc, c) in rms.iter_mut().zip(counts.iter()) {
         if *c > 0 {
-            *acc = libm::sqrtf(*acc / *c as f32);
+            *acc = (*acc / *c as f32).fpu_sqrt();
         }
     }
     (rms, max_res)
@@ -264,6 +263,7 @@ impl<T: Real> NavPipeline<T> {
         cfg: &AppConfig,
         now: u64,
         obs: &Observations,
+        raw: &[RawObservation<T>],
         mode: &health::ModeOutput,
         sensors: usize,
     ) -> NavCycle {
@@ -276,7 +276,7 @@ impl<T: Real> NavPipeline<T> {
             glsdc_blocks: None,
         };
         if obs.any_fresh {
-            self.solve_and_fuse(cfg, now, obs, mode, sensors, &mut out);
+            self.solve_and_fuse(cfg, now, obs, raw, mode, sensors, &mut out);
         }
         let f = self.filter.output();
         out.filter.state_finite = f.position_m.iter().all(|x| x.is_finite())
@@ -319,28 +319,26 @@ impl<T: Real> NavPipeline<T> {
         out.is_fix = out.result.solution.status.is_usable();
     }
 
-    /// Not inlined: the cycle's narrowed observations and its solution live in this frame,
-    /// not in the app's navigation frame under everything else it calls.
+    /// Not inlined: the cycle's solution lives in this frame, not in the app's navigation
+    /// frame under everything else it calls.
     #[inline(never)]
+    #[allow(clippy::too_many_arguments)] // the cycle's inputs, each borrowed
     fn solve_and_fuse(
         &mut self,
         cfg: &AppConfig,
         now: u64,
         obs: &Observations,
+        raw: &[RawObservation<T>],
         mode: &health::ModeOutput,
         sensors: usize,
         out: &mut NavCycle,
     ) {
-        // The cycle's observations in GLSDC's precision (narrowed once).
-        let raw: Vec<RawObservation<T>, { crate::sensors::MAX_OBS }> =
-            obs.raw.iter().map(RawObservation::convert).collect();
         let tables = obs.tables.get(..sensors).unwrap_or(&[]);
         let mut step = AcquisitionStep::empty();
-        let warm = mode.use_warm_start;
-        self.solve(&cfg.nav, tables, &raw, warm, now, &mut step);
+        self.solve(&cfg.nav, tables, raw, mode.use_warm_start, now, &mut step);
         let result = &step.result;
         let sol = &result.solution;
-        let observations = index_u8(obs.raw.len());
+        let observations = index_u8(raw.len());
         out.snapshot = NavSnapshot {
             solved: true,
             glsdc: Some(sol.status),
