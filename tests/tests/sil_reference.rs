@@ -219,6 +219,39 @@ fn events(out: &RunOutput) -> Vec<(f64, Option<u8>, EventKind)> {
         .collect()
 }
 
+/// Docking has no power cycle, so the power-cycle detector should report no shift over the
+/// approach, contact range included (where beacons reach the edge of the field of view and
+/// the sensors have just changed level). The seeds are eight of the 1000-run campaign that
+/// failed by false `ShiftDetected`s before the consistency gate (docs/health.md): 4-14 each,
+/// 69 in all. With the gate, gross single-beacon outliers no longer reach the CUSUM; what
+/// is left is a slow climb from beacon errors of a few sigmas (1 detection in each of three
+/// seeds, measured 2026-12-18), which no longer converges on a false correction: every run
+/// must meet the requirement, and the count must stay at that level.
+#[test]
+fn docking_without_power_cycles_keeps_false_shift_detections_rare() {
+    let s = scenario("docking");
+    let seeds = [1130u64, 1221, 1324, 1365, 1489, 1572, 1966, 1994];
+    let runs: Vec<(usize, bool)> = seeds
+        .iter()
+        .map(|&seed| {
+            let out = run_scenario_with(&FswBackend::default(), &s, seed, Framing::Ccsds).unwrap();
+            let n = events(&out)
+                .iter()
+                .filter(|e| e.2 == EventKind::PowerCycleDetected)
+                .count();
+            (n, out.report.requirement.pass)
+        })
+        .collect();
+    println!("shift detections, requirement per seed {seeds:?}: {runs:?}");
+    let total: usize = runs.iter().map(|r| r.0).sum();
+    assert!(runs.iter().all(|r| r.1 && r.0 <= 1), "{runs:?}");
+    assert!(
+        total <= 3,
+        "{total} false detections over {} seeds",
+        seeds.len()
+    );
+}
+
 /// Power cycles (shift drawn from eq 5.9): each restart is seen within 2 s, the pose stays
 /// within the requirement through it.
 #[test]

@@ -24,9 +24,21 @@ pub struct BiasConfig {
     pub min_residuals: u8,
     /// Residuals of the OTHER sensors needed for the shift to be observable. Default 3.
     pub min_other_beacons: u8,
+    /// Whole-field consistency gate (section V.A.2: a power-cycle shift moves every beacon
+    /// of the sensor alike): a cycle whose residuals scatter about their weighted mean more
+    /// than the chi-square quantile of this standard-normal level allows (n - 1 degrees of
+    /// freedom, Wilson-Hilferty) carries a beacon-specific error, not a shift, and is used
+    /// neither for detection nor for estimation. Default 3.09 (p = 1e-3 per axis).
+    #[serde(default = "default_consistency_z")]
+    pub consistency_z: f64,
     /// Treat boot as a restart (the startup offset of section V.A.2 is unknown). Default
     /// false: the calibration table's own start-up is the reference (see `docs/health.md`).
     pub arm_at_boot: bool,
+}
+
+/// The consistency gate's default level: p = 1e-3 per axis (see `docs/health.md`).
+fn default_consistency_z() -> f64 {
+    3.09
 }
 
 impl Default for BiasConfig {
@@ -40,6 +52,7 @@ impl Default for BiasConfig {
             drift_raw_per_sqrt_s: 0.2,
             min_residuals: 2,
             min_other_beacons: 3,
+            consistency_z: default_consistency_z(),
             arm_at_boot: false,
         }
     }
@@ -51,6 +64,7 @@ impl BiasConfig {
         check_between(self.cusum_k, 0.0, 10.0, "bias.cusum_k")?;
         check_positive(self.cusum_h, 100.0, "bias.cusum_h")?;
         check_positive(self.residual_gain, 1.0, "bias.residual_gain")?;
+        check_positive(self.consistency_z, 100.0, "bias.consistency_z")?;
         check_positive(self.converged_sigma_raw, 1.0e4, "bias.converged_sigma_raw")?;
         check_between(
             self.drift_raw_per_sqrt_s,

@@ -13,6 +13,13 @@
 //!   estimate when a correction makes the residuals zero-mean again;
 //! - runs a scalar Kalman filter per axis on `z` for a random-walk bias (prior eq 5.9 after
 //!   a restart, `drift_raw_per_sqrt_s` process noise);
+//! - tests that the cycle's residuals are consistent with a whole-field shift (section
+//!   V.A.2: the shift "affected the whole field of view", every beacon alike): their
+//!   weighted scatter about the mean, `sum w (r - m)^2`, against the chi-square quantile
+//!   of `n - 1` degrees of freedom ([`chi2_quantile`]). A cycle that fails carries a
+//!   beacon-specific error (a near-field model residual at the edge of the field of view,
+//!   where one beacon can be off by thousands of raw units), which a common offset cannot
+//!   explain: it is used neither for the CUSUM nor for the estimate;
 //! - runs a two-sided CUSUM per axis on the normalised innovation
 //!   `(z - b_hat) / sqrt(P + R)` to detect a shift that the driver did not report;
 //! - reports the state: `Calibrated` (no shift believed), `Estimating` (inflate the X/Y
@@ -169,6 +176,9 @@ pub struct BiasStep {
     pub non_finite: bool,
     /// A residual with a non-positive sigma was discarded.
     pub rejected: bool,
+    /// The residuals were observable but scattered too much about their mean for a
+    /// whole-field shift (the consistency gate): neither tested nor used this cycle.
+    pub inconsistent: bool,
 }
 
 /// Weighted mean of one axis: (mean, variance of the mean). Pure.
@@ -178,6 +188,17 @@ fn weighted_mean(sum_w: f64, sum_wr: f64) -> Option<(f64, f64)> {
     } else {
         None
     }
+}
+
+/// Upper quantile of the chi-square distribution with `dof` degrees of freedom at the
+/// standard-normal level `z` (Wilson-Hilferty: `dof (1 - a + z sqrt(a))^3`, `a = 2 / (9
+/// dof)`; at the 99.9 % level 1.3-3.0 % above the exact quantile for 4-1 degrees of
+/// freedom, so the gate errs toward keeping a cycle). Pure.
+pub fn chi2_quantile(dof: u16, z: f64) -> f64 {
+    let k = f64::from(dof.max(1));
+    let a = 2.0 / (9.0 * k);
+    let c = 1.0 - a + z * libm::sqrt(a);
+    k * c * c * c
 }
 
 /// One side-pair CUSUM update (Page's test), returns the new (pos, neg). Pure.
@@ -297,6 +318,7 @@ impl PowerCycleDetector {
             converged_now: false,
             non_finite: false,
             rejected: false,
+            inconsistent: false,
         };
         if input.restart {
             self.arm();
@@ -321,8 +343,10 @@ impl PowerCycleDetector {
         } else {
             BiasObservability::Unobservable
         };
-        if let (BiasObservability::Observable, [Some(mx), Some(my)], true) =
-            (self.observability, means.axes, applied_ok)
+        let consistent = means.consistent(self.cfg.consistency_z);
+        out.inconsistent = self.observability == BiasObservability::Observable && !consistent;
+        if let (BiasObservability::Observable, [Some(mx), Some(my)], true, true) =
+            (self.observability, means.axes, applied_ok, consistent)
         {
             let g = self.cfg.residual_gain;
             let z = [applied[0] + mx.0 / g, applied[1] + my.0 / g];
@@ -409,6 +433,9 @@ impl PowerCycleDetector {
 struct Means {
     /// (mean, variance of the mean) per axis, when there is a weight.
     axes: [Option<(f64, f64)>; 2],
+    /// Weighted scatter about the mean per axis, `sum w (r - m)^2` (chi-square with
+    /// `count - 1` degrees of freedom when every beacon carries the same shift).
+    scatter: [f64; 2],
     /// Residuals used.
     count: u16,
     /// A non-finite residual or sigma was discarded.
@@ -417,35 +444,76 @@ struct Means {
     rejected: bool,
 }
 
+impl Means {
+    /// The whole-field consistency gate: every axis's scatter within the chi-square
+    /// quantile at level `z` (a single residual has no scatter and passes).
+    fn consistent(&self, z: f64) -> bool {
+        let limit = chi2_quantile(self.count.saturating_sub(1), z);
+        self.count < 2 || self.scatter.iter().all(|s| *s <= limit)
+    }
+}
+
+/// Why a residual cannot be used.
+enum Unusable {
+    /// A non-finite residual or sigma.
+    NonFinite,
+    /// A non-positive sigma, or a value beyond the raw range.
+    Rejected,
+}
+
+/// A usable residual's values and weights per axis: `([dx, dy], [1/sx^2, 1/sy^2])`. Pure.
+fn usable(r: &Residual) -> Result<([f64; 2], [f64; 2]), Unusable> {
+    let vals = [r.dx_raw, r.dy_raw, r.sigma_x_raw, r.sigma_y_raw];
+    if vals.iter().any(|v| !v.is_finite()) {
+        return Err(Unusable::NonFinite);
+    }
+    // Raw X, Y are i16: a residual or sigma beyond the full range is not a measurement.
+    let out_of_range = vals.iter().any(|v| libm::fabs(*v) > RAW_RANGE);
+    if r.sigma_x_raw <= 0.0 || r.sigma_y_raw <= 0.0 || out_of_range {
+        return Err(Unusable::Rejected);
+    }
+    let w = [
+        1.0 / (r.sigma_x_raw * r.sigma_x_raw),
+        1.0 / (r.sigma_y_raw * r.sigma_y_raw),
+    ];
+    Ok(([r.dx_raw, r.dy_raw], w))
+}
+
 fn weighted_means(residuals: &[Residual]) -> Means {
     let mut sw = [0.0; 2];
     let mut swr = [0.0; 2];
     let mut m = Means {
         axes: [None; 2],
+        scatter: [0.0; 2],
         count: 0,
         non_finite: false,
         rejected: false,
     };
     for r in residuals {
-        let vals = [r.dx_raw, r.dy_raw, r.sigma_x_raw, r.sigma_y_raw];
-        if vals.iter().any(|v| !v.is_finite()) {
-            m.non_finite = true;
-            continue;
+        match usable(r) {
+            Ok((v, w)) => {
+                for ((sw, swr), (v, w)) in sw.iter_mut().zip(&mut swr).zip(v.iter().zip(&w)) {
+                    *sw += w;
+                    *swr += w * v;
+                }
+                m.count = m.count.saturating_add(1);
+            }
+            Err(Unusable::NonFinite) => m.non_finite = true,
+            Err(Unusable::Rejected) => m.rejected = true,
         }
-        // Raw X, Y are i16: a residual or sigma beyond the full range is not a measurement.
-        let out_of_range = vals.iter().any(|v| libm::fabs(*v) > RAW_RANGE);
-        if r.sigma_x_raw <= 0.0 || r.sigma_y_raw <= 0.0 || out_of_range {
-            m.rejected = true;
-            continue;
-        }
-        let wx = 1.0 / (r.sigma_x_raw * r.sigma_x_raw);
-        let wy = 1.0 / (r.sigma_y_raw * r.sigma_y_raw);
-        sw[0] += wx;
-        sw[1] += wy;
-        swr[0] += wx * r.dx_raw;
-        swr[1] += wy * r.dy_raw;
-        m.count = m.count.saturating_add(1);
     }
     m.axes = [weighted_mean(sw[0], swr[0]), weighted_mean(sw[1], swr[1])];
+    // Second pass about the mean (not sum w r^2 - m^2 sum w, which cancels badly when one
+    // residual is thousands of raw units).
+    let mean = [
+        m.axes[0].map_or(0.0, |a| a.0),
+        m.axes[1].map_or(0.0, |a| a.0),
+    ];
+    for (v, w) in residuals.iter().filter_map(|r| usable(r).ok()) {
+        for ((s, mean), (v, w)) in m.scatter.iter_mut().zip(&mean).zip(v.iter().zip(&w)) {
+            let d = v - mean;
+            *s += w * d * d;
+        }
+    }
     m
 }

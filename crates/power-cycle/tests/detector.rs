@@ -16,6 +16,7 @@ mod common;
 
 use common::{residuals, Normal, SIGMA_BEACON_RAW};
 use nav_types::FrequencyId;
+use power_cycle::detector::chi2_quantile;
 use power_cycle::{
     BiasConfig, BiasObservability, BiasState, BiasStepInput, BiasTrigger, PowerCycleDetector,
     Residual,
@@ -348,7 +349,132 @@ fn config_validation_rejects_bad_values() {
             drift_raw_per_sqrt_s: -1.0,
             ..BiasConfig::default()
         },
+        BiasConfig {
+            consistency_z: 0.0,
+            ..BiasConfig::default()
+        },
     ] {
         assert!(PowerCycleDetector::new(bad).is_err());
     }
+}
+
+/// One step of `det` on five noisy residuals carrying `bias - applied`, beacon `outlier.0`
+/// also off by `outlier.1` raw in X and Y (the near-field model residual of one beacon at
+/// the edge of the field of view, docs/health.md "Consistency gate").
+fn step_with_outlier(
+    det: &mut PowerCycleDetector,
+    rng: &mut Normal,
+    k: usize,
+    bias: [f64; 2],
+    applied: [f64; 2],
+    outlier: (usize, f64),
+) -> power_cycle::BiasStep {
+    let mut r = residuals(rng, bias, applied, 1.0);
+    r[outlier.0].dx_raw += outlier.1;
+    r[outlier.0].dy_raw -= outlier.1;
+    det.step(&BiasStepInput {
+        now_s: k as f64 * DT_S,
+        restart: false,
+        residuals: &r,
+        applied_correction_raw: applied,
+        others_pin_pose: true,
+    })
+}
+
+#[test]
+fn wilson_hilferty_quantile_matches_the_chi_square_table() {
+    // Exact 99.9 % quantiles for 1-4 degrees of freedom (z = 3.0902).
+    for (dof, exact) in [(1u16, 10.828), (2, 13.816), (3, 16.266), (4, 18.467)] {
+        let q = chi2_quantile(dof, 3.0902);
+        // Wilson-Hilferty is a little above the exact quantile at few degrees of freedom.
+        assert!(
+            q >= exact && q / exact - 1.0 < 0.035,
+            "dof {dof}: {q} vs {exact}"
+        );
+    }
+}
+
+#[test]
+fn consistency_gate_passes_noise_at_its_nominal_rate() {
+    // Pure whole-field noise: the gate must reject p = 1e-3 per axis, 2e-3 per cycle (the
+    // scatter is normalised by the predicted sigmas, so a wrong normalisation shows here).
+    let mut rng = Normal::new(17);
+    let mut det = PowerCycleDetector::new(calibrated()).unwrap();
+    let cycles = 20_000;
+    let mut inconsistent = 0usize;
+    for k in 0..cycles {
+        let s = step_with_outlier(&mut det, &mut rng, k, [0.0; 2], [0.0; 2], (0, 0.0));
+        inconsistent += usize::from(s.inconsistent);
+    }
+    // Binomial(20000, 2e-3): mean 40, sigma 6.3; allow 4 sigma either way.
+    eprintln!("consistency gate: {inconsistent} of {cycles} noise cycles rejected (40 expected)");
+    assert!((15..=65).contains(&inconsistent), "{inconsistent}");
+}
+
+#[test]
+fn a_single_beacon_outlier_is_not_a_whole_field_shift() {
+    // Docking at contact range (docs/sil.md): one beacon near the edge of the field of view
+    // carries a model residual of hundreds to thousands of raw units for seconds while the
+    // others are fine. Before the gate its weight in the mean (a fifth here) raised a CUSUM
+    // alarm in the first cycle and the estimate converged on a false correction.
+    let mut alarms = 0;
+    let trials = 100;
+    for seed in 0..trials {
+        let mut rng = Normal::new(500 + seed);
+        let mut det = PowerCycleDetector::new(calibrated()).unwrap();
+        let beacon = (seed % 5) as usize;
+        for k in 0..200 {
+            // 20 s of outlier growing from 100 to 2000 raw (11 to 210 beacon sigmas).
+            let size = if (50..150).contains(&k) {
+                100.0 + 19.0 * (k - 50) as f64
+            } else {
+                0.0
+            };
+            let s = step_with_outlier(&mut det, &mut rng, k, [0.0; 2], [0.0; 2], (beacon, size));
+            if s.armed == Some(BiasTrigger::Detected) {
+                alarms += 1;
+            }
+            if size > 0.0 {
+                assert!(
+                    s.inconsistent,
+                    "seed {seed} cycle {k}: outlier passed the gate"
+                );
+            }
+            assert_eq!(s.report.correction_raw, [0.0; 2]);
+        }
+    }
+    eprintln!("single-beacon outlier: {alarms} detections in {trials} trials");
+    // 200 noise cycles per trial at h = 8 (2e5 cycles between false alarms): 0 expected.
+    assert_eq!(alarms, 0);
+}
+
+#[test]
+fn an_outlier_does_not_drag_a_converged_estimate() {
+    // A real shift is detected and estimated; then one beacon goes bad for 10 s. The
+    // estimate must still be the shift (the gate keeps the outlier out of the update).
+    let shift = [46.5, -50.3];
+    let mut outside = 0;
+    for seed in 0..50 {
+        let mut rng = Normal::new(900 + seed);
+        let mut det = PowerCycleDetector::new(calibrated()).unwrap();
+        let mut applied = [0.0; 2];
+        for k in 0..200 {
+            let bias = if k >= 20 { shift } else { [0.0; 2] };
+            let size = if (100..150).contains(&k) { 800.0 } else { 0.0 };
+            let s = step_with_outlier(&mut det, &mut rng, k, bias, applied, (2, size));
+            applied = s.report.correction_raw;
+        }
+        let rep = det.report();
+        assert_eq!(rep.state, BiasState::Converged, "seed {seed}");
+        for a in 0..2 {
+            if (rep.estimate_raw[a] - shift[a]).abs() > 3.0 * rep.estimate_sigma_raw[a] {
+                outside += 1;
+            }
+        }
+    }
+    // 100 axis checks at 3 sigma: 0.27 expected; allow 2.
+    assert!(
+        outside <= 2,
+        "{outside} of 100 axis estimates outside 3 sigma"
+    );
 }
