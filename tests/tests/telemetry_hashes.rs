@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0xd0ce9d37a5f456e5),
-    ("case-study", Framing::Mavlink, 2086164, 0x437e13834c857311),
+    ("case-study", Framing::Ccsds, 2141395, 0x936acb1503e23547),
+    ("case-study", Framing::Mavlink, 2088108, 0xb03f63d58730f69f),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119351,
-        0x753d1400c300f9d7,
+        2120968,
+        0xbc27a3f1ec407c04,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2067103,
-        0xbeb5f1b414ada131,
+        2068099,
+        0x3d5f2b207660f53f,
     ),
-    ("docking", Framing::Ccsds, 2648794, 0x724097309e51f9be),
-    ("docking", Framing::Mavlink, 2457273, 0xbd0b040f9e8450c5),
-    ("dropouts", Framing::Ccsds, 1106006, 0xce4fa8fd20e88ad7),
-    ("dropouts", Framing::Mavlink, 1075432, 0x17cd1f440ac234c6),
-    ("power-cycles", Framing::Ccsds, 790948, 0x83ad2dc1a2601ffd),
-    ("power-cycles", Framing::Mavlink, 770125, 0x504abc7d36cb63b2),
-    ("tumbling", Framing::Ccsds, 1322983, 0x8ca04d1ba0a2c4d3),
-    ("tumbling", Framing::Mavlink, 1226456, 0x5db3d63fab14a3d9),
+    ("docking", Framing::Ccsds, 2647837, 0x08f5165f79d2a478),
+    ("docking", Framing::Mavlink, 2456589, 0xb5ff592b451dd0d3),
+    ("dropouts", Framing::Ccsds, 1105841, 0x4b7a9b80b743be2b),
+    ("dropouts", Framing::Mavlink, 1075176, 0x8c171ad5ab683a98),
+    ("power-cycles", Framing::Ccsds, 790981, 0xd2650ff5a0eff4b4),
+    ("power-cycles", Framing::Mavlink, 770156, 0x63be8667e56dea8b),
+    ("tumbling", Framing::Ccsds, 1323082, 0x229acfbd28a731b7),
+    ("tumbling", Framing::Mavlink, 1226493, 0x8462f13b4b26554f),
 ];
 
 fn scenario(name: &str) -> Scenario {

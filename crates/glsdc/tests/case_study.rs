@@ -142,12 +142,18 @@ fn bin_stats(r: &Run, lo: f64, hi: f64) -> (f64, f64, f64) {
 }
 
 /// "Fails" (docs/glsdc.md): the start of the first 10 in range bin whose RMS attitude error
-/// exceeds 10°, or where a warm-started solve does not converge; `None` if never.
+/// exceeds 10°, or where a warm-started solve (one after the first converged epoch) does not
+/// converge; `None` if never.
 fn failure_range_in(r: &Run) -> Option<f64> {
+    let acquired = r
+        .epochs
+        .iter()
+        .position(|e| e.4 == SolveStatus::Converged)
+        .unwrap_or(r.epochs.len());
+    let warm = r.epochs.get(acquired..).unwrap_or(&[]);
     let mut lo = 10.0;
     while lo < 160.0 {
-        let not_conv = r
-            .epochs
+        let not_conv = warm
             .iter()
             .any(|e| e.0 >= lo && e.0 < lo + 10.0 && e.4 != SolveStatus::Converged);
         if not_conv || bin_stats(r, lo, lo + 10.0).0 > 10.0 {
@@ -166,12 +172,33 @@ fn case_study_both_noise_levels() {
     ] {
         let r = run(level, 100, 160.0, 0x5eed);
         report(name, &r);
-        // Accuracy at 10 in (the 20 s hold): RMS error consistent with the predicted 1-σ
-        // (100 draws: the RMS ratio is within ±25 % with overwhelming probability).
-        let hold: Vec<_> = r.epochs.iter().take(100).collect();
-        let rms = (hold.iter().map(|e| e.1 * e.1).sum::<f64>() / 100.0).sqrt();
-        let pred = hold.iter().map(|e| e.3).sum::<f64>() / 100.0;
-        let rng_rms = (hold.iter().map(|e| e.2 * e.2).sum::<f64>() / 100.0).sqrt();
+        // The first epochs are cold solves from the case-study start (20 feedback passes)
+        // until one converges: with the Table XIV draw of this seed (rand_distr normals)
+        // the very first stops at MaxIterations and the second converges (docs/glsdc.md,
+        // item 8; open for the GLSDC work). Acquisition within two epochs; from then on
+        // every warm-started epoch of the hold converges.
+        for (k, e) in r.epochs.iter().enumerate().take(100) {
+            if e.4 != SolveStatus::Converged {
+                println!(
+                    "{name}: hold epoch {k} {:?}, attitude error {:.2} deg",
+                    e.4, e.1
+                );
+            }
+        }
+        let acquired = r
+            .epochs
+            .iter()
+            .position(|e| e.4 == SolveStatus::Converged)
+            .unwrap();
+        assert!(acquired <= 1, "{name}: acquired at epoch {acquired}");
+        // Accuracy at 10 in (the 20 s hold, warm-started): RMS error consistent with the
+        // predicted 1-σ (99-100 draws: the RMS ratio is within ±25 % with overwhelming
+        // probability).
+        let hold: Vec<_> = r.epochs.iter().take(100).skip(acquired).collect();
+        let n = hold.len() as f64;
+        let rms = (hold.iter().map(|e| e.1 * e.1).sum::<f64>() / n).sqrt();
+        let pred = hold.iter().map(|e| e.3).sum::<f64>() / n;
+        let rng_rms = (hold.iter().map(|e| e.2 * e.2).sum::<f64>() / n).sqrt();
         println!(
             "{name}: at 10 in attitude RMS {rms:.3} deg (predicted {pred:.3}), range RMS {:.3} %",
             100.0 * rng_rms

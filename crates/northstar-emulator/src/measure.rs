@@ -13,13 +13,11 @@ use northstar_model::noise;
 use northstar_model::{forward_m_with_normals, LedEmitter, RawXyi};
 use rand::RngExt;
 use rand_chacha::ChaCha20Rng;
+use rand_distr::StandardNormal;
 
-/// Standard normal draw by Box-Muller (one of the pair; determinism over speed).
+/// A standard normal draw (rand_distr's ziggurat; deterministic for a seeded generator).
 pub(crate) fn normal(rng: &mut ChaCha20Rng) -> f64 {
-    // u1 in (0, 1] so the log is finite.
-    let u1 = ((rng.random::<u64>() >> 11) + 1) as f64 * (1.0 / (1u64 << 53) as f64);
-    let u2 = (rng.random::<u64>() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    rng.sample(StandardNormal)
 }
 
 pub(crate) fn quantise_i16(v: f64) -> i16 {

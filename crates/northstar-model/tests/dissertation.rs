@@ -11,6 +11,7 @@ use northstar_model::{
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 
 /// D of section III.C, inches.
 const D_IN: f64 = 0.3;
@@ -149,13 +150,7 @@ fn inverse_covariance_is_consistent_with_table_xiv_noise() {
     let level = SensitivityLevel::L1;
     let t = CalibrationTable::appendix_b(level);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let mut normal = || loop {
-        let u1: f64 = rng.random();
-        let u2: f64 = rng.random();
-        if u1 > 1e-300 {
-            return (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
-        }
-    };
+    let mut normal = || rng.sample(StandardNormal);
     for (theta, az, intensity) in [(0.0, 0.0, 5000.0), (35.0, 120.0, 1500.0)] {
         let u = dir(theta, az);
         let xy = simplified_xy(&t, &u).unwrap();

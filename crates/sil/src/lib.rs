@@ -20,6 +20,7 @@
 #![warn(missing_docs)]
 
 pub mod backend;
+pub mod ensemble;
 pub mod observe;
 pub mod output;
 pub mod pcrb;

@@ -20,12 +20,12 @@ use crate::scenario::{
     beacon_position_m, sensor_position_m, AppRates, Division, FaultConfig, NoiseModelName,
     Scenario, ScenarioError, SensitivitySetting,
 };
-use crate::stats::box_muller;
 use crate::truth::{BeaconInView, InitialOffsets, Truth, TruthState};
 use nav_filter::{LvlhAxes, SignedAxis};
 use nav_types::FrequencyId;
-use rand::{Rng, SeedableRng};
+use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 use std::collections::VecDeque;
 use std::fmt;
 
@@ -404,18 +404,11 @@ pub struct RunOutput {
 }
 
 /// The per-run randomness: one ChaCha8 stream from the seed gives each sensor's seed and
-/// the dispersion draws, in a fixed order.
+/// the dispersion draws (rand_distr's `StandardNormal`), in a fixed order.
 pub fn run_randomness(s: &Scenario, seed: u64) -> (Vec<u64>, InitialOffsets) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let sensor_seeds = s.sensors.iter().map(|_| rng.next_u64()).collect();
-    let mut z = [0.0; 12];
-    for pair in z.chunks_mut(2) {
-        let u1 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        let u2 = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
-        let (a, b) = box_muller(1.0 - u1, u2);
-        pair[0] = a;
-        pair[1] = b;
-    }
+    let z: [f64; 12] = std::array::from_fn(|_| rng.sample(StandardNormal));
     (
         sensor_seeds,
         InitialOffsets::from_normals(&s.dispersion, &z),

@@ -1,6 +1,7 @@
 //! Statistics helpers for the report: running error statistics, chi-square bounds for the
 //! NEES/NIS consistency verdicts (through the flight filter's `nav_filter::chi2`, tested
-//! there against printed tables) and the normal draws of Monte Carlo dispersions.
+//! there against printed tables), and the statistics over independent seeds of
+//! `crate::ensemble`: mean and standard error, Student's t and binomial tail.
 
 use serde::{Deserialize, Serialize};
 
@@ -228,12 +229,56 @@ pub mod nan_null_inf {
     }
 }
 
-/// Box-Muller standard normal pair from two uniforms in (0, 1].
-pub fn box_muller(u1: f64, u2: f64) -> (f64, f64) {
-    let u1 = u1.max(f64::MIN_POSITIVE);
-    let r = (-2.0 * u1.ln()).sqrt();
-    let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
-    (r * c, r * s)
+/// Mean of independent values and its standard error, `s / sqrt(n)` with `s` the sample
+/// standard deviation; NaN standard error below two values, NaN mean without any.
+pub fn mean_and_standard_error(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() < 2 {
+        return (mean, f64::NAN);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+/// Student's t quantile: the `t` with `P(T <= t) = p` for `dof` degrees of freedom, by the
+/// Cornish-Fisher expansion about the normal quantile (Abramowitz & Stegun 26.7.5, four
+/// terms): within 1 % of printed tables for `dof >= 5` and `0.0005 <= p <= 0.9995`. NaN
+/// outside `0 < p < 1` or for `dof < 1`.
+pub fn student_t_quantile(p: f64, dof: f64) -> f64 {
+    let Some(z) = (dof >= 1.0)
+        .then(|| nav_filter::chi2::normal_quantile(p))
+        .flatten()
+    else {
+        return f64::NAN;
+    };
+    let (z2, n) = (z * z, dof);
+    let g1 = z * (z2 + 1.0) / 4.0;
+    let g2 = z * ((5.0 * z2 + 16.0) * z2 + 3.0) / 96.0;
+    let g3 = z * (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) / 384.0;
+    z + g1 / n + g2 / (n * n) + g3 / (n * n * n)
+}
+
+/// `P(X >= k)` for `X ~ Binomial(n, p)`: how likely `k` or more failures of `n` runs are
+/// when each fails with probability `p` (the sum of the lower terms, each from the one
+/// before by the ratio `(n - j) p / ((j + 1)(1 - p))`).
+pub fn binomial_upper_tail(n: u64, k: u64, p: f64) -> f64 {
+    if k == 0 {
+        return 1.0;
+    }
+    if k > n || !(0.0..1.0).contains(&p) {
+        return if k > n { 0.0 } else { f64::NAN };
+    }
+    let mut term = (1.0 - p).powf(n as f64); // P(X = 0)
+    let mut below = 0.0;
+    for j in 0..k {
+        below += term;
+        term *= (n - j) as f64 * p / ((j + 1) as f64 * (1.0 - p));
+    }
+    (1.0 - below).max(0.0)
 }
 
 #[cfg(test)]
@@ -301,19 +346,44 @@ mod tests {
     }
 
     #[test]
-    fn box_muller_moments() {
-        // A low-discrepancy grid of uniforms: mean 0, variance 1 within 1 %.
-        let n = 200;
-        let (mut m, mut v) = (0.0, 0.0);
-        for i in 0..n {
-            for j in 0..n {
-                let (a, b) = box_muller((i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64);
-                m += a + b;
-                v += a * a + b * b;
-            }
+    fn mean_and_standard_error_of_a_known_sample() {
+        let (m, se) = mean_and_standard_error(&[1.0, 2.0, 3.0, 4.0]);
+        assert!((m - 2.5).abs() < 1e-15);
+        assert!((se - (5.0f64 / 3.0 / 4.0).sqrt()).abs() < 1e-15);
+        assert!(mean_and_standard_error(&[]).0.is_nan());
+        assert!(mean_and_standard_error(&[1.0]).1.is_nan());
+    }
+
+    #[test]
+    fn student_t_quantiles_match_tables() {
+        // Printed t tables (e.g. NIST/SEMATECH handbook, Table 1.3.6.7.2).
+        for (p, dof, t) in [
+            (0.975, 7.0, 2.365),
+            (0.995, 10.0, 3.169),
+            (0.999, 7.0, 4.785),
+            (0.9995, 15.0, 4.073),
+            (0.95, 30.0, 1.697),
+            (0.025, 11.0, -2.201),
+        ] {
+            let q = student_t_quantile(p, dof);
+            assert!(
+                (q - t).abs() < 0.01 * t.abs(),
+                "t({p}, {dof}) = {q}, table {t}"
+            );
         }
-        let count = (2 * n * n) as f64;
-        assert!((m / count).abs() < 1e-2);
-        assert!((v / count - 1.0).abs() < 1e-2, "{}", v / count);
+        assert!(student_t_quantile(1.0, 5.0).is_nan() && student_t_quantile(0.9, 0.5).is_nan());
+    }
+
+    #[test]
+    fn binomial_upper_tail_matches_the_sums() {
+        // 40 runs failing with 1 %: P(X >= 1) = 1 - 0.99^40, P(X >= 2) below it by P(X = 1).
+        let p1 = 1.0 - 0.99f64.powi(40);
+        assert!((binomial_upper_tail(40, 1, 0.01) - p1).abs() < 1e-12);
+        let p_eq_1 = 40.0 * 0.01 * 0.99f64.powi(39);
+        assert!((binomial_upper_tail(40, 2, 0.01) - (p1 - p_eq_1)).abs() < 1e-12);
+        assert_eq!(binomial_upper_tail(40, 0, 0.01), 1.0);
+        assert_eq!(binomial_upper_tail(4, 5, 0.5), 0.0);
+        // A fair coin, 4 throws: P(X >= 3) = 5/16.
+        assert!((binomial_upper_tail(4, 3, 0.5) - 5.0 / 16.0).abs() < 1e-15);
     }
 }

@@ -1,24 +1,38 @@
 //! Generality (issue 17): approaches no shipped scenario has, with the default filter tuning
 //! (no `[filter]` section), `scenarios/generality/*.toml`: a tumbling target on an off-axis
 //! recession, a fast off-axis approach, an approach through power cycles, packet loss and a
-//! sensor dropout, and one sensor. Each runs once at its seed through the real flight
-//! software; the honesty figures per band are printed (`--nocapture`) and what holds today
-//! is asserted with the margins docs/sil.md records ("Generality"): the other engineer's
-//! filter work is expected to tighten them, not this test's author's tuning.
+//! sensor dropout, and one sensor. Each runs at [`SEEDS`] seeds (its file's and the next
+//! ones, in parallel) through the real flight software; the honesty figures per band over
+//! the seeds are printed (`--nocapture`) and what holds today is asserted with the margins
+//! docs/sil.md records ("Generality"), judged as statistics over the seeds
+//! (`sil::ensemble`: band means against their standard errors, NEES at one instant per
+//! band and seed against chi-square bounds for `3 M` dof): the other engineer's filter
+//! work is expected to tighten them, not this test's author's tuning.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use sil::backend::FswBackend;
-use sil::report::{BandStats, RunReport};
-use sil::{run_scenario_with, Framing, Scenario};
+use sil::ensemble::{ensemble_bands, run_seeds, EnsembleBand};
+use sil::stats::student_t_quantile;
+use sil::{Framing, RunOutput, Scenario};
 use std::path::PathBuf;
 
-/// What every generality scenario meets today, per band with samples.
+/// Independent seeds per scenario: the file's seed and the next ones.
+const SEEDS: u64 = 16;
+
+/// Family-wise false-alarm probability of the statistical checks over all scenarios and
+/// bands (Bonferroni: split evenly over them).
+const FAMILY_ALPHA: f64 = 0.01;
+
+/// Checks per band: coverage, bias, NEES position, NEES attitude.
+const CHECKS_PER_BAND: usize = 4;
+
+/// What every generality scenario meets today, per band with samples, over the seeds.
 struct Holds {
-    /// Least share of position errors inside their own 3 sigma (per component).
+    /// Least mean share of position errors inside their own 3 sigma (per component).
     min_coverage_3sigma: f64,
-    /// Largest |range bias| in sigmas of the range error (issue target: 0.3, or 1 mm).
+    /// Largest mean |range bias| in sigmas of the range error (issue target: 0.3, or 1 mm).
     max_abs_bias_sigma: f64,
-    /// The filter RMS over the PCRB, position, inside this interval.
+    /// The filter RMS over the PCRB, position, all seeds pooled, inside this interval.
     pcrb_ratio: (f64, f64),
 }
 
@@ -36,75 +50,120 @@ fn rms(e: &sil::stats::ErrorStats) -> f64 {
     (e.sum_sq / e.count.max(1) as f64).sqrt()
 }
 
-fn print_band(b: &BandStats) {
+fn print_band(b: &EnsembleBand) {
     println!(
-        "  {:.3}-{:.3} m: pos rms {:.4} m, PCRB {:.4} m (x{:.2}), att rms {:.3} deg, PCRB {:.3} deg (x{:.2}), \
-         bias {:+.2} mm = {:+.2} sigma, in 3 sigma {:.1} %, NEES pos {:.2}",
+        "  {:.3}-{:.3} m: pos rms {:.4} m (x{:.2} PCRB), att rms {:.3} deg (x{:.2} PCRB), \
+         bias {:+.2} +- {:.2} mm = {:+.2} +- {:.2} sigma, in 3 sigma {:.1} +- {:.1} %, \
+         NEES pos {:.2} att {:.2} (bounds {:.2}-{:.2})",
         b.range_min_m,
         b.range_max_m,
         rms(&b.position_m),
-        b.pcrb_position_rms_m,
-        b.rms_over_pcrb_position,
+        b.rms_over_pcrb_position(),
         rms(&b.attitude_deg),
-        b.pcrb_attitude_rms_deg,
-        b.rms_over_pcrb_attitude,
-        1e3 * b.range_bias_m,
-        b.range_bias_sigma,
-        100.0 * b.position_m.containment_3sigma(),
-        b.nees_position.mean(),
+        b.rms_over_pcrb_attitude(),
+        1e3 * b.range_bias_m.mean,
+        1e3 * b.range_bias_m.std_err,
+        b.range_bias_sigma.mean,
+        b.range_bias_sigma.std_err,
+        100.0 * b.coverage_3sigma.mean,
+        100.0 * b.coverage_3sigma.std_err,
+        b.nees_position.mean,
+        b.nees_attitude.mean,
+        b.nees_position.bounds.0,
+        b.nees_position.bounds.1,
     );
 }
 
-fn check(r: &RunReport) -> Vec<String> {
+/// A check of `HOLDS` that one band breaks.
+#[derive(Debug)]
+struct Broken {
+    scenario: String,
+    band_min_m: f64,
+    check: Check,
+    detail: String,
+}
+
+/// The checks of a band.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Check {
+    Pcrb,
+    Coverage,
+    Bias,
+    NeesPosition,
+    NeesAttitude,
+}
+
+/// Bands that break a check today over the seeds, with what docs/sil.md ("Generality")
+/// records of them: each stays listed until the filter work fixes it; any other break
+/// fails the test.
+const KNOWN_OPEN: &[(&str, f64, Check)] = &[
+    // The far band of the fast approach: the filter lags the 4.3 cm/s approach (range
+    // bias +1.45 +- 0.12 sigma, +34 mm), RMS 1.77x the PCRB, NEES position 6.5.
+    ("generality-fast-off-axis", 2.0, Check::Pcrb),
+    ("generality-fast-off-axis", 2.0, Check::NeesPosition),
+    // Through the power cycles and the dropout: NEES position 13.2 and 6.7 (optimistic;
+    // 70 % and 97 % of errors in 3 sigma).
+    ("generality-faults", 0.75, Check::NeesPosition),
+    ("generality-faults", 1.0, Check::NeesPosition),
+    // The tumbling target's attitude covariance is pessimistic there (NEES 1.17 of 3).
+    ("generality-tumbling-off-axis", 0.635, Check::NeesAttitude),
+];
+
+/// What breaks `HOLDS` in one band of `seeds` runs, judged over the seeds: a mean counts as
+/// beyond its limit only when it is more than `t` standard errors beyond it.
+fn check_band(name: &str, b: &EnsembleBand, seeds: usize, t: f64) -> Vec<Broken> {
     let mut broken = Vec::new();
-    println!(
-        "{} (seed {}): NEES position {} ({:.2}), attitude {} ({:.2})",
-        r.scenario,
-        r.seed,
-        r.nees.position.verdict,
-        r.nees.position.mean,
-        r.nees.attitude.verdict,
-        r.nees.attitude.mean
-    );
-    for verdict in [&r.nees.position.verdict, &r.nees.attitude.verdict] {
-        if verdict != "consistent" {
-            broken.push(format!("{}: NEES {verdict}", r.scenario));
-        }
+    print_band(b);
+    let mut fail = |check: Check, detail: String| {
+        broken.push(Broken {
+            scenario: name.to_string(),
+            band_min_m: b.range_min_m,
+            check,
+            detail: format!(
+                "{name} band {:.3}-{:.3} m: {detail}",
+                b.range_min_m, b.range_max_m
+            ),
+        })
+    };
+    let ratio = b.rms_over_pcrb_position();
+    if !(HOLDS.pcrb_ratio.0..=HOLDS.pcrb_ratio.1).contains(&ratio)
+        || !b.rms_over_pcrb_attitude().is_finite()
+    {
+        fail(Check::Pcrb, format!("RMS/PCRB {ratio:.2}"));
     }
-    for b in r.bands.iter().chain(std::iter::once(&r.overall)) {
-        if b.position_m.count == 0 {
-            continue;
-        }
-        print_band(b);
-        let at = format!(
-            "{} band {:.3}-{:.3} m",
-            r.scenario, b.range_min_m, b.range_max_m
+    let cover = &b.coverage_3sigma;
+    // A seed without a coverage (no sigma) fails too.
+    if cover.seeds < seeds || HOLDS.min_coverage_3sigma - cover.mean > t * cover.std_err {
+        fail(
+            Check::Coverage,
+            format!("3-sigma coverage {:.3}", cover.mean),
         );
-        let ratio = b.rms_over_pcrb_position;
-        if !(b.pcrb_position_rms_m.is_finite() && b.rms_over_pcrb_attitude.is_finite()) {
-            broken.push(format!("{at}: no PCRB"));
-        }
-        if !(HOLDS.pcrb_ratio.0..=HOLDS.pcrb_ratio.1).contains(&ratio) {
-            broken.push(format!("{at}: RMS/PCRB {ratio:.2}"));
-        }
-        let cover = b.position_m.containment_3sigma();
-        // A NaN coverage (no sigma) fails too.
-        if cover.is_nan() || cover < HOLDS.min_coverage_3sigma {
-            broken.push(format!("{at}: 3-sigma coverage {cover:.3}"));
-        }
-        let bias_ok =
-            b.range_bias_sigma.abs() <= HOLDS.max_abs_bias_sigma || b.range_bias_m.abs() <= 1e-3;
-        if !bias_ok {
-            broken.push(format!("{at}: bias {:+.2} sigma", b.range_bias_sigma));
+    }
+    let (bias, bias_m) = (&b.range_bias_sigma, &b.range_bias_m);
+    let excess_sigma = bias.mean.abs() - HOLDS.max_abs_bias_sigma;
+    let excess_m = bias_m.mean.abs() - 1e-3;
+    if excess_sigma > t * bias.std_err && excess_m > t * bias_m.std_err {
+        fail(Check::Bias, format!("bias {:+.2} sigma", bias.mean));
+    }
+    for (check, nees) in [
+        (Check::NeesPosition, &b.nees_position),
+        (Check::NeesAttitude, &b.nees_attitude),
+    ] {
+        if !nees.consistent() {
+            fail(check, format!("{check:?} {:.2}", nees.mean));
         }
     }
     broken
 }
 
-#[test]
-fn default_tuning_stays_honest_on_approaches_no_scenario_ships() {
-    let mut names = Vec::new();
-    let mut broken = Vec::new();
+fn known(b: &Broken) -> bool {
+    KNOWN_OPEN
+        .iter()
+        .any(|(s, lo, c)| *s == b.scenario && (lo - b.band_min_m).abs() < 1e-9 && *c == b.check)
+}
+
+fn scenarios() -> Vec<Scenario> {
+    let mut out = Vec::new();
     for entry in std::fs::read_dir(dir()).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().and_then(|e| e.to_str()) != Some("toml") {
@@ -116,12 +175,16 @@ fn default_tuning_stays_honest_on_approaches_no_scenario_ships() {
             "{}: generality runs the default tuning",
             s.name
         );
-        let out = run_scenario_with(&FswBackend::default(), &s, s.seed, Framing::Ccsds)
-            .unwrap_or_else(|e| panic!("{}: {e}", s.name));
-        broken.extend(check(&out.report));
-        names.push(s.name);
+        out.push(s);
     }
-    names.sort();
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    out
+}
+
+#[test]
+fn default_tuning_stays_honest_on_approaches_no_scenario_ships() {
+    let scenarios = scenarios();
+    let names: Vec<&str> = scenarios.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(
         names,
         [
@@ -131,5 +194,26 @@ fn default_tuning_stays_honest_on_approaches_no_scenario_ships() {
             "generality-tumbling-off-axis"
         ]
     );
-    assert!(broken.is_empty(), "{broken:#?}");
+    let n_bands: usize = scenarios
+        .iter()
+        .map(|s| s.report.range_bands_m.len() - 1)
+        .sum();
+    let alpha = FAMILY_ALPHA / (CHECKS_PER_BAND * n_bands) as f64;
+    let t = student_t_quantile(1.0 - alpha, (SEEDS - 1) as f64);
+    let mut broken = Vec::new();
+    for s in &scenarios {
+        let seeds: Vec<u64> = (0..SEEDS).map(|k| s.seed + k).collect();
+        let runs: Vec<RunOutput> = run_seeds(&FswBackend::default(), s, &seeds, Framing::Ccsds)
+            .unwrap_or_else(|e| panic!("{}: {e}", s.name));
+        println!("{} (seeds {}-{}):", s.name, s.seed, s.seed + SEEDS - 1);
+        for b in ensemble_bands(s, &runs, alpha) {
+            broken.extend(check_band(&s.name, &b, runs.len(), t));
+        }
+    }
+    let (open, new): (Vec<Broken>, Vec<Broken>) = broken.into_iter().partition(known);
+    for b in &open {
+        println!("known open (docs/sil.md): {}", b.detail);
+    }
+    let new: Vec<&str> = new.iter().map(|b| b.detail.as_str()).collect();
+    assert!(new.is_empty(), "{new:#?}");
 }

@@ -1,5 +1,5 @@
 //! Shared test fixtures: the case-study geometry (section VI.B, SPEC.md section 4), synthetic
-//! lines of sight with known noise, a tiny deterministic normal generator, error metrics.
+//! lines of sight with known noise, a seeded normal generator (rand_distr), error metrics.
 // Test code: a failed unwrap, index or cast is how it reports a broken setup (the
 // flight lint policy is for library code).
 #![allow(
@@ -124,43 +124,11 @@ pub fn observations(
     out
 }
 
-/// SplitMix64 + Box-Muller: a tiny deterministic standard-normal generator.
-pub struct Normal {
-    state: u64,
-    spare: Option<f64>,
-}
-
-impl Normal {
-    pub fn new(seed: u64) -> Self {
-        Self {
-            state: seed,
-            spare: None,
-        }
-    }
-    fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    pub fn sample(&mut self) -> f64 {
-        if let Some(s) = self.spare.take() {
-            return s;
-        }
-        let (u1, u2) = (self.uniform(), self.uniform());
-        let r = (-2.0 * u1.ln()).sqrt();
-        let a = 2.0 * std::f64::consts::PI * u2;
-        self.spare = Some(r * a.sin());
-        r * a.cos()
-    }
-    pub fn pair(&mut self) -> [f64; 2] {
-        [self.sample(), self.sample()]
-    }
-}
+#[path = "../../../../tests/support/normal.rs"]
+mod normal;
+// Not every test file of the crate draws normals.
+#[allow(unused_imports)]
+pub use normal::Normal;
 
 /// Estimation error `[X̂ − X; δθ]` with `C_est = exp(−[δθ×]) C_true` (the covariance's
 /// convention), exact up to 180°.
