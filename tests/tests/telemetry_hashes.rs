@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0xd0ce9d37a5f456e5),
-    ("case-study", Framing::Mavlink, 2086164, 0x437e13834c857311),
+    ("case-study", Framing::Ccsds, 2139151, 0xf44d3dad5af88ccd),
+    ("case-study", Framing::Mavlink, 2086056, 0x3be3fe3b2b1bf89d),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119351,
-        0x753d1400c300f9d7,
+        2119318,
+        0xe716b8d5a7ad8985,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2067103,
-        0xbeb5f1b414ada131,
+        2067126,
+        0xb5a445824d610bd1,
     ),
-    ("docking", Framing::Ccsds, 2648794, 0x724097309e51f9be),
-    ("docking", Framing::Mavlink, 2457273, 0xbd0b040f9e8450c5),
-    ("dropouts", Framing::Ccsds, 1106006, 0xce4fa8fd20e88ad7),
-    ("dropouts", Framing::Mavlink, 1075432, 0x17cd1f440ac234c6),
-    ("power-cycles", Framing::Ccsds, 790948, 0x83ad2dc1a2601ffd),
-    ("power-cycles", Framing::Mavlink, 770125, 0x504abc7d36cb63b2),
-    ("tumbling", Framing::Ccsds, 1322983, 0x8ca04d1ba0a2c4d3),
-    ("tumbling", Framing::Mavlink, 1226456, 0x5db3d63fab14a3d9),
+    ("docking", Framing::Ccsds, 2648827, 0x354171cb8b169cf3),
+    ("docking", Framing::Mavlink, 2457304, 0x7171be5fddcba3d1),
+    ("dropouts", Framing::Ccsds, 1105940, 0xe9bba8ee4268c594),
+    ("dropouts", Framing::Mavlink, 1075372, 0xf1bcaec9a72582a1),
+    ("power-cycles", Framing::Ccsds, 790948, 0xa90a5d5874a4ccc1),
+    ("power-cycles", Framing::Mavlink, 770125, 0xb9ae57a99d4dcf61),
+    ("tumbling", Framing::Ccsds, 1322950, 0x4f813ba8a54bf1dd),
+    ("tumbling", Framing::Mavlink, 1226425, 0xebe4e5816e8e230c),
 ];
 
 fn scenario(name: &str) -> Scenario {

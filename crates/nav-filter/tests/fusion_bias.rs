@@ -98,6 +98,10 @@ fn run(seed: u64, case: Case) -> (f64, f64) {
     let cfg = FilterConfig {
         mean_motion_rad_s: 0.0,
         fix_range: case.model,
+        // The truth is drawn from the plain model: no torque-free term, no shared bearing
+        // error (docs/filter.md).
+        torque_free_noise_scale: 0.0,
+        bearing_bias_sigma_rad: 0.0,
         ..FilterConfig::default()
     };
     let truth = Vector3::new(0.0, 0.0, RANGE_M);

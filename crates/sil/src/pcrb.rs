@@ -108,7 +108,8 @@ pub fn transition(
         .copy_from(&attitude_process_noise(
             rate_rad_s,
             dt_s,
-            cfg.angular_accel_psd_rad2_s3,
+            // The filter's own density at this rate (floor + torque-free term).
+            cfg.angular_accel_psd_at(rate_rad_s),
         ));
     (f, q)
 }
