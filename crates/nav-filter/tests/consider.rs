@@ -19,7 +19,7 @@
 
 mod common;
 
-use common::gauss;
+use common::{assert_fused_or_gated, gauss};
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use nav_filter::chi2::chi_square_quantile;
 use nav_filter::propagation::torque_free_angular_psd;
@@ -79,15 +79,7 @@ fn run(seed: u64) -> (f64, f64) {
             covariance: r,
         };
         let out = f.update(&fix);
-        assert!(
-            matches!(
-                out,
-                UpdateOutcome::Initialised
-                    | UpdateOutcome::Accepted { .. }
-                    | UpdateOutcome::Rejected(nav_filter::Rejection::Gated { .. })
-            ),
-            "{out:?}"
-        );
+        assert_fused_or_gated(&out);
     }
     let e = f.output().position_m - truth;
     let nees = |p: &Matrix3<f64>| (e.transpose() * p.try_inverse().unwrap() * e)[(0, 0)];

@@ -26,10 +26,10 @@
 
 mod common;
 
-use common::gauss;
+use common::{assert_fused_or_gated, gauss};
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use nav_filter::chi2::chi_square_quantile;
-use nav_filter::{FilterConfig, FixRange, NavFilter, PoseFix, UpdateOutcome};
+use nav_filter::{FilterConfig, FixRange, NavFilter, PoseFix};
 use nav_types::Quaternion;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -140,15 +140,7 @@ fn run(seed: u64, case: Case) -> (f64, f64) {
             covariance: stereo_covariance(&at, case.range_fraction),
         };
         let out = f.update(&fix);
-        assert!(
-            matches!(
-                out,
-                UpdateOutcome::Initialised
-                    | UpdateOutcome::Accepted { .. }
-                    | UpdateOutcome::Rejected(nav_filter::Rejection::Gated { .. })
-            ),
-            "{out:?}"
-        );
+        assert_fused_or_gated(&out);
         if k >= FIXES / 2 {
             late_range_error += f.output().position_m.norm() - RANGE_M;
         }
