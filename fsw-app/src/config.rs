@@ -376,4 +376,30 @@ mod tests {
         let e = err("# é\n# ü\nrates = [");
         assert!(e.starts_with("x.toml:3:"), "{e}");
     }
+
+    #[test]
+    fn the_fusion_mode_is_pose_unless_the_file_says_line_of_sight() {
+        let base = default_config(2, TmFraming::Ccsds).unwrap();
+        assert_eq!(base.nav.fusion, fsw_core::Fusion::Pose);
+        assert!(config_to_toml(&base).unwrap().contains("fusion = \"pose\""));
+        let c = parse_config("[nav]\nfusion = \"line-of-sight\"\n", "f.toml", &base).unwrap();
+        assert_eq!(c.nav.fusion, fsw_core::Fusion::LineOfSight);
+        let e = parse_config("[nav]\nfusion = \"los\"\n", "f.toml", &base)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("f.toml: nav.fusion"), "{e}");
+        assert!(e.contains("`pose`") && e.contains("`line-of-sight`"), "{e}");
+        // Warm feedback passes would fuse lines of sight corrected at GLSDC's own pose.
+        let e = parse_config(
+            "[nav]\nfusion = \"line-of-sight\"\nwarm_feedback_passes = 1\n",
+            "f.toml",
+            &base,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("nav.warm_feedback_passes must be 0 (found 1)"),
+            "{e}"
+        );
+    }
 }

@@ -56,6 +56,10 @@ struct SilArgs {
     /// Run only shard I of N of the campaign (for a batch scheduler).
     #[arg(long, value_name = "I/N", value_parser = shard, requires = "runs")]
     shard: Option<(u64, u64)>,
+    /// The measurement the filter fuses, overriding the scenario's `[filter] fusion`:
+    /// GLSDC's pose or the calibrated lines of sight (docs/fsw-core.md, "Fusion mode").
+    #[arg(long, value_name = "pose|line-of-sight", value_parser = fusion)]
+    fusion: Option<fsw_core::Fusion>,
 }
 
 impl Default for SilArgs {
@@ -68,12 +72,21 @@ impl Default for SilArgs {
             framing: Framing::Ccsds,
             runs: None,
             shard: None,
+            fusion: None,
         }
     }
 }
 
 fn framing(s: &str) -> Result<Framing, String> {
     s.parse().map_err(|e| format!("{e}"))
+}
+
+fn fusion(s: &str) -> Result<fsw_core::Fusion, String> {
+    use fsw_core::Fusion;
+    [Fusion::Pose, Fusion::LineOfSight]
+        .into_iter()
+        .find(|f| f.name() == s)
+        .ok_or_else(|| format!("'{s}' is not a fusion mode: pose or line-of-sight"))
 }
 
 fn shard(v: &str) -> Result<(u64, u64), String> {
@@ -230,7 +243,17 @@ pub fn run(cmd: &SilCmd) -> Result<(), String> {
 }
 
 fn run_sil(a: &SilArgs) -> Result<(), String> {
-    let scenario = load(a.scenario.as_deref())?;
+    let mut scenario = load(a.scenario.as_deref())?;
+    if let Some(f) = a.fusion {
+        scenario
+            .filter
+            .get_or_insert(sil::scenario::FilterTuning {
+                accel_psd_m2_s3: None,
+                angular_accel_psd_rad2_s3: None,
+                fusion: f,
+            })
+            .fusion = f;
+    }
     let out_dir = a
         .out
         .clone()

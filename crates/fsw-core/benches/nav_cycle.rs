@@ -21,7 +21,8 @@
 //! - `base_tick/idle`: a base tick that is neither a navigation nor a housekeeping tick.
 //!
 //! Outside criterion, the same binary:
-//! - `--profile N` runs N timed cycles without criterion, each inside the never-inlined
+//! - `--profile N [--line-of-sight]` runs N timed cycles (in line-of-sight fusion with the
+//!   flag) without criterion, each inside the never-inlined
 //!   `measured_nav_tick`, for `valgrind --tool=callgrind --toggle-collect='*measured_nav_tick*'`
 //!   (instructions per cycle = collected Ir / N; see `docs/performance.md`);
 //! - `--sizes` prints `size_of` of the app and its big parts (host layout).
@@ -185,8 +186,9 @@ struct Workload {
 }
 
 impl Workload {
-    fn new() -> Self {
+    fn new(fusion: fsw_core::Fusion) -> Self {
         let mut cfg = AppConfig::case_study();
+        cfg.nav.fusion = fusion;
         let noise_scale = NoiseLevel::CaseStudy0p3Deg.sigma_scale();
         cfg.nav.noise_sigma_scale = noise_scale;
         let nav_divisor = u64::from(cfg.rates.nav_divisor);
@@ -380,7 +382,7 @@ fn measured_nav_tick(app: &mut App, ports: &mut [BenchPort], sink: &mut Counting
 }
 
 fn bench_cycles(c: &mut Criterion) {
-    let mut w = Workload::new();
+    let mut w = Workload::new(fsw_core::Fusion::Pose);
     c.bench_function("nav_cycle/2x5_beacons", |b| {
         b.iter_custom(|iters| (0..iters).map(|_| w.fed_cycle()).sum())
     });
@@ -398,8 +400,8 @@ fn bench_cycles(c: &mut Criterion) {
 criterion_group!(benches, bench_cycles);
 
 /// `--profile N`: N fed cycles outside criterion (for callgrind), then the no-input ones.
-fn profile(n: usize, idle: bool) {
-    let mut w = Workload::new();
+fn profile(n: usize, idle: bool, fusion: fsw_core::Fusion) {
+    let mut w = Workload::new(fusion);
     let mut total = Duration::ZERO;
     for _ in 0..n {
         total += if idle { w.idle_cycle() } else { w.fed_cycle() };
@@ -465,7 +467,13 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--profile") {
         let n = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(200);
-        profile(n, args.iter().any(|a| a == "--idle"));
+        // `--line-of-sight`: the same cycles with `nav.fusion = "line-of-sight"`.
+        let fusion = if args.iter().any(|a| a == "--line-of-sight") {
+            fsw_core::Fusion::LineOfSight
+        } else {
+            fsw_core::Fusion::Pose
+        };
+        profile(n, args.iter().any(|a| a == "--idle"), fusion);
         return;
     }
     if args.iter().any(|a| a == "--sizes") {

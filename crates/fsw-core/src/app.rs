@@ -322,6 +322,16 @@ impl<T: Real> App<T> {
     }
 
     fn navigation_telemetry(&mut self, now: u64, cycle: &NavCycle, sink: &mut dyn TelemetrySink) {
+        if let Some(accepted) = cycle.line_of_sight_started {
+            let ev = events::app_event(
+                now,
+                EventCode::LineOfSightFusion,
+                events::NO_SENSOR,
+                u32::from(accepted),
+                Severity::Info,
+            );
+            self.emit(TmMessage::Event(ev), now, sink);
+        }
         if let Some((msg, solves)) = cycle.glsdc_message {
             if self.downlink.due(Periodic::Glsdc, solves) {
                 self.emit(TmMessage::GlsdcStatus(msg), now, sink);

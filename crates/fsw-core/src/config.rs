@@ -79,6 +79,33 @@ impl Default for TelemetryPlan {
     }
 }
 
+/// Which measurement the navigation filter fuses each cycle (issue 17 item 2;
+/// docs/fsw-core.md, "Fusion mode"). Configuration key `nav.fusion`, spelled `"pose"` or
+/// `"line-of-sight"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fusion {
+    /// GLSDC's pose fix with its covariance at the prediction (the customer's design, the
+    /// default).
+    #[default]
+    Pose,
+    /// The cycle's calibrated lines of sight, corrected for the near field at the filter's
+    /// prediction, fused one at a time (`NavFilter::update_line_of_sight`): the filter keeps
+    /// tracking where GLSDC has no pose (fewer than three beacons) or a poor one. The
+    /// filter still starts from a GLSDC pose fix.
+    LineOfSight,
+}
+
+impl Fusion {
+    /// The configuration spelling.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Pose => "pose",
+            Self::LineOfSight => "line-of-sight",
+        }
+    }
+}
+
 /// Navigation tuning: calibration, GLSDC and near-field feedback.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NavTuning {
@@ -115,6 +142,9 @@ pub struct NavTuning {
     /// Emission axis of the target's LEDs in the target frame, for the near-field model's
     /// radiation profile (eq 3.38); `None` assumes each LED points at the sensor.
     pub led_axis_target: Option<[f64; 3]>,
+    /// The measurement the filter fuses: GLSDC's pose (default) or the lines of sight.
+    #[serde(default)]
+    pub fusion: Fusion,
 }
 
 impl Default for NavTuning {
@@ -131,6 +161,7 @@ impl Default for NavTuning {
             feedback_settle_sigma: settle_sigma(),
             cold_start_position_m: [0.00254; 3],
             led_axis_target: None,
+            fusion: Fusion::Pose,
         }
     }
 }
@@ -263,6 +294,15 @@ pub enum AppConfigError {
     /// Navigation tuning out of range.
     #[error("nav.{0}")]
     Nav(interface::field::FieldError),
+    /// Line-of-sight fusion with warm feedback passes: the filter must take the lines of
+    /// sight corrected at its own prediction, which only the first warm solve uses.
+    #[error(
+        "nav.fusion is \"line-of-sight\", which fuses the lines of sight corrected for the near field at the filter's prediction: nav.warm_feedback_passes must be 0 (found {passes}); use nav.fusion = \"pose\" for warm passes"
+    )]
+    FusionFeedback {
+        /// The warm passes configured.
+        passes: u8,
+    },
     /// The GLSDC solver configuration.
     #[error("nav.solver: {0}")]
     Solver(#[source] glsdc::ConfigError),
@@ -438,6 +478,11 @@ impl AppConfig {
             self.validate_sensor(interface::wire::index_u8(i), s)?;
         }
         self.nav.validate().map_err(AppConfigError::Nav)?;
+        if self.nav.fusion == Fusion::LineOfSight && self.nav.warm_feedback_passes > 0 {
+            return Err(AppConfigError::FusionFeedback {
+                passes: self.nav.warm_feedback_passes,
+            });
+        }
         self.nav.solver.validate().map_err(AppConfigError::Solver)?;
         self.filter.validate().map_err(AppConfigError::Filter)?;
         let expected = self.rates.nav_period_us();

@@ -32,8 +32,8 @@ pub mod sensors;
 
 pub use app::{App, BootError, Io, LinkCounters, NavSnapshot, SensorPort};
 pub use config::{
-    AppConfig, AppConfigError, BeaconDivision, BeaconSetup, NavTuning, SensorSetup, TelemetryPlan,
-    TmFraming,
+    AppConfig, AppConfigError, BeaconDivision, BeaconSetup, Fusion, NavTuning, SensorSetup,
+    TelemetryPlan, TmFraming,
 };
 
 pub use interface::{MAX_BEACONS, MAX_SENSORS};

@@ -14,20 +14,30 @@
 //! observations arrive in `f64` and are narrowed once per cycle; the filter is `f64`
 //! here, and [`fix_for_filter`] / [`pose_from_filter`] are the only places the two
 //! precisions meet it (the filter boundary).
+//!
+//! Fusion mode (`nav.fusion`, issue 17 item 2, docs/fsw-core.md "Fusion mode"): with
+//! [`Fusion::Pose`] (the default) a usable GLSDC fix is the filter's measurement; with
+//! [`Fusion::LineOfSight`] a warm cycle's calibrated lines of sight (the inputs of the
+//! cycle's GLSDC solve, eq 5.8 covariance through the inverse, corrected for the near field
+//! at the filter's prediction, eq 6.15) update the filter one at a time
+//! (`NavFilter::update_line_of_sight`, eqs 6.1-6.2), whether or not GLSDC found a pose. The
+//! filter still starts from a GLSDC pose fix: bearings alone give it no state.
 
 use crate::acquisition::{Acquisition, AcquisitionState, AcquisitionStep};
-use crate::config::{AppConfig, NavTuning};
+use crate::config::{AppConfig, Fusion, NavTuning};
 use crate::sensors::{ObsMeta, Observations};
 use crate::{FlightReal, MAX_BEACONS, MAX_SENSORS};
 use glsdc::{
-    FeedbackConfig, FeedbackSolution, Geometry, LedAxis, Pose, RawObservation, Solution,
-    SolveStatus, SolverConfig,
+    FeedbackConfig, FeedbackSolution, Geometry, LedAxis, Observation, Pose, RawObservation,
+    Solution, SolveStatus, SolverConfig,
 };
 use health::{FilterStatus, FixOutcome, GlsdcStatus};
 use heapless::Vec;
 use interface::wire::{index_u8, to_f32};
 use nalgebra::{Matrix6, SMatrix, Vector3};
-use nav_filter::{FilterOutput, NavFilter, PoseFix, Quality, UpdateOutcome};
+use nav_filter::{
+    FilterOutput, LineOfSightFix, NavFilter, PoseFix, Quality, Rejection, UpdateOutcome,
+};
 use nav_types::{convert3, Mrp, Real};
 
 /// Most filter steps one navigation cycle propagates (one in the nominal cycle, more to
@@ -74,6 +84,71 @@ pub struct NavCycle {
     pub glsdc_message: Option<(telemetry::GlsdcStatus, u64)>,
     /// The 3x3 position and attitude blocks of the GLSDC covariance of a usable fix.
     pub glsdc_blocks: Option<[f32; 12]>,
+    /// Line-of-sight fusion took over from the pose fix this cycle (the first cycle of
+    /// lines of sight since the filter started from a fix): the lines of sight accepted.
+    /// The app reports it as the `LineOfSightFusion` event; never set in pose fusion.
+    pub line_of_sight_started: Option<u8>,
+}
+
+/// What the filter made of one cycle's lines of sight.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct LineOfSightTally {
+    accepted: u8,
+    rejected: u8,
+    /// Sum of the NIS of the lines of sight the gate judged (accepted or gated): chi-square
+    /// with 2 degrees of freedom per line of sight when consistent.
+    nis: f64,
+}
+
+impl LineOfSightTally {
+    fn count(&mut self, outcome: UpdateOutcome) {
+        match outcome {
+            UpdateOutcome::Accepted { nis } => {
+                self.accepted = self.accepted.saturating_add(1);
+                self.nis += nis;
+            }
+            UpdateOutcome::Rejected(Rejection::Gated { nis }) => {
+                self.rejected = self.rejected.saturating_add(1);
+                self.nis += nis;
+            }
+            UpdateOutcome::Rejected(_) | UpdateOutcome::Initialised => {
+                self.rejected = self.rejected.saturating_add(1);
+            }
+        }
+    }
+
+    /// The cycle as one fix for the health monitor and telemetry: accepted when any line
+    /// of sight was, rejected when some were offered and none was, and the summed NIS.
+    fn outcome(&self) -> (FixOutcome, f64) {
+        if self.accepted > 0 {
+            (FixOutcome::Accepted, self.nis)
+        } else if self.rejected > 0 {
+            (FixOutcome::Rejected, self.nis)
+        } else {
+            (FixOutcome::NoFix, 0.0)
+        }
+    }
+}
+
+/// One observation of the cycle as the filter takes it: the calibrated unit vector from the
+/// sensor head `X_d + A_dᵀ d_N` toward beacon `R_i` (eqs 6.1-6.2) with its rank-2
+/// covariance, the eq 5.8 noise through the calibrated inverse. `None` for an index the
+/// geometry does not hold (GLSDC refuses it too).
+fn line_of_sight_fix<T: Real>(
+    geometry: &Geometry<T>,
+    time_us: u64,
+    obs: &Observation<T>,
+) -> Option<LineOfSightFix<T>> {
+    let mount = geometry.sensors.get(usize::from(obs.sensor))?;
+    let beacon = geometry.target.beacons_m.get(usize::from(obs.beacon))?;
+    Some(LineOfSightFix {
+        time_us,
+        head_m: mount.head_position_chaser_m(),
+        chaser_to_sensor: mount.attitude_chaser_to_sensor,
+        beacon_m: *beacon,
+        unit: obs.los.unit_n,
+        covariance: obs.los.covariance_3x3(),
+    })
 }
 
 /// The navigation pipeline component, its GLSDC in precision `T`.
@@ -86,6 +161,8 @@ pub struct NavPipeline<T: Real = FlightReal> {
     fixes_used: u8,
     snapshot: NavSnapshot,
     acquisition: Acquisition<T>,
+    /// Lines of sight have updated the filter since it last started from a fix.
+    fusing_lines_of_sight: bool,
 }
 
 // GLSDC and the filter run in the same precision `T`: the fix and the prediction pass
@@ -221,6 +298,7 @@ impl<T: Real> NavPipeline<T> {
             fixes_used: 0,
             snapshot: NavSnapshot::default(),
             acquisition: Acquisition::new(),
+            fusing_lines_of_sight: false,
         })
     }
 
@@ -272,6 +350,7 @@ impl<T: Real> NavPipeline<T> {
             residuals: Default::default(),
             glsdc_message: None,
             glsdc_blocks: None,
+            line_of_sight_started: None,
         };
         if obs.any_fresh {
             self.solve_and_fuse(cfg, now, obs, mode, sensors, &mut out);
@@ -360,7 +439,18 @@ impl<T: Real> NavPipeline<T> {
         let (residuals, rms, max_res) = residuals(sol, &obs.meta);
         out.residuals = residuals;
         if step.is_fix {
-            self.fuse(now, obs, result, &cfg.nav.solver, mode, out);
+            self.record_fix(sol, out);
+        }
+        if mode.feed_filter {
+            let fix_time = obs
+                .mean_arrival_us
+                .unwrap_or(now)
+                .min(self.filter.time_us());
+            if self.fuses_lines_of_sight(cfg.nav.fusion, mode) {
+                self.fuse_lines_of_sight(fix_time, &result.observations, out);
+            } else if step.is_fix {
+                self.fuse(fix_time, result, &cfg.nav.solver, out);
+            }
         }
         out.snapshot.fix = out.filter.fix;
         let p = sol.pose;
@@ -392,17 +482,8 @@ impl<T: Real> NavPipeline<T> {
         glsdc::covariance_at(&self.geometry, &result.observations, &at, solver).unwrap_or(own)
     }
 
-    /// A usable fix: its covariance blocks for telemetry, and the filter update.
-    fn fuse(
-        &mut self,
-        now: u64,
-        obs: &Observations,
-        result: &FeedbackSolution<T>,
-        solver: &SolverConfig,
-        mode: &health::ModeOutput,
-        out: &mut NavCycle,
-    ) {
-        let sol = &result.solution;
+    /// A usable fix: its covariance blocks for telemetry, and the last pose.
+    fn record_fix(&mut self, sol: &Solution<T>, out: &mut NavCycle) {
         let mut b = [0f32; 12];
         let (pos, att) = b.split_at_mut(6);
         pos.copy_from_slice(&upper_triangle(&sol.covariance, 0));
@@ -410,16 +491,63 @@ impl<T: Real> NavPipeline<T> {
         out.glsdc_blocks = Some(b);
         out.snapshot.pose = Some(sol.pose.convert());
         self.last_pose = Some(sol.pose);
-        if !mode.feed_filter {
-            return;
+    }
+
+    /// Whether this cycle's measurement is its lines of sight: in line-of-sight fusion, in
+    /// a warm mode (the lines of sight were corrected at the prediction) with a filter that
+    /// has a state. Otherwise a usable GLSDC fix is the measurement, and it initialises the
+    /// filter (the cold acquisition, or a reset filter in Track).
+    fn fuses_lines_of_sight(&self, fusion: Fusion, mode: &health::ModeOutput) -> bool {
+        fusion == Fusion::LineOfSight
+            && mode.use_warm_start
+            && self.filter.output().quality != Quality::Uninitialised
+    }
+
+    /// The cycle's lines of sight, one after the other (independent measurements:
+    /// sequential updates equal the batch update, Bierman 1977 ch. II), each behind the
+    /// filter's 2-dof gate: at most `MAX_OBS` updates of 2x12 (docs/fsw-core.md "Bounded
+    /// worst case").
+    fn fuse_lines_of_sight(
+        &mut self,
+        time_us: u64,
+        observations: &[Observation<T>],
+        out: &mut NavCycle,
+    ) {
+        let mut tally = LineOfSightTally::default();
+        for o in observations {
+            if let Some(los) = line_of_sight_fix(&self.geometry, time_us, o) {
+                tally.count(self.filter.update_line_of_sight(&los));
+            }
         }
-        let fix_time = obs
-            .mean_arrival_us
-            .unwrap_or(now)
-            .min(self.filter.time_us());
+        let (fix, nis) = tally.outcome();
+        out.filter.fix = fix;
+        if fix.was_gated() {
+            out.filter.nis = nis;
+        }
+        if fix.was_used() {
+            self.fixes_used = self.fixes_used.saturating_add(1);
+            if !self.fusing_lines_of_sight {
+                out.line_of_sight_started = Some(tally.accepted);
+            }
+            self.fusing_lines_of_sight = true;
+        }
+    }
+
+    /// The filter update with a usable fix.
+    fn fuse(
+        &mut self,
+        fix_time: u64,
+        result: &FeedbackSolution<T>,
+        solver: &SolverConfig,
+        out: &mut NavCycle,
+    ) {
+        let sol = &result.solution;
         let fix = fix_for_filter(fix_time, &sol.pose, &self.fusion_covariance(result, solver));
         let (fix, nis) = fix_outcome(self.filter.update(&fix));
         out.filter.fix = fix;
+        if fix == FixOutcome::Initialised {
+            self.fusing_lines_of_sight = false;
+        }
         if fix.was_gated() {
             out.filter.nis = nis;
         }

@@ -401,8 +401,15 @@ fn judge_fix(
             source: NonFiniteSource::Filter,
         });
     }
+    // The filter's verdict on the cycle's measurement comes first: a pose fix reaches the
+    // filter only when GLSDC converged, but in line-of-sight fusion (fsw-core `nav.fusion`)
+    // the filter also takes the lines of sight of a cycle whose GLSDC failed (fewer than
+    // three beacons), and a cycle the filter accepted is a good fix either way.
     let fix = match (input.glsdc, input.filter.fix) {
-        (GlsdcStatus::Converged, FixOutcome::Rejected) => FixAttempt::Gated,
+        (_, FixOutcome::Rejected) => FixAttempt::Gated,
+        (_, FixOutcome::Accepted | FixOutcome::Initialised) if !filter_non_finite => {
+            FixAttempt::Good
+        }
         (GlsdcStatus::Converged, _) if !filter_non_finite => FixAttempt::Good,
         (GlsdcStatus::Converged, _) => FixAttempt::Failed,
         (s, _) if s.is_failure() => FixAttempt::Failed,

@@ -194,6 +194,10 @@ codes! {
         CalibrationRejected = 0x0007,
         /// Cycle overrun: arg[1] cycle time us.
         Overrun = 0x0008,
+        /// Line-of-sight fusion (`nav.fusion = "line-of-sight"`) took over from the pose fix
+        /// the filter started from: arg[1] the lines of sight accepted that cycle. Sent once
+        /// per filter start, never in pose fusion.
+        LineOfSightFusion = 0x0009,
         /// Health: the mode machine changed mode, arg[1] `from << 8 | to`.
         ModeChanged = 0x0101,
         /// Health: a restart was seen; the bias estimate is re-armed (section V.A.2).
@@ -308,9 +312,9 @@ mod tests {
         fn increasing(codes: &[u16]) -> bool {
             codes.windows(2).all(|w| matches!(w, [a, b] if a < b))
         }
-        let events: [u16; 31] =
+        let events: [u16; 32] =
             core::array::from_fn(|i| EventCode::ALL.get(i).map_or(u16::MAX, |e| e.code()));
-        assert_eq!(EventCode::ALL.len(), 31);
+        assert_eq!(EventCode::ALL.len(), 32);
         assert!(increasing(&events));
         assert_eq!(EventCode::Saturated.source(), "health");
         assert_eq!(EventCode::DriverSilent.source(), "driver");

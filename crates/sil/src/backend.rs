@@ -146,9 +146,13 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
     let mut filter =
         fsw_core::config::filter_tuning(rates.nav_period_us(), setup.mean_motion_rad_s);
     filter.lvlh_axes = setup.lvlh_axes;
+    let mut nav = nav;
     if let Some(t) = setup.filter {
-        filter.accel_psd_m2_s3 = t.accel_psd_m2_s3;
-        filter.angular_accel_psd_rad2_s3 = t.angular_accel_psd_rad2_s3;
+        filter.accel_psd_m2_s3 = t.accel_psd_m2_s3.unwrap_or(filter.accel_psd_m2_s3);
+        filter.angular_accel_psd_rad2_s3 = t
+            .angular_accel_psd_rad2_s3
+            .unwrap_or(filter.angular_accel_psd_rad2_s3);
+        nav.fusion = t.fusion;
     }
     let health = fsw_core::config::health_tuning(sensors.len() as u8);
     let telemetry = TelemetryPlan {
@@ -347,6 +351,9 @@ impl crate::run::EmulatedSensor for EmuSensor {
 /// Telemetry bytes to observations, through the ground-side stream scanner.
 pub struct TmDecoder {
     framing: telemetry::Framing,
+    /// A `LineOfSightFusion` event was seen: the NIS of a cycle is then the sum over its
+    /// lines of sight, 2 degrees of freedom each.
+    line_of_sight: bool,
 }
 
 fn cov3(upper: &[f32]) -> Option<Cov3> {
@@ -407,8 +414,22 @@ pub fn event_kind(code: u16, arg: u32) -> EventKind {
 }
 
 impl TmDecoder {
+    /// Degrees of freedom of a cycle's NIS: 6 for a pose fix; in line-of-sight fusion 2 per
+    /// line of sight, counted as the cycle's GLSDC measurements (`GlsdcStatus.measurements`
+    /// of the same time; a line of sight the inverse could not form would be counted too,
+    /// rare enough for the report's mean); 0 (not judged) without that count.
+    fn nis_dof(&self, pose: Option<&Observation>, t_us: u64) -> u8 {
+        if !self.line_of_sight {
+            return 6;
+        }
+        match pose {
+            Some(Observation::Pose(p)) if p.t_us == t_us => p.beacons_used.saturating_mul(2),
+            _ => 0,
+        }
+    }
+
     fn push(
-        &self,
+        &mut self,
         msg: &telemetry::TmMessage,
         out: &mut Vec<Observation>,
         last_nav: &mut Option<usize>,
@@ -477,7 +498,7 @@ impl TmDecoder {
                     out.push(Observation::Innovation(InnovationSample {
                         t_us: c.time_us,
                         nis: f64::from(c.nis),
-                        dof: 6,
+                        dof: self.nis_dof(last_pose.and_then(|i| out.get(i)), c.time_us),
                     }));
                 }
             }
@@ -494,6 +515,9 @@ impl TmDecoder {
                 }
             }
             M::Event(e) => {
+                if e.code == telemetry::codes::EventCode::LineOfSightFusion.code() {
+                    self.line_of_sight = true;
+                }
                 let sensor = (e.arg[0] != fsw_core::events::NO_SENSOR).then_some(e.arg[0] as u8);
                 out.push(Observation::Event(EventSample {
                     t_us: e.time_us,
@@ -587,6 +611,7 @@ impl<T: Real> SilBackend for FswBackend<T> {
                 Framing::Ccsds => telemetry::Framing::Ccsds,
                 Framing::Mavlink => telemetry::Framing::Mavlink,
             },
+            line_of_sight: false,
         }
     }
 }

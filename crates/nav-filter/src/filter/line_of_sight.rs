@@ -19,7 +19,7 @@
 //! 1977, ch. II), which is why equal time stamps are accepted here.
 
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
-use nav_types::{skew, Real};
+use nav_types::{fpu_norm, fpu_normalize, skew, Real};
 
 use super::{symmetrize, Matrix12, NavFilter, Rejection, UpdateOutcome};
 
@@ -54,7 +54,8 @@ fn tangent_basis<T: Real>(u: &Vector3<T>) -> Matrix3x2<T> {
     } else {
         Vector3::z()
     };
-    let e1 = u.cross(&axis).normalize();
+    // The FPU square root (docs/port.md): nalgebra's goes through software `sqrtf`.
+    let (e1, _) = fpu_normalize(&u.cross(&axis));
     let e2 = u.cross(&e1);
     Matrix3x2::from_columns(&[e1, e2])
 }
@@ -70,7 +71,7 @@ impl<T: Real> NavFilter<T> {
         if !finite {
             return Err(Rejection::NonFinite);
         }
-        if (los.unit.norm() - T::one()).abs() > T::of(1e-3) {
+        if (fpu_norm(&los.unit) - T::one()).abs() > T::of(1e-3) {
             return Err(Rejection::BadQuaternion);
         }
         let asym = (los.covariance - los.covariance.transpose()).amax();
@@ -95,7 +96,7 @@ impl<T: Real> NavFilter<T> {
         let (r_pred, q_pred) = self.predict_back(&est, tau);
         let c_t = q_pred.to_dcm().transpose();
         let p = r_pred + c_t * los.beacon_m - los.head_m;
-        let range = p.norm();
+        let range = fpu_norm(&p);
         let u_pred = los.chaser_to_sensor * p / range;
         let cos = u_pred.dot(&los.unit);
         // Beyond 60 deg from the prediction no linearisation holds (and 0 m is no sight).
@@ -120,9 +121,12 @@ impl<T: Real> NavFilter<T> {
             Err(outcome) => return outcome,
         };
         let k = chol.solve(&pht.transpose()).transpose();
-        // Joseph form with the dense 2x12 H: (I − KH) P (I − KH)ᵀ + K R Kᵀ.
-        let a = Matrix12::<T>::identity() - k * h;
-        let mut p_new = a * est.p * a.transpose() + k * r * k.transpose();
+        // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, factored as for a pose fix:
+        // M = P − K (P Hᵀ)ᵀ = (I − KH) P, then M + (K R − M Hᵀ) Kᵀ. The same matrix for any
+        // gain, with 12x2 products only (about a fifth of the dense form's multiplications;
+        // docs/filter.md, "Line-of-sight fusion").
+        let m: Matrix12<T> = est.p - k * pht.transpose();
+        let mut p_new = m + (k * r - m * h.transpose()) * k.transpose();
         symmetrize(&mut p_new);
         self.accept(&est, &(k * y), p_new, los.time_us, nis)
     }

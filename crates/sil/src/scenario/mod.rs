@@ -556,14 +556,22 @@ impl FaultConfig {
     }
 }
 
-/// Process noise of the flight filter: how much the target may manoeuvre.
+/// The flight filter's settings a scenario may choose: its process noise (how much the
+/// target may manoeuvre) and the measurement it fuses. A key left out keeps the app's
+/// default (`fsw_core::config::filter_tuning`, GLSDC pose fusion).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FilterTuning {
     /// White relative acceleration noise density, m^2/s^3.
-    pub accel_psd_m2_s3: f64,
+    #[serde(default)]
+    pub accel_psd_m2_s3: Option<f64>,
     /// White angular acceleration noise density, rad^2/s^3.
-    pub angular_accel_psd_rad2_s3: f64,
+    #[serde(default)]
+    pub angular_accel_psd_rad2_s3: Option<f64>,
+    /// `"pose"` (GLSDC's pose, the default) or `"line-of-sight"` (the calibrated lines of
+    /// sight; fsw-core `nav.fusion`, docs/fsw-core.md "Fusion mode").
+    #[serde(default)]
+    pub fusion: fsw_core::Fusion,
 }
 
 /// Gaussian dispersion of the initial conditions between Monte Carlo runs (1 sigma).

@@ -15,6 +15,7 @@ impl Scenario {
                     f.angular_accel_psd_rad2_s3,
                 ),
             ] {
+                let Some(v) = v else { continue };
                 if !(v.is_finite() && v >= 0.0) {
                     return Err(ScenarioError {
                         path: name.into(),
