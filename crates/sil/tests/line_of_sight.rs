@@ -258,6 +258,42 @@ fn side_by_side() {
 #[ignore = "diagnosis for docs/sil.md (a few seconds in release)"]
 fn table_xiv_line_of_sight_in_double_precision() {
     let s = with_fusion(load("case-study-table-xiv.toml"), Fusion::LineOfSight);
+    let out = run(&s, s.seed);
+    for t_s in [
+        150.0, 199.0, 201.0, 205.0, 210.0, 220.0, 240.0, 300.0, 400.0,
+    ] {
+        let (n, cover, max_e) = window_errors(&out, t_s, t_s + 1.0);
+        let nis: Vec<String> = out
+            .observations
+            .iter()
+            .filter_map(|o| match o {
+                Observation::Innovation(i) if (i.t_us as f64 * 1e-6 - t_s).abs() < 0.5 => {
+                    Some(format!("{:.1}/{}", i.nis, i.dof))
+                }
+                _ => None,
+            })
+            .collect();
+        let sig: Vec<String> = out
+            .observations
+            .iter()
+            .filter_map(|o| match o {
+                Observation::Nav(s) if (s.t_us as f64 * 1e-6 - t_s).abs() < 0.1 => {
+                    s.position_cov_m2.map(|c| {
+                        format!(
+                            "{:.3} {:.3} {:.3} mm",
+                            1e3 * c[0][0].sqrt(),
+                            1e3 * c[1][1].sqrt(),
+                            1e3 * c[2][2].sqrt()
+                        )
+                    })
+                }
+                _ => None,
+            })
+            .collect();
+        println!("t {t_s}: {n} samples, in 3 sigma {cover:.2}, max err {:.2} mm, sigma {sig:?}, nis {nis:?}", 1e3 * max_e);
+    }
+    let modes = modes_entered(&out, 0.0, 800.0);
+    println!("modes {modes:?}");
     for (name, r) in [
         (
             "f32",
