@@ -120,9 +120,12 @@ impl<T: Real> NavFilter<T> {
             Err(outcome) => return outcome,
         };
         let k = chol.solve(&pht.transpose()).transpose();
-        // Joseph form with the dense 2x12 H: (I − KH) P (I − KH)ᵀ + K R Kᵀ.
-        let a = Matrix12::<T>::identity() - k * h;
-        let mut p_new = a * est.p * a.transpose() + k * r * k.transpose();
+        // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, factored as for a pose fix:
+        // M = P − K (P Hᵀ)ᵀ = (I − KH) P, then M + (K R − M Hᵀ) Kᵀ. The same matrix for any
+        // gain, with 12x2 products only (about a fifth of the dense form's multiplications;
+        // docs/filter.md, "Line-of-sight fusion").
+        let m: Matrix12<T> = est.p - k * pht.transpose();
+        let mut p_new = m + (k * r - m * h.transpose()) * k.transpose();
         symmetrize(&mut p_new);
         self.accept(&est, &(k * y), p_new, los.time_us, nis)
     }
