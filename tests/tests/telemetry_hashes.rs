@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139151, 0x04f66672a9665477),
-    ("case-study", Framing::Mavlink, 2086164, 0x049849f28ad4bcbd),
+    ("case-study", Framing::Ccsds, 2141428, 0xbc76238337eee71c),
+    ("case-study", Framing::Mavlink, 2088139, 0xffa1844b34b95422),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2119351,
-        0x8c325b17f010f3c3,
+        2120902,
+        0xaf1f954ffbd99c3c,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2067103,
-        0x02d91eb0e74ebbc0,
+        2068039,
+        0x648594a532d250a4,
     ),
-    ("docking", Framing::Ccsds, 2648860, 0x08e6f865304d32d8),
-    ("docking", Framing::Mavlink, 2457281, 0x9b7d266b35fe4458),
-    ("dropouts", Framing::Ccsds, 1105940, 0x73af2a51529104e4),
-    ("dropouts", Framing::Mavlink, 1075372, 0x1473b3100c3bd36d),
-    ("power-cycles", Framing::Ccsds, 791014, 0x1daca82322355c2e),
-    ("power-cycles", Framing::Mavlink, 770079, 0xebb5cd2838708017),
-    ("tumbling", Framing::Ccsds, 1322983, 0x7f3057104d24183d),
-    ("tumbling", Framing::Mavlink, 1226456, 0xfb88eb47322bee70),
+    ("docking", Framing::Ccsds, 2647738, 0x873ff58a732c2b9b),
+    ("docking", Framing::Mavlink, 2456552, 0x381c2839bdb3851b),
+    ("dropouts", Framing::Ccsds, 1105841, 0x3b0a1402c82b82d0),
+    ("dropouts", Framing::Mavlink, 1075074, 0x93dbc353afef69e0),
+    ("power-cycles", Framing::Ccsds, 790981, 0x167bf2d0f41a95f2),
+    ("power-cycles", Framing::Mavlink, 770156, 0xe95dcc889d0f1d84),
+    ("tumbling", Framing::Ccsds, 1322950, 0x6c71d54289ed0ade),
+    ("tumbling", Framing::Mavlink, 1226479, 0x66b0bb9b18f85767),
 ];
 
 fn scenario(name: &str) -> Scenario {

@@ -35,8 +35,8 @@ use crate::hal::{ChaserRateSource, MonotonicClock, TelecommandSource, TelemetryS
 use crate::modes::ModeManager;
 use crate::navigation::{NavCycle, NavPipeline};
 use crate::sensors::{Observations, SensorManager};
-use glsdc::RawObservation;
 use crate::{FlightReal, MAX_BEACONS};
+use glsdc::RawObservation;
 use glsdc::{Geometry, SensorMount};
 use health::{HealthMonitor, HealthOutput};
 use heapless::Vec;
