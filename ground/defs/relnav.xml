@@ -69,6 +69,7 @@
       <entry value="6" name="RELNAV_EVENT_CALIBRATION_APPLIED"><description>CalibrationApplied</description></entry>
       <entry value="7" name="RELNAV_EVENT_CALIBRATION_REJECTED"><description>CalibrationRejected</description></entry>
       <entry value="8" name="RELNAV_EVENT_OVERRUN"><description>Overrun</description></entry>
+      <entry value="9" name="RELNAV_EVENT_LINE_OF_SIGHT_FUSION"><description>LineOfSightFusion</description></entry>
       <entry value="257" name="RELNAV_EVENT_HEALTH_MODE_CHANGED"><description>health.ModeChanged</description></entry>
       <entry value="258" name="RELNAV_EVENT_HEALTH_RESTART_ARMED"><description>health.RestartArmed</description></entry>
       <entry value="259" name="RELNAV_EVENT_HEALTH_SHIFT_DETECTED"><description>health.ShiftDetected</description></entry>
