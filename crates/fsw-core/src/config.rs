@@ -383,9 +383,7 @@ pub fn filter_tuning(step_us: u64, mean_motion_rad_s: f64) -> nav_filter::Filter
         step_us,
         mean_motion_rad_s,
         accel_psd_m2_s3: 1e-6,
-        // The floor for unknown torques; a turning target adds the torque-free term
-        // (nav-filter `torque_free_noise_scale`, docs/filter.md "Angular process noise").
-        angular_accel_psd_rad2_s3: 1e-9,
+        angular_accel_psd_rad2_s3: 1e-8,
         ..nav_filter::FilterConfig::default()
     }
 }

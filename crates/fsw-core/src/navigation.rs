@@ -286,29 +286,13 @@ fn fix_outcome(outcome: UpdateOutcome) -> (FixOutcome, f64) {
     }
 }
 
-/// The filter's configuration: the app's, with the target radius (the RMS `|R_i|` of the
-/// beacons, the constellation's radius of gyration) the shared bearing error's consider
-/// term scales with (docs/filter.md, "Shared bearing error").
-fn filter_config(cfg: &AppConfig) -> nav_filter::FilterConfig {
-    let n = cfg.beacons.len().max(1) as f64;
-    let sum_sq: f64 = cfg
-        .beacons
-        .iter()
-        .map(|b| Vector3::from(b.position_m).norm_squared())
-        .sum();
-    nav_filter::FilterConfig {
-        target_radius_m: (sum_sq / n).fpu_sqrt(),
-        ..cfg.filter
-    }
-}
-
 impl<T: Real> NavPipeline<T> {
     /// The pipeline for a geometry (validated in `f64`, narrowed here once to `T`); the
     /// filter starts on the first navigation cycle.
     pub fn new(cfg: &AppConfig, geometry: &Geometry) -> Result<Self, nav_filter::ConfigError> {
         Ok(Self {
             geometry: geometry.convert(),
-            filter: NavFilter::new(filter_config(cfg), 0)?,
+            filter: NavFilter::new(cfg.filter, 0)?,
             filter_started: false,
             last_pose: None,
             solves: 0,
@@ -326,7 +310,7 @@ impl<T: Real> NavPipeline<T> {
         let behind = now.saturating_sub(self.filter.time_us()) / step;
         if !self.filter_started || behind > u64::from(MAX_CATCHUP_STEPS) {
             // Not started, or stalled: start the filter at the present rather than spin.
-            if let Ok(f) = NavFilter::new(filter_config(cfg), now) {
+            if let Ok(f) = NavFilter::new(cfg.filter, now) {
                 self.filter = f;
             }
             self.filter_started = true;
@@ -659,11 +643,9 @@ impl<T: Real> NavPipeline<T> {
     /// `NavCovariance` of this cycle.
     pub fn covariance_message(&self, now: u64, cycle: &NavCycle) -> telemetry::NavCovariance {
         let mut filter_blocks = [0f32; 24];
-        // The reported covariance: the filter's own plus the shared bearing error's consider
-        // term (docs/filter.md, "Shared bearing error").
-        if let Some(p) = self.filter.reported_covariance() {
+        if let Some(p) = self.filter.covariance() {
             for (k, chunk) in filter_blocks.chunks_mut(6).enumerate() {
-                chunk.copy_from_slice(&upper_triangle(&p, 3 * k));
+                chunk.copy_from_slice(&upper_triangle(p, 3 * k));
             }
         }
         telemetry::NavCovariance {

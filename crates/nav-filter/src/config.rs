@@ -98,30 +98,8 @@ pub struct FilterConfig {
     pub lvlh_axes: LvlhAxes,
     /// Power spectral density of the white relative acceleration noise, per axis, m²/s³.
     pub accel_psd_m2_s3: f64,
-    /// Power spectral density of the white target angular acceleration noise, per axis, rad²/s³:
-    /// the floor of the angular process noise (a target under unknown torques).
+    /// Power spectral density of the white target angular acceleration noise, per axis, rad²/s³.
     pub angular_accel_psd_rad2_s3: f64,
-    /// Scale of the rate-dependent angular process noise of a torque-free target,
-    /// dimensionless: per axis `q(ω̂) = angular_accel_psd_rad2_s3 + scale · |ω̂|⁴ · step`
-    /// (Euler's equations bound `|ω̇ᵢ| ≤ |ω|²`; Bar-Shalom et al. 2001, 6.2.2, `q = a_M² T`;
-    /// docs/filter.md, "Angular process noise of a turning target"). 0 turns it off.
-    #[serde(default = "default_torque_free_noise_scale")]
-    pub torque_free_noise_scale: f64,
-    /// 1-sigma of a common rotation of every line of sight that the fixes share and the
-    /// filter does not estimate (sensor alignment and calibration residual), rad per axis.
-    /// Added to the reported covariance as a consider term (docs/filter.md, "Shared bearing
-    /// error"); the filter's own update does not use it.
-    #[serde(default = "default_bearing_bias_sigma_rad")]
-    pub bearing_bias_sigma_rad: f64,
-    /// Angular radius of the target below which the bearing error is common to all its
-    /// lines of sight, rad: the consider term is scaled by `1/(1 + (α/α_c)⁴)`, `α` the
-    /// target's angular radius `target_radius_m / range`.
-    #[serde(default = "default_bearing_bias_common_below_rad")]
-    pub bearing_bias_common_below_rad: f64,
-    /// Radius of the beacon constellation (the RMS `|R_i|`), m; 0 takes the bearing error
-    /// as common at every range. The app sets it from its beacon geometry.
-    #[serde(default)]
-    pub target_radius_m: f64,
     /// Probability of the chi-square innovation gate (6 degrees of freedom), e.g. 0.999.
     pub gate_probability: f64,
     /// Initial 1-sigma of each velocity component at initialisation, m/s.
@@ -153,29 +131,6 @@ pub struct FilterConfig {
     pub fix_origin_m: [f64; 3],
 }
 
-/// Default [`FilterConfig::torque_free_noise_scale`]: the bound `|ω̇ᵢ| ≤ |ω|²` itself.
-pub const DEFAULT_TORQUE_FREE_NOISE_SCALE: f64 = 1.0;
-
-/// Default [`FilterConfig::bearing_bias_sigma_rad`]: 0.035 deg, the shared bearing error
-/// measured in the SIL (docs/filter.md, "Shared bearing error").
-pub const DEFAULT_BEARING_BIAS_SIGMA_RAD: f64 = 0.035 * core::f64::consts::PI / 180.0;
-
-/// Default [`FilterConfig::bearing_bias_common_below_rad`]: 6 deg (docs/filter.md, "Shared
-/// bearing error").
-pub const DEFAULT_BEARING_BIAS_COMMON_BELOW_RAD: f64 = 6.0 * core::f64::consts::PI / 180.0;
-
-fn default_bearing_bias_common_below_rad() -> f64 {
-    DEFAULT_BEARING_BIAS_COMMON_BELOW_RAD
-}
-
-fn default_torque_free_noise_scale() -> f64 {
-    DEFAULT_TORQUE_FREE_NOISE_SCALE
-}
-
-fn default_bearing_bias_sigma_rad() -> f64 {
-    DEFAULT_BEARING_BIAS_SIGMA_RAD
-}
-
 impl Default for FilterConfig {
     fn default() -> Self {
         Self {
@@ -185,10 +140,6 @@ impl Default for FilterConfig {
             lvlh_axes: LvlhAxes::IDENTITY,
             accel_psd_m2_s3: 1e-8,
             angular_accel_psd_rad2_s3: 1e-9,
-            torque_free_noise_scale: DEFAULT_TORQUE_FREE_NOISE_SCALE,
-            bearing_bias_sigma_rad: DEFAULT_BEARING_BIAS_SIGMA_RAD,
-            bearing_bias_common_below_rad: DEFAULT_BEARING_BIAS_COMMON_BELOW_RAD,
-            target_radius_m: 0.0,
             gate_probability: 0.999,
             gyro_noise_psd_rad2_s: 1e-10,
             init_velocity_sigma_m_s: 0.1,
@@ -303,18 +254,6 @@ impl FilterConfig {
         self.step_us as f64 * 1e-6
     }
 
-    /// The angular process noise density per axis at the target rate `rate_rad_s`, rad²/s³:
-    /// the floor plus the torque-free term ([`crate::propagation::torque_free_angular_psd`]),
-    /// what the filter uses each step (and what a bound on this filter must use).
-    pub fn angular_accel_psd_at(&self, rate_rad_s: &Vector3<f64>) -> f64 {
-        crate::propagation::torque_free_angular_psd(
-            self.angular_accel_psd_rad2_s3,
-            self.torque_free_noise_scale,
-            rate_rad_s,
-            self.step_s(),
-        )
-    }
-
     /// Checks every field; the filter is only built from a configuration that passes.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.step_us == 0 || self.step_us > 1_000_000 {
@@ -337,9 +276,6 @@ impl FilterConfig {
             ("accel_psd_m2_s3", self.accel_psd_m2_s3),
             ("angular_accel_psd_rad2_s3", self.angular_accel_psd_rad2_s3),
             ("gyro_noise_psd_rad2_s", self.gyro_noise_psd_rad2_s),
-            ("torque_free_noise_scale", self.torque_free_noise_scale),
-            ("bearing_bias_sigma_rad", self.bearing_bias_sigma_rad),
-            ("target_radius_m", self.target_radius_m),
         ];
         if let Some((field, value)) = first_failing(&noise, non_negative_finite) {
             return Err(ConfigError::ProcessNoise { field, value });
@@ -353,10 +289,6 @@ impl FilterConfig {
         let sigmas = [
             ("init_velocity_sigma_m_s", self.init_velocity_sigma_m_s),
             ("init_rate_sigma_rad_s", self.init_rate_sigma_rad_s),
-            (
-                "bearing_bias_common_below_rad",
-                self.bearing_bias_common_below_rad,
-            ),
         ];
         if let Some((field, value)) = first_failing(&sigmas, positive_finite) {
             return Err(ConfigError::InitialSigma { field, value });

@@ -23,7 +23,7 @@ use crate::chi2::chi_square_quantile;
 use crate::config::{ConfigError, FilterConfig, FixRange};
 use crate::propagation::{
     attitude_error_stm, attitude_process_noise, cw_process_noise, cw_stm_chaser,
-    propagate_attitude, propagate_translation, rotation_dcm, torque_free_angular_psd,
+    propagate_attitude, propagate_translation, rotation_dcm,
 };
 
 mod line_of_sight;
@@ -309,25 +309,6 @@ fn symmetry_tolerance<T: Real>() -> T {
     T::of(1e-9).max(T::default_epsilon() * T::of(8.0))
 }
 
-/// The consider covariance of a bearing error `β ~ N(0, σ² f I)` of the target's direction
-/// from the fix origin, shared by every fix (docs/filter.md, "Shared bearing error"): the
-/// fix position moves across the line of sight, `δr = β × d = −[d×]β` with `d = r̂ − o`, so
-/// `B = σ² f [d×][d×]ᵀ = σ² f (|d|² I − d dᵀ)`. Any unbiased estimator passes an error
-/// common to all its fixes through whole (its weights sum to the identity), so `B` adds to
-/// the estimate's error covariance (a Schmidt consider term, Bierman 1977, ch. VIII).
-/// `f = ρ⁴/(ρ⁴ + ρ_c⁴)` is the share of the bearing error common to every line of sight
-/// (all of it once the target subtends less than `α_c`, `ρ_c = target radius / α_c`).
-fn shared_bearing_covariance<T: Real>(var: T, onset_range4_m4: T, d: &Vector3<T>) -> Matrix3<T> {
-    let rho2 = d.norm_squared();
-    let rho4 = rho2 * rho2;
-    let total = rho4 + onset_range4_m4;
-    if total <= T::zero() {
-        return Matrix3::zeros();
-    }
-    let dx = skew(d);
-    dx * dx.transpose() * (var * rho4 / total)
-}
-
 /// Keeps a covariance exactly symmetric.
 fn symmetrize<T: Real>(p: &mut Matrix12<T>) {
     *p = (*p + p.transpose()) * T::of(0.5);
@@ -365,11 +346,6 @@ pub struct NavFilter<T: Real = f64> {
 struct Tuning<T: Real> {
     step_s: T,
     angular_accel_psd: T,
-    torque_free_noise_scale: T,
-    bearing_bias_var: T,
-    /// `(target_radius / α_c)⁴`: the fourth power of the range where the bearing error is
-    /// half common.
-    bearing_onset_range4_m4: T,
     gyro_noise_psd: T,
     max_gyro_rate: T,
     init_velocity_sigma: T,
@@ -386,12 +362,6 @@ impl<T: Real> Tuning<T> {
         Self {
             step_s: T::of(cfg.step_s()),
             angular_accel_psd: T::of(cfg.angular_accel_psd_rad2_s3),
-            torque_free_noise_scale: T::of(cfg.torque_free_noise_scale),
-            bearing_bias_var: T::of(cfg.bearing_bias_sigma_rad * cfg.bearing_bias_sigma_rad),
-            bearing_onset_range4_m4: {
-                let rho = cfg.target_radius_m / cfg.bearing_bias_common_below_rad;
-                T::of(rho * rho * rho * rho)
-            },
             gyro_noise_psd: T::of(cfg.gyro_noise_psd_rad2_s),
             max_gyro_rate: T::of(cfg.max_gyro_rate_rad_s),
             init_velocity_sigma: T::of(cfg.init_velocity_sigma_m_s),
@@ -465,24 +435,6 @@ impl<T: Real> NavFilter<T> {
         self.estimate.as_ref().map(|e| &e.p)
     }
 
-    /// The error covariance the filter reports (telemetry, the output's diagonal): its own
-    /// `P` plus the consider term of the bearing error every fix shares
-    /// ([`FilterConfig::bearing_bias_sigma_rad`]), which the update does not use.
-    pub fn reported_covariance(&self) -> Option<Matrix12<T>> {
-        self.estimate.as_ref().map(|e| self.reported(e))
-    }
-
-    fn reported(&self, e: &Estimate<T>) -> Matrix12<T> {
-        let mut p = e.p;
-        let t = &self.tuning;
-        if t.bearing_bias_var > T::zero() {
-            let d = e.r - t.fix_origin;
-            let mut v = p.fixed_view_mut::<3, 3>(0, 0);
-            v += shared_bearing_covariance(t.bearing_bias_var, t.bearing_onset_range4_m4, &d);
-        }
-        p
-    }
-
     /// Forgets the state (back to `Uninitialised`); the clock and counters are kept.
     pub fn reset(&mut self) {
         self.estimate = None;
@@ -538,11 +490,8 @@ impl<T: Real> NavFilter<T> {
         // Attitude: F_att P_aa F_attᵀ + Q_att.
         let p_aa: Matrix6<T> = est.p.fixed_view::<6, 6>(6, 6).into_owned();
         let fp = times_attitude_ft(&p_aa, &phi_tt, &phi_tw).transpose();
-        let t = &self.tuning;
-        let psd =
-            torque_free_angular_psd(t.angular_accel_psd, t.torque_free_noise_scale, &est.w, dt);
-        let new_aa =
-            times_attitude_ft(&fp, &phi_tt, &phi_tw) + attitude_process_noise(&est.w, dt, psd);
+        let new_aa = times_attitude_ft(&fp, &phi_tt, &phi_tw)
+            + attitude_process_noise(&est.w, dt, self.tuning.angular_accel_psd);
         let mut p = Matrix12::zeros();
         p.fixed_view_mut::<6, 6>(0, 0).copy_from(&new_tt);
         p.fixed_view_mut::<6, 6>(0, 6).copy_from(&new_ta);
@@ -819,7 +768,7 @@ impl<T: Real> NavFilter<T> {
         let (position_m, velocity_m_s, attitude, rate_rad_s, rate_wrt_chaser_rad_s, diag) =
             match &self.estimate {
                 Some(e) => {
-                    let d: [T; 12] = self.reported(e).diagonal().into();
+                    let d: [T; 12] = e.p.diagonal().into();
                     let rel = e.w - e.q.to_dcm() * self.chaser_rate_rad_s;
                     (e.r, e.v, e.q, e.w, rel, d)
                 }

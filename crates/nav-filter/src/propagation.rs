@@ -193,27 +193,6 @@ pub fn attitude_process_noise<T: Real>(
     blocks_to_matrix6(&aa, &ab, &bb)
 }
 
-/// Angular process noise density per axis at the estimated rate `ω̂` (docs/filter.md,
-/// "Angular process noise of a turning target"): `q = q₀ + s |ω̂|⁴ T`.
-///
-/// A torque-free rigid body obeys Euler's equations `Iᵢ ω̇ᵢ = (Iⱼ − Iₖ) ωⱼ ωₖ`, and its principal
-/// moments satisfy the triangle inequality `|Iⱼ − Iₖ| ≤ Iᵢ`, so `|ω̇ᵢ| ≤ |ωⱼ ωₖ| ≤ |ω|²` on every
-/// axis whatever the (unknown) inertia. Bar-Shalom, Li and Kirubarajan (2001), section 6.2.2:
-/// for the continuous white-noise acceleration model the rate changes over a sampling
-/// interval `T` by about `√(qT)`; matching that to the largest change `a_M T` gives
-/// `q = a_M² T`, here with `a_M = |ω̂|²` and `T` the filter step (the fix interval in the
-/// app). `s` scales the term (1 by default, 0 turns it off); `q₀` is the configured floor for
-/// torques the model does not know.
-pub fn torque_free_angular_psd<T: Real>(
-    floor_rad2_s3: T,
-    scale: T,
-    rate_rad_s: &Vector3<T>,
-    step_s: T,
-) -> T {
-    let w2 = rate_rad_s.norm_squared();
-    floor_rad2_s3 + scale * w2 * w2 * step_s
-}
-
 /// Nominal translation over one step: CW transition `phi` (chaser axes, the chaser frame
 /// taken aligned with the reference frame at the start of the step), then the chaser frame's
 /// own turn by `ω_cr dt`: `[r; v]⁺ = blkdiag(ΔC, ΔC) Φ [r; v]`, `ΔC = exp(−[ω_cr dt×])`.

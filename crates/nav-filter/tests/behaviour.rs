@@ -18,10 +18,6 @@ use rand_chacha::ChaCha8Rng;
 fn config() -> FilterConfig {
     FilterConfig {
         mean_motion_rad_s: 0.0,
-        // The truth is drawn from the plain model: no torque-free term, no shared bearing
-        // error (docs/filter.md).
-        torque_free_noise_scale: 0.0,
-        bearing_bias_sigma_rad: 0.0,
         ..FilterConfig::default()
     }
 }

@@ -26,10 +26,10 @@
 
 mod common;
 
-use common::{assert_fused_or_gated, gauss};
+use common::gauss;
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 use nav_filter::chi2::chi_square_quantile;
-use nav_filter::{FilterConfig, FixRange, NavFilter, PoseFix};
+use nav_filter::{FilterConfig, FixRange, NavFilter, PoseFix, UpdateOutcome};
 use nav_types::Quaternion;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -98,10 +98,6 @@ fn run(seed: u64, case: Case) -> (f64, f64) {
     let cfg = FilterConfig {
         mean_motion_rad_s: 0.0,
         fix_range: case.model,
-        // The truth is drawn from the plain model: no torque-free term, no shared bearing
-        // error (docs/filter.md).
-        torque_free_noise_scale: 0.0,
-        bearing_bias_sigma_rad: 0.0,
         ..FilterConfig::default()
     };
     let truth = Vector3::new(0.0, 0.0, RANGE_M);
@@ -140,7 +136,15 @@ fn run(seed: u64, case: Case) -> (f64, f64) {
             covariance: stereo_covariance(&at, case.range_fraction),
         };
         let out = f.update(&fix);
-        assert_fused_or_gated(&out);
+        assert!(
+            matches!(
+                out,
+                UpdateOutcome::Initialised
+                    | UpdateOutcome::Accepted { .. }
+                    | UpdateOutcome::Rejected(nav_filter::Rejection::Gated { .. })
+            ),
+            "{out:?}"
+        );
         if k >= FIXES / 2 {
             late_range_error += f.output().position_m.norm() - RANGE_M;
         }

@@ -45,10 +45,6 @@ fn config() -> FilterConfig {
         mean_motion_rad_s: 0.0,
         accel_psd_m2_s3: 1e-9,
         angular_accel_psd_rad2_s3: 1e-9,
-        // The truth is drawn from the plain model: no torque-free term, no shared bearing
-        // error (docs/filter.md).
-        torque_free_noise_scale: 0.0,
-        bearing_bias_sigma_rad: 0.0,
         ..FilterConfig::default()
     }
 }

@@ -48,10 +48,6 @@ fn config() -> FilterConfig {
             radial: SignedAxis::PlusX,
             along_track: SignedAxis::PlusZ,
         },
-        // The truth is drawn from the plain model: no torque-free term, no shared bearing
-        // error (docs/filter.md).
-        torque_free_noise_scale: 0.0,
-        bearing_bias_sigma_rad: 0.0,
         ..FilterConfig::default()
     }
 }

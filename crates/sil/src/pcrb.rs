@@ -108,8 +108,7 @@ pub fn transition(
         .copy_from(&attitude_process_noise(
             rate_rad_s,
             dt_s,
-            // The filter's own density at this rate (floor + torque-free term).
-            cfg.angular_accel_psd_at(rate_rad_s),
+            cfg.angular_accel_psd_rad2_s3,
         ));
     (f, q)
 }

@@ -5,24 +5,10 @@
 #![allow(dead_code)]
 
 use nalgebra::{Matrix6, Vector3, Vector6};
-use nav_filter::{LineOfSightFix, PoseFix, Rejection, UpdateOutcome};
+use nav_filter::{LineOfSightFix, PoseFix};
 use nav_types::{Quaternion, Real};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
-
-/// Asserts that a fix was fused, initialised the filter or met the gate (no validation or
-/// numerical rejection).
-pub fn assert_fused_or_gated(out: &UpdateOutcome) {
-    assert!(
-        matches!(
-            out,
-            UpdateOutcome::Initialised
-                | UpdateOutcome::Accepted { .. }
-                | UpdateOutcome::Rejected(Rejection::Gated { .. })
-        ),
-        "{out:?}"
-    );
-}
 
 /// One standard normal draw (Box-Muller; deterministic for a seeded RNG).
 pub fn gauss(rng: &mut ChaCha8Rng) -> f64 {
