@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2141428, 0xbc76238337eee71c),
-    ("case-study", Framing::Mavlink, 2088139, 0xffa1844b34b95422),
+    ("case-study", Framing::Ccsds, 2141395, 0xde8f2cd5bbb83721),
+    ("case-study", Framing::Mavlink, 2088108, 0x79dd48c5da433e88),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2120902,
-        0xaf1f954ffbd99c3c,
+        2120803,
+        0x0c1272658fe17f4e,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2068039,
-        0x648594a532d250a4,
+        2068054,
+        0xd9e918956cf90a86,
     ),
-    ("docking", Framing::Ccsds, 2647738, 0x873ff58a732c2b9b),
-    ("docking", Framing::Mavlink, 2456552, 0x381c2839bdb3851b),
-    ("dropouts", Framing::Ccsds, 1105841, 0x3b0a1402c82b82d0),
-    ("dropouts", Framing::Mavlink, 1075074, 0x93dbc353afef69e0),
-    ("power-cycles", Framing::Ccsds, 790981, 0x167bf2d0f41a95f2),
-    ("power-cycles", Framing::Mavlink, 770156, 0xe95dcc889d0f1d84),
-    ("tumbling", Framing::Ccsds, 1322950, 0x6c71d54289ed0ade),
-    ("tumbling", Framing::Mavlink, 1226479, 0x66b0bb9b18f85767),
+    ("docking", Framing::Ccsds, 2647837, 0xe68cce99cd29e6a0),
+    ("docking", Framing::Mavlink, 2456589, 0xbd3c924b9956dd4c),
+    ("dropouts", Framing::Ccsds, 1105841, 0xad6a58003b1a7f3b),
+    ("dropouts", Framing::Mavlink, 1075074, 0xa9154518d680e001),
+    ("power-cycles", Framing::Ccsds, 791047, 0xd2166b904b402e26),
+    ("power-cycles", Framing::Mavlink, 770110, 0x2025022a924f9422),
+    ("tumbling", Framing::Ccsds, 1323016, 0x55df3a04a67a5c2c),
+    ("tumbling", Framing::Mavlink, 1226433, 0x6985f23f006e74ed),
 ];
 
 fn scenario(name: &str) -> Scenario {
