@@ -38,12 +38,20 @@ pub const SEQ_FLAGS_UNSEGMENTED: u8 = 0b11;
 
 /// The packet error control CRC: CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF).
 ///
-/// Slice-by-16 tables (8 KiB of read-only data): every packet is checked once by the
-/// framer and twice on the ground (stream scan, then parse), and the byte-at-a-time table
-/// made the CRC 4 % of a case-study SIL run. A `static`, not a `const`: a `const` would be
-/// materialised, tables and all, at every use.
-pub static CRC16: crc::Crc<u16, crc::Table<16>> =
-    crc::Crc::<u16, crc::Table<16>>::new(&crc::CRC_16_IBM_3740);
+/// On a host, slice-by-16 tables (8 KiB of read-only data): every packet is checked once by
+/// the framer and twice on the ground (stream scan, then parse), and the byte-at-a-time table
+/// made the CRC 4 % of a case-study SIL run. On a bare-metal target the byte-at-a-time table
+/// (512 B): there a packet is framed once, and the 7.7 KB are flash the image's 256 KiB
+/// budget needs (docs/performance.md "Stack and flash"). Same CRC either way (tests below).
+/// A `static`, not a `const`: a `const` would be materialised, tables and all, at every use.
+pub static CRC16: crc::Crc<u16, CrcTable> = crc::Crc::<u16, CrcTable>::new(&crc::CRC_16_IBM_3740);
+
+/// The CRC's table layout: slice-by-16 on a host, one table on a bare-metal target.
+#[cfg(not(target_os = "none"))]
+pub type CrcTable = crc::Table<16>;
+/// The CRC's table layout: slice-by-16 on a host, one table on a bare-metal target.
+#[cfg(target_os = "none")]
+pub type CrcTable = crc::Table<1>;
 
 /// Telemetry or telecommand.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -499,6 +507,22 @@ mod tests {
     fn crc_is_ccitt_false() {
         // The standard check value of CRC-16/CCITT-FALSE over "123456789".
         assert_eq!(CRC16.checksum(b"123456789"), 0x29B1);
+    }
+
+    #[test]
+    fn bare_metal_table_gives_the_host_crc() {
+        // The flight image's one-table CRC against the host's slice-by-16, over lengths that
+        // end inside and across the 16-byte slices.
+        let one = crc::Crc::<u16, crc::Table<1>>::new(&crc::CRC_16_IBM_3740);
+        let data: Vec<u8> = (0..300u32).map(|i| (i * 197 + 31) as u8).collect();
+        for len in [0, 1, 15, 16, 17, 63, 255, 300] {
+            assert_eq!(
+                one.checksum(&data[..len]),
+                CRC16.checksum(&data[..len]),
+                "{len}"
+            );
+        }
+        assert_eq!(one.checksum(b"123456789"), 0x29B1);
     }
 
     #[test]
