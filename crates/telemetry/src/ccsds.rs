@@ -514,7 +514,8 @@ mod tests {
         // The flight image's one-table CRC against the host's slice-by-16, over lengths that
         // end inside and across the 16-byte slices.
         let one = crc::Crc::<u16, crc::Table<1>>::new(&crc::CRC_16_IBM_3740);
-        let data: Vec<u8> = (0..300u32).map(|i| (i * 197 + 31) as u8).collect();
+        let data: [u8; 300] =
+            core::array::from_fn(|i| u8::try_from((i * 197 + 31) % 256).unwrap_or(0));
         for len in [0, 1, 15, 16, 17, 63, 255, 300] {
             assert_eq!(
                 one.checksum(&data[..len]),
