@@ -1,21 +1,20 @@
 //! The sensor-link frame parser, byte by byte, in both directions. After every byte the
-//! accounting holds: bytes in frames + bytes in frames refused for their payload + bytes
-//! skipped + bytes buffered = bytes fed; a refused-payload frame is a plausible frame
-//! length; every decoded frame re-encodes to bytes that occur, in that order, in the input.
+//! accounting holds: bytes in frames + bytes skipped + bytes buffered = bytes fed (a
+//! CRC-valid candidate whose payload does not decode is replayed like any rejected one);
+//! every decoded frame re-encodes to bytes that occur, in that order, in the input.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use northstar_driver::protocol::{
-    encode_frame, Command, Message, Response, CRC_LEN, HEADER_LEN, MAX_FRAME,
-};
+use northstar_driver::protocol::{encode_frame, Command, Message, Response, MAX_FRAME};
 use northstar_driver::{FrameFault, Parsed, Parser};
 use std::sync::atomic::AtomicBool;
 
 static FRAME: AtomicBool = AtomicBool::new(false);
+static BAD_PAYLOAD: AtomicBool = AtomicBool::new(false);
 
 fn check<M: Message + core::fmt::Debug>(data: &[u8]) {
     let mut p = Parser::<M>::new();
-    let (mut in_frames, mut in_bad) = (0usize, 0usize);
+    let mut in_frames = 0usize;
     let mut search_from = 0usize;
     for (i, &b) in data.iter().enumerate() {
         let mut events = Vec::new();
@@ -35,18 +34,13 @@ fn check<M: Message + core::fmt::Debug>(data: &[u8]) {
                     relnav_fuzz::milestone("frame decoded", &FRAME);
                 }
                 Parsed::Fault(FrameFault::BadPayload { .. }) => {
-                    let rest = fed - in_frames - in_bad - p.bytes_skipped() as usize - p.buffered();
-                    assert!(
-                        (HEADER_LEN + CRC_LEN..=MAX_FRAME).contains(&rest),
-                        "refused frame of {rest} bytes"
-                    );
-                    in_bad += rest;
+                    relnav_fuzz::milestone("CRC-valid payload refused", &BAD_PAYLOAD);
                 }
                 Parsed::Fault(_) => {}
             }
         }
         assert_eq!(
-            in_frames + in_bad + p.bytes_skipped() as usize + p.buffered(),
+            in_frames + p.bytes_skipped() as usize + p.buffered(),
             fed,
             "byte accounting after byte {i}"
         );

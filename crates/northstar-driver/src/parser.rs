@@ -2,7 +2,7 @@
 //!
 //! The parser buffers one candidate frame (at most [`MAX_FRAME`] bytes). When a candidate
 //! fails (second sync byte wrong, unknown type, impossible length, oversize length, bad
-//! CRC) its first byte is discarded and the rest is replayed through the parser, so a
+//! CRC, a payload that does not decode) its first byte is discarded and the rest is replayed through the parser, so a
 //! valid frame that starts anywhere inside a false candidate is still found: a valid
 //! frame embedded in arbitrary garbage is always recovered. Work per input byte is
 //! bounded (each byte is replayed at most [`MAX_FRAME`] times) and nothing allocates.
@@ -50,8 +50,10 @@ pub enum FrameFault {
         /// The CRC of the frame's type, length and payload bytes.
         computed: u16,
     },
-    /// CRC valid but the payload values are invalid (e.g. frequency id >= 40). The frame
-    /// is consumed, not replayed: its bytes were sent as a frame.
+    /// CRC valid but the payload values are invalid (e.g. frequency id >= 40). The
+    /// candidate is replayed like any other rejected one: a 16-bit CRC passes one false
+    /// candidate in 65,536, and a false candidate (a frame cut short, then whatever
+    /// followed it) must not swallow the real frames inside it.
     #[error("frame type {frame_type:#04x}: CRC valid but the payload does not decode")]
     BadPayload {
         /// The type byte.
@@ -290,12 +292,13 @@ impl<M: Message> Parser<M> {
                 computed,
             }));
         }
-        let decoded = M::decode(ft, payload);
-        self.n = 0;
-        self.stage = Stage::Hunt;
-        match decoded {
-            Some(m) => Step::Done(Parsed::Frame(m)),
-            None => Step::Done(Parsed::Fault(FrameFault::BadPayload { frame_type: ft })),
+        match M::decode(ft, payload) {
+            Some(m) => {
+                self.n = 0;
+                self.stage = Stage::Hunt;
+                Step::Done(Parsed::Frame(m))
+            }
+            None => Step::Reject(Some(FrameFault::BadPayload { frame_type: ft })),
         }
     }
 }

@@ -9,8 +9,8 @@ use heapless::Vec as HVec;
 use nav_types::{FrequencyId, SensitivityLevel};
 use northstar_driver::parser::{FrameFault, Parsed, Parser};
 use northstar_driver::protocol::{
-    encode_frame, Command, Message, NackReason, RawBeacon, RawReport, Response, Sensitivity,
-    MAX_FRAME, SYNC0,
+    encode_frame, Command, LengthCheck, Message, NackReason, RawBeacon, RawReport, Response,
+    Sensitivity, CRC16, CRC_LEN, HEADER_LEN, MAX_FRAME, SYNC0, SYNC1,
 };
 use proptest::prelude::*;
 
@@ -191,15 +191,72 @@ fn each_fault_kind_is_classified() {
         assert_eq!(faults, vec![want]);
         assert_eq!(p.bytes_skipped() as usize, bytes.len());
     }
-    // CRC valid but a frequency id of 40 and a level of 5: consumed as a bad payload.
+    // CRC valid but a frequency id of 40 and a level of 5: one bad-payload fault, and
+    // its bytes replayed (no frame inside them), so all of them end up skipped.
     let mut body = vec![0x90, 11, 0, 0, 1, 40, 1, 0, 0, 0, 0, 0, 0];
     let crc = northstar_driver::protocol::CRC16.checksum(&body);
     body.extend_from_slice(&crc.to_le_bytes());
     let mut frame = vec![0xA5, 0x5A];
     frame.extend_from_slice(&body);
-    let (frames, faults, _) = parse_all::<Response>(&frame);
+    let (frames, faults, p) = parse_all::<Response>(&frame);
     assert!(frames.is_empty());
     assert_eq!(faults, vec![FrameFault::BadPayload { frame_type: 0x90 }]);
+    assert_eq!(p.bytes_skipped() as usize, frame.len());
+}
+
+/// The case proptest found (CI, 2026-12-18): a report cut after 7 bytes, an ack, then 19
+/// bytes of garbage whose last two happen to be the CRC of the 31 bytes before them. The
+/// false candidate passes its CRC and does not decode; the ack inside it must come out.
+#[test]
+fn crc_valid_false_candidate_that_does_not_decode_gives_back_the_frame_inside() {
+    let zero = RawBeacon {
+        frequency: FrequencyId::new(0).unwrap(),
+        level: SensitivityLevel::L1,
+        x_raw: 0,
+        y_raw: 0,
+        intensity_raw: 0,
+    };
+    let cut = encode(&Response::Report(RawReport {
+        seq: 29779,
+        beacons: HVec::from_slice(&[zero.clone(), zero.clone(), zero]).unwrap(),
+    }));
+    let ack3 = encode(&Response::Ack { command: 3 });
+    let garbage = [
+        215u8, 209, 195, 67, 174, 177, 156, 47, 54, 248, 70, 150, 231, 245, 131, 29, 60, 136, 18,
+    ];
+    let mut stream = cut[..7].to_vec();
+    stream.extend_from_slice(&ack3);
+    stream.extend_from_slice(&garbage);
+    // The premise: those 33 bytes are a CRC-valid 0x90 frame of length 27.
+    let candidate = &stream[..cut.len()];
+    let crc = northstar_driver::protocol::CRC16.checksum(&candidate[2..candidate.len() - 2]);
+    assert_eq!(crc.to_le_bytes(), candidate[candidate.len() - 2..]);
+    let (frames, faults, p) = parse_all::<Response>(&stream);
+    assert_eq!(frames, vec![Response::Ack { command: 3 }]);
+    assert_eq!(faults, vec![FrameFault::BadPayload { frame_type: 0x90 }]);
+    assert_eq!(p.bytes_skipped() as usize + ack3.len(), stream.len());
+}
+
+/// True when some candidate in `stream` that is not one of the frames sent (their starts
+/// are `sent_at`) passes its CRC and decodes: the one-in-65,536 coincidence a 16-bit CRC
+/// cannot catch, in which a false frame is indistinguishable from a real one.
+fn decodable_false_candidate(stream: &[u8], sent_at: &[usize]) -> bool {
+    (0..stream.len().saturating_sub(HEADER_LEN))
+        .filter(|at| !sent_at.contains(at))
+        .any(|at| {
+            let (ft, len) = (stream[at + 2], usize::from(stream[at + 3]));
+            let total = HEADER_LEN + len + CRC_LEN;
+            stream[at] == SYNC0
+                && stream[at + 1] == SYNC1
+                && Response::check_length(ft, len) == LengthCheck::Ok
+                && at + total <= stream.len()
+                && {
+                    let frame = &stream[at..at + total];
+                    let crc = CRC16.checksum(&frame[2..total - CRC_LEN]);
+                    crc.to_le_bytes() == frame[total - CRC_LEN..]
+                        && Response::decode(ft, &frame[HEADER_LEN..total - CRC_LEN]).is_some()
+                }
+        })
 }
 
 #[test]
@@ -281,13 +338,14 @@ proptest! {
 
     #[test]
     fn arbitrary_bytes_never_panic_and_are_accounted(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
-        let (frames, faults, p) = parse_all::<Response>(&bytes);
-        let (_, cfaults, cp) = parse_all::<Command>(&bytes);
-        if !faults.iter().any(|f| matches!(f, FrameFault::BadPayload { .. })) {
-            let frame_bytes: usize = frames.iter().map(|f| encode(f).len()).sum();
-            prop_assert_eq!(frame_bytes + p.bytes_skipped() as usize + p.buffered(), bytes.len());
-        }
-        prop_assert!(cp.bytes_skipped() as usize + cp.buffered() <= bytes.len() || !cfaults.is_empty());
+        // Every byte is in a frame, skipped, or buffered, in both directions (a CRC-valid
+        // candidate that does not decode is replayed, not consumed).
+        let (frames, _, p) = parse_all::<Response>(&bytes);
+        let frame_bytes: usize = frames.iter().map(|f| encode(f).len()).sum();
+        prop_assert_eq!(frame_bytes + p.bytes_skipped() as usize + p.buffered(), bytes.len());
+        let (cframes, _, cp) = parse_all::<Command>(&bytes);
+        let cframe_bytes: usize = cframes.iter().map(|f| encode(f).len()).sum();
+        prop_assert_eq!(cframe_bytes + cp.bytes_skipped() as usize + cp.buffered(), bytes.len());
     }
 
     #[test]
@@ -343,6 +401,7 @@ proptest! {
         // emulator's "truncated frame" fault); every complete frame still comes out.
         let mut stream = Vec::new();
         let mut sent = Vec::new();
+        let mut sent_at = Vec::new();
         for (garbage, cut, good, keep) in &items {
             let c = encode(cut);
             let g = encode(good);
@@ -352,6 +411,7 @@ proptest! {
             if g.starts_with(&c[keep..]) { continue; }
             stream.extend_from_slice(garbage);
             stream.extend_from_slice(&c[..keep]);
+            sent_at.push(stream.len());
             stream.extend_from_slice(&g);
             sent.push(good.clone());
         }
@@ -359,6 +419,9 @@ proptest! {
         // stream (on a live link the next frame completes it); one frame of idle filler
         // settles it.
         stream.extend(std::iter::repeat_n(0u8, MAX_FRAME));
+        // A false candidate that passes the CRC and decodes is a frame to any parser;
+        // such a stream (about one in 65,536 false candidates) proves nothing here.
+        prop_assume!(!decodable_false_candidate(&stream, &sent_at));
         let (frames, _, _) = parse_all::<Response>(&stream);
         prop_assert_eq!(frames, sent);
     }
