@@ -20,14 +20,13 @@ use std::sync::OnceLock;
 const CASE_STUDY_SEEDS: u64 = 16;
 
 /// How many of the case-study seeds may see one GLSDC non-convergence at the hold (inside
-/// 2 baselines). Open (docs/glsdc.md item 8): with the first rand_distr build it was one
-/// cold solve (seed 12, the first solve stopping at its iteration limit, the next epoch
-/// converging); after the merge of 2026-12-18 (f32 noise model, power-cycle consistency
-/// gate, line-of-sight mode) it is one warm solve in Track in 5 of 16 seeds (4, 6, 11, 13,
-/// 14; at 37-172 s): a regression of that merge, not yet bisected, tracked in docs/glsdc.md.
-/// This bound only stops it growing: more than 5 of 16, or any failure between 2 and 12
-/// baselines, fails the test. Tighten it back to 1 when the regression is found.
-const EARLY_GLSDC_FAILURES_ALLOWED: usize = 5;
+/// 2 baselines). With the first rand_distr build it was one cold solve (seed 12, the first
+/// solve stopping at its iteration limit, the next epoch converging); after the merge of
+/// 2026-12-18 it was one warm solve in Track in 5 of 16 seeds: single-precision solves
+/// repeating a rounding-sized step until their iteration limit, fixed by GLSDC's precision
+/// floor (docs/glsdc.md, "Precision floor"), after which none of the 16 seeds fails at the
+/// hold. One is allowed, the rate the cold start showed before.
+const EARLY_GLSDC_FAILURES_ALLOWED: usize = 1;
 
 /// Family-wise false-alarm probability of each test's statistical checks (split evenly
 /// over them, Bonferroni): a consistent, unbiased filter fails a test this rarely.
@@ -286,9 +285,11 @@ fn events(out: &RunOutput) -> Vec<(f64, Option<u8>, EventKind)> {
 /// the sensors have just changed level). The seeds are eight of the 1000-run campaign that
 /// failed by false `ShiftDetected`s before the consistency gate (docs/health.md): 4-14 each,
 /// 69 in all. With the gate, gross single-beacon outliers no longer reach the CUSUM; what
-/// is left is a slow climb from beacon errors of a few sigmas (1 detection in each of three
-/// seeds, measured 2026-12-18), which no longer converges on a false correction: every run
-/// must meet the requirement, and the count must stay at that level.
+/// is left is a slow climb from beacon errors of a few sigmas (3 detections over the eight
+/// seeds, measured 2026-12-18: 1 in each of three seeds, or 1 and 2 after GLSDC's precision
+/// floor moved the poses by thousandths of a sigma), which no longer converges on a false
+/// correction: every run must meet the requirement, and the count must stay at that level,
+/// a twentieth of the 69 before the gate.
 #[test]
 fn docking_without_power_cycles_keeps_false_shift_detections_rare() {
     let s = scenario("docking");
@@ -306,7 +307,7 @@ fn docking_without_power_cycles_keeps_false_shift_detections_rare() {
         .collect();
     println!("shift detections, requirement per seed {seeds:?}: {runs:?}");
     let total: usize = runs.iter().map(|r| r.0).sum();
-    assert!(runs.iter().all(|r| r.1 && r.0 <= 1), "{runs:?}");
+    assert!(runs.iter().all(|r| r.1 && r.0 <= 2), "{runs:?}");
     assert!(
         total <= 3,
         "{total} false detections over {} seeds",

@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2141395, 0xde8f2cd5bbb83721),
-    ("case-study", Framing::Mavlink, 2088108, 0x79dd48c5da433e88),
+    ("case-study", Framing::Ccsds, 2141395, 0x115e715b0580d2d9),
+    ("case-study", Framing::Mavlink, 2088108, 0xf38dcbee3a2561d6),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2120803,
-        0x0c1272658fe17f4e,
+        2120737,
+        0xfdc2591911ea862f,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2068054,
-        0xd9e918956cf90a86,
+        2068100,
+        0xc1db7c6677cdfe38,
     ),
-    ("docking", Framing::Ccsds, 2647837, 0xe68cce99cd29e6a0),
-    ("docking", Framing::Mavlink, 2456589, 0xbd3c924b9956dd4c),
-    ("dropouts", Framing::Ccsds, 1105841, 0xad6a58003b1a7f3b),
-    ("dropouts", Framing::Mavlink, 1075074, 0xa9154518d680e001),
-    ("power-cycles", Framing::Ccsds, 791047, 0xd2166b904b402e26),
-    ("power-cycles", Framing::Mavlink, 770110, 0x2025022a924f9422),
-    ("tumbling", Framing::Ccsds, 1323016, 0x55df3a04a67a5c2c),
-    ("tumbling", Framing::Mavlink, 1226433, 0x6985f23f006e74ed),
+    ("docking", Framing::Ccsds, 2646979, 0xab85027346cf09cb),
+    ("docking", Framing::Mavlink, 2457081, 0xcffab907d3c82e1e),
+    ("dropouts", Framing::Ccsds, 1105775, 0x8e729d2bc3722479),
+    ("dropouts", Framing::Mavlink, 1075222, 0x412d1476fd9bda9a),
+    ("power-cycles", Framing::Ccsds, 790981, 0x938d36747a120938),
+    ("power-cycles", Framing::Mavlink, 770156, 0xf17b16fd00a1a750),
+    ("tumbling", Framing::Ccsds, 1322950, 0x7c01c019522a74b5),
+    ("tumbling", Framing::Mavlink, 1226479, 0x5110e2b1020d90f4),
 ];
 
 fn scenario(name: &str) -> Scenario {

@@ -37,6 +37,13 @@ const STALL_COST: f64 = 1e-14;
 /// The relative rounding of the cost (eq 6.4, a sum of 2 x 10 squares each carrying a few
 /// roundings), in units of the precision's resolution.
 const COST_RESOLUTION_UNITS: f64 = 16.0;
+/// A step at most this many standard deviations long (in the metric of the solution's
+/// own covariance) that delivers under [`ROUNDING_DELIVERY`] of the cost decrease its
+/// quadratic model promises is rounding, not progress (docs/glsdc.md, "Precision floor").
+const PRECISION_FLOOR_STEP_SIGMA: f64 = 0.05;
+/// See [`PRECISION_FLOOR_STEP_SIGMA`]: the fraction of the promised decrease below which a
+/// step is taken for rounding.
+const ROUNDING_DELIVERY: f64 = 0.1;
 
 /// `x` in precision `T`.
 #[inline]
@@ -687,6 +694,7 @@ struct Limits<T: Real> {
     stagnation_step: T,
     stall_cost: T,
     cost_resolution: T,
+    precision_floor_sigma_sq: T,
 }
 
 impl<T: Real> Limits<T> {
@@ -702,6 +710,8 @@ impl<T: Real> Limits<T> {
             stagnation_step: floored(STAGNATION_STEP, 8.0),
             stall_cost: floored(STALL_COST, 8.0),
             cost_resolution: T::default_epsilon() * k(COST_RESOLUTION_UNITS),
+            precision_floor_sigma_sq: k::<T>(PRECISION_FLOOR_STEP_SIGMA)
+                * k(PRECISION_FLOOR_STEP_SIGMA),
         }
     }
 }
@@ -750,11 +760,13 @@ impl<T: Real> Problem<'_, T> {
         let near = ds <= lim.stagnation_step && dp <= lim.stagnation_step * range_floor;
         let alpha = self.step_limit(dp, ds, range);
         let stagnated = match self.halve_until_descent(pose, lin, &dx, alpha) {
-            Some((trial, l)) => {
+            Some((trial, l, accepted)) => {
                 // A step the precision cannot represent (the accepted iterate is the
                 // current one) has nowhere further to go.
-                let stalled =
-                    (near && lin.cost - l.cost <= lim.stall_cost * lin.cost) || trial == *pose;
+                let delivered = lin.cost - l.cost;
+                let stalled = (near && delivered <= lim.stall_cost * lin.cost)
+                    || trial == *pose
+                    || self.at_precision_floor(step_sigma_sq, accepted, delivered);
                 *pose = trial;
                 *lin = l;
                 stalled
@@ -766,6 +778,20 @@ impl<T: Real> Problem<'_, T> {
             return Err(SolveStatus::Diverged);
         }
         Ok(converged || stagnated)
+    }
+
+    /// Whether a step of squared length `step_sigma_sq` (in standard deviations), of which
+    /// the fraction `accepted` was taken, is the precision's noise: already a small fraction
+    /// of a sigma, it lowered the cost by under a tenth of what the quadratic model of the
+    /// cost (eq 5.39's linearisation) promises, `(α - α²/2) Δxᵀ N Δx`. In single precision
+    /// a poorly conditioned solve (one sensor, five beacons, 0.5 m) otherwise repeats the
+    /// same 7e-3-sigma step, each lowering the cost by an ulp, until `max_iterations`
+    /// (docs/glsdc.md, "Precision floor").
+    fn at_precision_floor(&self, step_sigma_sq: T, accepted: T, delivered: T) -> bool {
+        let lim = &self.limits;
+        let promised = (accepted - k::<T>(0.5) * accepted * accepted) * step_sigma_sq;
+        step_sigma_sq <= lim.precision_floor_sigma_sq
+            && delivered < k::<T>(ROUNDING_DELIVERY) * promised
     }
 
     /// Step guard, part 1: the fraction of the step that keeps the MRP step and the
@@ -784,20 +810,21 @@ impl<T: Real> Problem<'_, T> {
     }
 
     /// Step guard, part 2: halve the step from `alpha` until the cost does not increase;
-    /// the accepted iterate and its linearisation, or `None` after `max_halvings`.
+    /// the accepted iterate, its linearisation and the fraction of the step taken, or `None`
+    /// after `max_halvings`.
     fn halve_until_descent(
         &self,
         pose: &Pose<T>,
         lin: &Linearization<T>,
         dx: &Vector6<T>,
         mut alpha: T,
-    ) -> Option<(Pose<T>, Linearization<T>)> {
+    ) -> Option<(Pose<T>, Linearization<T>, T)> {
         let half = k::<T>(0.5);
         for _ in 0..=self.config.max_halvings {
             let trial = apply_step(pose, dx, alpha);
             if let Some(l) = linearize(self.geometry, self.prepared, &trial) {
                 if l.cost <= lin.cost {
-                    return Some((trial, l));
+                    return Some((trial, l, alpha));
                 }
             }
             alpha *= half;

@@ -141,3 +141,50 @@ fn single_precision_inverse_and_feedback_match_double() {
         assert!(worst < SIGMA_FRACTION, "{z_in} in: {worst} sigma");
     }
 }
+
+/// One sensor's five lines of sight at 0.5 m, the geometry of a power cycle in Track (the
+/// other sensor silent): poorly conditioned, and in single precision the gradient's rounding,
+/// amplified by the inverse normal matrix, leaves a step of several thousandths of a sigma
+/// that the cost cannot follow (PIL of 2026-12-18: 39 iterations of the same step). The solve
+/// must see its precision floor and stop in a few iterations, at the double-precision pose.
+#[test]
+fn single_precision_one_sensor_solve_stops_at_its_precision_floor() {
+    let g = case_study_geometry(inch3(0.05, -0.03, 0.56));
+    let one = Geometry::new(&g.sensors[..1], g.target.clone()).unwrap();
+    let one32: Geometry<f32> = one.convert();
+    let cov = Matrix2::identity() * (0.3f64.to_radians()).powi(2);
+    let config = SolverConfig::default();
+    let (mut worst, mut most_iterations) = (0.0f64, 0u8);
+    for z_in in [15.0, 20.0, 30.0] {
+        for seed in 1..=40u64 {
+            let truth = Pose::new(
+                inch3(0.4, -0.3, z_in),
+                Mrp(Vector3::new(0.01, -0.02, 0.015)),
+            );
+            let mut n = Normal::new(seed * 104_729 + z_in as u64);
+            let obs = observations(&one, &truth, cov, || n.pair());
+            let obs32: Vec<Observation<f32>> = obs.iter().map(Observation::convert).collect();
+            // The warm start of Track: the filter's prediction, a few millimetres off.
+            let start = Pose::new(truth.position_m + inch3(0.05, 0.05, -0.1), Mrp::identity());
+            let double = solve(&one, &obs, &start, &config);
+            let single = solve(&one32, &obs32, &start.convert(), &config);
+            assert_eq!(
+                double.status,
+                SolveStatus::Converged,
+                "f64, {z_in} in, seed {seed}"
+            );
+            assert_eq!(
+                single.status,
+                SolveStatus::Converged,
+                "f32, {z_in} in, seed {seed}"
+            );
+            worst = worst.max(worst_sigma_ratio(&single.pose, &double));
+            most_iterations = most_iterations.max(single.iterations);
+        }
+    }
+    println!("one sensor, f32: worst |f32 - f64| = {worst:.2e} sigma, at most {most_iterations} iterations");
+    // Stopping at the floor costs nothing the statistics can see.
+    assert!(worst < SIGMA_FRACTION, "{worst} sigma");
+    // A warm start converges quadratically: 2-3 iterations, and one more to see the floor.
+    assert!(most_iterations <= 6, "{most_iterations} iterations");
+}
