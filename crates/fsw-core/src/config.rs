@@ -129,6 +129,15 @@ pub struct NavTuning {
     /// filter's prediction (the online calibration of section VI.B). The warm solve and
     /// these passes run in one cycle, so at most `MAX_SOLVES_PER_CYCLE - 1`.
     pub warm_feedback_passes: u8,
+    /// Iteration limit of a warm GLSDC solve (and of each of its feedback passes), the
+    /// smaller of this and `solver.max_iterations`. A warm start at the filter's prediction
+    /// converges in 2-5 iterations at short range and in up to 14 beyond 19 baselines (the
+    /// case study), where Gauss-Newton converges only linearly; the limit bounds the
+    /// navigation tick of Track and Coast whatever the input (docs/performance.md, "Bounded
+    /// warm solves"). A solve that runs out reports `MaxIterations`; the filter predicts
+    /// through the cycle.
+    #[serde(default = "warm_max_iterations")]
+    pub warm_max_iterations: u8,
     /// Relaxation of the near-field corrections between epochs, (0, 1].
     pub feedback_relaxation: f64,
     /// The acquisition's feedback ends before `feedback_passes` once a pass changes no
@@ -157,6 +166,7 @@ impl Default for NavTuning {
             solver: glsdc::SolverConfig::default(),
             feedback_passes: 8,
             warm_feedback_passes: 0,
+            warm_max_iterations: warm_max_iterations(),
             feedback_relaxation: 0.6,
             feedback_settle_sigma: settle_sigma(),
             cold_start_position_m: [0.00254; 3],
@@ -174,6 +184,12 @@ fn settle_sigma() -> f64 {
     0.1
 }
 
+/// The default `warm_max_iterations`: above every warm solve of the case study (at most 14,
+/// far range) and within the Cortex-M4F's 1.5 M-instruction tick (docs/performance.md).
+fn warm_max_iterations() -> u8 {
+    20
+}
+
 impl NavTuning {
     /// Checks every field's range.
     pub fn validate(&self) -> Result<(), interface::field::FieldError> {
@@ -188,6 +204,11 @@ impl NavTuning {
             "frequency_division_sigma_factor",
         )?;
         check_at_least(self.max_report_age_us, 1, "max_report_age_us")?;
+        check_at_least(
+            u64::from(self.warm_max_iterations),
+            1,
+            "warm_max_iterations",
+        )?;
         check_positive(self.feedback_relaxation, 1.0, "feedback_relaxation")?;
         check_between(
             self.feedback_settle_sigma,

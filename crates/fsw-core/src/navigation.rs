@@ -364,7 +364,8 @@ impl<T: Real> NavPipeline<T> {
     }
 
     /// The cycle's GLSDC into `out`: warm from the prediction in Track and Coast (one solve,
-    /// corrected from the prediction, and `warm_feedback_passes`), else the acquisition's
+    /// corrected from the prediction, and `warm_feedback_passes`, each at most
+    /// `warm_max_iterations`), else the acquisition's
     /// cycle. Not inlined, so the solve's frames stack on the tick's apart
     /// (docs/performance.md).
     #[inline(never)]
@@ -383,13 +384,17 @@ impl<T: Real> NavPipeline<T> {
                 .step(&self.geometry, tables, raw, n, now, out);
         };
         self.acquisition.reset();
+        let solver = glsdc::SolverConfig {
+            max_iterations: n.warm_max_iterations.min(n.solver.max_iterations),
+            ..n.solver
+        };
         // Into the caller's: the solution is the one copy in the cycle.
         glsdc::solve_with_feedback_into(
             &self.geometry,
             tables,
             raw,
             &initial,
-            &n.solver,
+            &solver,
             &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
             &mut out.result,
         );

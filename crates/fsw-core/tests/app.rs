@@ -391,7 +391,23 @@ fn run_emulated_with(
     power_cycle_at_s: Option<u64>,
     after_tick: &mut dyn FnMut(&App),
 ) -> (Vec<u8>, App, Vec<Emulator>) {
-    let cfg = AppConfig::case_study();
+    run_configured(
+        AppConfig::case_study(),
+        seconds,
+        seed,
+        power_cycle_at_s,
+        after_tick,
+    )
+}
+
+/// [`run_emulated_with`] with a configuration of the test's own (the case study's geometry).
+fn run_configured(
+    cfg: AppConfig,
+    seconds: u64,
+    seed: u64,
+    power_cycle_at_s: Option<u64>,
+    after_tick: &mut dyn FnMut(&App),
+) -> (Vec<u8>, App, Vec<Emulator>) {
     let mut app = App::new(cfg.clone(), &[]).unwrap();
     let mut emus: Vec<Emulator> = (0..2)
         .map(|i| Emulator::new(EmulatorConfig::appendix_b(seed + i)).unwrap())
@@ -544,6 +560,47 @@ fn acquisition_spreads_its_feedback_passes_and_reaches_track() {
     let out = app.filter_output();
     let err = (out.position_m - nalgebra::Vector3::new(0.0, 0.0, 0.254)).norm();
     assert!(err < 1e-3, "position error {err} m");
+}
+
+/// The warm solve's iteration limit bounds Track's navigation tick: with a limit of 1 no
+/// warm cycle iterates more (and, not converged in one Gauss-Newton step, the cycle is a
+/// GLSDC failure the mode machine coasts through), with the default the same run
+/// tracks with every warm solve converged well inside it.
+#[test]
+fn warm_solves_stop_at_their_iteration_limit() {
+    let nav_divisor = u64::from(AppConfig::case_study().rates.nav_divisor);
+    let warm_iterations = |limit: u8| {
+        let mut cfg = AppConfig::case_study();
+        cfg.nav.warm_max_iterations = limit;
+        let (mut tick, mut most, mut warm, mut failed) = (0u64, 0u8, 0u32, 0u32);
+        // The mode the navigation cycle ran in: the one the previous tick left.
+        let mut mode_before = Mode::Init;
+        let (_, app, _) = run_configured(cfg, 20, 11, Some(12), &mut |app| {
+            let nav_tick = tick.is_multiple_of(nav_divisor);
+            tick += 1;
+            let s = app.snapshot();
+            let ran_in = core::mem::replace(&mut mode_before, app.mode());
+            if nav_tick && s.solved && matches!(ran_in, Mode::Track | Mode::Coast) {
+                warm += 1;
+                most = most.max(s.iterations);
+                failed += u32::from(s.glsdc != Some(glsdc::SolveStatus::Converged));
+            }
+        });
+        (most, warm, failed, app.mode())
+    };
+    let (most, warm, failed, mode) = warm_iterations(1);
+    assert!(warm > 0);
+    assert_eq!(most, 1, "{warm} warm cycles");
+    assert!(failed > 0, "one iteration never converges at 0.3 deg");
+    let default_limit = fsw_core::config::NavTuning::default().warm_max_iterations;
+    let (most_d, warm_d, failed_d, mode_d) = warm_iterations(default_limit);
+    println!("limit 1: {warm} warm cycles, {failed} failed, at most {most}, ends in {mode:?}; limit {default_limit}: {warm_d} warm, {failed_d} failed, at most {most_d}");
+    assert!(
+        warm_d > 50 && failed_d == 0,
+        "{warm_d} warm cycles, {failed_d} failed"
+    );
+    assert!((2..=6).contains(&most_d), "{most_d} iterations");
+    assert_eq!(mode_d, Mode::Track);
 }
 
 /// A clock for ticks every 20 ms that each take `exec_us`: the start of tick k reads
