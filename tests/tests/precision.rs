@@ -9,6 +9,14 @@
 //!   the filter tracks ([`LOST_ATTITUDE_DEG`]), filter and GLSDC, position and attitude.
 //! - GLSDC failure range: the range of the first non-converged solve after settling, the
 //!   median over the seeds, is within one sensor baseline of the double run's.
+//!
+//! Both precisions run without the flight's warm iteration limit (`nav.warm_max_iterations`
+//! raised to the solver's own): the test compares arithmetic, and the limit, a CPU budget,
+//! binds the precisions differently (double precision converges to the 1e-3-sigma step
+//! over more iterations at far range than single precision, which stops at its precision
+//! floor: with the limit of 20 the case study's median failure range was 22.7 baselines in
+//! `f64` against 29.9 in `f32`, without it neither fails). The flight default is judged in
+//! `sil_reference.rs` and `crates/sil/tests/shipped_honesty.rs`.
 
 use sil::backend::FswBackend;
 use sil::report::RunReport;
@@ -87,9 +95,26 @@ fn glsdc_failure_baselines(runs: &[RunReport]) -> f64 {
     at[at.len() / 2]
 }
 
+/// The app's warm solves iterate as far as the solver's own limit.
+fn without_warm_limit(cfg: &mut fsw_core::AppConfig) {
+    cfg.nav.warm_max_iterations = cfg.nav.solver.max_iterations;
+}
+
 fn compare(name: &str) {
-    let single = reports(&FswBackend::default(), name);
-    let double = reports(&FswBackend::<f64>::in_precision(), name);
+    let single = reports(
+        &FswBackend {
+            tweak: Some(without_warm_limit),
+            ..FswBackend::default()
+        },
+        name,
+    );
+    let double = reports(
+        &FswBackend::<f64> {
+            tweak: Some(without_warm_limit),
+            ..FswBackend::in_precision()
+        },
+        name,
+    );
     let mut judged_bands = 0;
     for (i, band) in double[0].bands.iter().enumerate() {
         let (lo, hi) = (band.range_min_m, band.range_max_m);

@@ -15,19 +15,19 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2141395, 0x115e715b0580d2d9),
-    ("case-study", Framing::Mavlink, 2088108, 0xf38dcbee3a2561d6),
+    ("case-study", Framing::Ccsds, 2139943, 0x6f48aa6f6a2f290a),
+    ("case-study", Framing::Mavlink, 2087054, 0x2035bfc2f9644ec0),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2120737,
-        0xfdc2591911ea862f,
+        2118163,
+        0x15edb914c8478350,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2068100,
-        0xc1db7c6677cdfe38,
+        2066763,
+        0x4530506cc03f318a,
     ),
     ("docking", Framing::Ccsds, 2653909, 0x3c65438fb65f9769),
     ("docking", Framing::Mavlink, 2454581, 0xdc7a494a5f04b58b),

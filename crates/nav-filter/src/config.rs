@@ -129,6 +129,19 @@ pub struct FilterConfig {
     /// heads (zero in every shipped geometry, whose heads sit symmetric about the origin).
     #[serde(default)]
     pub fix_origin_m: [f64; 3],
+    /// Manoeuvre response: after this many pose fixes in a row rejected by the gate, the
+    /// next gated fix is judged again with the covariance of an unknown velocity and rate
+    /// change since the last accepted fix, of the initial sigmas' size
+    /// (`init_velocity_sigma_m_s`, `init_rate_sigma_rad_s`: docs/filter.md, "Manoeuvres").
+    /// 0 never assumes a manoeuvre. A consistent filter gates three fixes in a row once in
+    /// 10^9 at `gate_probability` 0.999.
+    #[serde(default = "default_manoeuvre_after_gated")]
+    pub manoeuvre_after_gated: u8,
+}
+
+/// The default [`FilterConfig::manoeuvre_after_gated`].
+fn default_manoeuvre_after_gated() -> u8 {
+    3
 }
 
 impl Default for FilterConfig {
@@ -153,6 +166,7 @@ impl Default for FilterConfig {
             good_attitude_sigma_rad: (1.0f64 / 3.0).to_radians(),
             fix_range: FixRange::default(),
             fix_origin_m: [0.0; 3],
+            manoeuvre_after_gated: default_manoeuvre_after_gated(),
         }
     }
 }

@@ -155,6 +155,11 @@ pub struct FilterCounters {
     pub rejected_numerical: u32,
     /// Rejections since the last accepted fix.
     pub consecutive_rejections: u32,
+    /// Gate rejections since the last accepted fix.
+    pub consecutive_gated: u32,
+    /// Fixes accepted after a manoeuvre was assumed
+    /// ([`FilterConfig::manoeuvre_after_gated`]).
+    pub manoeuvres: u32,
     /// Gyro samples rejected.
     pub gyro_rejected: u32,
     /// Resets requested through [`NavFilter::reset`].
@@ -539,7 +544,10 @@ impl<T: Real> NavFilter<T> {
             Rejection::FromFuture | Rejection::Stale | Rejection::OutOfOrder => {
                 &mut c.rejected_time
             }
-            Rejection::Gated { .. } => &mut c.rejected_gate,
+            Rejection::Gated { .. } => {
+                c.consecutive_gated = c.consecutive_gated.saturating_add(1);
+                &mut c.rejected_gate
+            }
             Rejection::Numerical => &mut c.rejected_numerical,
         };
         *slot = slot.saturating_add(1);
@@ -593,19 +601,50 @@ impl<T: Real> NavFilter<T> {
         y: &SVector<T, D>,
         gate: f64,
     ) -> Result<(Cholesky<T, Const<D>>, f64), UpdateOutcome> {
+        self.innovation_test(s, y, gate)
+            .map_err(|why| self.reject(why))
+    }
+
+    /// [`Self::judge`] without counting a rejection (the NIS is recorded).
+    fn innovation_test<const D: usize>(
+        &mut self,
+        s: &SMatrix<T, D, D>,
+        y: &SVector<T, D>,
+        gate: f64,
+    ) -> Result<(Cholesky<T, Const<D>>, f64), Rejection> {
         let s = (s + s.transpose()) * T::of(0.5);
-        let Some(chol) = fpu_cholesky(s) else {
-            return Err(self.reject(Rejection::Numerical));
-        };
+        let chol = fpu_cholesky(s).ok_or(Rejection::Numerical)?;
         let nis = y.dot(&chol.solve(y)).widen();
         if !nis.is_finite() {
-            return Err(self.reject(Rejection::Numerical));
+            return Err(Rejection::Numerical);
         }
         self.last_nis = Some(nis);
         if nis > gate {
-            return Err(self.reject(Rejection::Gated { nis }));
+            return Err(Rejection::Gated { nis });
         }
         Ok((chol, nis))
+    }
+
+    /// Whether a gated pose fix now is the one after `manoeuvre_after_gated` gated in a row.
+    fn manoeuvre_due(&self) -> bool {
+        let after = u32::from(self.cfg.manoeuvre_after_gated);
+        after > 0 && self.counters.consecutive_gated >= after
+    }
+
+    /// The pose-fix test at prior covariance `p` (H of age `τ`): `P Hᵀ`, and the factor and
+    /// NIS of `S = H P Hᵀ + R`, or why the fix fails it.
+    #[allow(clippy::type_complexity)] // the three products of one test, used together
+    fn pose_test(
+        &mut self,
+        p: &Matrix12<T>,
+        tau: T,
+        r_cov: &Matrix6<T>,
+        y: &Vector6<T>,
+    ) -> Result<(Matrix12x6<T>, Cholesky<T, Const<6>>, f64), Rejection> {
+        let pht = times_ht(p, tau);
+        let s = h_times(&pht, tau) + r_cov;
+        let (chol, nis) = self.innovation_test(&s, y, self.gate_nis)?;
+        Ok((pht, chol, nis))
     }
 
     /// Fuses one pose fix (or initialises from it). The state changes only on
@@ -634,11 +673,18 @@ impl<T: Real> NavFilter<T> {
             .copy_from(&q_meas.compose(&q_pred.conjugate()).rotation_vector());
 
         // H = [I, −τI, 0, 0; 0, 0, I, −τI] (first order in τ), applied through its sparsity.
-        let pht = times_ht(&est.p, tau);
-        let s = h_times(&pht, tau) + r_cov;
-        let (chol, nis) = match self.judge(&s, &y, self.gate_nis) {
+        let mut prior = est.p;
+        let mut test = self.pose_test(&prior, tau, &r_cov, &y);
+        if matches!(test, Err(Rejection::Gated { .. })) && self.manoeuvre_due() {
+            prior = self.with_manoeuvre(&est.p);
+            test = self.pose_test(&prior, tau, &r_cov, &y);
+            if test.is_ok() {
+                self.counters.manoeuvres = self.counters.manoeuvres.saturating_add(1);
+            }
+        }
+        let (pht, chol, nis) = match test {
             Ok(x) => x,
-            Err(outcome) => return outcome,
+            Err(why) => return self.reject(why),
         };
         // K = P Hᵀ S⁻¹, through the Cholesky factor: Kᵀ = S⁻¹ (P Hᵀ)ᵀ.
         let k: Matrix12x6<T> = chol.solve(&pht.transpose()).transpose();
@@ -646,10 +692,38 @@ impl<T: Real> NavFilter<T> {
 
         // Joseph form P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ, evaluated as
         // M = P − K (P Hᵀ)ᵀ = (I − KH) P, then M (I − KH)ᵀ + K R Kᵀ = M + (K R − M Hᵀ) Kᵀ.
-        let m: Matrix12<T> = est.p - k * pht.transpose();
+        let m: Matrix12<T> = prior - k * pht.transpose();
         let mut p = m + (k * r_cov - times_ht(&m, tau)) * k.transpose();
         symmetrize(&mut p);
         self.accept(&est, &dx, p, fix.time_us, nis)
+    }
+
+    /// `p` plus the covariance of an unknown velocity change `Δv` and rate change `Δω`
+    /// (zero mean, per axis the initial sigmas `σ_v`, `σ_ω`) at the last accepted fix, `Δt`
+    /// ago: to first order `δr = Δv Δt`, `δv = Δv` (and `δθ = Δω Δt`, `δω = Δω`, since
+    /// `δθ̇ = δω + O(ω)`), so each axis gains `σ² [Δt² Δt; Δt 1]` (docs/filter.md,
+    /// "Manoeuvres"). The state order is `[r, v, θ, ω]`.
+    fn with_manoeuvre(&self, p: &Matrix12<T>) -> Matrix12<T> {
+        let since_us = self
+            .last_fix_time_us
+            .map_or(0, |t| self.time_us.saturating_sub(t));
+        let dt = T::of(since_us as f64 * 1e-6);
+        let mut out = *p;
+        let t = &self.tuning;
+        for (at, sigma) in [(0usize, t.init_velocity_sigma), (6, t.init_rate_sigma)] {
+            let var = sigma * sigma;
+            let rate = at + 3;
+            for (row, col, add) in [
+                (at, at, var * dt * dt),
+                (at, rate, var * dt),
+                (rate, at, var * dt),
+                (rate, rate, var),
+            ] {
+                let mut block = out.fixed_view_mut::<3, 3>(row, col);
+                block += Matrix3::identity() * add;
+            }
+        }
+        out
     }
 
     /// The state predicted back to a measurement of age `τ`, first order in `τ` (at most a
@@ -690,6 +764,7 @@ impl<T: Real> NavFilter<T> {
         self.last_fix_time_us = Some(time_us);
         self.counters.accepted = self.counters.accepted.saturating_add(1);
         self.counters.consecutive_rejections = 0;
+        self.counters.consecutive_gated = 0;
         UpdateOutcome::Accepted { nis }
     }
 
@@ -730,6 +805,7 @@ impl<T: Real> NavFilter<T> {
         self.last_nis = None;
         self.counters.initialisations = self.counters.initialisations.saturating_add(1);
         self.counters.consecutive_rejections = 0;
+        self.counters.consecutive_gated = 0;
         UpdateOutcome::Initialised
     }
 

@@ -331,3 +331,79 @@ fn mrp_covariance_maps_to_rotation_vector() {
             < 1e-15
     );
 }
+
+/// Tracks a target held at `r0` for 600 s that starts moving at `v` (a velocity step, the
+/// case study's start of recession) and returns the filter after `after_s` more seconds
+/// of 5 Hz noisy fixes, with the largest position error (m) and the most consecutive gate
+/// rejections over that time.
+fn after_a_velocity_step(
+    cfg: FilterConfig,
+    v: Vector3<f64>,
+    after_s: u64,
+    seed: u64,
+) -> (NavFilter, f64, u32) {
+    let r0 = Vector3::new(0.0, 0.0, 0.254);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut f = NavFilter::new(cfg, 0).unwrap();
+    f.update(&noisy_fix(&mut rng, 0, &r0, &q_target()));
+    let hold_steps = 600 * 50;
+    let (mut worst_m, mut most_gated) = (0.0f64, 0u32);
+    for k in 1..=hold_steps + after_s * 50 {
+        f.propagate(None);
+        let t_s = (k * cfg.step_us) as f64 * 1e-6;
+        let r = r0 + v * (t_s - 600.0).max(0.0);
+        if k % 10 == 0 {
+            f.update(&noisy_fix(&mut rng, k * cfg.step_us, &r, &q_target()));
+        }
+        if k > hold_steps {
+            worst_m = worst_m.max((f.output().position_m - r).norm());
+            most_gated = most_gated.max(f.output().counters.consecutive_gated);
+        }
+    }
+    (f, worst_m, most_gated)
+}
+
+/// A velocity step the process noise cannot follow locks the gate: every later fix lies
+/// ever farther outside it. With the manoeuvre response the third gated fix is taken with
+/// the covariance of an unknown velocity change, the filter follows within a few fixes and
+/// its error stays a few millimetres; without it (0) the fixes stay gated.
+#[test]
+fn a_velocity_step_is_taken_as_a_manoeuvre_after_three_gated_fixes() {
+    let v = Vector3::new(0.0, 0.0, 0.0127);
+    let with = FilterConfig {
+        manoeuvre_after_gated: 3,
+        ..config()
+    };
+    for seed in 1..=8 {
+        let (f, worst_m, most_gated) = after_a_velocity_step(with, v, 20, seed);
+        let o = f.output();
+        assert!(o.counters.manoeuvres >= 1, "seed {seed}");
+        assert!(most_gated <= 3, "seed {seed}: {most_gated} gated in a row");
+        assert!(worst_m < 0.02, "seed {seed}: {worst_m} m");
+        assert!(
+            (o.velocity_m_s - v).norm() < 2e-3,
+            "seed {seed}: {:?}",
+            o.velocity_m_s
+        );
+    }
+    let without = FilterConfig {
+        manoeuvre_after_gated: 0,
+        ..config()
+    };
+    let (f, worst_m, most_gated) = after_a_velocity_step(without, v, 20, 1);
+    assert_eq!(f.output().counters.manoeuvres, 0);
+    assert!(most_gated > 50, "{most_gated}");
+    assert!(worst_m > 0.1, "{worst_m} m");
+}
+
+/// A consistent filter gates a fix with probability 0.001, three in a row about once in
+/// 10^9: over an hour of 5 Hz fixes on a static target no manoeuvre is assumed.
+#[test]
+fn a_consistent_filter_never_assumes_a_manoeuvre() {
+    for seed in 1..=4 {
+        let (f, _, most_gated) = after_a_velocity_step(config(), Vector3::zeros(), 3000, seed);
+        let o = f.output();
+        assert_eq!(o.counters.manoeuvres, 0, "seed {seed}");
+        assert!(most_gated < 3, "seed {seed}: {most_gated}");
+    }
+}

@@ -21,6 +21,7 @@
 
 pub mod backend;
 pub mod ensemble;
+pub mod honesty;
 pub mod observe;
 pub mod output;
 pub mod pcrb;

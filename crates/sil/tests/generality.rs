@@ -11,7 +11,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use sil::backend::FswBackend;
-use sil::ensemble::{ensemble_bands, run_seeds, EnsembleBand};
+use sil::ensemble::{ensemble_bands, run_seeds};
+use sil::honesty::{band_line, check_band, Broken, Check, Limits, STATISTICAL_CHECKS_PER_BAND};
 use sil::stats::student_t_quantile;
 use sil::{Framing, RunOutput, Scenario};
 use std::path::PathBuf;
@@ -23,74 +24,19 @@ const SEEDS: u64 = 16;
 /// bands (Bonferroni: split evenly over them).
 const FAMILY_ALPHA: f64 = 0.01;
 
-/// Checks per band: coverage, bias, NEES position, NEES attitude.
-const CHECKS_PER_BAND: usize = 4;
-
-/// What every generality scenario meets today, per band with samples, over the seeds.
-struct Holds {
-    /// Least mean share of position errors inside their own 3 sigma (per component).
-    min_coverage_3sigma: f64,
-    /// Largest mean |range bias| in sigmas of the range error (issue target: 0.3, or 1 mm).
-    max_abs_bias_sigma: f64,
-    /// The filter RMS over the PCRB, position, all seeds pooled, inside this interval.
-    pcrb_ratio: (f64, f64),
-}
-
-const HOLDS: Holds = Holds {
+/// What every generality scenario meets today, per band with samples, over the seeds:
+/// looser than issue 17's targets ([`sil::honesty::ISSUE_17_TARGETS`]), which the shipped
+/// scenarios are held to.
+const HOLDS: Limits = Limits {
     min_coverage_3sigma: 0.93,
+    max_coverage_3sigma: 1.0,
     max_abs_bias_sigma: 2.5,
+    max_abs_bias_m: 1e-3,
     pcrb_ratio: (0.5, 1.5),
 };
 
 fn dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/generality")
-}
-
-fn rms(e: &sil::stats::ErrorStats) -> f64 {
-    (e.sum_sq / e.count.max(1) as f64).sqrt()
-}
-
-fn print_band(b: &EnsembleBand) {
-    println!(
-        "  {:.3}-{:.3} m: pos rms {:.4} m (x{:.2} PCRB), att rms {:.3} deg (x{:.2} PCRB), \
-         bias {:+.2} +- {:.2} mm = {:+.2} +- {:.2} sigma, in 3 sigma {:.1} +- {:.1} %, \
-         NEES pos {:.2} att {:.2} (bounds {:.2}-{:.2})",
-        b.range_min_m,
-        b.range_max_m,
-        rms(&b.position_m),
-        b.rms_over_pcrb_position(),
-        rms(&b.attitude_deg),
-        b.rms_over_pcrb_attitude(),
-        1e3 * b.range_bias_m.mean,
-        1e3 * b.range_bias_m.std_err,
-        b.range_bias_sigma.mean,
-        b.range_bias_sigma.std_err,
-        100.0 * b.coverage_3sigma.mean,
-        100.0 * b.coverage_3sigma.std_err,
-        b.nees_position.mean,
-        b.nees_attitude.mean,
-        b.nees_position.bounds.0,
-        b.nees_position.bounds.1,
-    );
-}
-
-/// A check of `HOLDS` that one band breaks.
-#[derive(Debug)]
-struct Broken {
-    scenario: String,
-    band_min_m: f64,
-    check: Check,
-    detail: String,
-}
-
-/// The checks of a band.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Check {
-    Pcrb,
-    Coverage,
-    Bias,
-    NeesPosition,
-    NeesAttitude,
 }
 
 /// Bands that break a check today over the seeds, with what docs/sil.md ("Generality")
@@ -108,59 +54,6 @@ const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     // The tumbling target's attitude covariance is pessimistic there (NEES 1.17 of 3).
     ("generality-tumbling-off-axis", 0.635, Check::NeesAttitude),
 ];
-
-/// What breaks `HOLDS` in one band of `seeds` runs, judged over the seeds: a mean counts as
-/// beyond its limit only when it is more than `t` standard errors beyond it.
-fn check_band(name: &str, b: &EnsembleBand, seeds: usize, t: f64) -> Vec<Broken> {
-    let mut broken = Vec::new();
-    print_band(b);
-    let mut fail = |check: Check, detail: String| {
-        broken.push(Broken {
-            scenario: name.to_string(),
-            band_min_m: b.range_min_m,
-            check,
-            detail: format!(
-                "{name} band {:.3}-{:.3} m: {detail}",
-                b.range_min_m, b.range_max_m
-            ),
-        })
-    };
-    let ratio = b.rms_over_pcrb_position();
-    if !(HOLDS.pcrb_ratio.0..=HOLDS.pcrb_ratio.1).contains(&ratio)
-        || !b.rms_over_pcrb_attitude().is_finite()
-    {
-        fail(Check::Pcrb, format!("RMS/PCRB {ratio:.2}"));
-    }
-    let cover = &b.coverage_3sigma;
-    // A seed without a coverage (no sigma) fails too.
-    if cover.seeds < seeds || HOLDS.min_coverage_3sigma - cover.mean > t * cover.std_err {
-        fail(
-            Check::Coverage,
-            format!("3-sigma coverage {:.3}", cover.mean),
-        );
-    }
-    let (bias, bias_m) = (&b.range_bias_sigma, &b.range_bias_m);
-    let excess_sigma = bias.mean.abs() - HOLDS.max_abs_bias_sigma;
-    let excess_m = bias_m.mean.abs() - 1e-3;
-    if excess_sigma > t * bias.std_err && excess_m > t * bias_m.std_err {
-        fail(Check::Bias, format!("bias {:+.2} sigma", bias.mean));
-    }
-    for (check, nees) in [
-        (Check::NeesPosition, &b.nees_position),
-        (Check::NeesAttitude, &b.nees_attitude),
-    ] {
-        if !nees.consistent() {
-            fail(check, format!("{check:?} {:.2}", nees.mean));
-        }
-    }
-    broken
-}
-
-fn known(b: &Broken) -> bool {
-    KNOWN_OPEN
-        .iter()
-        .any(|(s, lo, c)| *s == b.scenario && (lo - b.band_min_m).abs() < 1e-9 && *c == b.check)
-}
 
 fn scenarios() -> Vec<Scenario> {
     let mut out = Vec::new();
@@ -198,7 +91,7 @@ fn default_tuning_stays_honest_on_approaches_no_scenario_ships() {
         .iter()
         .map(|s| s.report.range_bands_m.len() - 1)
         .sum();
-    let alpha = FAMILY_ALPHA / (CHECKS_PER_BAND * n_bands) as f64;
+    let alpha = FAMILY_ALPHA / (STATISTICAL_CHECKS_PER_BAND * n_bands) as f64;
     let t = student_t_quantile(1.0 - alpha, (SEEDS - 1) as f64);
     let mut broken = Vec::new();
     for s in &scenarios {
@@ -207,10 +100,12 @@ fn default_tuning_stays_honest_on_approaches_no_scenario_ships() {
             .unwrap_or_else(|e| panic!("{}: {e}", s.name));
         println!("{} (seeds {}-{}):", s.name, s.seed, s.seed + SEEDS - 1);
         for b in ensemble_bands(s, &runs, alpha) {
-            broken.extend(check_band(&s.name, &b, runs.len(), t));
+            println!("{}", band_line(&b));
+            broken.extend(check_band(&s.name, &b, runs.len(), t, &HOLDS));
         }
     }
-    let (open, new): (Vec<Broken>, Vec<Broken>) = broken.into_iter().partition(known);
+    let (open, new): (Vec<Broken>, Vec<Broken>) =
+        broken.into_iter().partition(|b| b.is_listed(KNOWN_OPEN));
     for b in &open {
         println!("known open (docs/sil.md): {}", b.detail);
     }

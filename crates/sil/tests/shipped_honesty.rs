@@ -1,0 +1,119 @@
+//! Issue 17's targets on every shipped scenario (`scenarios/*.toml`, each with its own
+//! `[filter]` tuning where it has one), every range band, judged over [`SEEDS`] seeds with
+//! `sil::honesty`: |mean range error| <= 0.3 sigma or <= 1 mm, 97-99.9 % of position
+//! errors inside their own 3 sigma, NEES position and attitude within their chi-square
+//! bounds, filter RMS at most 1.5 times the posterior Cramér-Rao bound. The figures per
+//! band are printed (`--nocapture`); the bands that miss a target today are listed in
+//! [`KNOWN_OPEN`] with their figures (docs/sil.md, "Shipped scenarios against issue 17's
+//! targets"), and any other miss fails the test, so the list can only shrink.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use sil::backend::FswBackend;
+use sil::ensemble::{ensemble_bands, run_seeds};
+use sil::honesty::{
+    band_line, check_band, Broken, Check, ISSUE_17_TARGETS, STATISTICAL_CHECKS_PER_BAND,
+};
+use sil::stats::student_t_quantile;
+use sil::{Framing, RunOutput, Scenario};
+use std::path::PathBuf;
+
+/// Independent seeds per scenario: the file's seed and the next ones.
+const SEEDS: u64 = 16;
+
+/// Family-wise false-alarm probability of the statistical checks over all scenarios and
+/// bands (Bonferroni).
+const FAMILY_ALPHA: f64 = 0.01;
+
+/// Bands that miss a target today (build of 2026-12-18, 16 seeds), with their figures.
+const KNOWN_OPEN: &[(&str, f64, Check)] = &[
+    // The Table XIV hold at 10 in: the filter's covariance there is a fifth of a
+    // millimetre, and the start of the recession (a 1.27 cm/s velocity step at 200 s) is
+    // followed within about 3 s by the manoeuvre response (docs/filter.md, "Manoeuvres"),
+    // whose error of a few millimetres over those seconds makes the band's RMS 3.1x the
+    // PCRB (0.3 deg: 0.98x).
+    ("case-study-table-xiv", 0.0, Check::Pcrb),
+    // Docking's far start: the filter starts from GLSDC fixes at 4-8 m, whose range error
+    // is skewed short (issue 17's "Why"), and converges by 2 m: bias -1.69 and -0.78 sigma,
+    // 24 % and 82 % in 3 sigma, RMS 2.3x the PCRB, NEES 24.6 / 23.2 in the 4-8 m band.
+    ("docking", 2.0, Check::Pcrb),
+    ("docking", 2.0, Check::Coverage),
+    ("docking", 2.0, Check::Bias),
+    ("docking", 4.0, Check::Pcrb),
+    ("docking", 4.0, Check::Coverage),
+    ("docking", 4.0, Check::Bias),
+    ("docking", 4.0, Check::NeesPosition),
+    ("docking", 4.0, Check::NeesAttitude),
+    // The last 0.5 m of docking and the dropouts hold: RMS 0.36x and 0.20x the PCRB, so
+    // the bound's measurement model overstates the noise there (sensitivity levels switch
+    // near contact); in docking 5 of 16 seeds have no sigma on their samples in the band;
+    // the dropouts' position NEES is pessimistic (1.14 of 1.18-5.99).
+    ("docking", 0.0, Check::Pcrb),
+    ("docking", 0.0, Check::Coverage),
+    ("dropouts", 0.0, Check::Pcrb),
+    ("dropouts", 0.0, Check::NeesPosition),
+    // Power cycles: the residual of the whole-field shift estimate is not in the
+    // measurement covariance: 61.5 % in 3 sigma, NEES position 17.9, RMS 2.7x the PCRB.
+    ("power-cycles", 0.5, Check::Pcrb),
+    ("power-cycles", 0.5, Check::Coverage),
+    ("power-cycles", 0.5, Check::NeesPosition),
+    // The tumbling target's attitude: NEES 9.6 and 16.0 (optimistic), RMS 2.2-2.5x the
+    // attitude PCRB.
+    ("tumbling", 0.0, Check::NeesAttitude),
+    ("tumbling", 0.5, Check::NeesAttitude),
+];
+
+fn scenarios() -> Vec<Scenario> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let mut out: Vec<Scenario> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("toml"))
+        .map(|p| Scenario::from_file(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display())))
+        .collect();
+    out.sort_by(|a, b| a.name.cmp(&b.name));
+    out
+}
+
+#[test]
+fn shipped_scenarios_meet_issue_17_targets_but_for_the_listed_bands() {
+    let scenarios = scenarios();
+    assert!(
+        scenarios.len() >= 6,
+        "{} shipped scenarios",
+        scenarios.len()
+    );
+    let n_bands: usize = scenarios
+        .iter()
+        .map(|s| s.report.range_bands_m.len() - 1)
+        .sum();
+    let alpha = FAMILY_ALPHA / (STATISTICAL_CHECKS_PER_BAND * n_bands) as f64;
+    let t = student_t_quantile(1.0 - alpha, (SEEDS - 1) as f64);
+    let mut broken = Vec::new();
+    for s in &scenarios {
+        let seeds: Vec<u64> = (0..SEEDS).map(|k| s.seed + k).collect();
+        let runs: Vec<RunOutput> = run_seeds(&FswBackend::default(), s, &seeds, Framing::Ccsds)
+            .unwrap_or_else(|e| panic!("{}: {e}", s.name));
+        println!("{} (seeds {}-{}):", s.name, s.seed, s.seed + SEEDS - 1);
+        for b in ensemble_bands(s, &runs, alpha) {
+            println!("{}", band_line(&b));
+            broken.extend(check_band(&s.name, &b, runs.len(), t, &ISSUE_17_TARGETS));
+        }
+    }
+    let (open, new): (Vec<Broken>, Vec<Broken>) =
+        broken.into_iter().partition(|b| b.is_listed(KNOWN_OPEN));
+    for b in &open {
+        println!("known open (docs/sil.md): {b}");
+    }
+    // A listed band that now meets its target is progress: take it off the list.
+    for (name, lo, check) in KNOWN_OPEN {
+        let still = open
+            .iter()
+            .any(|b| b.scenario == *name && (b.band_min_m - lo).abs() < 1e-9 && b.check == *check);
+        assert!(
+            still,
+            "{name} band from {lo} m now meets {check:?}: unlist it"
+        );
+    }
+    let new: Vec<String> = new.iter().map(ToString::to_string).collect();
+    assert!(new.is_empty(), "{new:#?}");
+}
