@@ -305,6 +305,11 @@ impl<T: Real> NavPipeline<T> {
 
     /// Brings the filter's clock up to `now` by whole steps: at most [`MAX_CATCHUP_STEPS`]
     /// of them; a filter further behind starts again at `now`.
+    ///
+    /// Never inlined: the propagation's temporaries (4.5 KB on the target) stay out of
+    /// `App::navigation`'s frame, which is on the tick's deepest stack path (LLVM kept it
+    /// out of line by itself while it inlined `NavFilter::new`).
+    #[inline(never)]
     pub fn propagate_to(&mut self, cfg: &AppConfig, now: u64, gyro: Option<Vector3<T>>) {
         let step = cfg.filter.step_us.max(1);
         let behind = now.saturating_sub(self.filter.time_us()) / step;

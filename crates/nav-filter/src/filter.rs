@@ -377,6 +377,12 @@ impl<T: Real> Tuning<T> {
 
 impl<T: Real> NavFilter<T> {
     /// Builds a filter from a validated configuration, its clock starting at `start_time_us`.
+    ///
+    /// Never inlined: the app builds its filter at boot and again when it starts or restarts
+    /// it (`NavPipeline::propagate_to`), and each inlined copy (the configuration checks, two
+    /// chi-square quantiles, the CW transition and its noise quadrature) was about 10 KB of
+    /// flash on the target (docs/performance.md, 2026-12-18).
+    #[inline(never)]
     pub fn new(cfg: FilterConfig, start_time_us: u64) -> Result<Self, ConfigError> {
         cfg.validate()?;
         let c_lc = cfg
