@@ -205,13 +205,9 @@ impl CalibrationTable {
 
     /// Every coefficient is a finite number.
     fn check_finite(&self) -> Result<(), CalibrationError> {
-        let finite = |field, source_table, v: &[f64]| match v
-            .iter()
-            .enumerate()
-            .find(|(_, x)| !x.is_finite())
-        {
+        let finite = |field, source_table, v: &[f64]| match first_non_finite(v) {
             None => Ok(()),
-            Some((index, &value)) => Err(CalibrationError::NonFinite {
+            Some((index, value)) => Err(CalibrationError::NonFinite {
                 level: self.level,
                 field,
                 source_table,
@@ -233,22 +229,19 @@ impl CalibrationTable {
 
     /// Every coefficient within its plausible range (see [`Self::validate`]).
     fn check_ranges(&self) -> Result<(), CalibrationError> {
-        let within = |field, source_table, v: &[f64], min: f64, max: f64| match v
-            .iter()
-            .enumerate()
-            .find(|(_, x)| !(**x >= min && **x <= max))
-        {
-            None => Ok(()),
-            Some((index, &value)) => Err(CalibrationError::OutOfRange {
-                level: self.level,
-                field,
-                source_table,
-                index,
-                value,
-                min,
-                max,
-            }),
-        };
+        let within =
+            |field, source_table, v: &[f64], min: f64, max: f64| match first_outside(v, min, max) {
+                None => Ok(()),
+                Some((index, value)) => Err(CalibrationError::OutOfRange {
+                    level: self.level,
+                    field,
+                    source_table,
+                    index,
+                    value,
+                    min,
+                    max,
+                }),
+            };
         let [g0, ..] = self.g;
         let [beta0, ..] = self.beta;
         within("epsilon", "Table XIX", &self.epsilon, -0.5, 0.5)?;
@@ -345,6 +338,24 @@ impl UnitCalibration {
         }
         Ok(())
     }
+}
+
+/// The first coefficient of `v` that is not a finite number, with its index. Out of line,
+/// as is [`first_outside`]: inlined at each of the table checks' twenty call sites, with
+/// the loops unrolled over the fixed-size tables, they were 5.5 KB of the flight image
+/// (docs/performance.md, 2026-12-18).
+#[inline(never)]
+fn first_non_finite(v: &[f64]) -> Option<(usize, f64)> {
+    v.iter().copied().enumerate().find(|(_, x)| !x.is_finite())
+}
+
+/// The first coefficient of `v` outside `[min, max]` (or NaN), with its index.
+#[inline(never)]
+fn first_outside(v: &[f64], min: f64, max: f64) -> Option<(usize, f64)> {
+    v.iter()
+        .copied()
+        .enumerate()
+        .find(|(_, x)| !(*x >= min && *x <= max))
 }
 
 #[cfg(test)]
