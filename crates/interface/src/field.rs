@@ -1,5 +1,9 @@
 //! The error of a configuration field out of its range, with the check functions every
 //! validated constructor uses: one wording for every crate's configuration errors.
+//!
+//! The checks are never inlined: they run when a configuration is validated (boot, an
+//! uploaded table), never in the cycle, and inlined with their error at every one of their
+//! call sites they were 5 KB of the flight image (docs/performance.md, 2026-12-18).
 
 /// The range a field must lie in.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -64,6 +68,7 @@ pub struct FieldError {
 }
 
 /// `Ok` if `v` is finite and `min <= v <= max`.
+#[inline(never)]
 pub fn check_between(v: f64, min: f64, max: f64, field: &'static str) -> Result<(), FieldError> {
     if v.is_finite() && v >= min && v <= max {
         Ok(())
@@ -77,6 +82,7 @@ pub fn check_between(v: f64, min: f64, max: f64, field: &'static str) -> Result<
 }
 
 /// `Ok` if `v` is finite, strictly positive and at most `max`.
+#[inline(never)]
 pub fn check_positive(v: f64, max: f64, field: &'static str) -> Result<(), FieldError> {
     if v.is_finite() && v > 0.0 && v <= max {
         Ok(())
@@ -90,6 +96,7 @@ pub fn check_positive(v: f64, max: f64, field: &'static str) -> Result<(), Field
 }
 
 /// `Ok` if the count `v` is at least `min`.
+#[inline(never)]
 pub fn check_at_least(v: u64, min: u64, field: &'static str) -> Result<(), FieldError> {
     if v >= min {
         Ok(())
@@ -106,6 +113,7 @@ pub fn check_at_least(v: u64, min: u64, field: &'static str) -> Result<(), Field
 }
 
 /// `Ok` if `v` is finite and at least `min`.
+#[inline(never)]
 pub fn check_not_below(v: f64, min: f64, field: &'static str) -> Result<(), FieldError> {
     if v.is_finite() && v >= min {
         Ok(())
@@ -119,6 +127,7 @@ pub fn check_not_below(v: f64, min: f64, field: &'static str) -> Result<(), Fiel
 }
 
 /// `Ok` if `v` is finite and strictly positive.
+#[inline(never)]
 pub fn check_finite_positive(v: f64, field: &'static str) -> Result<(), FieldError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -132,6 +141,7 @@ pub fn check_finite_positive(v: f64, field: &'static str) -> Result<(), FieldErr
 }
 
 /// `Ok` if every component of `v` is finite; the error carries the first that is not.
+#[inline(never)]
 pub fn check_finite(v: &[f64], field: &'static str) -> Result<(), FieldError> {
     match v.iter().find(|x| !x.is_finite()) {
         None => Ok(()),
@@ -144,6 +154,7 @@ pub fn check_finite(v: &[f64], field: &'static str) -> Result<(), FieldError> {
 }
 
 /// `Ok` if `v > min` (`min` another field's value).
+#[inline(never)]
 pub fn check_above(v: f64, min: f64, field: &'static str) -> Result<(), FieldError> {
     if v > min {
         Ok(())
@@ -157,6 +168,7 @@ pub fn check_above(v: f64, min: f64, field: &'static str) -> Result<(), FieldErr
 }
 
 /// `Ok` if `v < max` (`max` another field's value).
+#[inline(never)]
 pub fn check_below(v: f64, max: f64, field: &'static str) -> Result<(), FieldError> {
     if v < max {
         Ok(())
