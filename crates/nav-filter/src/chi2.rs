@@ -44,7 +44,7 @@ pub fn ln_gamma_half(n: u32) -> Option<f64> {
             gamma *= k;
             k -= 1.0;
         }
-        let base = if n % 2 == 0 { 0.0 } else { LN_SQRT_PI };
+        let base = if n.is_multiple_of(2) { 0.0 } else { LN_SQRT_PI };
         return Some(libm::log(gamma) + base);
     }
     // A&S 6.1.41: (a − ½) ln a − a + ½ ln 2π + 1/(12a) − 1/(360a³) + 1/(1260a⁵) − 1/(1680a⁷).
