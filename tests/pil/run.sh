@@ -10,10 +10,11 @@
 #      (and the host replay's to the SIL run's), and print the figures against the budgets.
 # Last line: `PIL mps2-an386 key=value ... telemetry=match|differ`. Exit non-zero on differ,
 # on a QEMU failure or a replay divergence, and, with PIL_ENFORCE_BUDGETS=1, on a figure
-# over its budget (off by default until the numerics work lands: docs/performance.md).
+# over its budget (on by default since 2026-12-18, when every figure met its budget;
+# PIL_ENFORCE_BUDGETS=0 reports without failing).
 #
 # Knobs: PIL_SCENARIO (scenarios/power-cycles.toml), PIL_SECONDS (75), PIL_OUT (target/pil),
-# PIL_QEMU_TIMEOUT (300 s), PIL_ENFORCE_BUDGETS (0).
+# PIL_QEMU_TIMEOUT (300 s), PIL_ENFORCE_BUDGETS (1).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 ROOT=$(pwd)
@@ -126,10 +127,10 @@ check static_ram_bytes "$STATIC_RAM" $BUDGET_STATIC_RAM
 check flash_bytes "$FLASH" $BUDGET_FLASH
 if [ ${#over[@]} -gt 0 ]; then
     echo "over budget: ${over[*]}"
-    if [ "${PIL_ENFORCE_BUDGETS:-0}" = 1 ]; then
+    if [ "${PIL_ENFORCE_BUDGETS:-1}" = 1 ]; then
         status=1
     else
-        echo "(budgets reported, not enforced: PIL_ENFORCE_BUDGETS=1 enforces them)"
+        echo "(budgets reported, not enforced: PIL_ENFORCE_BUDGETS=0)"
     fi
 else
     echo "every figure within its budget"

@@ -661,7 +661,7 @@ impl<T: Real> NavFilter<T> {
             Err(why) => return self.reject(why),
         };
         let r_cov = (fix.covariance + fix.covariance.transpose()) * T::of(0.5);
-        let Some(est) = self.estimate else {
+        let Some(mut est) = self.estimate else {
             return self.initialise(fix, q_meas, &r_cov);
         };
 
@@ -679,11 +679,11 @@ impl<T: Real> NavFilter<T> {
             .copy_from(&q_meas.compose(&q_pred.conjugate()).rotation_vector());
 
         // H = [I, −τI, 0, 0; 0, 0, I, −τI] (first order in τ), applied through its sparsity.
-        let mut prior = est.p;
-        let mut test = self.pose_test(&prior, tau, &r_cov, &y);
+        let mut test = self.pose_test(&est.p, tau, &r_cov, &y);
         if matches!(test, Err(Rejection::Gated { .. })) && self.manoeuvre_due() {
-            prior = self.with_manoeuvre(&est.p);
-            test = self.pose_test(&prior, tau, &r_cov, &y);
+            // In place on the local copy: one 12x12 on the stack, not two (PIL stack).
+            self.add_manoeuvre(&mut est.p);
+            test = self.pose_test(&est.p, tau, &r_cov, &y);
             if test.is_ok() {
                 self.counters.manoeuvres = self.counters.manoeuvres.saturating_add(1);
             }
@@ -698,23 +698,22 @@ impl<T: Real> NavFilter<T> {
 
         // Joseph form P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ, evaluated as
         // M = P − K (P Hᵀ)ᵀ = (I − KH) P, then M (I − KH)ᵀ + K R Kᵀ = M + (K R − M Hᵀ) Kᵀ.
-        let m: Matrix12<T> = prior - k * pht.transpose();
+        let m: Matrix12<T> = est.p - k * pht.transpose();
         let mut p = m + (k * r_cov - times_ht(&m, tau)) * k.transpose();
         symmetrize(&mut p);
         self.accept(&est, &dx, p, fix.time_us, nis)
     }
 
-    /// `p` plus the covariance of an unknown velocity change `Δv` and rate change `Δω`
+    /// Adds to `p` the covariance of an unknown velocity change `Δv` and rate change `Δω`
     /// (zero mean, per axis the initial sigmas `σ_v`, `σ_ω`) at the last accepted fix, `Δt`
     /// ago: to first order `δr = Δv Δt`, `δv = Δv` (and `δθ = Δω Δt`, `δω = Δω`, since
     /// `δθ̇ = δω + O(ω)`), so each axis gains `σ² [Δt² Δt; Δt 1]` (docs/filter.md,
     /// "Manoeuvres"). The state order is `[r, v, θ, ω]`.
-    fn with_manoeuvre(&self, p: &Matrix12<T>) -> Matrix12<T> {
+    fn add_manoeuvre(&self, p: &mut Matrix12<T>) {
         let since_us = self
             .last_fix_time_us
             .map_or(0, |t| self.time_us.saturating_sub(t));
         let dt = T::of(since_us as f64 * 1e-6);
-        let mut out = *p;
         let t = &self.tuning;
         for (at, sigma) in [(0usize, t.init_velocity_sigma), (6, t.init_rate_sigma)] {
             let var = sigma * sigma;
@@ -725,11 +724,10 @@ impl<T: Real> NavFilter<T> {
                 (rate, at, var * dt),
                 (rate, rate, var),
             ] {
-                let mut block = out.fixed_view_mut::<3, 3>(row, col);
+                let mut block = p.fixed_view_mut::<3, 3>(row, col);
                 block += Matrix3::identity() * add;
             }
         }
-        out
     }
 
     /// The state predicted back to a measurement of age `τ`, first order in `τ` (at most a
