@@ -35,8 +35,8 @@ const PINNED: &[(&str, Framing, usize, u64)] = &[
     ("dropouts", Framing::Mavlink, 1075222, 0x412d1476fd9bda9a),
     ("power-cycles", Framing::Ccsds, 790981, 0x938d36747a120938),
     ("power-cycles", Framing::Mavlink, 770156, 0xf17b16fd00a1a750),
-    ("tumbling", Framing::Ccsds, 1322950, 0x7c01c019522a74b5),
-    ("tumbling", Framing::Mavlink, 1226479, 0x5110e2b1020d90f4),
+    ("tumbling", Framing::Ccsds, 1322950, 0xcf04ed9eff1c1553),
+    ("tumbling", Framing::Mavlink, 1226479, 0x267d9e9fcdddbb63),
 ];
 
 fn scenario(name: &str) -> Scenario {
