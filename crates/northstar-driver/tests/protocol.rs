@@ -218,7 +218,7 @@ fn crc_valid_false_candidate_that_does_not_decode_gives_back_the_frame_inside() 
     };
     let cut = encode(&Response::Report(RawReport {
         seq: 29779,
-        beacons: HVec::from_slice(&[zero.clone(), zero.clone(), zero]).unwrap(),
+        beacons: HVec::from_slice(&[zero, zero, zero]).unwrap(),
     }));
     let ack3 = encode(&Response::Ack { command: 3 });
     let garbage = [
