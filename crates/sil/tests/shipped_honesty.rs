@@ -56,10 +56,6 @@ const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     ("power-cycles", 0.5, Check::Pcrb),
     ("power-cycles", 0.5, Check::Coverage),
     ("power-cycles", 0.5, Check::NeesPosition),
-    // The tumbling target's attitude: NEES 9.6 and 16.0 (optimistic), RMS 2.2-2.5x the
-    // attitude PCRB.
-    ("tumbling", 0.0, Check::NeesAttitude),
-    ("tumbling", 0.5, Check::NeesAttitude),
 ];
 
 fn scenarios() -> Vec<Scenario> {
