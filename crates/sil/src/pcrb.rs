@@ -69,16 +69,22 @@ pub fn predict(p: &Matrix12, f: &Matrix12, q: &Matrix12) -> Matrix12 {
 
 /// Adds a pose fix's information `Hᵀ R⁻¹ H` (`H` picks `[δr; δθ]`) to the bound:
 /// `J ← J + Hᵀ R⁻¹ H`, returned as `J⁻¹`; `None` if a matrix is not positive definite.
+/// Evaluated in covariance form, `J⁻¹ − J⁻¹Hᵀ (H J⁻¹ Hᵀ + R)⁻¹ H J⁻¹` (the matrix
+/// inversion lemma: the same matrix, one 6x6 factorisation instead of two 12x12 inverses).
 pub fn add_fix_information(p: &Matrix12, fix_cov: &Matrix6<f64>) -> Option<Matrix12> {
-    let mut j = p.cholesky()?.inverse();
-    let r_inv = fix_cov.cholesky()?.inverse();
+    let mut pht = SMatrix::<f64, 12, 6>::zeros();
+    pht.fixed_columns_mut::<3>(0)
+        .copy_from(&p.fixed_columns::<3>(0));
+    pht.fixed_columns_mut::<3>(3)
+        .copy_from(&p.fixed_columns::<3>(ATT));
+    let mut s = *fix_cov;
     for (a, ka) in [(0usize, 0usize), (ATT, 3)] {
-        for (b, kb) in [(0usize, 0usize), (ATT, 3)] {
-            let block = j.fixed_view::<3, 3>(a, b) + r_inv.fixed_view::<3, 3>(ka, kb);
-            j.fixed_view_mut::<3, 3>(a, b).copy_from(&block);
-        }
+        let rows = pht.fixed_rows::<3>(a).into_owned();
+        let mut block = s.fixed_rows_mut::<3>(ka);
+        block += rows;
     }
-    let p = j.cholesky()?.inverse();
+    let gain_t = s.cholesky()?.solve(&pht.transpose());
+    let p = p - pht * gain_t;
     Some((p + p.transpose()) * 0.5)
 }
 
@@ -279,6 +285,48 @@ impl FixModel {
     }
 }
 
+/// A fix covariance is evaluated again only when the truth has moved by more than this
+/// fraction of its range since the last evaluation (or turned by more than
+/// [`FIX_REUSE_TURN_RAD`], or the beacons in view or the levels changed). GLSDC's
+/// covariance scales at most with the fourth power of the range (docs/glsdc.md), so reuse
+/// moves it by under 0.8 %; it cut the case study's SIL time by 3x (docs/performance.md).
+pub const FIX_REUSE_RANGE_FRACTION: f64 = 2e-3;
+/// See [`FIX_REUSE_RANGE_FRACTION`]: the attitude change, rad (0.1 deg).
+pub const FIX_REUSE_TURN_RAD: f64 = 1.75e-3;
+
+/// The last fix covariance evaluated, and where.
+#[derive(Clone, Debug)]
+struct LastFix {
+    position_m: Vector3<f64>,
+    attitude: nav_types::Mrp,
+    views: heapless::Vec<Option<SensorView>, { glsdc::MAX_SENSORS }>,
+    covariance: Option<Matrix6<f64>>,
+}
+
+impl LastFix {
+    /// Whether the covariance evaluated here still holds at `state` with `views`.
+    fn holds_at(&self, state: &TruthState, views: &[Option<SensorView>]) -> bool {
+        let moved = (state.position_m - self.position_m).norm();
+        // trace C = 1 + 2 cos(turn): compared without a transcendental (cos by its series),
+        // so the decision is the same on every host.
+        let turned = state.attitude.to_dcm() * self.attitude.to_dcm().transpose();
+        let t2 = FIX_REUSE_TURN_RAD * FIX_REUSE_TURN_RAD;
+        let min_trace = 1.0 + 2.0 * (1.0 - t2 / 2.0 + t2 * t2 / 24.0);
+        self.views.as_slice() == views
+            && moved <= FIX_REUSE_RANGE_FRACTION * state.position_m.norm()
+            && turned.trace() >= min_trace
+    }
+}
+
+/// The filter's step transition at one target rate, kept while the rate is unchanged.
+#[derive(Clone, Copy, Debug)]
+struct LastTransition {
+    rate_rad_s: Vector3<f64>,
+    dt_s: f64,
+    f: Matrix12,
+    q: Matrix12,
+}
+
 /// The bound's recursion along one run: fixes and filter samples fed in time order.
 #[derive(Clone, Debug)]
 pub struct PcrbRecursion {
@@ -288,6 +336,8 @@ pub struct PcrbRecursion {
     p: Option<Matrix12>,
     t_s: f64,
     buf: Vec<BeaconInView>,
+    last_fix: Option<LastFix>,
+    last_transition: Option<LastTransition>,
 }
 
 impl PcrbRecursion {
@@ -304,6 +354,8 @@ impl PcrbRecursion {
             p: None,
             t_s: 0.0,
             buf: Vec::with_capacity(8),
+            last_fix: None,
+            last_transition: None,
         })
     }
 
@@ -317,16 +369,56 @@ impl PcrbRecursion {
         while t_s - self.t_s > 1e-9 {
             let dt = (t_s - self.t_s).min(step_s);
             let rate = truth.state(self.t_s).rate_rad_s;
-            let (f, q) = transition(&self.cfg, &self.chaser_to_lvlh, &rate, dt);
+            let (f, q) = self.transition_at(&rate, dt);
             p = predict(&p, &f, &q);
             self.t_s += dt;
         }
         self.p = Some(p);
     }
 
+    /// [`transition`] over `dt_s` at `rate_rad_s`, computed again only when either changed
+    /// (exactly the same matrices: the bound does not depend on the reuse).
+    fn transition_at(&mut self, rate_rad_s: &Vector3<f64>, dt_s: f64) -> (Matrix12, Matrix12) {
+        if let Some(t) = self
+            .last_transition
+            .filter(|t| t.rate_rad_s == *rate_rad_s && t.dt_s == dt_s)
+        {
+            return (t.f, t.q);
+        }
+        let (f, q) = transition(&self.cfg, &self.chaser_to_lvlh, rate_rad_s, dt_s);
+        self.last_transition = Some(LastTransition {
+            rate_rad_s: *rate_rad_s,
+            dt_s,
+            f,
+            q,
+        });
+        (f, q)
+    }
+
+    /// GLSDC's covariance at `state`, or the last one evaluated while it still holds there
+    /// ([`FIX_REUSE_RANGE_FRACTION`]).
+    fn fix_covariance(
+        &mut self,
+        truth: &Truth,
+        state: &TruthState,
+        views: &[Option<SensorView>],
+    ) -> Option<Matrix6<f64>> {
+        if let Some(last) = self.last_fix.as_ref().filter(|l| l.holds_at(state, views)) {
+            return last.covariance;
+        }
+        let covariance = self.fixes.covariance(truth, state, views, &mut self.buf);
+        self.last_fix = heapless::Vec::from_slice(views).ok().map(|views| LastFix {
+            position_m: state.position_m,
+            attitude: state.attitude,
+            views,
+            covariance,
+        });
+        covariance
+    }
+
     /// A converged fix at the truth `state` with the beacons of `views`.
     pub fn fix(&mut self, truth: &Truth, state: &TruthState, views: &[Option<SensorView>]) {
-        let Some(cov) = self.fixes.covariance(truth, state, views, &mut self.buf) else {
+        let Some(cov) = self.fix_covariance(truth, state, views) else {
             return;
         };
         if self.p.is_none() {
@@ -347,5 +439,39 @@ impl PcrbRecursion {
         let p = self.p.as_ref()?;
         let tr = |a: usize| p[(a, a)] + p[(a + 1, a + 1)] + p[(a + 2, a + 2)];
         Some((tr(0), tr(ATT)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A symmetric positive definite matrix from a deterministic, well-spread fill.
+    fn spd<const N: usize>(seed: f64, scale: f64) -> SMatrix<f64, N, N> {
+        let a = SMatrix::<f64, N, N>::from_fn(|i, j| {
+            ((i * 7 + j * 13) as f64 * 0.37 + seed).sin() * scale
+        });
+        a * a.transpose() + SMatrix::<f64, N, N>::identity() * (scale * scale * 0.1)
+    }
+
+    /// The covariance form equals the information form `(J + Hᵀ R⁻¹ H)⁻¹` it replaced.
+    #[test]
+    fn fix_information_in_covariance_form_matches_the_information_form() {
+        for k in 0..20 {
+            let p: Matrix12 = spd(k as f64, 0.1);
+            let r: Matrix6<f64> = spd(k as f64 + 0.5, 0.01);
+            let mut j = p.cholesky().unwrap().inverse();
+            let r_inv = r.cholesky().unwrap().inverse();
+            for (a, ka) in [(0usize, 0usize), (ATT, 3)] {
+                for (b, kb) in [(0usize, 0usize), (ATT, 3)] {
+                    let block = j.fixed_view::<3, 3>(a, b) + r_inv.fixed_view::<3, 3>(ka, kb);
+                    j.fixed_view_mut::<3, 3>(a, b).copy_from(&block);
+                }
+            }
+            let want = j.cholesky().unwrap().inverse();
+            let got = add_fix_information(&p, &r).unwrap();
+            let err = (got - want).abs().max() / want.abs().max();
+            assert!(err < 1e-9, "case {k}: relative difference {err:e}");
+        }
     }
 }
