@@ -287,9 +287,10 @@ fn events(out: &RunOutput) -> Vec<(f64, Option<u8>, EventKind)> {
 /// 69 in all. With the gate, gross single-beacon outliers no longer reach the CUSUM; what
 /// is left is a slow climb from beacon errors of a few sigmas (3 detections over the eight
 /// seeds, measured 2026-12-18: 1 in each of three seeds, or 1 and 2 after GLSDC's precision
-/// floor moved the poses by thousandths of a sigma), which no longer converges on a false
-/// correction: every run must meet the requirement, and the count must stay at that level,
-/// a twentieth of the 69 before the gate.
+/// floor moved the poses by thousandths of a sigma; 1 in all, seed 1221, after the
+/// power-cycle joint observability and consider term of docs/health.md), which no longer
+/// converges on a false correction: every run must meet the requirement, and the count must
+/// stay at that level, a twentieth of the 69 before the gate.
 #[test]
 fn docking_without_power_cycles_keeps_false_shift_detections_rare() {
     let s = scenario("docking");

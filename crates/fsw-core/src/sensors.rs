@@ -4,7 +4,8 @@
 //! Each tick it drains every link through its driver (reports, restart and silence events,
 //! the driver events the ground needs). Each navigation cycle it turns the fresh reports into
 //! GLSDC raw observations: bias-corrected X, Y with the eq 5.8 covariance, scaled, plus the
-//! power-cycle inflation R_bias of eq 5.9 while a shift is being estimated. After GLSDC it
+//! power-cycle shift's consider term `n P` ([`add_shift_consider`]: `P` is R_bias of eq 5.9
+//! while a shift is being estimated, the estimate's own variance once converged). After GLSDC it
 //! steps the power-cycle bias estimator (crate `power-cycle`, section V.A.2) on the post-fit
 //! residuals and puts its correction in force for the next cycle. It owns the
 //! `SetSensitivity` and `SetBeaconSchedule` telecommands and applies uploaded tables.
@@ -43,7 +44,9 @@ pub trait SensorPort: embedded_io::Read + embedded_io::ReadReady + embedded_io::
 pub struct BiasInForce {
     /// The power-cycle shift subtracted from X, Y, raw units.
     pub correction_raw: [f64; 2],
-    /// R_bias added to the X, Y variances while the shift is estimated, raw units squared.
+    /// The shift's variance `P` per axis (R_bias while the shift is estimated, the
+    /// estimate's once converged), raw units squared; every beacon of the sensor carries
+    /// `n P` ([`add_shift_consider`]).
     pub inflation_raw2: [f64; 2],
     /// The current shift estimate, raw units.
     pub estimate_raw: [f64; 2],
@@ -552,9 +555,8 @@ impl SensorSlot {
         meta: &mut Vec<ObsMeta, MAX_OBS>,
     ) {
         // What the bias estimator put in force (f64, crate `power-cycle`), narrowed once.
-        let infl = self.bias.inflation_raw2.map(T::of);
         let c = self.bias.correction_raw.map(T::of);
-        let r_bias = Matrix2::new(infl[0], T::zero(), T::zero(), infl[1]);
+        let first = raw.len();
         for m in &self.latest {
             if m.intensity_raw == 0 {
                 continue;
@@ -575,13 +577,12 @@ impl SensorSlot {
                 i,
             };
             let r_noise = noise::xy_covariance_raw(m.sensitivity, &xyi) * scale2;
-            let r = r_noise + r_bias;
             let ok = raw
                 .push(RawObservation {
                     sensor,
                     beacon,
                     xy_raw: [xyi.x - c[0], xyi.y - c[1]],
-                    r_xy_raw: r,
+                    r_xy_raw: r_noise,
                 })
                 .is_ok();
             if ok {
@@ -596,6 +597,33 @@ impl SensorSlot {
                 });
             }
         }
+        if let Some(pushed) = raw.get_mut(first..) {
+            add_shift_consider(pushed, self.bias.inflation_raw2);
+        }
+    }
+}
+
+/// Adds the power-cycle shift's variance `P` (eq 5.9 while estimated, the estimate's own
+/// once converged; section V.A.2) to one sensor's observations of a cycle as a consider
+/// term. The shift is common to every beacon of the sensor, so its covariance over the
+/// sensor's `n` beacons is `1 1ᵀ ⊗ P`; GLSDC takes the beacons as independent (a 2x2 `R`
+/// each), and `P` on each would be averaged down by `n` in the sensor's mean line of sight,
+/// the component a whole-field shift moves. Each carries `n P` instead: the mean then has
+/// exactly its true variance `R/n + P`, the beacon-to-beacon differences (which the shift
+/// does not move) are overstated. docs/health.md, "Joint observability and the consider
+/// term". Pure.
+pub fn add_shift_consider<T: Real>(obs: &mut [RawObservation<T>], p_raw2: [f64; 2]) {
+    // At most MAX_BEACONS observations: exact in any float.
+    #[allow(clippy::cast_precision_loss)]
+    let n = obs.len() as f64;
+    let add = Matrix2::new(
+        T::of(n * p_raw2[0]),
+        T::zero(),
+        T::zero(),
+        T::of(n * p_raw2[1]),
+    );
+    for o in obs {
+        o.r_xy_raw += add;
     }
 }
 
@@ -631,5 +659,50 @@ fn sensor_state(s: &DriverState) -> SensorState {
         DriverState::Streaming | DriverState::Ready => SensorState::Running,
         DriverState::Silent => SensorState::Silent,
         DriverState::Failed { .. } => SensorState::Failed,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sensor's mean line of sight under GLSDC's per-beacon weights has the variance a
+    /// whole-field shift of variance `P` plus independent noise `R` really gives it,
+    /// `R/n + P`, for every beacon count (with `P` on each beacon it would be `(R + P)/n`).
+    #[test]
+    fn the_consider_term_gives_the_mean_line_of_sight_its_true_variance() {
+        let (r, p) = ([87.5, 92.0], [2162.0, 25.0]);
+        for n in 1..=MAX_BEACONS {
+            let mut obs: Vec<RawObservation<f64>, MAX_OBS> = Vec::new();
+            for b in 0..n {
+                let _ = obs.push(RawObservation {
+                    sensor: 0,
+                    beacon: u8::try_from(b).unwrap_or(0),
+                    xy_raw: [0.0; 2],
+                    r_xy_raw: Matrix2::new(r[0], 0.0, 0.0, r[1]),
+                });
+            }
+            add_shift_consider(&mut obs, p);
+            for a in 0..2 {
+                let info: f64 = obs.iter().map(|o| 1.0 / o.r_xy_raw[(a, a)]).sum();
+                #[allow(clippy::cast_precision_loss)] // n <= MAX_BEACONS
+                let truth = r[a] / n as f64 + p[a];
+                assert!((1.0 / info - truth).abs() < 1e-9 * truth, "n {n} axis {a}");
+            }
+        }
+    }
+
+    #[test]
+    fn no_shift_no_consider_term() {
+        let mut obs = [RawObservation {
+            sensor: 0,
+            beacon: 0,
+            xy_raw: [1.0, 2.0],
+            r_xy_raw: Matrix2::new(4.0, 0.5, 0.5, 9.0),
+        }; 3];
+        add_shift_consider(&mut obs, [0.0; 2]);
+        assert!(obs
+            .iter()
+            .all(|o| o.r_xy_raw == Matrix2::new(4.0, 0.5, 0.5, 9.0)));
     }
 }

@@ -41,9 +41,13 @@ struct Rig {
 
 impl Rig {
     fn new() -> Self {
+        Self::with(armed_at_boot())
+    }
+
+    fn with(bias: BiasConfig) -> Self {
         Self {
             monitor: HealthMonitor::new(HealthConfig::default()).unwrap(),
-            bank: BiasBank::new(armed_at_boot()).unwrap(),
+            bank: BiasBank::new(bias).unwrap(),
         }
     }
 
@@ -118,10 +122,19 @@ struct World {
 
 impl World {
     fn new(seed: u64) -> Self {
+        Self::with(seed, armed_at_boot())
+    }
+
+    /// Sensors calibrated at boot (the default `arm_at_boot = false`).
+    fn calibrated(seed: u64) -> Self {
+        Self::with(seed, BiasConfig::default())
+    }
+
+    fn with(seed: u64, bias: BiasConfig) -> Self {
         Self {
             rng: Normal::new(seed),
-            rig: Rig::new(),
-            reports: [BiasBank::new(armed_at_boot()).unwrap().report(0).unwrap(); 2],
+            rig: Rig::with(bias),
+            reports: [BiasBank::new(bias).unwrap().report(0).unwrap(); 2],
             bias: [[0.0; 2]; 2],
             applied: [[0.0; 2]; 2],
             light: [5000.0; 2],
@@ -180,8 +193,11 @@ impl World {
     }
 }
 
+/// Armed at boot, every sensor's offset is unknown and none pins the pose for the others:
+/// the common part of their offsets is a pose change (joint observability, docs/health.md),
+/// so all stay Estimating at the eq 5.9 prior, flagged, while the mode reaches Track.
 #[test]
-fn boot_converges_to_track_with_corrected_sensors() {
+fn boot_armed_reaches_track_with_every_offset_unknown() {
     let mut w = World::new(1);
     let mut last = w.step();
     assert_eq!(last.mode.mode, Mode::Acquire);
@@ -192,9 +208,36 @@ fn boot_converges_to_track_with_corrected_sensors() {
     assert_eq!(last.mode.mode, Mode::Track);
     for s in 0..2 {
         let o = last.sensor(SensorId(s)).unwrap();
-        assert_eq!(w.reports[usize::from(s)].state, BiasState::Converged);
-        assert!(o.flags.contains(SensorFlags::BIAS_CORRECTED));
+        assert_eq!(w.reports[usize::from(s)].state, BiasState::Estimating);
+        assert!(o.flags.contains(SensorFlags::BIAS_ESTIMATING));
+        assert!(!o.flags.contains(SensorFlags::BIAS_CORRECTED));
     }
+    assert!(last.flags.contains(HealthFlags::BIAS_UNKNOWN));
+    assert!(!last.flags.contains(HealthFlags::SINGLE_SENSOR));
+}
+
+/// Calibrated at boot (the default), then one sensor restarts: the other pins the pose, the
+/// restarted one converges and is corrected, and nothing is left unknown.
+#[test]
+fn a_restart_against_a_calibrated_sensor_converges_and_is_corrected() {
+    let mut w = World::calibrated(1);
+    for _ in 0..20 {
+        w.step();
+    }
+    w.restart[0] = true;
+    w.bias[0] = [40.0, -35.0];
+    let mut last = w.step();
+    for _ in 0..10 {
+        last = w.step();
+    }
+    assert_eq!(last.mode.mode, Mode::Track);
+    assert_eq!(w.reports[0].state, BiasState::Converged);
+    assert!(last
+        .sensor(SensorId(0))
+        .unwrap()
+        .flags
+        .contains(SensorFlags::BIAS_CORRECTED));
+    assert_eq!(w.reports[1].state, BiasState::Calibrated);
     assert!(!last
         .flags
         .intersects(HealthFlags::BIAS_UNKNOWN | HealthFlags::SINGLE_SENSOR));
@@ -204,7 +247,7 @@ fn boot_converges_to_track_with_corrected_sensors() {
 fn power_cycle_mid_track_is_detected_and_estimated() {
     let mut trials_outside = 0;
     for seed in 0..50 {
-        let mut w = World::new(100 + seed);
+        let mut w = World::calibrated(100 + seed);
         for _ in 0..100 {
             w.step();
         }
@@ -258,7 +301,7 @@ fn power_cycle_mid_track_is_detected_and_estimated() {
 
 #[test]
 fn restart_event_arms_r_bias_for_that_sensor() {
-    let mut w = World::new(2);
+    let mut w = World::calibrated(2);
     for _ in 0..30 {
         w.step();
     }
@@ -275,7 +318,7 @@ fn restart_event_arms_r_bias_for_that_sensor() {
     assert_eq!(w.reports[1].state, BiasState::Estimating);
     assert_eq!(w.reports[1].inflation_raw2, [46.5 * 46.5, 50.3 * 50.3]);
     assert!(out.flags.contains(HealthFlags::BIAS_UNKNOWN));
-    assert_eq!(w.reports[0].state, BiasState::Converged);
+    assert_eq!(w.reports[0].state, BiasState::Calibrated);
     let mut converged = false;
     for _ in 0..10 {
         converged |= w.step().events.contains(&HealthEvent::BiasConverged {

@@ -3,11 +3,13 @@
 //!
 //! Whether a sensor's shift is observable depends on the others: it is only when the other
 //! sensors' residuals (at least `min_other_beacons`) pin the pose, so that the pose cannot
-//! absorb the shift. A sensitivity level change swaps the calibration table, and with it
-//! the near-field residual, so it restarts that sensor's detection (not its estimate).
+//! absorb the shift, and only the sensors whose own shift is known pin it (two sensors
+//! shifted at once move the pose by the common part of their shifts). A sensitivity level
+//! change swaps the calibration table, and with it the near-field residual, so it restarts
+//! that sensor's detection (not its estimate).
 
 use crate::config::BiasConfig;
-use crate::detector::{BiasStep, BiasStepInput, PowerCycleDetector, Residual};
+use crate::detector::{BiasState, BiasStep, BiasStepInput, PowerCycleDetector, Residual};
 use interface::field::FieldError;
 use interface::MAX_SENSORS;
 use nav_types::SensitivityLevel;
@@ -49,6 +51,29 @@ impl BiasBank {
         self.detectors.get(sensor).map(PowerCycleDetector::report)
     }
 
+    /// The residual counts of the sensors that can pin the pose for the others: those
+    /// whose own shift is believed known (not `Estimating`, and not armed by a restart
+    /// this cycle). Section V.A.2: a power cycle moves a sensor's whole field, and two
+    /// sensors shifted at once move the pose GLSDC solves by the common part of their
+    /// shifts, which their post-fit residuals then no longer show (docs/health.md, "Joint
+    /// observability and the consider term"). No side effects.
+    fn pinning_counts(
+        &self,
+        inputs: &[SensorBiasInput<'_>],
+        counts: &[u32; MAX_SENSORS],
+    ) -> [u32; MAX_SENSORS] {
+        core::array::from_fn(|i| {
+            let estimating = self.detectors.get(i).map(PowerCycleDetector::state)
+                == Some(BiasState::Estimating)
+                || inputs.get(i).is_some_and(|s| s.restart);
+            if estimating {
+                0
+            } else {
+                counts.get(i).copied().unwrap_or(0)
+            }
+        })
+    }
+
     /// One cycle for the sensors of `inputs` (in sensor order): `glsdc_converged` says
     /// whether the residuals belong to a converged pose (otherwise none are used).
     pub fn step(
@@ -64,14 +89,15 @@ impl BiasBank {
             Some(s) if glsdc_converged => finite_residuals(s.residuals),
             _ => 0,
         });
-        let total: u32 = counts.iter().sum();
+        let pins = self.pinning_counts(inputs, &counts);
+        let total: u32 = pins.iter().sum();
         let min_others = u32::from(self.cfg.min_other_beacons);
         let mut out = [None; MAX_SENSORS];
         let sensors = self
             .detectors
             .iter_mut()
             .zip(self.levels.iter_mut())
-            .zip(inputs.iter().zip(counts.iter()));
+            .zip(inputs.iter().zip(pins.iter()));
         for (slot, ((det, last_level), (s, count))) in out.iter_mut().zip(sensors) {
             if s.level.is_some() && last_level.is_some() && s.level != *last_level {
                 det.restart_detection();

@@ -101,10 +101,6 @@ const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     // bias +1.45 +- 0.12 sigma, +34 mm), RMS 1.77x the PCRB, NEES position 6.5.
     ("generality-fast-off-axis", 2.0, Check::Pcrb),
     ("generality-fast-off-axis", 2.0, Check::NeesPosition),
-    // Through the power cycles and the dropout: NEES position 13.2 and 6.7 (optimistic;
-    // 70 % and 97 % of errors in 3 sigma).
-    ("generality-faults", 0.75, Check::NeesPosition),
-    ("generality-faults", 1.0, Check::NeesPosition),
     // The tumbling target's attitude covariance is pessimistic there (NEES 1.17 of 3).
     ("generality-tumbling-off-axis", 0.635, Check::NeesAttitude),
 ];
