@@ -51,10 +51,11 @@ const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     ("docking", 0.0, Check::Coverage),
     ("dropouts", 0.0, Check::Pcrb),
     ("dropouts", 0.0, Check::NeesPosition),
-    // Power cycles: the residual of the whole-field shift estimate is not in the
-    // measurement covariance: 61.5 % in 3 sigma, NEES position 17.9, RMS 2.7x the PCRB.
+    // Power cycles: after the consider term and the joint observability rule (docs/health.md)
+    // 92.6 +- 2.5 % in 3 sigma (no longer significantly below 97 %), but the shift common
+    // to both sensors at 220 s is never corrected: RMS 4.3x the PCRB, NEES position 6.58
+    // (bounds 1.18-5.99).
     ("power-cycles", 0.5, Check::Pcrb),
-    ("power-cycles", 0.5, Check::Coverage),
     ("power-cycles", 0.5, Check::NeesPosition),
 ];
 
