@@ -7,7 +7,11 @@
 //! caller's Student-t quantile at its family-wise false-alarm probability, Bonferroni over
 //! the checks); the NEES is judged against its chi-square bounds for `3 M` dof.
 
-use crate::ensemble::EnsembleBand;
+use crate::backend::FswBackend;
+use crate::ensemble::{ensemble_bands, run_seeds, EnsembleBand};
+use crate::run::{Framing, SilError};
+use crate::scenario::Scenario;
+use crate::stats::student_t_quantile;
 use core::fmt;
 
 /// What a band must meet.
@@ -166,4 +170,74 @@ pub fn check_band(
         }
     }
     broken
+}
+
+/// What [`judge_over_seeds`] found: the listed breaks still there, the breaks not listed,
+/// and the listed ones that no longer break (progress: take them off the list).
+#[derive(Clone, Debug, Default)]
+pub struct Verdict {
+    /// Breaks that are listed.
+    pub open: Vec<Broken>,
+    /// Breaks that are not listed.
+    pub new: Vec<Broken>,
+    /// Listed `(scenario, band lower edge, check)` that no longer break.
+    pub fixed: Vec<(String, f64, Check)>,
+}
+
+impl Verdict {
+    /// For tests: panics, in words, on a break that is not listed or on a listed one that
+    /// no longer breaks (progress the list must record).
+    pub fn expect_only_listed(&self) {
+        assert!(
+            self.fixed.is_empty(),
+            "now met, take off the list: {:?}",
+            self.fixed
+        );
+        let new: Vec<String> = self.new.iter().map(ToString::to_string).collect();
+        assert!(new.is_empty(), "not listed: {new:#?}");
+    }
+}
+
+/// Runs every scenario at `seeds` seeds (its own and the next ones) through the flight
+/// software, prints each band's figures ([`band_line`]) and judges them against `limits`
+/// at the family-wise false-alarm probability `family_alpha` (Bonferroni over
+/// [`STATISTICAL_CHECKS_PER_BAND`] checks of every band), sorting the breaks by `listed`.
+pub fn judge_over_seeds(
+    scenarios: &[Scenario],
+    seeds: u64,
+    family_alpha: f64,
+    limits: &Limits,
+    listed: &[(&str, f64, Check)],
+) -> Result<Verdict, SilError> {
+    let n_bands: usize = scenarios
+        .iter()
+        .map(|s| s.report.range_bands_m.len().saturating_sub(1))
+        .sum();
+    let alpha = family_alpha / (STATISTICAL_CHECKS_PER_BAND * n_bands.max(1)) as f64;
+    let t = student_t_quantile(1.0 - alpha, seeds.saturating_sub(1).max(1) as f64);
+    let mut broken = Vec::new();
+    for s in scenarios {
+        let run_seeds_of: Vec<u64> = (0..seeds).map(|k| s.seed + k).collect();
+        let runs = run_seeds(&FswBackend::default(), s, &run_seeds_of, Framing::Ccsds)?;
+        println!("{} (seeds {}-{}):", s.name, s.seed, s.seed + seeds - 1);
+        for b in ensemble_bands(s, &runs, alpha) {
+            println!("{}", band_line(&b));
+            broken.extend(check_band(&s.name, &b, runs.len(), t, limits));
+        }
+    }
+    let (open, new): (Vec<Broken>, Vec<Broken>) =
+        broken.into_iter().partition(|b| b.is_listed(listed));
+    let fixed = listed
+        .iter()
+        .filter(|(name, lo, check)| {
+            !open.iter().any(|b| {
+                b.scenario == *name && (b.band_min_m - lo).abs() < 1e-9 && b.check == *check
+            })
+        })
+        .map(|(name, lo, check)| (name.to_string(), *lo, *check))
+        .collect();
+    for b in &open {
+        println!("known open (docs/sil.md): {b}");
+    }
+    Ok(Verdict { open, new, fixed })
 }

@@ -10,11 +10,8 @@
 //! work is expected to tighten them, not this test's author's tuning.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use sil::backend::FswBackend;
-use sil::ensemble::{ensemble_bands, run_seeds};
-use sil::honesty::{band_line, check_band, Broken, Check, Limits, STATISTICAL_CHECKS_PER_BAND};
-use sil::stats::student_t_quantile;
-use sil::{Framing, RunOutput, Scenario};
+use sil::honesty::{judge_over_seeds, Check, Limits};
+use sil::Scenario;
 use std::path::PathBuf;
 
 /// Independent seeds per scenario: the file's seed and the next ones.
@@ -83,28 +80,7 @@ fn default_tuning_stays_honest_on_approaches_no_scenario_ships() {
             "generality-tumbling-off-axis"
         ]
     );
-    let n_bands: usize = scenarios
-        .iter()
-        .map(|s| s.report.range_bands_m.len() - 1)
-        .sum();
-    let alpha = FAMILY_ALPHA / (STATISTICAL_CHECKS_PER_BAND * n_bands) as f64;
-    let t = student_t_quantile(1.0 - alpha, (SEEDS - 1) as f64);
-    let mut broken = Vec::new();
-    for s in &scenarios {
-        let seeds: Vec<u64> = (0..SEEDS).map(|k| s.seed + k).collect();
-        let runs: Vec<RunOutput> = run_seeds(&FswBackend::default(), s, &seeds, Framing::Ccsds)
-            .unwrap_or_else(|e| panic!("{}: {e}", s.name));
-        println!("{} (seeds {}-{}):", s.name, s.seed, s.seed + SEEDS - 1);
-        for b in ensemble_bands(s, &runs, alpha) {
-            println!("{}", band_line(&b));
-            broken.extend(check_band(&s.name, &b, runs.len(), t, &HOLDS));
-        }
-    }
-    let (open, new): (Vec<Broken>, Vec<Broken>) =
-        broken.into_iter().partition(|b| b.is_listed(KNOWN_OPEN));
-    for b in &open {
-        println!("known open (docs/sil.md): {}", b.detail);
-    }
-    let new: Vec<&str> = new.iter().map(|b| b.detail.as_str()).collect();
-    assert!(new.is_empty(), "{new:#?}");
+    let verdict = judge_over_seeds(&scenarios, SEEDS, FAMILY_ALPHA, &HOLDS, KNOWN_OPEN)
+        .unwrap_or_else(|e| panic!("{e}"));
+    verdict.expect_only_listed();
 }

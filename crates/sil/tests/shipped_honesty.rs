@@ -8,13 +8,8 @@
 //! targets"), and any other miss fails the test, so the list can only shrink.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use sil::backend::FswBackend;
-use sil::ensemble::{ensemble_bands, run_seeds};
-use sil::honesty::{
-    band_line, check_band, Broken, Check, ISSUE_17_TARGETS, STATISTICAL_CHECKS_PER_BAND,
-};
-use sil::stats::student_t_quantile;
-use sil::{Framing, RunOutput, Scenario};
+use sil::honesty::{judge_over_seeds, Check, ISSUE_17_TARGETS};
+use sil::Scenario;
 use std::path::PathBuf;
 
 /// Independent seeds per scenario: the file's seed and the next ones.
@@ -79,38 +74,13 @@ fn shipped_scenarios_meet_issue_17_targets_but_for_the_listed_bands() {
         "{} shipped scenarios",
         scenarios.len()
     );
-    let n_bands: usize = scenarios
-        .iter()
-        .map(|s| s.report.range_bands_m.len() - 1)
-        .sum();
-    let alpha = FAMILY_ALPHA / (STATISTICAL_CHECKS_PER_BAND * n_bands) as f64;
-    let t = student_t_quantile(1.0 - alpha, (SEEDS - 1) as f64);
-    let mut broken = Vec::new();
-    for s in &scenarios {
-        let seeds: Vec<u64> = (0..SEEDS).map(|k| s.seed + k).collect();
-        let runs: Vec<RunOutput> = run_seeds(&FswBackend::default(), s, &seeds, Framing::Ccsds)
-            .unwrap_or_else(|e| panic!("{}: {e}", s.name));
-        println!("{} (seeds {}-{}):", s.name, s.seed, s.seed + SEEDS - 1);
-        for b in ensemble_bands(s, &runs, alpha) {
-            println!("{}", band_line(&b));
-            broken.extend(check_band(&s.name, &b, runs.len(), t, &ISSUE_17_TARGETS));
-        }
-    }
-    let (open, new): (Vec<Broken>, Vec<Broken>) =
-        broken.into_iter().partition(|b| b.is_listed(KNOWN_OPEN));
-    for b in &open {
-        println!("known open (docs/sil.md): {b}");
-    }
-    // A listed band that now meets its target is progress: take it off the list.
-    for (name, lo, check) in KNOWN_OPEN {
-        let still = open
-            .iter()
-            .any(|b| b.scenario == *name && (b.band_min_m - lo).abs() < 1e-9 && b.check == *check);
-        assert!(
-            still,
-            "{name} band from {lo} m now meets {check:?}: unlist it"
-        );
-    }
-    let new: Vec<String> = new.iter().map(ToString::to_string).collect();
-    assert!(new.is_empty(), "{new:#?}");
+    let verdict = judge_over_seeds(
+        &scenarios,
+        SEEDS,
+        FAMILY_ALPHA,
+        &ISSUE_17_TARGETS,
+        KNOWN_OPEN,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    verdict.expect_only_listed();
 }
