@@ -75,11 +75,16 @@ pub struct Broken {
 }
 
 impl Broken {
+    /// Whether this is the break of `check` in the band of `scenario` from `band_min_m`.
+    pub fn is(&self, scenario: &str, band_min_m: f64, check: Check) -> bool {
+        self.scenario == scenario
+            && (self.band_min_m - band_min_m).abs() < 1e-9
+            && self.check == check
+    }
+
     /// Whether `(scenario, band lower edge, check)` is in `listed`.
     pub fn is_listed(&self, listed: &[(&str, f64, Check)]) -> bool {
-        listed.iter().any(|(s, lo, c)| {
-            *s == self.scenario && (lo - self.band_min_m).abs() < 1e-9 && *c == self.check
-        })
+        listed.iter().any(|&(s, lo, c)| self.is(s, lo, c))
     }
 }
 
@@ -229,11 +234,7 @@ pub fn judge_over_seeds(
         broken.into_iter().partition(|b| b.is_listed(listed));
     let fixed = listed
         .iter()
-        .filter(|(name, lo, check)| {
-            !open.iter().any(|b| {
-                b.scenario == *name && (b.band_min_m - lo).abs() < 1e-9 && b.check == *check
-            })
-        })
+        .filter(|&&(name, lo, check)| !open.iter().any(|b| b.is(name, lo, check)))
         .map(|(name, lo, check)| (name.to_string(), *lo, *check))
         .collect();
     for b in &open {
