@@ -201,7 +201,8 @@ fn case_study_reproduces_section_vi_b_at_0p3_deg() {
         meets_1deg_1pct_to_baselines(&bands, baseline, false),
     );
     println!("1 deg and 1 % of range (band RMS): GLSDC to {g:.1} baselines, filter to {f:.1}");
-    assert!(f >= 10.0 && f > g, "{f} {g}");
+    // Issue 17: 1 % of range and 1 deg out to 20 baselines (5.08 m).
+    assert!(f >= 20.0 && f > g, "{f} {g}");
 }
 
 /// The same case study with Table XIV taken literally (about 0.03 deg at I = 5000): GLSDC

@@ -15,19 +15,19 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139943, 0x6f48aa6f6a2f290a),
-    ("case-study", Framing::Mavlink, 2087054, 0x2035bfc2f9644ec0),
+    ("case-study", Framing::Ccsds, 2140009, 0xe4f0fea591ee625b),
+    ("case-study", Framing::Mavlink, 2087116, 0xaf93bce63cad26aa),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2118163,
-        0x15edb914c8478350,
+        2117998,
+        0xbaa13a38d2140a3d,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2066763,
-        0x4530506cc03f318a,
+        2066610,
+        0x44c779fcfae4bbc7,
     ),
     ("docking", Framing::Ccsds, 2653909, 0x3c65438fb65f9769),
     ("docking", Framing::Mavlink, 2454581, 0xdc7a494a5f04b58b),

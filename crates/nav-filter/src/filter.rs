@@ -113,6 +113,16 @@ pub enum UpdateOutcome {
     Rejected(Rejection),
 }
 
+/// Which part of the state a manoeuvre hypothesis reopens (`NavFilter::add_manoeuvre`):
+/// the velocity (a translational manoeuvre) or the rate (a rotational one).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ManoeuvrePart {
+    /// An unknown velocity change `Δv`.
+    Velocity,
+    /// An unknown rate change `Δω`.
+    Rate,
+}
+
 /// What happened to one propagation step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PropagateStatus {
@@ -681,11 +691,17 @@ impl<T: Real> NavFilter<T> {
         // H = [I, −τI, 0, 0; 0, 0, I, −τI] (first order in τ), applied through its sparsity.
         let mut test = self.pose_test(&est.p, tau, &r_cov, &y);
         if matches!(test, Err(Rejection::Gated { .. })) && self.manoeuvre_due() {
-            // In place on the local copy: one 12x12 on the stack, not two (PIL stack).
-            self.add_manoeuvre(&mut est.p);
-            test = self.pose_test(&est.p, tau, &r_cov, &y);
-            if test.is_ok() {
-                self.counters.manoeuvres = self.counters.manoeuvres.saturating_add(1);
+            // The smaller hypothesis first, a velocity change alone (a burn; the case
+            // study's start of recession); a rate change joins it only when that one fails
+            // too, so a translational manoeuvre does not reopen the rate. Cumulative and in
+            // place on the local copy: one 12x12 on the stack, not two (PIL stack).
+            for part in [ManoeuvrePart::Velocity, ManoeuvrePart::Rate] {
+                self.add_manoeuvre(&mut est.p, part);
+                test = self.pose_test(&est.p, tau, &r_cov, &y);
+                if test.is_ok() {
+                    self.counters.manoeuvres = self.counters.manoeuvres.saturating_add(1);
+                    break;
+                }
             }
         }
         let (pht, chol, nis) = match test {
@@ -704,29 +720,31 @@ impl<T: Real> NavFilter<T> {
         self.accept(&est, &dx, p, fix.time_us, nis)
     }
 
-    /// Adds to `p` the covariance of an unknown velocity change `Δv` and rate change `Δω`
-    /// (zero mean, per axis the initial sigmas `σ_v`, `σ_ω`) at the last accepted fix, `Δt`
-    /// ago: to first order `δr = Δv Δt`, `δv = Δv` (and `δθ = Δω Δt`, `δω = Δω`, since
+    /// Adds to `p` the covariance of an unknown velocity change `Δv` or rate change `Δω`
+    /// (zero mean, per axis the initial sigma `σ_v` or `σ_ω`) at the last accepted fix,
+    /// `Δt` ago: to first order `δr = Δv Δt`, `δv = Δv` (or `δθ = Δω Δt`, `δω = Δω`, since
     /// `δθ̇ = δω + O(ω)`), so each axis gains `σ² [Δt² Δt; Δt 1]` (docs/filter.md,
     /// "Manoeuvres"). The state order is `[r, v, θ, ω]`.
-    fn add_manoeuvre(&self, p: &mut Matrix12<T>) {
+    fn add_manoeuvre(&self, p: &mut Matrix12<T>, part: ManoeuvrePart) {
         let since_us = self
             .last_fix_time_us
             .map_or(0, |t| self.time_us.saturating_sub(t));
         let dt = T::of(since_us as f64 * 1e-6);
         let t = &self.tuning;
-        for (at, sigma) in [(0usize, t.init_velocity_sigma), (6, t.init_rate_sigma)] {
-            let var = sigma * sigma;
-            let rate = at + 3;
-            for (row, col, add) in [
-                (at, at, var * dt * dt),
-                (at, rate, var * dt),
-                (rate, at, var * dt),
-                (rate, rate, var),
-            ] {
-                let mut block = p.fixed_view_mut::<3, 3>(row, col);
-                block += Matrix3::identity() * add;
-            }
+        let (at, sigma) = match part {
+            ManoeuvrePart::Velocity => (0usize, t.init_velocity_sigma),
+            ManoeuvrePart::Rate => (6, t.init_rate_sigma),
+        };
+        let var = sigma * sigma;
+        let rate = at + 3;
+        for (row, col, add) in [
+            (at, at, var * dt * dt),
+            (at, rate, var * dt),
+            (rate, at, var * dt),
+            (rate, rate, var),
+        ] {
+            let mut block = p.fixed_view_mut::<3, 3>(row, col);
+            block += Matrix3::identity() * add;
         }
     }
 

@@ -332,35 +332,63 @@ fn mrp_covariance_maps_to_rotation_vector() {
     );
 }
 
-/// Tracks a target held at `r0` for 600 s that starts moving at `v` (a velocity step, the
-/// case study's start of recession) and returns the filter after `after_s` more seconds
-/// of 5 Hz noisy fixes, with the largest position error (m) and the most consecutive gate
-/// rejections over that time.
-fn after_a_velocity_step(
+/// What the filter did after a step: the filter at the end, and the worst of the step's
+/// aftermath.
+struct AfterStep {
+    filter: NavFilter,
+    /// Largest position error, m.
+    worst_position_m: f64,
+    /// Largest attitude error, rad.
+    worst_attitude_rad: f64,
+    /// Most consecutive gate rejections.
+    most_gated: u32,
+    /// Largest rate variance (any axis), rad²/s².
+    worst_rate_var: f64,
+}
+
+/// Tracks a target held at `r0` for 600 s that then starts moving at `v` and turning at
+/// `w` (left rotation vector rate, rad/s): a velocity step is the case study's start of
+/// recession. Runs `after_s` more seconds of 5 Hz noisy fixes.
+fn after_a_step(
     cfg: FilterConfig,
     v: Vector3<f64>,
+    w: Vector3<f64>,
     after_s: u64,
     seed: u64,
-) -> (NavFilter, f64, u32) {
+) -> AfterStep {
     let r0 = Vector3::new(0.0, 0.0, 0.254);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut f = NavFilter::new(cfg, 0).unwrap();
     f.update(&noisy_fix(&mut rng, 0, &r0, &q_target()));
     let hold_steps = 600 * 50;
-    let (mut worst_m, mut most_gated) = (0.0f64, 0u32);
+    let mut out = AfterStep {
+        filter: f,
+        worst_position_m: 0.0,
+        worst_attitude_rad: 0.0,
+        most_gated: 0,
+        worst_rate_var: 0.0,
+    };
+    let f = &mut out.filter;
     for k in 1..=hold_steps + after_s * 50 {
         f.propagate(None);
-        let t_s = (k * cfg.step_us) as f64 * 1e-6;
-        let r = r0 + v * (t_s - 600.0).max(0.0);
+        let since_s = ((k * cfg.step_us) as f64 * 1e-6 - 600.0).max(0.0);
+        let r = r0 + v * since_s;
+        let q = Quaternion::from_rotation_vector(&(w * since_s)).compose(&q_target());
         if k % 10 == 0 {
-            f.update(&noisy_fix(&mut rng, k * cfg.step_us, &r, &q_target()));
+            f.update(&noisy_fix(&mut rng, k * cfg.step_us, &r, &q));
         }
         if k > hold_steps {
-            worst_m = worst_m.max((f.output().position_m - r).norm());
-            most_gated = most_gated.max(f.output().counters.consecutive_gated);
+            let o = f.output();
+            let att_err = o.attitude.compose(&q.conjugate()).rotation_vector().norm();
+            out.worst_position_m = out.worst_position_m.max((o.position_m - r).norm());
+            out.worst_attitude_rad = out.worst_attitude_rad.max(att_err);
+            out.most_gated = out.most_gated.max(o.counters.consecutive_gated);
+            for var in &o.covariance_diagonal[9..12] {
+                out.worst_rate_var = out.worst_rate_var.max(*var);
+            }
         }
     }
-    (f, worst_m, most_gated)
+    out
 }
 
 /// A velocity step the process noise cannot follow locks the gate: every later fix lies
@@ -374,26 +402,86 @@ fn a_velocity_step_is_taken_as_a_manoeuvre_after_three_gated_fixes() {
         manoeuvre_after_gated: 3,
         ..config()
     };
+    let init_rate_var = with.init_rate_sigma_rad_s.powi(2);
     for seed in 1..=8 {
-        let (f, worst_m, most_gated) = after_a_velocity_step(with, v, 20, seed);
-        let o = f.output();
+        let a = after_a_step(with, v, Vector3::zeros(), 20, seed);
+        let o = a.filter.output();
         assert!(o.counters.manoeuvres >= 1, "seed {seed}");
-        assert!(most_gated <= 3, "seed {seed}: {most_gated} gated in a row");
-        assert!(worst_m < 0.02, "seed {seed}: {worst_m} m");
+        assert!(
+            a.most_gated <= 3,
+            "seed {seed}: {} gated in a row",
+            a.most_gated
+        );
+        assert!(
+            a.worst_position_m < 0.02,
+            "seed {seed}: {} m",
+            a.worst_position_m
+        );
         assert!(
             (o.velocity_m_s - v).norm() < 2e-3,
             "seed {seed}: {:?}",
             o.velocity_m_s
+        );
+        // The velocity hypothesis explains the step: the rate is not reopened. With the
+        // rate hypothesis joined, the rate variance after the first fix is 0.1 of the
+        // initial (0.02 rad/s)²; here it stays at the hold's, 3e-5 of it.
+        assert!(
+            a.worst_rate_var < 0.01 * init_rate_var,
+            "seed {seed}: rate variance {:e}",
+            a.worst_rate_var
         );
     }
     let without = FilterConfig {
         manoeuvre_after_gated: 0,
         ..config()
     };
-    let (f, worst_m, most_gated) = after_a_velocity_step(without, v, 20, 1);
-    assert_eq!(f.output().counters.manoeuvres, 0);
-    assert!(most_gated > 50, "{most_gated}");
-    assert!(worst_m > 0.1, "{worst_m} m");
+    let a = after_a_step(without, v, Vector3::zeros(), 20, 1);
+    assert_eq!(a.filter.output().counters.manoeuvres, 0);
+    assert!(a.most_gated > 50, "{}", a.most_gated);
+    assert!(a.worst_position_m > 0.1, "{} m", a.worst_position_m);
+}
+
+/// A target that starts turning (0.5 deg/s about a tilted axis after a 600 s hold): the
+/// velocity hypothesis alone cannot explain the attitude innovations, so the rate change
+/// joins it and the filter follows within a few fixes, its error at most that of 5 s of the
+/// turn; without the response the fixes stay gated and the attitude error grows with it
+/// (10 deg in the 20 s).
+#[test]
+fn a_rate_step_reopens_the_rate_after_the_velocity_hypothesis_fails() {
+    let w = Vector3::new(0.3, -0.2, 1.0).normalize() * 0.5f64.to_radians();
+    let with = config();
+    for seed in 1..=8 {
+        let a = after_a_step(with, Vector3::zeros(), w, 20, seed);
+        let o = a.filter.output();
+        assert!(o.counters.manoeuvres >= 1, "seed {seed}");
+        assert!(
+            a.most_gated <= 3,
+            "seed {seed}: {} gated in a row",
+            a.most_gated
+        );
+        assert!(
+            a.worst_attitude_rad < 2.5f64.to_radians(),
+            "seed {seed}: {} deg",
+            a.worst_attitude_rad.to_degrees()
+        );
+        assert!(
+            // 0.1 of the initial variance after the first fix (see the velocity step).
+            a.worst_rate_var > 0.05 * with.init_rate_sigma_rad_s.powi(2),
+            "seed {seed}: rate never reopened ({:e})",
+            a.worst_rate_var
+        );
+    }
+    let without = FilterConfig {
+        manoeuvre_after_gated: 0,
+        ..config()
+    };
+    let a = after_a_step(without, Vector3::zeros(), w, 20, 1);
+    assert!(a.most_gated > 50, "{}", a.most_gated);
+    assert!(
+        a.worst_attitude_rad > 3f64.to_radians(),
+        "{} deg",
+        a.worst_attitude_rad.to_degrees()
+    );
 }
 
 /// A consistent filter gates a fix with probability 0.001, three in a row about once in
@@ -401,9 +489,8 @@ fn a_velocity_step_is_taken_as_a_manoeuvre_after_three_gated_fixes() {
 #[test]
 fn a_consistent_filter_never_assumes_a_manoeuvre() {
     for seed in 1..=4 {
-        let (f, _, most_gated) = after_a_velocity_step(config(), Vector3::zeros(), 3000, seed);
-        let o = f.output();
-        assert_eq!(o.counters.manoeuvres, 0, "seed {seed}");
-        assert!(most_gated < 3, "seed {seed}: {most_gated}");
+        let a = after_a_step(config(), Vector3::zeros(), Vector3::zeros(), 3000, seed);
+        assert_eq!(a.filter.output().counters.manoeuvres, 0, "seed {seed}");
+        assert!(a.most_gated < 3, "seed {seed}: {}", a.most_gated);
     }
 }
