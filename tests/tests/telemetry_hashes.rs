@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2140009, 0xe4f0fea591ee625b),
-    ("case-study", Framing::Mavlink, 2087116, 0xaf93bce63cad26aa),
+    ("case-study", Framing::Ccsds, 2140009, 0x871c277e0eb44686),
+    ("case-study", Framing::Mavlink, 2087116, 0xf376dc3b6099a65d),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
         2117998,
-        0xbaa13a38d2140a3d,
+        0xc3f7dbef0a2395da,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
         2066610,
-        0x44c779fcfae4bbc7,
+        0x2d83506f56f01128,
     ),
-    ("docking", Framing::Ccsds, 2653909, 0x3c65438fb65f9769),
-    ("docking", Framing::Mavlink, 2454581, 0xdc7a494a5f04b58b),
-    ("dropouts", Framing::Ccsds, 1105775, 0x51f8da79523f5b55),
-    ("dropouts", Framing::Mavlink, 1075222, 0xe43bb90cbb456277),
-    ("power-cycles", Framing::Ccsds, 790915, 0x2295037d0bba453e),
-    ("power-cycles", Framing::Mavlink, 770096, 0x3c08cdea61672b22),
-    ("tumbling", Framing::Ccsds, 1322950, 0xcf04ed9eff1c1553),
-    ("tumbling", Framing::Mavlink, 1226479, 0x267d9e9fcdddbb63),
+    ("docking", Framing::Ccsds, 2653975, 0x7df08ffc8cccd411),
+    ("docking", Framing::Mavlink, 2454535, 0x0db9c0e3dc223bf2),
+    ("dropouts", Framing::Ccsds, 1105775, 0x7a25f687091fb35c),
+    ("dropouts", Framing::Mavlink, 1075222, 0x19417b510f9da1f5),
+    ("power-cycles", Framing::Ccsds, 790915, 0xaebc6609a6cfb72b),
+    ("power-cycles", Framing::Mavlink, 770096, 0xa5a06e5631a4e691),
+    ("tumbling", Framing::Ccsds, 1322950, 0xf01b2df7fc589bef),
+    ("tumbling", Framing::Mavlink, 1226479, 0xe4b3f0fcd2dc2264),
 ];
 
 fn scenario(name: &str) -> Scenario {

@@ -491,7 +491,16 @@ impl<T: Real> NavPipeline<T> {
             return own;
         }
         let at = pose_from_filter(&prior);
-        glsdc::covariance_at(&self.geometry, &result.observations, &at, solver).unwrap_or(own)
+        // A warm solve started at this very prediction: its first linearisation is the
+        // one `covariance_at` would compute (same observations, same pose, same bits).
+        let reused = result
+            .initial_linearisation
+            .and_then(|lin| lin.covariance_at(&at, solver));
+        reused
+            .or_else(|| {
+                glsdc::covariance_at(&self.geometry, &result.observations, &at, solver).ok()
+            })
+            .unwrap_or(own)
     }
 
     /// A usable fix: its covariance blocks for telemetry, and the last pose.

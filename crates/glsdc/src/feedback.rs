@@ -20,7 +20,7 @@
 //! Generic over the scalar `T: Real` like the solver: the models run on a
 //! [`ModelTable<T>`] per sensor, narrowed from the `f64` calibration table once per solve.
 
-use crate::solver::solve_into;
+use crate::solver::{solve_keeping_initial_into, InitialLinearisation};
 use crate::types::{Geometry, Observation, Pose, Solution, SolveStatus, SolverConfig};
 use crate::{MAX_OBS, MAX_SENSORS};
 use heapless::Vec;
@@ -224,6 +224,10 @@ pub struct FeedbackSolution<T: Real = f64> {
     pub corrections_raw: Vec<[T; 2], MAX_OBS>,
     /// The lines of sight of the last solve (for [`crate::covariance_at`]).
     pub observations: Vec<Observation<T>, MAX_OBS>,
+    /// The last solve's first linearisation, of `observations` at the pose it started from
+    /// (`initial`, or a feedback pass's start): the covariance at that pose without
+    /// linearising every beacon again.
+    pub initial_linearisation: Option<InitialLinearisation<T>>,
 }
 
 impl<T: Real> FeedbackSolution<T> {
@@ -236,6 +240,7 @@ impl<T: Real> FeedbackSolution<T> {
             rejected: 0,
             corrections_raw: Vec::new(),
             observations: Vec::new(),
+            initial_linearisation: None,
         }
     }
 }
@@ -339,7 +344,14 @@ fn invert_and_solve<T: Real>(
         inverse,
         &mut out.observations,
     );
-    solve_into(geometry, &out.observations, from, config, &mut out.solution);
+    solve_keeping_initial_into(
+        geometry,
+        &out.observations,
+        from,
+        config,
+        &mut out.solution,
+        &mut out.initial_linearisation,
+    );
 }
 
 /// Inverse, GLSDC, then `passes` rounds of near-field feedback (section V.D): corrections

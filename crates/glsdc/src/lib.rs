@@ -30,7 +30,9 @@ pub use feedback::{
     FeedbackConfig, FeedbackError, FeedbackSolution, LedAxis, NearFieldCorrection, RawObservation,
 };
 pub use northstar_model::LineOfSight;
-pub use solver::{covariance_at, mrp_covariance_to_rotation_vector, solve, solve_into};
+pub use solver::{
+    covariance_at, mrp_covariance_to_rotation_vector, solve, solve_into, InitialLinearisation,
+};
 pub use types::{
     ConfigError, Geometry, Observation, Pose, Residual, SensorMount, Solution, SolveStatus,
     SolverConfig, Target,

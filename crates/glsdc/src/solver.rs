@@ -634,6 +634,43 @@ pub fn solve_into<T: Real>(
     config: &SolverConfig,
     out: &mut Solution<T>,
 ) {
+    solve_keeping_initial_into(geometry, observations, initial, config, out, &mut None);
+}
+
+/// The normal matrix `HᵀR⁻¹H` of a solve's first linearisation and the (canonical) pose
+/// it was taken at: the covariance at that pose without linearising every beacon again
+/// ([`InitialLinearisation::covariance_at`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InitialLinearisation<T: Real = f64> {
+    /// The initial pose, attitude canonical.
+    pub pose: Pose<T>,
+    /// `HᵀR⁻¹H` there, in the solver's `[X_r; σ]`.
+    pub normal: Matrix6<T>,
+}
+
+impl<T: Real> InitialLinearisation<T> {
+    /// [`covariance_at`] of the same observations at `pose`, bit for bit, when `pose` is the
+    /// one linearised; `None` for any other pose or an ill-conditioned normal matrix.
+    pub fn covariance_at(&self, pose: &Pose<T>, config: &SolverConfig) -> Option<Matrix6<T>> {
+        let pose = Pose::new(pose.position_m, pose.attitude.canonical());
+        if pose != self.pose {
+            return None;
+        }
+        covariances(&self.normal, &pose, config).map(|(_, covariance, _)| covariance)
+    }
+}
+
+/// [`solve_into`], also writing the first linearisation to `initial_out` (`None` when the
+/// solve fails before it).
+pub(crate) fn solve_keeping_initial_into<T: Real>(
+    geometry: &Geometry<T>,
+    observations: &[Observation<T>],
+    initial: &Pose<T>,
+    config: &SolverConfig,
+    out: &mut Solution<T>,
+    initial_out: &mut Option<InitialLinearisation<T>>,
+) {
+    *initial_out = None;
     let start = Pose::new(initial.position_m, initial.attitude.canonical());
     let infinite = T::max_value().map_or(T::zero(), |m| m + m);
     if config.validate().is_err() {
@@ -649,6 +686,10 @@ pub fn solve_into<T: Real>(
     let Some(mut lin) = linearize(geometry, &prepared, &start) else {
         return fail_into(out, start, SolveStatus::NonFinite, 0, infinite);
     };
+    *initial_out = Some(InitialLinearisation {
+        pose: start,
+        normal: lin.normal,
+    });
     let problem = Problem {
         geometry,
         prepared: &prepared,
@@ -759,6 +800,19 @@ impl<T: Real> Problem<'_, T> {
         // meets a tight tolerance; a step this small is then accepted as converged.
         let near = ds <= lim.stagnation_step && dp <= lim.stagnation_step * range_floor;
         let alpha = self.step_limit(dp, ds, range);
+        if converged {
+            // The last step, a thousandth of a sigma or below the precision's resolution,
+            // is taken without a line search: the cost it can lower is at the rounding, so
+            // in single precision the search mostly halved it, two to three linearisations
+            // of every beacon for nothing (docs/glsdc.md, "The converged step"). One
+            // linearisation at the new pose keeps cost and covariance those of the pose.
+            let trial = apply_step(pose, &dx, alpha);
+            if let Some(l) = linearize(self.geometry, self.prepared, &trial) {
+                *pose = trial;
+                *lin = l;
+            }
+            return Ok(true);
+        }
         let stagnated = match self.halve_until_descent(pose, lin, &dx, alpha) {
             Some((trial, l, accepted)) => {
                 // A step the precision cannot represent (the accepted iterate is the

@@ -150,3 +150,39 @@ fn feedback_removes_near_field_error_at_5_to_10_in() {
         assert!(a1 < 1e-6 && p1 < 1e-9, "after feedback: {a1} deg, {p1}");
     }
 }
+
+/// A solve's first linearisation is the covariance at the pose it started from, bit for
+/// bit what `covariance_at` computes there with the same lines of sight (the filter
+/// weighs a warm fix with it, docs/filter.md "Covariance at the prior"), and says nothing
+/// of any other pose. After feedback passes it is the last pass's, at that pass's start.
+#[test]
+fn the_first_linearisation_is_the_covariance_at_the_start() {
+    let g = case_study_geometry(table().head_position_m());
+    let led = LedAxis::TargetFrame(-Vector3::z());
+    let truth = Pose::new(inch3(0.3, -0.2, 20.0), Mrp::identity());
+    let raw = raw_observations(&g, &truth, led);
+    let start = Pose::new(truth.position_m * 1.01, Mrp::identity());
+    let cfg = SolverConfig::default();
+    for passes in [0u8, 2] {
+        let fb = solve_with_feedback(
+            &g,
+            &[table(), table()],
+            &raw,
+            &start,
+            &cfg,
+            &FeedbackConfig {
+                passes,
+                led,
+                correct_from_initial: true,
+                ..FeedbackConfig::default()
+            },
+        );
+        assert_eq!(fb.solution.status, SolveStatus::Converged);
+        let lin = fb.initial_linearisation.expect("a linearisation");
+        assert_eq!(lin.pose == start, passes == 0, "passes {passes}");
+        let direct = glsdc::covariance_at(&g, &fb.observations, &lin.pose, &cfg).unwrap();
+        assert_eq!(lin.covariance_at(&lin.pose, &cfg), Some(direct));
+        let moved = Pose::new(lin.pose.position_m + Vector3::x() * 1e-6, lin.pose.attitude);
+        assert_eq!(lin.covariance_at(&moved, &cfg), None);
+    }
+}
