@@ -346,6 +346,19 @@ struct AfterStep {
     worst_rate_var: f64,
 }
 
+impl AfterStep {
+    /// The step was taken as a manoeuvre: at most the three gated fixes before it.
+    fn assert_taken_as_a_manoeuvre(&self, seed: u64) {
+        let o = self.filter.output();
+        assert!(o.counters.manoeuvres >= 1, "seed {seed}");
+        assert!(
+            self.most_gated <= 3,
+            "seed {seed}: {} gated in a row",
+            self.most_gated
+        );
+    }
+}
+
 /// Tracks a target held at `r0` for 600 s that then starts moving at `v` and turning at
 /// `w` (left rotation vector rate, rad/s): a velocity step is the case study's start of
 /// recession. Runs `after_s` more seconds of 5 Hz noisy fixes.
@@ -405,13 +418,8 @@ fn a_velocity_step_is_taken_as_a_manoeuvre_after_three_gated_fixes() {
     let init_rate_var = with.init_rate_sigma_rad_s.powi(2);
     for seed in 1..=8 {
         let a = after_a_step(with, v, Vector3::zeros(), 20, seed);
+        a.assert_taken_as_a_manoeuvre(seed);
         let o = a.filter.output();
-        assert!(o.counters.manoeuvres >= 1, "seed {seed}");
-        assert!(
-            a.most_gated <= 3,
-            "seed {seed}: {} gated in a row",
-            a.most_gated
-        );
         assert!(
             a.worst_position_m < 0.02,
             "seed {seed}: {} m",
@@ -452,13 +460,7 @@ fn a_rate_step_reopens_the_rate_after_the_velocity_hypothesis_fails() {
     let with = config();
     for seed in 1..=8 {
         let a = after_a_step(with, Vector3::zeros(), w, 20, seed);
-        let o = a.filter.output();
-        assert!(o.counters.manoeuvres >= 1, "seed {seed}");
-        assert!(
-            a.most_gated <= 3,
-            "seed {seed}: {} gated in a row",
-            a.most_gated
-        );
+        a.assert_taken_as_a_manoeuvre(seed);
         assert!(
             a.worst_attitude_rad < 2.5f64.to_radians(),
             "seed {seed}: {} deg",
