@@ -94,7 +94,13 @@ fn meets_1deg_1pct_to_baselines(bands: &[EnsembleBand], baseline_m: f64, glsdc: 
 
 /// RMS filter position error over `t0..t1` seconds, against the truth of the run.
 fn filter_position_rms_m(out: &RunOutput, t0: f64, t1: f64) -> f64 {
-    let (mut sum, mut n) = (0.0, 0usize);
+    let errors = filter_position_errors_m(out, t0, t1);
+    (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt()
+}
+
+/// The filter's position error norms over `t0..t1` seconds, against the truth of the run.
+fn filter_position_errors_m(out: &RunOutput, t0: f64, t1: f64) -> Vec<f64> {
+    let mut errors = Vec::new();
     for o in &out.observations {
         let Observation::Nav(nav) = o else { continue };
         let t = nav.t_us as f64 * 1e-6;
@@ -107,10 +113,9 @@ fn filter_position_rms_m(out: &RunOutput, t0: f64, t1: f64) -> f64 {
             .min_by(|a, b| (a.t_s - t).abs().total_cmp(&(b.t_s - t).abs()))
             .unwrap();
         let e = nalgebra::Vector3::from(nav.position_m) - truth.position_m;
-        sum += e.norm_squared();
-        n += 1;
+        errors.push(e.norm());
     }
-    (sum / n.max(1) as f64).sqrt()
+    errors
 }
 
 fn print_bands(bands: &[EnsembleBand]) {
@@ -227,6 +232,18 @@ fn case_study_with_table_xiv_noise_literally() {
         1e3 * hold_rms
     );
     assert!(hold_rms < 0.5e-3, "{hold_rms}");
+    // The start of the recession at 200 s (a 1.27 cm/s step): taken as a manoeuvre after
+    // three gated fixes, and followed from then on. Before a gated fix's warm solve was
+    // corrected again at its own solution (docs/filter.md, "Manoeuvres"), the near-field
+    // corrections at the lagging prediction pulled each fix toward it and the filter rang
+    // for 3 s at 3-5 mm.
+    let after = filter_position_errors_m(&out, 201.3, 210.0);
+    let worst = after.iter().copied().fold(0.0, f64::max);
+    println!(
+        "filter after the start of the recession: {:.3} mm at worst",
+        1e3 * worst
+    );
+    assert!(after.len() > 40 && worst < 1.5e-3, "{worst} m");
     let f = meets_1deg_1pct_to_baselines(&bands, out.report.sensor_baseline_m, false);
     println!("filter meets 1 deg and 1 % of range (band RMS) to {f:.1} baselines");
     assert!(f > 15.0, "{f}");
