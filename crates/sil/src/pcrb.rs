@@ -88,6 +88,73 @@ pub fn add_fix_information(p: &Matrix12, fix_cov: &Matrix6<f64>) -> Option<Matri
     Some((p + p.transpose()) * 0.5)
 }
 
+/// [`add_fix_information`] in square-root form: with `HJ⁻¹Hᵀ + R = LLᵀ` and
+/// `G = L⁻¹ H J⁻¹`, the bound is `J⁻¹ − GᵀG`, six symmetric rank-one downdates of the lower
+/// triangle (the same matrix as [`add_fix_information`]'s, to rounding, at half its
+/// products; a test holds them to 1e-9).
+pub fn add_fix_information_sqrt(p: &Matrix12, fix_cov: &Matrix6<f64>) -> Option<Matrix12> {
+    let mut hp = SMatrix::<f64, 6, 12>::zeros();
+    hp.fixed_rows_mut::<3>(0).copy_from(&p.fixed_rows::<3>(0));
+    hp.fixed_rows_mut::<3>(3).copy_from(&p.fixed_rows::<3>(ATT));
+    let mut s = *fix_cov;
+    for (a, ka) in [(0usize, 0usize), (ATT, 3)] {
+        let mut block = s.fixed_columns_mut::<3>(ka);
+        block += hp.fixed_columns::<3>(a);
+    }
+    let l = s.cholesky()?.unpack();
+    let g = l.solve_lower_triangular(&hp)?;
+    // Entry (i, j) of GᵀG is the dot product of columns i and j of G, the same terms in the
+    // same order as (j, i): the result is exactly as symmetric as `p`.
+    Some(p - g.tr_mul(&g))
+}
+
+/// The transition `F` by its nonzero entries. The filter's `F` is block diagonal
+/// (translation, attitude), `[I dt·I; 0 I]` at `n = 0` and `[Θ Ψ; 0 I]` for the attitude
+/// error, so about a third of its 144 entries are nonzero.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SparseTransition {
+    /// `(row, column, value)`, the exact nonzeros of `F`.
+    terms: heapless::Vec<(usize, usize, f64), 144>,
+}
+
+impl SparseTransition {
+    /// The nonzeros of `f`.
+    pub fn new(f: &Matrix12) -> Self {
+        let mut terms = heapless::Vec::new();
+        for r in 0..12 {
+            for c in 0..12 {
+                let v = f[(r, c)];
+                if v != 0.0 {
+                    // 144 places for at most 144 entries: the push cannot fail.
+                    let _ = terms.push((r, c, v));
+                }
+            }
+        }
+        Self { terms }
+    }
+
+    /// `M Fᵀ`: column `r` of the product is `Σ_c F[r, c] · M[:, c]`, one 12-element axpy
+    /// on contiguous columns (nalgebra is column-major) per nonzero of `F`.
+    fn mul_transpose(&self, m: &Matrix12) -> Matrix12 {
+        let mut out = Matrix12::zeros();
+        for &(r, c, v) in &self.terms {
+            let from = m.column(c);
+            let mut to = out.column_mut(r);
+            to.axpy(v, &from, 1.0);
+        }
+        out
+    }
+}
+
+/// [`predict`] with a sparse `F`: `F J⁻¹ Fᵀ + Q` as `(J⁻¹Fᵀ)ᵀ Fᵀ` (`J⁻¹` symmetric), the
+/// zeros of `F` skipped. The same matrix as [`predict`]'s to rounding (a test holds them to
+/// 1e-12).
+pub fn predict_sparse(p: &Matrix12, f: &SparseTransition, q: &Matrix12) -> Matrix12 {
+    let pft = f.mul_transpose(p);
+    let p = f.mul_transpose(&pft.transpose()) + q;
+    (p + p.transpose()) * 0.5
+}
+
 /// The filter's transition `F` and process noise `Q` over `dt_s` at the target rate
 /// `rate_rad_s` (target axes), the chaser holding its reference attitude (no gyro).
 pub fn transition(
@@ -285,78 +352,248 @@ impl FixModel {
     }
 }
 
-/// A fix covariance is evaluated again only when the truth has moved by more than this
-/// fraction of its range since the last evaluation (or turned by more than
-/// [`FIX_REUSE_TURN_RAD`], or the beacons in view or the levels changed). GLSDC's
-/// covariance scales at most with the fourth power of the range (docs/glsdc.md), so reuse
-/// moves it by under 0.8 %; it cut the case study's SIL time by 3x (docs/performance.md).
+/// Without a slope (at the first fix, after the beacons in view, the levels or the attitude
+/// changed), a fix covariance is reused while the truth is within this fraction of its range
+/// of where it was evaluated (and within [`FIX_REUSE_TURN_RAD`] of its attitude). GLSDC's
+/// covariance scales at most with the fourth power of the range (docs/glsdc.md), so the
+/// reused one is within 0.8 %.
 pub const FIX_REUSE_RANGE_FRACTION: f64 = 2e-3;
 /// See [`FIX_REUSE_RANGE_FRACTION`]: the attitude change, rad (0.1 deg).
 pub const FIX_REUSE_TURN_RAD: f64 = 1.75e-3;
+/// With two evaluations (knots) on the truth's path, same views and attitude, a fix
+/// covariance is extrapolated linearly along the line through them, up to a horizon past the
+/// last knot (the truth off that line by at most [`FIX_REUSE_RANGE_FRACTION`] of its range):
+/// at most this fraction of the range. For a covariance scaling as `rᵖ`, `p ≤ 4`, linear
+/// extrapolation over `h` from knots `h` apart is off by `p(p−1)/2 · h · 2h = 12 h²`, 0.48 %
+/// at 2 %, against `p h` = 8 % for holding the knot that far.
+pub const FIX_EXTRAPOLATION_RANGE_FRACTION: f64 = 2e-2;
+/// The step control of the horizon: at every new knot the extrapolation to it is compared
+/// with the evaluated covariance ([`variance_distance`]); the horizon halves (down to
+/// [`FIX_REUSE_RANGE_FRACTION`], where it starts) when they differ by more than half of
+/// this, and doubles (up to [`FIX_EXTRAPOLATION_RANGE_FRACTION`]) when by less than an
+/// eighth. The recursion is monotone in `(J⁻¹, Q, R)` and homogeneous of degree one, so fix
+/// covariances within a factor `1 ± ε` give a bound within `1 ± ε`; the report's bound is
+/// held within 1 % of the recursion that evaluates every fix by test (tests/pcrb.rs;
+/// docs/performance.md has the figures).
+pub const FIX_EXTRAPOLATION_TOLERANCE: f64 = 1e-2;
 
-/// The last fix covariance evaluated, and where.
+/// How [`PcrbRecursion`] evaluates the bound.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Fix covariances reused and extrapolated ([`FIX_EXTRAPOLATION_RANGE_FRACTION`]),
+    /// products by the nonzeros of `F` ([`predict_sparse`], [`add_fix_information_sqrt`]): what the
+    /// report runs.
+    Fast,
+    /// The fix covariance evaluated at every fix, the same products as [`Method::Fast`]: the
+    /// reference's bound
+    /// to rounding.
+    EveryFix,
+    /// The fix covariance at every fix, dense [`predict`] and [`add_fix_information`]: the
+    /// straightforward recursion the others are tested against.
+    Reference,
+}
+
+/// Whether attitude `b` is within [`FIX_REUSE_TURN_RAD`] of `a` (DCMs).
+fn within_turn(a: &Matrix3<f64>, b: &Matrix3<f64>) -> bool {
+    // trace C = 1 + 2 cos(turn): compared without a transcendental (cos by its series), so
+    // the decision is the same on every host.
+    let t2 = FIX_REUSE_TURN_RAD * FIX_REUSE_TURN_RAD;
+    let min_trace = 1.0 + 2.0 * (1.0 - t2 / 2.0 + t2 * t2 / 24.0);
+    (b * a.transpose()).trace() >= min_trace
+}
+
+/// The largest relative difference of the variances (diagonals) of `e` and `c`
+/// ([`FIX_EXTRAPOLATION_TOLERANCE`]); infinite for a variance that is not positive.
+pub fn variance_distance(e: &Matrix6<f64>, c: &Matrix6<f64>) -> f64 {
+    e.diagonal()
+        .iter()
+        .zip(c.diagonal().iter())
+        .map(|(e, c)| {
+            if *c > 0.0 {
+                ((e - c) / c).abs()
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// A fix covariance evaluated at a truth state.
 #[derive(Clone, Debug)]
-struct LastFix {
+struct Knot {
     position_m: Vector3<f64>,
-    attitude: nav_types::Mrp,
+    attitude: Matrix3<f64>,
     views: heapless::Vec<Option<SensorView>, { glsdc::MAX_SENSORS }>,
     covariance: Option<Matrix6<f64>>,
 }
 
-impl LastFix {
-    /// Whether the covariance evaluated here still holds at `state` with `views`.
-    fn holds_at(&self, state: &TruthState, views: &[Option<SensorView>]) -> bool {
-        let moved = (state.position_m - self.position_m).norm();
-        // trace C = 1 + 2 cos(turn): compared without a transcendental (cos by its series),
-        // so the decision is the same on every host.
-        let turned = state.attitude.to_dcm() * self.attitude.to_dcm().transpose();
-        let t2 = FIX_REUSE_TURN_RAD * FIX_REUSE_TURN_RAD;
-        let min_trace = 1.0 + 2.0 * (1.0 - t2 / 2.0 + t2 * t2 / 24.0);
-        self.views.as_slice() == views
-            && moved <= FIX_REUSE_RANGE_FRACTION * state.position_m.norm()
-            && turned.trace() >= min_trace
+/// The change of the fix covariance between the last two knots, and the step between them.
+#[derive(Clone, Copy, Debug)]
+struct Slope {
+    step_m: Vector3<f64>,
+    change: Matrix6<f64>,
+}
+
+impl Slope {
+    /// `dx` along the step, in steps.
+    fn along(&self, dx: &Vector3<f64>) -> f64 {
+        dx.dot(&self.step_m) / self.step_m.norm_squared()
+    }
+}
+
+/// The fix covariances evaluated so far that the next fixes reuse.
+#[derive(Clone, Debug)]
+struct FixCache {
+    last: Option<Knot>,
+    slope: Option<Slope>,
+    horizon: f64,
+}
+
+impl FixCache {
+    fn new() -> Self {
+        Self {
+            last: None,
+            slope: None,
+            horizon: FIX_REUSE_RANGE_FRACTION,
+        }
+    }
+
+    /// The covariance at `state` from the knots (outer `None`: evaluate it).
+    #[allow(clippy::option_option)]
+    fn lookup(
+        &self,
+        state: &TruthState,
+        attitude: &Matrix3<f64>,
+        views: &[Option<SensorView>],
+    ) -> Option<Option<Matrix6<f64>>> {
+        let last = self.last.as_ref()?;
+        if last.views.as_slice() != views || !within_turn(&last.attitude, attitude) {
+            return None;
+        }
+        let dx = state.position_m - last.position_m;
+        let range = state.position_m.norm();
+        let hold = FIX_REUSE_RANGE_FRACTION * range;
+        match (&self.slope, last.covariance) {
+            (Some(s), Some(c)) => {
+                let u = s.along(&dx);
+                let off_line = (dx - s.step_m * u).norm();
+                let ahead = u * s.step_m.norm();
+                (off_line <= hold && u >= 0.0 && ahead <= self.horizon * range)
+                    .then(|| Some(c + s.change * u))
+            }
+            _ => (dx.norm() <= hold).then_some(last.covariance),
+        }
+    }
+
+    /// A covariance evaluated at `state`: the new last knot, the slope from the knot before
+    /// it when they share views and attitude, and the check of the old slope against it.
+    fn insert(
+        &mut self,
+        state: &TruthState,
+        attitude: Matrix3<f64>,
+        views: &[Option<SensorView>],
+        covariance: Option<Matrix6<f64>>,
+    ) {
+        let Ok(views) = heapless::Vec::from_slice(views) else {
+            (self.last, self.slope) = (None, None);
+            return;
+        };
+        let before = self
+            .last
+            .as_ref()
+            .filter(|l| l.views == views && within_turn(&l.attitude, &attitude))
+            .and_then(|l| Some((l.position_m, l.covariance?)));
+        let slope = match (before, covariance) {
+            (Some((x0, c0)), Some(c1)) => {
+                let step_m = state.position_m - x0;
+                if let Some(s) = self.slope {
+                    self.check(&(c0 + s.change * s.along(&step_m)), &c1);
+                }
+                (step_m.norm_squared() > 0.0).then_some(Slope {
+                    step_m,
+                    change: c1 - c0,
+                })
+            }
+            _ => None,
+        };
+        if slope.is_none() {
+            self.horizon = FIX_REUSE_RANGE_FRACTION;
+        }
+        self.slope = slope;
+        self.last = Some(Knot {
+            position_m: state.position_m,
+            attitude,
+            views,
+            covariance,
+        });
+    }
+
+    /// [`FIX_EXTRAPOLATION_TOLERANCE`]: the extrapolation `e` against the evaluated `c`.
+    fn check(&mut self, e: &Matrix6<f64>, c: &Matrix6<f64>) {
+        let eps = variance_distance(e, c);
+        if !(eps <= 0.5 * FIX_EXTRAPOLATION_TOLERANCE) {
+            self.horizon = (0.5 * self.horizon).max(FIX_REUSE_RANGE_FRACTION);
+        } else if eps < FIX_EXTRAPOLATION_TOLERANCE / 8.0 {
+            self.horizon = (2.0 * self.horizon).min(FIX_EXTRAPOLATION_RANGE_FRACTION);
+        }
     }
 }
 
 /// The filter's step transition at one target rate, kept while the rate is unchanged.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct LastTransition {
     rate_rad_s: Vector3<f64>,
     dt_s: f64,
     f: Matrix12,
+    sparse: SparseTransition,
     q: Matrix12,
 }
 
 /// The bound's recursion along one run: fixes and filter samples fed in time order.
 #[derive(Clone, Debug)]
 pub struct PcrbRecursion {
+    method: Method,
     cfg: FilterConfig,
     chaser_to_lvlh: Matrix3<f64>,
     fixes: FixModel,
     p: Option<Matrix12>,
-    t_s: f64,
+    /// The bound's time, whole µs (the app's clock), so equal steps are equal `dt`.
+    t_us: f64,
     buf: Vec<BeaconInView>,
-    last_fix: Option<LastFix>,
+    cache: FixCache,
+    evaluations: u64,
     last_transition: Option<LastTransition>,
 }
 
 impl PcrbRecursion {
     /// The recursion of a scenario, not started (it starts at the first fix).
     pub fn new(s: &Scenario) -> Result<Self, SilError> {
+        Self::with_method(s, Method::Fast)
+    }
+
+    /// [`PcrbRecursion::new`] evaluated by `method`.
+    pub fn with_method(s: &Scenario, method: Method) -> Result<Self, SilError> {
         let cfg = filter_config(s)?;
         let chaser_to_lvlh = cfg.lvlh_axes.chaser_to_lvlh().ok_or_else(|| {
             SilError::Setup("the filter's LVLH axes are not perpendicular".into())
         })?;
         Ok(Self {
+            method,
             cfg,
             chaser_to_lvlh,
             fixes: FixModel::new(s)?,
             p: None,
-            t_s: 0.0,
+            t_us: 0.0,
             buf: Vec::with_capacity(8),
-            last_fix: None,
+            cache: FixCache::new(),
+            evaluations: 0,
             last_transition: None,
         })
+    }
+
+    /// Fix covariances evaluated so far (GLSDC at the truth).
+    pub fn evaluations(&self) -> u64 {
+        self.evaluations
     }
 
     /// Moves the bound to `t_s` along the truth, in steps of at most the filter's step
@@ -365,54 +602,64 @@ impl PcrbRecursion {
         let Some(mut p) = self.p else {
             return;
         };
-        let step_s = (self.cfg.step_us as f64 * 1e-6).max(1e-3);
-        while t_s - self.t_s > 1e-9 {
-            let dt = (t_s - self.t_s).min(step_s);
-            let rate = truth.state(self.t_s).rate_rad_s;
-            let (f, q) = self.transition_at(&rate, dt);
-            p = predict(&p, &f, &q);
-            self.t_s += dt;
+        let target_us = (t_s * 1e6).round();
+        let step_us = (self.cfg.step_us as f64).max(1e3);
+        while target_us > self.t_us {
+            let dt_us = (target_us - self.t_us).min(step_us);
+            let rate = truth.state(self.t_us * 1e-6).rate_rad_s;
+            let dense = self.method == Method::Reference;
+            let Some(t) = self.transition_at(&rate, dt_us * 1e-6) else {
+                break;
+            };
+            p = if dense {
+                predict(&p, &t.f, &t.q)
+            } else {
+                predict_sparse(&p, &t.sparse, &t.q)
+            };
+            self.t_us += dt_us;
         }
         self.p = Some(p);
     }
 
     /// [`transition`] over `dt_s` at `rate_rad_s`, computed again only when either changed
     /// (exactly the same matrices: the bound does not depend on the reuse).
-    fn transition_at(&mut self, rate_rad_s: &Vector3<f64>, dt_s: f64) -> (Matrix12, Matrix12) {
-        if let Some(t) = self
+    fn transition_at(&mut self, rate_rad_s: &Vector3<f64>, dt_s: f64) -> Option<&LastTransition> {
+        let fresh = self
             .last_transition
-            .filter(|t| t.rate_rad_s == *rate_rad_s && t.dt_s == dt_s)
-        {
-            return (t.f, t.q);
+            .as_ref()
+            .is_some_and(|t| t.rate_rad_s == *rate_rad_s && t.dt_s == dt_s);
+        if !fresh {
+            let (f, q) = transition(&self.cfg, &self.chaser_to_lvlh, rate_rad_s, dt_s);
+            self.last_transition = Some(LastTransition {
+                rate_rad_s: *rate_rad_s,
+                dt_s,
+                f,
+                sparse: SparseTransition::new(&f),
+                q,
+            });
         }
-        let (f, q) = transition(&self.cfg, &self.chaser_to_lvlh, rate_rad_s, dt_s);
-        self.last_transition = Some(LastTransition {
-            rate_rad_s: *rate_rad_s,
-            dt_s,
-            f,
-            q,
-        });
-        (f, q)
+        self.last_transition.as_ref()
     }
 
-    /// GLSDC's covariance at `state`, or the last one evaluated while it still holds there
-    /// ([`FIX_REUSE_RANGE_FRACTION`]).
+    /// GLSDC's covariance at `state`: from the knots while they hold there
+    /// ([`FIX_EXTRAPOLATION_RANGE_FRACTION`]) in [`Method::Fast`], evaluated otherwise.
     fn fix_covariance(
         &mut self,
         truth: &Truth,
         state: &TruthState,
         views: &[Option<SensorView>],
     ) -> Option<Matrix6<f64>> {
-        if let Some(last) = self.last_fix.as_ref().filter(|l| l.holds_at(state, views)) {
-            return last.covariance;
+        let attitude = state.attitude.to_dcm();
+        if self.method == Method::Fast {
+            if let Some(c) = self.cache.lookup(state, &attitude, views) {
+                return c;
+            }
         }
         let covariance = self.fixes.covariance(truth, state, views, &mut self.buf);
-        self.last_fix = heapless::Vec::from_slice(views).ok().map(|views| LastFix {
-            position_m: state.position_m,
-            attitude: state.attitude,
-            views,
-            covariance,
-        });
+        self.evaluations += 1;
+        if self.method == Method::Fast {
+            self.cache.insert(state, attitude, views, covariance);
+        }
         covariance
     }
 
@@ -421,13 +668,18 @@ impl PcrbRecursion {
         let Some(cov) = self.fix_covariance(truth, state, views) else {
             return;
         };
-        if self.p.is_none() {
+        let Some(p) = self.p else {
             self.p = Some(initial_bound(&self.cfg, &cov));
-            self.t_s = state.t_s;
+            self.t_us = (state.t_s * 1e6).round();
             return;
-        }
+        };
         self.propagate_to(truth, state.t_s);
-        if let Some(p) = self.p.as_ref().and_then(|p| add_fix_information(p, &cov)) {
+        let predicted = self.p.unwrap_or(p);
+        let updated = match self.method {
+            Method::Reference => add_fix_information(&predicted, &cov),
+            Method::Fast | Method::EveryFix => add_fix_information_sqrt(&predicted, &cov),
+        };
+        if let Some(p) = updated {
             self.p = Some(p);
         }
     }
@@ -473,5 +725,52 @@ mod tests {
             let err = (got - want).abs().max() / want.abs().max();
             assert!(err < 1e-9, "case {k}: relative difference {err:e}");
         }
+    }
+    fn relative(got: &Matrix12, want: &Matrix12) -> f64 {
+        (got - want).abs().max() / want.abs().max()
+    }
+
+    /// The blocked products equal the dense ones, for the filter's `F` in orbit (`n > 0`,
+    /// full 3x3 CW blocks) and tumbling (a full attitude block), and for a dense `F`.
+    #[test]
+    fn blocked_prediction_matches_the_dense_product() {
+        let axes = Matrix3::new(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0);
+        let rates = [Vector3::zeros(), Vector3::new(0.01, -0.03, 0.05)];
+        for (k, n) in [0.0, 1.1e-3].iter().enumerate() {
+            let cfg = FilterConfig {
+                mean_motion_rad_s: *n,
+                ..FilterConfig::default()
+            };
+            for rate in &rates {
+                let (f, q) = transition(&cfg, &axes, rate, 0.2);
+                let p: Matrix12 = spd(k as f64 + rate.x, 0.1);
+                let got = predict_sparse(&p, &SparseTransition::new(&f), &q);
+                let err = relative(&got, &predict(&p, &f, &q));
+                assert!(err < 1e-12, "n {n}, rate {rate:?}: {err:e}");
+                assert_eq!(got, got.transpose());
+            }
+        }
+        let f: Matrix12 = spd(3.0, 0.3);
+        let (p, q): (Matrix12, Matrix12) = (spd(4.0, 0.1), spd(5.0, 0.01));
+        let err = relative(
+            &predict_sparse(&p, &SparseTransition::new(&f), &q),
+            &predict(&p, &f, &q),
+        );
+        assert!(err < 1e-12, "dense F: {err:e}");
+    }
+
+    /// The square-root update equals the covariance form.
+    #[test]
+    fn square_root_fix_information_matches_the_covariance_form() {
+        for k in 0..20 {
+            let p: Matrix12 = spd(k as f64, 0.1);
+            let r: Matrix6<f64> = spd(k as f64 + 0.5, 0.01);
+            let got = add_fix_information_sqrt(&p, &r).unwrap();
+            let err = relative(&got, &add_fix_information(&p, &r).unwrap());
+            assert!(err < 1e-9, "case {k}: {err:e}");
+            assert_eq!(got, got.transpose());
+        }
+        let not_pd = -Matrix6::<f64>::identity();
+        assert!(add_fix_information_sqrt(&Matrix12::zeros(), &not_pd).is_none());
     }
 }

@@ -8,7 +8,11 @@
 //!   mean square position error sits on the bound: never below it beyond 3 standard errors,
 //!   and not above it by more than 3 standard errors plus 5 % (a Kalman filter is efficient
 //!   on a linear-Gaussian model, so a wrong bound shows either way);
-//! - a SIL report carries the bound and the ratios for every band that has samples.
+//! - a SIL report carries the bound and the ratios for every band that has samples;
+//! - the report's fast recursion (fix covariances extrapolated between evaluations, products
+//!   by blocks) stays within 1 % of the straightforward one (a covariance evaluated at every
+//!   fix, dense products) on the case study's recede, a tumbling target and the docking
+//!   approach, and the blocked products alone agree with the dense ones to 1e-9.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3};
@@ -17,7 +21,13 @@ use nav_types::Quaternion;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use sil::pcrb::{add_fix_information, initial_bound, predict, transition, Matrix12};
+use sil::observe::SensorView;
+use sil::pcrb::{
+    add_fix_information, initial_bound, predict, transition, Matrix12, Method, PcrbRecursion,
+};
+use sil::truth::{InitialOffsets, Truth};
+use sil::Scenario;
+use std::path::PathBuf;
 
 /// Kalata's steady state of the alpha-beta filter for the discrete white-noise-acceleration
 /// model (`Q = σa² [T⁴/4, T³/2; T³/2, T²]`, position measured with `σm`): the tracking
@@ -188,4 +198,129 @@ fn the_filter_meets_the_bound_on_a_truth_drawn_from_its_model() {
             bound[k]
         );
     }
+}
+
+fn shipped(name: &str) -> String {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios")
+        .join(format!("{name}.toml"));
+    std::fs::read_to_string(&path).unwrap()
+}
+
+/// Every beacon each sensor sees at `t_s`, at level 1, as a converged fix reports them.
+fn views_at(truth: &Truth, s: &Scenario, t_s: f64) -> Vec<Option<SensorView>> {
+    let state = truth.state(t_s);
+    let mut buf = Vec::new();
+    (0..s.sensors.len())
+        .map(|k| {
+            truth.beacons_in_view(k, &state, &mut buf);
+            let frequencies = buf.iter().fold(0u64, |m, b| m | 1 << b.frequency.index());
+            (frequencies != 0).then_some(SensorView {
+                level: 1,
+                frequencies,
+            })
+        })
+        .collect()
+}
+
+/// The bound's `(position, attitude)` traces at every fix of `rate_hz` over `[0, end_s]`,
+/// and the recursion that made them.
+fn bound_series(
+    s: &Scenario,
+    method: Method,
+    rate_hz: f64,
+    end_s: f64,
+) -> (Vec<(f64, f64)>, PcrbRecursion) {
+    let truth = Truth::new(s, &InitialOffsets::default()).unwrap();
+    let mut pcrb = PcrbRecursion::with_method(s, method).unwrap();
+    let mut out = Vec::new();
+    let steps = (end_s * rate_hz) as u64;
+    for k in 1..=steps {
+        // Fix times on the app's microsecond clock, as the report feeds them.
+        let t_s = (k * (1e6 / rate_hz) as u64) as f64 * 1e-6;
+        let views = views_at(&truth, s, t_s);
+        pcrb.fix(&truth, &truth.state(t_s), &views);
+        if let Some(b) = pcrb.sample(&truth, t_s) {
+            out.push(b);
+        }
+    }
+    (out, pcrb)
+}
+
+/// The largest relative difference of `got` from `want`, sample by sample and trace by
+/// trace.
+fn worst_relative(got: &[(f64, f64)], want: &[(f64, f64)]) -> f64 {
+    assert_eq!(got.len(), want.len());
+    assert!(!want.is_empty());
+    got.iter()
+        .zip(want)
+        .flat_map(|(g, w)| [(g.0 - w.0).abs() / w.0, (g.1 - w.1).abs() / w.1])
+        .fold(0.0, f64::max)
+}
+
+/// The case study's profile, its hold shortened to 5 s and its recede to 1 in/s, so 200 s
+/// cover 10 to 205 in.
+fn short_case_study() -> Scenario {
+    let text = shipped("case-study")
+        .replace("hold_s = 200.0", "hold_s = 5.0")
+        .replace("recede_rate_in_per_s = 0.5", "recede_rate_in_per_s = 1.0");
+    Scenario::from_toml_str(&text).unwrap()
+}
+
+#[test]
+fn the_fast_bound_stays_within_one_percent_of_the_straightforward_recursion() {
+    let cases = [
+        (
+            Scenario::from_toml_str(&shipped("case-study")).unwrap(),
+            5.0,
+            800.0,
+        ),
+        (short_case_study(), 5.0, 200.0),
+        (
+            Scenario::from_toml_str(&shipped("tumbling")).unwrap(),
+            10.0,
+            150.0,
+        ),
+        (
+            Scenario::from_toml_str(&shipped("docking")).unwrap(),
+            5.0,
+            150.0,
+        ),
+    ];
+    for (s, rate_hz, end_s) in &cases {
+        let (reference, r) = bound_series(s, Method::Reference, *rate_hz, *end_s);
+        let (blocked, _) = bound_series(s, Method::EveryFix, *rate_hz, *end_s);
+        let (fast, f) = bound_series(s, Method::Fast, *rate_hz, *end_s);
+        let exact = worst_relative(&blocked, &reference);
+        assert!(
+            exact <= 1e-9,
+            "{}: blocked products off by {exact:e}",
+            s.name
+        );
+        let approx = worst_relative(&fast, &reference);
+        assert!(
+            approx <= 0.01,
+            "{}: fast bound off by {:.3} % ({} of {} covariances evaluated)",
+            s.name,
+            approx * 100.0,
+            f.evaluations(),
+            r.evaluations()
+        );
+        eprintln!(
+            "{}: fast within {:.4} %, {} of {} covariances evaluated",
+            s.name,
+            approx * 100.0,
+            f.evaluations(),
+            r.evaluations()
+        );
+    }
+    // On the recede the reuse is what the speed comes from: most fixes skip GLSDC.
+    let (s, rate_hz, end_s) = &cases[0];
+    let (_, f) = bound_series(s, Method::Fast, *rate_hz, *end_s);
+    let fixes = (end_s * rate_hz) as u64;
+    assert!(
+        f.evaluations() * 5 <= fixes,
+        "{} covariances evaluated for {fixes} fixes",
+        f.evaluations()
+    );
 }
