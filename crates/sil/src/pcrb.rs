@@ -549,6 +549,34 @@ struct LastTransition {
     q: Matrix12,
 }
 
+/// [`transition`] over `dt_s` at `rate_rad_s` from `last`, computed again only when either
+/// changed (exactly the same matrices: the bound does not depend on the reuse).
+fn transition_at<'a>(
+    last: &'a mut Option<LastTransition>,
+    cfg: &FilterConfig,
+    chaser_to_lvlh: &Matrix3<f64>,
+    rate_rad_s: &Vector3<f64>,
+    dt_s: f64,
+) -> &'a LastTransition {
+    let compute = || {
+        let (f, q) = transition(cfg, chaser_to_lvlh, rate_rad_s, dt_s);
+        LastTransition {
+            rate_rad_s: *rate_rad_s,
+            dt_s,
+            f,
+            sparse: SparseTransition::new(&f),
+            q,
+        }
+    };
+    let fresh = last
+        .as_ref()
+        .is_some_and(|t| t.rate_rad_s == *rate_rad_s && t.dt_s == dt_s);
+    if !fresh {
+        *last = Some(compute());
+    }
+    last.get_or_insert_with(compute)
+}
+
 /// The bound's recursion along one run: fixes and filter samples fed in time order.
 #[derive(Clone, Debug)]
 pub struct PcrbRecursion {
@@ -599,46 +627,28 @@ impl PcrbRecursion {
     /// Moves the bound to `t_s` along the truth, in steps of at most the filter's step
     /// (the target rate, hence `F`, may change along a tumbling truth).
     fn propagate_to(&mut self, truth: &Truth, t_s: f64) {
-        let Some(mut p) = self.p else {
-            return;
-        };
         let target_us = (t_s * 1e6).round();
         let step_us = (self.cfg.step_us as f64).max(1e3);
-        while target_us > self.t_us {
+        let dense = self.method == Method::Reference;
+        while self.p.is_some() && target_us > self.t_us {
             let dt_us = (target_us - self.t_us).min(step_us);
             let rate = truth.state(self.t_us * 1e-6).rate_rad_s;
-            let dense = self.method == Method::Reference;
-            let Some(t) = self.transition_at(&rate, dt_us * 1e-6) else {
-                break;
-            };
-            p = if dense {
-                predict(&p, &t.f, &t.q)
-            } else {
-                predict_sparse(&p, &t.sparse, &t.q)
-            };
+            let t = transition_at(
+                &mut self.last_transition,
+                &self.cfg,
+                &self.chaser_to_lvlh,
+                &rate,
+                dt_us * 1e-6,
+            );
+            if let Some(p) = self.p.as_mut() {
+                *p = if dense {
+                    predict(p, &t.f, &t.q)
+                } else {
+                    predict_sparse(p, &t.sparse, &t.q)
+                };
+            }
             self.t_us += dt_us;
         }
-        self.p = Some(p);
-    }
-
-    /// [`transition`] over `dt_s` at `rate_rad_s`, computed again only when either changed
-    /// (exactly the same matrices: the bound does not depend on the reuse).
-    fn transition_at(&mut self, rate_rad_s: &Vector3<f64>, dt_s: f64) -> Option<&LastTransition> {
-        let fresh = self
-            .last_transition
-            .as_ref()
-            .is_some_and(|t| t.rate_rad_s == *rate_rad_s && t.dt_s == dt_s);
-        if !fresh {
-            let (f, q) = transition(&self.cfg, &self.chaser_to_lvlh, rate_rad_s, dt_s);
-            self.last_transition = Some(LastTransition {
-                rate_rad_s: *rate_rad_s,
-                dt_s,
-                f,
-                sparse: SparseTransition::new(&f),
-                q,
-            });
-        }
-        self.last_transition.as_ref()
     }
 
     /// GLSDC's covariance at `state`: from the knots while they hold there
@@ -668,19 +678,22 @@ impl PcrbRecursion {
         let Some(cov) = self.fix_covariance(truth, state, views) else {
             return;
         };
-        let Some(p) = self.p else {
+        if self.p.is_none() {
             self.p = Some(initial_bound(&self.cfg, &cov));
             self.t_us = (state.t_s * 1e6).round();
             return;
-        };
+        }
         self.propagate_to(truth, state.t_s);
-        let predicted = self.p.unwrap_or(p);
-        let updated = match self.method {
-            Method::Reference => add_fix_information(&predicted, &cov),
-            Method::Fast | Method::EveryFix => add_fix_information_sqrt(&predicted, &cov),
-        };
-        if let Some(p) = updated {
-            self.p = Some(p);
+        let reference = self.method == Method::Reference;
+        if let Some(p) = self.p.as_mut() {
+            let updated = if reference {
+                add_fix_information(p, &cov)
+            } else {
+                add_fix_information_sqrt(p, &cov)
+            };
+            if let Some(u) = updated {
+                *p = u;
+            }
         }
     }
 
