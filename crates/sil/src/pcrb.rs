@@ -360,13 +360,15 @@ impl FixModel {
 pub const FIX_REUSE_RANGE_FRACTION: f64 = 2e-3;
 /// See [`FIX_REUSE_RANGE_FRACTION`]: the attitude change, rad (0.1 deg).
 pub const FIX_REUSE_TURN_RAD: f64 = 1.75e-3;
-/// With two evaluations (knots) on the truth's path, same views and attitude, a fix
-/// covariance is extrapolated linearly along the line through them, up to a horizon past the
-/// last knot (the truth off that line by at most [`FIX_REUSE_RANGE_FRACTION`] of its range):
-/// at most this fraction of the range. For a covariance scaling as `rᵖ`, `p ≤ 4`, linear
-/// extrapolation over `h` from knots `h` apart is off by `p(p−1)/2 · h · 2h = 12 h²`, 0.48 %
-/// at 2 %, against `p h` = 8 % for holding the knot that far.
-pub const FIX_EXTRAPOLATION_RANGE_FRACTION: f64 = 2e-2;
+/// With evaluations (knots) on the truth's path that share views and attitude, a fix
+/// covariance is extrapolated along the line through the last two (quadratically through
+/// the last three when the third is on that line, [`Slope`]), up to a horizon past the last
+/// knot, the truth off the line by at most [`FIX_REUSE_RANGE_FRACTION`] of its range: at
+/// most this fraction of the range. For a covariance scaling as `rᵖ`, `p ≤ 4`, quadratic
+/// extrapolation over `h` from knots `h` apart is off by
+/// `p(p−1)(p−2)/6 · h·2h·3h = 24 h³`, 0.15 % at 4 % (holding the knot that far: `p h`,
+/// 16 %).
+pub const FIX_EXTRAPOLATION_RANGE_FRACTION: f64 = 4e-2;
 /// The step control of the horizon: at every new knot the extrapolation to it is compared
 /// with the evaluated covariance ([`variance_distance`]); the horizon halves (down to
 /// [`FIX_REUSE_RANGE_FRACTION`], where it starts) when they differ by more than half of
@@ -427,17 +429,54 @@ struct Knot {
     covariance: Option<Matrix6<f64>>,
 }
 
-/// The change of the fix covariance between the last two knots, and the step between them.
+/// The fix covariance along the line through the last knots: Newton's divided differences
+/// in the distance `s` along `direction` from the last knot (`s = 0`), through the knot
+/// before it (`s = s_before < 0`) and, when on the same line, the one before that (the
+/// quadratic term; zero otherwise).
 #[derive(Clone, Copy, Debug)]
 struct Slope {
-    step_m: Vector3<f64>,
-    change: Matrix6<f64>,
+    direction: Vector3<f64>,
+    s_before: f64,
+    first: Matrix6<f64>,
+    second: Matrix6<f64>,
 }
 
 impl Slope {
-    /// `dx` along the step, in steps.
-    fn along(&self, dx: &Vector3<f64>) -> f64 {
-        dx.dot(&self.step_m) / self.step_m.norm_squared()
+    /// Through `(x0, c0)` (optional), `(x1, c1)` and `(x2, c2)`, the last; `None` when the
+    /// last two coincide. `x0` counts when within `off_line_m` of the line.
+    fn through(
+        first: Option<(Vector3<f64>, Matrix6<f64>)>,
+        (x1, c1): (Vector3<f64>, Matrix6<f64>),
+        (x2, c2): (Vector3<f64>, Matrix6<f64>),
+        off_line_m: f64,
+    ) -> Option<Self> {
+        let step = x2 - x1;
+        let len = step.norm();
+        if len <= 0.0 {
+            return None;
+        }
+        let direction = step / len;
+        let d1 = (c2 - c1) / len;
+        let second = first
+            .and_then(|(x0, c0)| {
+                let r0 = x0 - x2;
+                let s0 = r0.dot(&direction);
+                let on_line = (r0 - direction * s0).norm() <= off_line_m && s0 < -len;
+                // D0 = (c1 − c0) / (s1 − s0) with s1 = −len; D2 = (D1 − D0) / (0 − s0).
+                on_line.then(|| (d1 - (c1 - c0) / (-len - s0)) / -s0)
+            })
+            .unwrap_or_else(Matrix6::zeros);
+        Some(Self {
+            direction,
+            s_before: -len,
+            first: d1,
+            second,
+        })
+    }
+
+    /// The covariance `s` along the line from the last knot's `c`.
+    fn at(&self, c: &Matrix6<f64>, s: f64) -> Matrix6<f64> {
+        c + self.first * s + self.second * (s * (s - self.s_before))
     }
 }
 
@@ -445,6 +484,8 @@ impl Slope {
 #[derive(Clone, Debug)]
 struct FixCache {
     last: Option<Knot>,
+    /// The knot before `last` (same views and attitude), for the quadratic term.
+    before: Option<(Vector3<f64>, Matrix6<f64>)>,
     slope: Option<Slope>,
     horizon: f64,
 }
@@ -453,6 +494,7 @@ impl FixCache {
     fn new() -> Self {
         Self {
             last: None,
+            before: None,
             slope: None,
             horizon: FIX_REUSE_RANGE_FRACTION,
         }
@@ -474,19 +516,18 @@ impl FixCache {
         let range = state.position_m.norm();
         let hold = FIX_REUSE_RANGE_FRACTION * range;
         match (&self.slope, last.covariance) {
-            (Some(s), Some(c)) => {
-                let u = s.along(&dx);
-                let off_line = (dx - s.step_m * u).norm();
-                let ahead = u * s.step_m.norm();
-                (off_line <= hold && u >= 0.0 && ahead <= self.horizon * range)
-                    .then(|| Some(c + s.change * u))
+            (Some(sl), Some(c)) => {
+                let s = dx.dot(&sl.direction);
+                let off_line = (dx - sl.direction * s).norm();
+                (off_line <= hold && s >= 0.0 && s <= self.horizon * range)
+                    .then(|| Some(sl.at(&c, s)))
             }
             _ => (dx.norm() <= hold).then_some(last.covariance),
         }
     }
 
-    /// A covariance evaluated at `state`: the new last knot, the slope from the knot before
-    /// it when they share views and attitude, and the check of the old slope against it.
+    /// A covariance evaluated at `state`: the new last knot, the slope through the knots
+    /// before it that share its views and attitude, and the check of the old slope.
     fn insert(
         &mut self,
         state: &TruthState,
@@ -495,30 +536,29 @@ impl FixCache {
         covariance: Option<Matrix6<f64>>,
     ) {
         let Ok(views) = heapless::Vec::from_slice(views) else {
-            (self.last, self.slope) = (None, None);
+            (self.last, self.before, self.slope) = (None, None, None);
             return;
         };
-        let before = self
+        let previous = self
             .last
             .as_ref()
             .filter(|l| l.views == views && within_turn(&l.attitude, &attitude))
             .and_then(|l| Some((l.position_m, l.covariance?)));
-        let slope = match (before, covariance) {
-            (Some((x0, c0)), Some(c1)) => {
-                let step_m = state.position_m - x0;
-                if let Some(s) = self.slope {
-                    self.check(&(c0 + s.change * s.along(&step_m)), &c1);
+        let hold = FIX_REUSE_RANGE_FRACTION * state.position_m.norm();
+        let slope = match (previous, covariance) {
+            (Some((x1, c1)), Some(c2)) => {
+                if let Some(sl) = self.slope {
+                    let s = (state.position_m - x1).dot(&sl.direction);
+                    self.check(&sl.at(&c1, s), &c2);
                 }
-                (step_m.norm_squared() > 0.0).then_some(Slope {
-                    step_m,
-                    change: c1 - c0,
-                })
+                Slope::through(self.before, (x1, c1), (state.position_m, c2), hold)
             }
             _ => None,
         };
         if slope.is_none() {
             self.horizon = FIX_REUSE_RANGE_FRACTION;
         }
+        self.before = previous;
         self.slope = slope;
         self.last = Some(Knot {
             position_m: state.position_m,
@@ -785,5 +825,41 @@ mod tests {
         }
         let not_pd = -Matrix6::<f64>::identity();
         assert!(add_fix_information_sqrt(&Matrix12::zeros(), &not_pd).is_none());
+    }
+    /// Through three knots on a line the extrapolation is the quadratic through them: exact
+    /// for a covariance quadratic in the position, and linear through two.
+    #[test]
+    fn slope_extrapolates_a_quadratic_exactly() {
+        let (a, b, c): (Matrix6<f64>, Matrix6<f64>, Matrix6<f64>) =
+            (spd(1.0, 0.1), spd(2.0, 0.01), spd(3.0, 0.001));
+        let dir = Vector3::new(1.0, 2.0, -2.0) / 3.0;
+        let cov = |s: f64| a + b * s + c * (s * s);
+        let at = |s: f64| Vector3::new(0.1, 0.0, 0.3) + dir * s;
+        let (s0, s1, s2) = (0.5, 0.8, 1.0);
+        let quad = Slope::through(
+            Some((at(s0), cov(s0))),
+            (at(s1), cov(s1)),
+            (at(s2), cov(s2)),
+            1e-9,
+        )
+        .unwrap();
+        let lin = Slope::through(None, (at(s1), cov(s1)), (at(s2), cov(s2)), 1e-9).unwrap();
+        for s in [0.0, 0.1, 0.4] {
+            let want = cov(s2 + s);
+            let err = (quad.at(&cov(s2), s) - want).abs().max() / want.abs().max();
+            assert!(err < 1e-12, "quadratic at {s}: {err:e}");
+            let chord = cov(s2) + (cov(s2) - cov(s1)) * (s / (s2 - s1));
+            assert!((lin.at(&cov(s2), s) - chord).abs().max() < 1e-12 * want.abs().max());
+        }
+        // A first knot off the line does not bend it.
+        let off = at(s0) + Vector3::new(0.0, 1e-3, 1e-3);
+        let bent = Slope::through(
+            Some((off, cov(s0))),
+            (at(s1), cov(s1)),
+            (at(s2), cov(s2)),
+            1e-6,
+        )
+        .unwrap();
+        assert_eq!(bent.second, Matrix6::zeros());
     }
 }

@@ -10,9 +10,9 @@
 //!   on a linear-Gaussian model, so a wrong bound shows either way);
 //! - a SIL report carries the bound and the ratios for every band that has samples;
 //! - the report's fast recursion (fix covariances extrapolated between evaluations, products
-//!   by blocks) stays within 1 % of the straightforward one (a covariance evaluated at every
+//!   by the nonzeros of `F`, square-root update) stays within 1 % of the straightforward one (a covariance evaluated at every
 //!   fix, dense products) on the case study's recede, a tumbling target and the docking
-//!   approach, and the blocked products alone agree with the dense ones to 1e-9.
+//!   approach, and its products alone agree with the dense ones to 1e-9.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3};
@@ -287,14 +287,14 @@ fn the_fast_bound_stays_within_one_percent_of_the_straightforward_recursion() {
             150.0,
         ),
     ];
-    for (s, rate_hz, end_s) in &cases {
+    for (k, (s, rate_hz, end_s)) in cases.iter().enumerate() {
         let (reference, r) = bound_series(s, Method::Reference, *rate_hz, *end_s);
-        let (blocked, _) = bound_series(s, Method::EveryFix, *rate_hz, *end_s);
+        let (sparse, _) = bound_series(s, Method::EveryFix, *rate_hz, *end_s);
         let (fast, f) = bound_series(s, Method::Fast, *rate_hz, *end_s);
-        let exact = worst_relative(&blocked, &reference);
+        let exact = worst_relative(&sparse, &reference);
         assert!(
             exact <= 1e-9,
-            "{}: blocked products off by {exact:e}",
+            "{}: sparse products off by {exact:e}",
             s.name
         );
         let approx = worst_relative(&fast, &reference);
@@ -313,14 +313,14 @@ fn the_fast_bound_stays_within_one_percent_of_the_straightforward_recursion() {
             f.evaluations(),
             r.evaluations()
         );
+        // The case study's recede is where the speed comes from: nearly every fix reuses.
+        if k == 0 {
+            assert!(
+                f.evaluations() * 20 <= r.evaluations(),
+                "{} of {} covariances evaluated",
+                f.evaluations(),
+                r.evaluations()
+            );
+        }
     }
-    // On the recede the reuse is what the speed comes from: most fixes skip GLSDC.
-    let (s, rate_hz, end_s) = &cases[0];
-    let (_, f) = bound_series(s, Method::Fast, *rate_hz, *end_s);
-    let fixes = (end_s * rate_hz) as u64;
-    assert!(
-        f.evaluations() * 5 <= fixes,
-        "{} covariances evaluated for {fixes} fixes",
-        f.evaluations()
-    );
 }
