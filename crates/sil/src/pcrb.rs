@@ -27,6 +27,11 @@
 //!   actually reported that cycle (`PoseSample::views`).
 //! - Start: at the first fix, the filter's initialisation (the fix's covariance for position
 //!   and attitude, `init_velocity_sigma_m_s` and `init_rate_sigma_rad_s` for the rest).
+//! - Cost: the report runs [`Method::Fast`]: GLSDC's covariance is evaluated only at knots
+//!   along the truth and extrapolated between them ([`FIX_EXTRAPOLATION_RANGE_FRACTION`]),
+//!   `F J⁻¹ Fᵀ` skips the zeros of `F` ([`predict_sparse`]) and the fix is added in
+//!   square-root form ([`add_fix_information_sqrt`]); tests hold it within 1 % of
+//!   [`Method::Reference`] (docs/performance.md, "SIL speed after issue 17").
 //!
 //! The truth follows its trajectory exactly, without the random accelerations the filter's
 //! model (and so this bound) assumes; a filter can therefore come below the bound on one
@@ -89,9 +94,9 @@ pub fn add_fix_information(p: &Matrix12, fix_cov: &Matrix6<f64>) -> Option<Matri
 }
 
 /// [`add_fix_information`] in square-root form: with `HJ⁻¹Hᵀ + R = LLᵀ` and
-/// `G = L⁻¹ H J⁻¹`, the bound is `J⁻¹ − GᵀG`, six symmetric rank-one downdates of the lower
-/// triangle (the same matrix as [`add_fix_information`]'s, to rounding, at half its
-/// products; a test holds them to 1e-9).
+/// `G = L⁻¹ H J⁻¹`, the bound is `J⁻¹ − GᵀG`: one 6x6 factorisation, one triangular solve
+/// for 12 right-hand sides and one product, with no gain and no symmetrising pass. The
+/// same matrix as [`add_fix_information`]'s to rounding (a test holds them to 1e-9).
 pub fn add_fix_information_sqrt(p: &Matrix12, fix_cov: &Matrix6<f64>) -> Option<Matrix12> {
     let mut hp = SMatrix::<f64, 6, 12>::zeros();
     hp.fixed_rows_mut::<3>(0).copy_from(&p.fixed_rows::<3>(0));
@@ -110,7 +115,7 @@ pub fn add_fix_information_sqrt(p: &Matrix12, fix_cov: &Matrix6<f64>) -> Option<
 
 /// The transition `F` by its nonzero entries. The filter's `F` is block diagonal
 /// (translation, attitude), `[I dt·I; 0 I]` at `n = 0` and `[Θ Ψ; 0 I]` for the attitude
-/// error, so about a third of its 144 entries are nonzero.
+/// error, so most of its 144 entries are zero (108 in the case study, `n = 1.1e-3`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SparseTransition {
     /// `(row, column, value)`, the exact nonzeros of `F`.
@@ -362,7 +367,7 @@ pub const FIX_REUSE_RANGE_FRACTION: f64 = 2e-3;
 pub const FIX_REUSE_TURN_RAD: f64 = 1.75e-3;
 /// With evaluations (knots) on the truth's path that share views and attitude, a fix
 /// covariance is extrapolated along the line through the last two (quadratically through
-/// the last three when the third is on that line, [`Slope`]), up to a horizon past the last
+/// the last three when the third is on that line), up to a horizon past the last
 /// knot, the truth off the line by at most [`FIX_REUSE_RANGE_FRACTION`] of its range: at
 /// most this fraction of the range. For a covariance scaling as `rᵖ`, `p ≤ 4`, quadratic
 /// extrapolation over `h` from knots `h` apart is off by
@@ -373,22 +378,22 @@ pub const FIX_EXTRAPOLATION_RANGE_FRACTION: f64 = 4e-2;
 /// with the evaluated covariance ([`variance_distance`]); the horizon halves (down to
 /// [`FIX_REUSE_RANGE_FRACTION`], where it starts) when they differ by more than half of
 /// this, and doubles (up to [`FIX_EXTRAPOLATION_RANGE_FRACTION`]) when by less than an
-/// eighth. The recursion is monotone in `(J⁻¹, Q, R)` and homogeneous of degree one, so fix
-/// covariances within a factor `1 ± ε` give a bound within `1 ± ε`; the report's bound is
-/// held within 1 % of the recursion that evaluates every fix by test (tests/pcrb.rs;
-/// docs/performance.md has the figures).
+/// eighth. Why variances suffice in practice: the recursion is monotone in `(J⁻¹, Q, R)` and
+/// homogeneous of degree one, so fix covariances within a factor `1 ± ε` in the Loewner
+/// order give a bound within `1 ± ε`; the check is on the variances, not that order, so the
+/// report's bound is held within 1 % of the recursion that evaluates every fix by test
+/// (tests/pcrb.rs; docs/performance.md has the figures).
 pub const FIX_EXTRAPOLATION_TOLERANCE: f64 = 1e-2;
 
 /// How [`PcrbRecursion`] evaluates the bound.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
     /// Fix covariances reused and extrapolated ([`FIX_EXTRAPOLATION_RANGE_FRACTION`]),
-    /// products by the nonzeros of `F` ([`predict_sparse`], [`add_fix_information_sqrt`]): what the
-    /// report runs.
+    /// products by the nonzeros of `F` ([`predict_sparse`], [`add_fix_information_sqrt`]):
+    /// what the report runs.
     Fast,
-    /// The fix covariance evaluated at every fix, the same products as [`Method::Fast`]: the
-    /// reference's bound
-    /// to rounding.
+    /// The fix covariance evaluated at every fix, the same products as [`Method::Fast`]:
+    /// the reference's bound to rounding.
     EveryFix,
     /// The fix covariance at every fix, dense [`predict`] and [`add_fix_information`]: the
     /// straightforward recursion the others are tested against.
@@ -571,7 +576,8 @@ impl FixCache {
     /// [`FIX_EXTRAPOLATION_TOLERANCE`]: the extrapolation `e` against the evaluated `c`.
     fn check(&mut self, e: &Matrix6<f64>, c: &Matrix6<f64>) {
         let eps = variance_distance(e, c);
-        if !(eps <= 0.5 * FIX_EXTRAPOLATION_TOLERANCE) {
+        // NaN (a variance not positive) counts as over.
+        if eps.is_nan() || eps > 0.5 * FIX_EXTRAPOLATION_TOLERANCE {
             self.horizon = (0.5 * self.horizon).max(FIX_REUSE_RANGE_FRACTION);
         } else if eps < FIX_EXTRAPOLATION_TOLERANCE / 8.0 {
             self.horizon = (2.0 * self.horizon).min(FIX_EXTRAPOLATION_RANGE_FRACTION);
@@ -783,10 +789,10 @@ mod tests {
         (got - want).abs().max() / want.abs().max()
     }
 
-    /// The blocked products equal the dense ones, for the filter's `F` in orbit (`n > 0`,
+    /// The sparse products equal the dense ones, for the filter's `F` in orbit (`n > 0`,
     /// full 3x3 CW blocks) and tumbling (a full attitude block), and for a dense `F`.
     #[test]
-    fn blocked_prediction_matches_the_dense_product() {
+    fn sparse_prediction_matches_the_dense_product() {
         let axes = Matrix3::new(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0);
         let rates = [Vector3::zeros(), Vector3::new(0.01, -0.03, 0.05)];
         for (k, n) in [0.0, 1.1e-3].iter().enumerate() {
