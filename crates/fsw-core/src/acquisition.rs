@@ -71,6 +71,9 @@ pub struct AcquisitionStep<T: Real = crate::FlightReal> {
     pub result: FeedbackSolution<T>,
     /// Solves this cycle did (1 to [`MAX_SOLVES_PER_CYCLE`]).
     pub solves: u8,
+    /// Linearisations of every line of sight this cycle's solves did, at most
+    /// `nav.max_linearisations_per_cycle`.
+    pub linearisations: u16,
     /// Feedback passes behind the pose (saturating).
     pub passes: u8,
     /// The iteration has run its configured passes and converged: the pose is a fix.
@@ -93,6 +96,7 @@ impl<T: Real> AcquisitionStep<T> {
         Self {
             result: FeedbackSolution::empty(),
             solves: 0,
+            linearisations: 0,
             passes: 0,
             is_fix: false,
         }
@@ -115,6 +119,8 @@ struct Next<T: Real> {
     passes: u8,
     /// A pass so far has settled the corrections.
     settled: bool,
+    /// Linearisations the cycle's solves may still use (`max_linearisations_per_cycle`).
+    linearisations_left: u16,
 }
 
 impl<T: Real> Next<T> {
@@ -214,6 +220,7 @@ impl<T: Real> Acquisition<T> {
                 start: cold,
                 passes: it.passes,
                 settled: it.settled,
+                linearisations_left: n.max_linearisations_per_cycle,
             },
             None => {
                 self.corrections = [[[0.0; 2]; MAX_BEACONS]; MAX_SENSORS];
@@ -222,6 +229,7 @@ impl<T: Real> Acquisition<T> {
                     start: cold,
                     passes: 0,
                     settled: false,
+                    linearisations_left: n.max_linearisations_per_cycle,
                 }
             }
         };
@@ -232,6 +240,7 @@ impl<T: Real> Acquisition<T> {
         while out.solves < plan.solves
             && out.result.solution.status == SolveStatus::Converged
             && !next.refined(n.feedback_passes)
+            && next.linearisations_left > 0
         {
             let pose = out.result.solution.pose;
             next.at = Some(pose);
@@ -239,6 +248,9 @@ impl<T: Real> Acquisition<T> {
             self.solve(geometry, tables, raw, &mut next, n, &mut out.result);
             out.solves += 1;
         }
+        out.linearisations = n
+            .max_linearisations_per_cycle
+            .saturating_sub(next.linearisations_left);
         let refined = next.refined(n.feedback_passes);
         let usable = out.result.solution.status.is_usable();
         if usable {
@@ -276,12 +288,16 @@ impl<T: Real> Acquisition<T> {
         n: &NavTuning,
         out: &mut FeedbackSolution<T>,
     ) {
-        let Some(at) = next.at else {
-            return solve_once(geometry, tables, raw, &next.start, n, out);
-        };
-        next.passes = next.passes.saturating_add(1);
-        next.settled |= self.relax(geometry, tables, raw, &at, n);
-        self.pass(geometry, tables, raw, &next.start, n, out);
+        let budget = next.linearisations_left;
+        match next.at {
+            None => solve_once(geometry, tables, raw, &next.start, n, budget, out),
+            Some(at) => {
+                next.passes = next.passes.saturating_add(1);
+                next.settled |= self.relax(geometry, tables, raw, &at, n);
+                self.pass(geometry, tables, raw, next, n, out);
+            }
+        }
+        next.linearisations_left = budget.saturating_sub(out.linearisations);
     }
 
     /// The first half of a feedback pass (the loop body of `glsdc::solve_with_feedback`,
@@ -340,13 +356,14 @@ impl<T: Real> Acquisition<T> {
     }
 
     /// The second half of a feedback pass: the corrections in force added to this cycle's
-    /// measurements, and a solve started at `start`, into `out`.
+    /// measurements, and a solve started at `next.start` within `next.linearisations_left`,
+    /// into `out`.
     fn pass(
         &self,
         geometry: &Geometry<T>,
         tables: &[CalibrationTable],
         raw: &[RawObservation<T>],
-        start: &Pose<T>,
+        next: &Next<T>,
         n: &NavTuning,
         out: &mut FeedbackSolution<T>,
     ) {
@@ -364,7 +381,8 @@ impl<T: Real> Acquisition<T> {
             ];
             let _ = corrected.push(RawObservation { xy_raw, ..*r });
         }
-        solve_once(geometry, tables, &corrected, start, n, out);
+        let (start, budget) = (&next.start, next.linearisations_left);
+        solve_once(geometry, tables, &corrected, start, n, budget, out);
     }
 }
 
@@ -375,6 +393,7 @@ fn solve_once<T: Real>(
     raw: &[RawObservation<T>],
     from: &Pose<T>,
     n: &NavTuning,
+    linearisations: u16,
     out: &mut FeedbackSolution<T>,
 ) {
     glsdc::solve_with_feedback_into(
@@ -382,7 +401,7 @@ fn solve_once<T: Real>(
         tables,
         raw,
         from,
-        &n.solver,
+        &n.cycle_solver(linearisations),
         &feedback_config(n, 0, false),
         out,
     );

@@ -138,6 +138,13 @@ pub struct NavTuning {
     /// through the cycle.
     #[serde(default = "warm_max_iterations")]
     pub warm_max_iterations: u8,
+    /// Linearisations of every line of sight (GLSDC's unit of work: one per trial iterate,
+    /// step halvings included) in one navigation cycle, shared by its solves, warm or cold
+    /// (`NavTuning::cycle_solver`): it states the cycle's worst case instead of leaving it
+    /// to the recordings (docs/performance.md, "A stated worst case"). A solve that runs
+    /// out ends as at its iteration limit. At least 1.
+    #[serde(default = "max_linearisations_per_cycle")]
+    pub max_linearisations_per_cycle: u16,
     /// Relaxation of the near-field corrections between epochs, (0, 1].
     pub feedback_relaxation: f64,
     /// The acquisition's feedback ends before `feedback_passes` once a pass changes no
@@ -167,6 +174,7 @@ impl Default for NavTuning {
             feedback_passes: 8,
             warm_feedback_passes: 0,
             warm_max_iterations: warm_max_iterations(),
+            max_linearisations_per_cycle: max_linearisations_per_cycle(),
             feedback_relaxation: 0.6,
             feedback_settle_sigma: settle_sigma(),
             cold_start_position_m: [0.00254; 3],
@@ -190,7 +198,24 @@ fn warm_max_iterations() -> u8 {
     20
 }
 
+/// The default `max_linearisations_per_cycle`: above every cycle of the shipped and
+/// generality scenarios (a warm solve takes 4-5, at most 83; docking's far-start cold
+/// solve up to 72 and its first pass), and with 10 lines of sight within the Cortex-M4F's
+/// 1.5 M-instruction tick (about 10 k instructions a linearisation; docs/performance.md).
+fn max_linearisations_per_cycle() -> u16 {
+    128
+}
+
 impl NavTuning {
+    /// `solver` for a solve that may use `left` linearisations (at least 1) of the cycle's
+    /// `max_linearisations_per_cycle`.
+    pub fn cycle_solver(&self, left: u16) -> glsdc::SolverConfig {
+        glsdc::SolverConfig {
+            max_linearisations: left.max(1),
+            ..self.solver
+        }
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<(), interface::field::FieldError> {
         use interface::field::{
@@ -208,6 +233,11 @@ impl NavTuning {
             u64::from(self.warm_max_iterations),
             1,
             "warm_max_iterations",
+        )?;
+        check_at_least(
+            u64::from(self.max_linearisations_per_cycle),
+            1,
+            "max_linearisations_per_cycle",
         )?;
         check_positive(self.feedback_relaxation, 1.0, "feedback_relaxation")?;
         check_between(

@@ -61,6 +61,9 @@ pub struct NavSnapshot {
     pub iterations: u8,
     /// Solves performed (1 + near-field passes).
     pub solves: u8,
+    /// Linearisations of every line of sight over those solves (at most
+    /// `nav.max_linearisations_per_cycle`).
+    pub linearisations: u16,
     /// GLSDC cost.
     pub cost: f64,
     /// What the filter did with the fix.
@@ -407,7 +410,7 @@ impl<T: Real> NavPipeline<T> {
         self.acquisition.reset();
         let solver = glsdc::SolverConfig {
             max_iterations: n.warm_max_iterations.min(n.solver.max_iterations),
-            ..n.solver
+            ..n.cycle_solver(n.max_linearisations_per_cycle)
         };
         // Into the caller's: the solution is the one copy in the cycle.
         glsdc::solve_with_feedback_into(
@@ -420,6 +423,7 @@ impl<T: Real> NavPipeline<T> {
             &mut out.result,
         );
         out.solves = out.result.solves;
+        out.linearisations = out.result.linearisations;
         out.passes = out.result.solves.saturating_sub(1);
         out.is_fix = out.result.solution.status.is_usable();
     }
@@ -451,6 +455,7 @@ impl<T: Real> NavPipeline<T> {
             observations,
             iterations: sol.iterations,
             solves: step.solves,
+            linearisations: step.linearisations,
             cost: sol.cost.widen(),
             fix: FixOutcome::NoFix,
         };

@@ -562,6 +562,36 @@ fn acquisition_spreads_its_feedback_passes_and_reaches_track() {
     assert!(err < 1e-3, "position error {err} m");
 }
 
+/// `nav.max_linearisations_per_cycle` bounds every cycle's GLSDC work, cold or warm: no
+/// cycle of a run from boot to Track linearises more; with the default (128) the same run
+/// reaches Track as before, its cycles far inside it; with a budget a cold solve from the
+/// guess cannot meet (6), the cycles stop at it and never give a fix.
+#[test]
+fn every_cycle_stays_within_its_linearisation_budget() {
+    let nav_divisor = u64::from(AppConfig::case_study().rates.nav_divisor);
+    let most_per_cycle = |budget: u16| {
+        let mut cfg = AppConfig::case_study();
+        cfg.nav.max_linearisations_per_cycle = budget;
+        let (mut tick, mut most, mut fixes) = (0u64, 0u16, 0u32);
+        let (_, app, _) = run_configured(cfg, 20, 11, Some(12), &mut |app| {
+            let nav_tick = tick.is_multiple_of(nav_divisor);
+            tick += 1;
+            let s = app.snapshot();
+            if nav_tick && s.solved {
+                most = most.max(s.linearisations);
+                fixes += u32::from(s.pose.is_some());
+            }
+        });
+        (most, fixes, app.mode())
+    };
+    let (most, fixes, mode) = most_per_cycle(128);
+    assert!((4..=128).contains(&most), "{most}");
+    assert!(fixes > 10 && mode == Mode::Track, "{fixes} fixes, {mode:?}");
+    let (most, fixes, mode) = most_per_cycle(6);
+    assert!(most <= 6, "{most}");
+    assert_eq!((fixes, mode == Mode::Track), (0, false));
+}
+
 /// The warm solve's iteration limit bounds Track's navigation tick: with a limit of 1 no
 /// warm cycle iterates more (and, not converged in one Gauss-Newton step, the cycle is a
 /// GLSDC failure the mode machine coasts through), with the default the same run

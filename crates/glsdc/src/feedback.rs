@@ -218,6 +218,9 @@ pub struct FeedbackSolution<T: Real = f64> {
     pub solution: Solution<T>,
     /// Solves performed (1 + feedback passes actually run).
     pub solves: u8,
+    /// Linearisations of every line of sight over all those solves (each solve's
+    /// `Solution::linearisations`), at most `SolverConfig::max_linearisations` when set.
+    pub linearisations: u16,
     /// Measurements dropped in the last solve because the inverse or the correction failed.
     pub rejected: u8,
     /// The last `ΔX, ΔY` applied per raw observation (zeros where none), raw units.
@@ -237,6 +240,7 @@ impl<T: Real> FeedbackSolution<T> {
         Self {
             solution: Solution::empty(),
             solves: 0,
+            linearisations: 0,
             rejected: 0,
             corrections_raw: Vec::new(),
             observations: Vec::new(),
@@ -375,7 +379,9 @@ pub fn solve_with_feedback<T: Real>(
 /// [`solve_with_feedback`] writing into `out`, every field of which it sets. The
 /// corrections are relaxed in place in `out.corrections_raw` and the lines of sight
 /// inverted into `out.observations`, and each solve writes `out.solution`: no second
-/// solution or buffer on the stack (docs/performance.md, "Stack").
+/// solution or buffer on the stack (docs/performance.md, "Stack"). A
+/// `config.max_linearisations` bounds all its solves together: the passes stop once it
+/// is used up.
 pub fn solve_with_feedback_into<T: Real>(
     geometry: &Geometry<T>,
     tables: &[CalibrationTable],
@@ -412,10 +418,22 @@ pub fn solve_with_feedback_into<T: Real>(
         out.solution.status = SolveStatus::InvalidInput;
     }
     out.solves = 1;
+    out.linearisations = out.solution.linearisations;
+    // `max_linearisations` bounds the whole call: each pass gets what the solves before it
+    // left (a budget of 0 is no budget).
+    let mut budget = *config;
     for _ in 0..feedback.passes {
         if out.solution.status != SolveStatus::Converged {
             break;
         }
+        if config.max_linearisations > 0 {
+            let left = config.max_linearisations.saturating_sub(out.linearisations);
+            if left == 0 {
+                break;
+            }
+            budget.max_linearisations = left;
+        }
+        let config = &budget;
         let pose = out.solution.pose;
         relax_corrections_at(
             geometry,
@@ -427,6 +445,9 @@ pub fn solve_with_feedback_into<T: Real>(
         );
         invert_and_solve(geometry, &models, raw, &pose, config, inverse, out);
         out.solves = out.solves.saturating_add(1);
+        out.linearisations = out
+            .linearisations
+            .saturating_add(out.solution.linearisations);
     }
     // One correction per raw observation (zeros where none was computed).
     while out.corrections_raw.len() < raw.len().min(MAX_OBS) {

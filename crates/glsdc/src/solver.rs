@@ -20,6 +20,7 @@
 
 use crate::types::{Geometry, Observation, Pose, Residual, Solution, SolveStatus, SolverConfig};
 use crate::{MAX_BEACONS, MAX_OBS};
+use core::cell::Cell;
 use heapless::Vec;
 use nalgebra::{Matrix2, Matrix2x3, Matrix2x6, Matrix3, Matrix6, Vector2, Vector3, Vector6};
 use nav_types::{fpu_norm, skew, Mrp, Real};
@@ -547,6 +548,7 @@ fn fail_into<T: Real>(
     iterations: u8,
     cost: T,
 ) {
+    out.linearisations = 0;
     out.pose = pose;
     out.covariance = Matrix6::zeros();
     out.covariance_mrp = Matrix6::zeros();
@@ -684,7 +686,9 @@ pub(crate) fn solve_keeping_initial_into<T: Real>(
         return fail_into(out, start, status, 0, infinite);
     }
     let Some(mut lin) = linearize(geometry, &prepared, &start) else {
-        return fail_into(out, start, SolveStatus::NonFinite, 0, infinite);
+        fail_into(out, start, SolveStatus::NonFinite, 0, infinite);
+        out.linearisations = 1;
+        return;
     };
     *initial_out = Some(InitialLinearisation {
         pose: start,
@@ -695,11 +699,12 @@ pub(crate) fn solve_keeping_initial_into<T: Real>(
         prepared: &prepared,
         config,
         limits: Limits::of(config),
+        linearisations: Cell::new(1),
     };
     let mut pose = start;
     let mut status = SolveStatus::MaxIterations;
     let mut iterations = 0u8;
-    while iterations < config.max_iterations {
+    while iterations < config.max_iterations && !problem.out_of_linearisations() {
         iterations += 1;
         match problem.step(&mut pose, &mut lin) {
             Ok(false) => {}
@@ -707,12 +712,20 @@ pub(crate) fn solve_keeping_initial_into<T: Real>(
                 status = SolveStatus::Converged;
                 break;
             }
-            Err(failure) => return fail_into(out, pose, failure, iterations, lin.cost),
+            Err(failure) => {
+                fail_into(out, pose, failure, iterations, lin.cost);
+                out.linearisations = problem.linearisations.get();
+                return;
+            }
         }
     }
+    out.linearisations = problem.linearisations.get();
     // Covariance (HᵀR⁻¹H)⁻¹ at the final iterate (section V.C).
     let Some((covariance_mrp, covariance, rcond)) = covariances(&lin.normal, &pose, config) else {
-        return fail_into(out, pose, SolveStatus::IllConditioned, iterations, lin.cost);
+        let linearisations = out.linearisations;
+        fail_into(out, pose, SolveStatus::IllConditioned, iterations, lin.cost);
+        out.linearisations = linearisations;
+        return;
     };
     residuals_into(geometry, observations, &prepared, &pose, &mut out.residuals);
     out.pose = pose;
@@ -757,15 +770,34 @@ impl<T: Real> Limits<T> {
     }
 }
 
-/// What the iteration holds fixed: the geometry, the reduced observations, the limits.
+/// What the iteration holds fixed: the geometry, the reduced observations, the limits;
+/// and the linearisations done so far (`SolverConfig::max_linearisations`).
 struct Problem<'a, T: Real> {
     geometry: &'a Geometry<T>,
     prepared: &'a [Prepared<T>],
     config: &'a SolverConfig,
     limits: Limits<T>,
+    linearisations: Cell<u16>,
 }
 
 impl<T: Real> Problem<'_, T> {
+    /// Whether the solve has used its `max_linearisations` (never, when that is 0).
+    fn out_of_linearisations(&self) -> bool {
+        let budget = self.config.max_linearisations;
+        budget > 0 && self.linearisations.get() >= budget
+    }
+
+    /// The linearisation at `pose`, counted; `None` when it is not finite or the budget is
+    /// used up (test [`Self::out_of_linearisations`] to tell which).
+    fn linearize_counted(&self, pose: &Pose<T>) -> Option<Linearization<T>> {
+        if self.out_of_linearisations() {
+            return None;
+        }
+        self.linearisations
+            .set(self.linearisations.get().saturating_add(1));
+        linearize(self.geometry, self.prepared, pose)
+    }
+
     /// One guarded Gauss-Newton step (eq 5.39) from `pose`, whose linearisation is `lin`;
     /// both move to the accepted iterate. `Ok(true)` when the solve has converged, `Err`
     /// with the status to report when it cannot go on (`pose` and `lin` are then the
@@ -807,7 +839,7 @@ impl<T: Real> Problem<'_, T> {
             // of every beacon for nothing (docs/glsdc.md, "The converged step"). One
             // linearisation at the new pose keeps cost and covariance those of the pose.
             let trial = apply_step(pose, &dx, alpha);
-            if let Some(l) = linearize(self.geometry, self.prepared, &trial) {
+            if let Some(l) = self.linearize_counted(&trial) {
                 *pose = trial;
                 *lin = l;
             }
@@ -826,6 +858,8 @@ impl<T: Real> Problem<'_, T> {
                 stalled
             }
             None if converged || near => return Ok(true),
+            // The budget ran out during the search: the solve ends where it is.
+            None if self.out_of_linearisations() => return Ok(false),
             None => return Err(SolveStatus::Diverged),
         };
         if !(fpu_norm(&pose.position_m) <= lim.max_range_m) {
@@ -876,10 +910,12 @@ impl<T: Real> Problem<'_, T> {
         let half = k::<T>(0.5);
         for _ in 0..=self.config.max_halvings {
             let trial = apply_step(pose, dx, alpha);
-            if let Some(l) = linearize(self.geometry, self.prepared, &trial) {
+            if let Some(l) = self.linearize_counted(&trial) {
                 if l.cost <= lin.cost {
                     return Some((trial, l, alpha));
                 }
+            } else if self.out_of_linearisations() {
+                return None;
             }
             alpha *= half;
         }

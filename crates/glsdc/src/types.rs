@@ -307,6 +307,13 @@ pub struct SolverConfig {
     pub max_position_step_ratio: f64,
     /// Step guard: halvings of a step that does not lower the cost before giving up.
     pub max_halvings: u8,
+    /// Work bound: linearisations of every line of sight (the solve's unit of work, one per
+    /// trial iterate) in one solve, the first included; 0 leaves only `max_iterations` and
+    /// `max_halvings`, up to `1 + max_iterations (1 + max_halvings)`. A solve that reaches
+    /// it ends as if at `max_iterations` (`SolveStatus::MaxIterations`, with the covariance
+    /// at its last iterate), so a flight cycle's worst case is stated, not only measured.
+    #[serde(default)]
+    pub max_linearisations: u16,
     /// Divergence: an iterate farther than this from the chaser, metres.
     pub max_range_m: f64,
     /// Ill-conditioning: smallest accepted reciprocal condition estimate of the
@@ -328,6 +335,7 @@ impl Default for SolverConfig {
             max_mrp_step: 0.5,
             max_position_step_ratio: 10.0,
             max_halvings: 20,
+            max_linearisations: 0,
             max_range_m: 100.0,
             min_rcond: 1e-13,
         }
@@ -449,6 +457,9 @@ pub struct Solution<T: Real = f64> {
     pub status: SolveStatus,
     /// Iterations of eq 5.39 performed.
     pub iterations: u8,
+    /// Linearisations of every line of sight performed, the first included (at most
+    /// `SolverConfig::max_linearisations` when that is set).
+    pub linearisations: u16,
     /// Final cost `J = ½ Σ eᵀ R⁻¹ e` (eq 6.4).
     pub cost: T,
     /// Reciprocal condition estimate of the last scaled normal matrix.
@@ -467,6 +478,7 @@ impl<T: Real> Solution<T> {
             covariance_mrp: Matrix6::zeros(),
             status: SolveStatus::InvalidInput,
             iterations: 0,
+            linearisations: 0,
             cost: T::zero(),
             rcond: T::zero(),
             residuals: Vec::new(),

@@ -186,3 +186,40 @@ fn the_first_linearisation_is_the_covariance_at_the_start() {
         assert_eq!(lin.covariance_at(&moved, &cfg), None);
     }
 }
+
+/// `max_linearisations` bounds a whole `solve_with_feedback`: its passes stop once the
+/// solves before them used it up, and the call reports the linearisations of all its
+/// solves.
+#[test]
+fn the_linearisation_budget_bounds_the_feedback_passes_together() {
+    let g = cta_geometry();
+    let led = LedAxis::TargetFrame(-Vector3::z());
+    let truth = Pose::new(inch3(0.3, -0.2, 5.0), Mrp::identity());
+    let raw = raw_observations(&g, &truth, led);
+    let start = Pose::new(truth.position_m * 0.8, Mrp::identity());
+    let feedback = FeedbackConfig {
+        passes: 30,
+        relaxation: 0.6,
+        led,
+        ..FeedbackConfig::default()
+    };
+    let run = |budget: u16| {
+        let cfg = SolverConfig {
+            max_linearisations: budget,
+            ..SolverConfig::default()
+        };
+        solve_with_feedback(&g, &[table()], &raw, &start, &cfg, &feedback)
+    };
+    let free = run(0);
+    assert_eq!(free.solves, 31);
+    assert!(free.linearisations > 60, "{}", free.linearisations);
+    for budget in [10u16, 40] {
+        let cut = run(budget);
+        assert!(
+            cut.linearisations <= budget,
+            "{budget}: {}",
+            cut.linearisations
+        );
+        assert!(cut.solves < free.solves, "{budget}: {} solves", cut.solves);
+    }
+}

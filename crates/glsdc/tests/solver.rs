@@ -472,3 +472,38 @@ fn covariance_at_a_pose_matches_the_solution_and_scales_with_range() {
         "cross-range variance x{cross_ratio}"
     );
 }
+
+/// `max_linearisations` bounds a solve's work whatever its iterations and halvings: a
+/// cold solve from the case study's start that needs more ends at the budget as if at
+/// `max_iterations` (with the covariance of where it stopped); without a budget (0) it
+/// converges, and a budget above what it needs changes nothing, to the bit.
+#[test]
+fn the_linearisation_budget_bounds_a_solve() {
+    let g = case_study_geometry(head());
+    let cov = Matrix2::identity() * (0.3f64.to_radians()).powi(2);
+    let truth = tilted_truth();
+    let obs = observations(&g, &truth, cov, || [0.0, 0.0]);
+    let free = solve(&g, &obs, &case_study_start(), &SolverConfig::default());
+    assert_eq!(free.status, SolveStatus::Converged);
+    let needed = free.linearisations;
+    assert!(needed > 4, "{needed} linearisations");
+    for budget in [1u16, 2, needed - 1] {
+        let cfg = SolverConfig {
+            max_linearisations: budget,
+            ..SolverConfig::default()
+        };
+        let cut = solve(&g, &obs, &case_study_start(), &cfg);
+        assert_eq!(cut.status, SolveStatus::MaxIterations, "budget {budget}");
+        assert!(
+            cut.linearisations <= budget,
+            "budget {budget}: {}",
+            cut.linearisations
+        );
+        assert!(cut.covariance.iter().all(|v| v.is_finite()));
+    }
+    let roomy = SolverConfig {
+        max_linearisations: needed,
+        ..SolverConfig::default()
+    };
+    assert_eq!(solve(&g, &obs, &case_study_start(), &roomy), free);
+}
