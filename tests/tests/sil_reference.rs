@@ -232,18 +232,6 @@ fn case_study_with_table_xiv_noise_literally() {
         1e3 * hold_rms
     );
     assert!(hold_rms < 0.5e-3, "{hold_rms}");
-    // The start of the recession at 200 s (a 1.27 cm/s step): taken as a manoeuvre after
-    // three gated fixes, and followed from then on. Before a gated fix's warm solve was
-    // corrected again at its own solution (docs/filter.md, "Manoeuvres"), the near-field
-    // corrections at the lagging prediction pulled each fix toward it and the filter rang
-    // for 3 s at 3-5 mm.
-    let after = filter_position_errors_m(&out, 201.3, 210.0);
-    let worst = after.iter().copied().fold(0.0, f64::max);
-    println!(
-        "filter after the start of the recession: {:.3} mm at worst",
-        1e3 * worst
-    );
-    assert!(after.len() > 40 && worst < 1.5e-3, "{worst} m");
     let f = meets_1deg_1pct_to_baselines(&bands, out.report.sensor_baseline_m, false);
     println!("filter meets 1 deg and 1 % of range (band RMS) to {f:.1} baselines");
     assert!(f > 15.0, "{f}");

@@ -15,19 +15,19 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139844, 0xf1afd7cadd861916),
-    ("case-study", Framing::Mavlink, 2086964, 0xa748d45d4715fa54),
+    ("case-study", Framing::Ccsds, 2140009, 0x871c277e0eb44686),
+    ("case-study", Framing::Mavlink, 2087116, 0xf376dc3b6099a65d),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2117371,
-        0xb2640aa83d759a41,
+        2117998,
+        0xc3f7dbef0a2395da,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2066030,
-        0x7863cdb0fac0cecf,
+        2066610,
+        0x2d83506f56f01128,
     ),
     ("docking", Framing::Ccsds, 2653975, 0x7df08ffc8cccd411),
     ("docking", Framing::Mavlink, 2454535, 0x0db9c0e3dc223bf2),

@@ -342,22 +342,6 @@ impl<T: Real> NavPipeline<T> {
         self.last_pose
     }
 
-    /// Feedback passes of a warm solve: `nav.warm_feedback_passes`, and at least one for the
-    /// fix the filter may take as a manoeuvre. The first solve's near-field corrections are
-    /// evaluated at the filter's prediction; after a run of gated fixes the prediction is
-    /// off (docs/filter.md, "Manoeuvres"), its corrections are off with it and pull the fix
-    /// toward the prediction, so that fix is corrected again at its own solution (section
-    /// V.D). Not in line-of-sight fusion, which fuses the lines of sight corrected at the
-    /// prediction.
-    fn warm_passes(&self, n: &NavTuning) -> u8 {
-        let due = self.filter.manoeuvre_due();
-        if due && n.fusion == Fusion::Pose && n.feedback_passes > 0 {
-            n.warm_feedback_passes.max(1)
-        } else {
-            n.warm_feedback_passes
-        }
-    }
-
     /// One cycle: GLSDC on the observations (when a report is fresh), the filter update
     /// (when the mode feeds it).
     pub fn cycle(
@@ -419,7 +403,7 @@ impl<T: Real> NavPipeline<T> {
             raw,
             &initial,
             &solver,
-            &feedback_config(n, self.warm_passes(n), n.feedback_passes > 0),
+            &feedback_config(n, n.warm_feedback_passes, n.feedback_passes > 0),
             &mut out.result,
         );
         out.solves = out.result.solves;

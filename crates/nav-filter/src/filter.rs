@@ -641,9 +641,8 @@ impl<T: Real> NavFilter<T> {
         Ok((chol, nis))
     }
 
-    /// Whether a gated pose fix now is the one after `manoeuvre_after_gated` gated in a row:
-    /// the next pose fix, if gated, is judged again as a manoeuvre (docs/filter.md).
-    pub fn manoeuvre_due(&self) -> bool {
+    /// Whether a gated pose fix now is the one after `manoeuvre_after_gated` gated in a row.
+    fn manoeuvre_due(&self) -> bool {
         let after = u32::from(self.cfg.manoeuvre_after_gated);
         after > 0 && self.counters.consecutive_gated >= after
     }

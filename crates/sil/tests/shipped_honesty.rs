@@ -23,8 +23,9 @@ const FAMILY_ALPHA: f64 = 0.01;
 const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     // The Table XIV hold at 10 in: the filter's covariance there is a fifth of a
     // millimetre, and the start of the recession (a 1.27 cm/s velocity step at 200 s) is
-    // taken as a manoeuvre after three gated fixes (docs/filter.md, "Manoeuvres"): the 0.8 s
-    // and 9 mm of that detection make the band's RMS 2.3x the PCRB (0.3 deg: 0.96x).
+    // followed within about 3 s by the manoeuvre response (docs/filter.md, "Manoeuvres"),
+    // whose error of a few millimetres over those seconds makes the band's RMS 3.1x the
+    // PCRB (0.3 deg: 0.97x).
     ("case-study-table-xiv", 0.0, Check::Pcrb),
     // Docking's far start: the filter starts from GLSDC fixes at 4-8 m, whose range error
     // is skewed short (issue 17's "Why"), and converges by 2 m: bias -1.69 and -0.78 sigma,
