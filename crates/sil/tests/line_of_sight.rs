@@ -180,9 +180,17 @@ fn one_sensor_line_of_sight_fusion_is_consistent() {
         .all(|m| m == "Track"));
 }
 
+/// With the app's angular process noise (1e-8 rad²/s³): the case study's own 3e-11, derived
+/// for pose fusion of its fixed target, leaves line-of-sight fusion's attitude covariance
+/// pessimistic (whole-run NEES 1.53-2.69 of 3 on these seeds; docs/sil.md, "Line-of-sight
+/// fusion").
 #[test]
 fn line_of_sight_fusion_is_consistent_on_the_case_study_over_seeds() {
-    let s = with_fusion(load("case-study.toml"), Fusion::LineOfSight);
+    let mut s = with_fusion(load("case-study.toml"), Fusion::LineOfSight);
+    if let Some(f) = s.filter.as_mut() {
+        let app = fsw_core::config::filter_tuning(20_000, 0.0);
+        f.angular_accel_psd_rad2_s3 = Some(app.angular_accel_psd_rad2_s3);
+    }
     let mut broken = Vec::new();
     for seed in 1..=4 {
         let out = run(&s, seed);
