@@ -251,6 +251,7 @@ fn run_sil(a: &SilArgs) -> Result<(), String> {
                 accel_psd_m2_s3: None,
                 angular_accel_psd_rad2_s3: None,
                 fusion: f,
+                init_window_fixes: None,
             })
             .fusion = f;
     }

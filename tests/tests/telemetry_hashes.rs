@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139943, 0x6f48aa6f6a2f290a),
-    ("case-study", Framing::Mavlink, 2087054, 0x2035bfc2f9644ec0),
+    ("case-study", Framing::Ccsds, 2139943, 0xe67e45cf6239b87a),
+    ("case-study", Framing::Mavlink, 2087050, 0xfdfbd71276777204),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
         2118163,
-        0x15edb914c8478350,
+        0xc2cc2b01a75937d4,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2066763,
-        0x4530506cc03f318a,
+        2066759,
+        0xc5bc3da7771087f1,
     ),
-    ("docking", Framing::Ccsds, 2653909, 0x3c65438fb65f9769),
-    ("docking", Framing::Mavlink, 2454581, 0xdc7a494a5f04b58b),
-    ("dropouts", Framing::Ccsds, 1105775, 0x51f8da79523f5b55),
-    ("dropouts", Framing::Mavlink, 1075222, 0xe43bb90cbb456277),
-    ("power-cycles", Framing::Ccsds, 790915, 0x2295037d0bba453e),
-    ("power-cycles", Framing::Mavlink, 770096, 0x3c08cdea61672b22),
-    ("tumbling", Framing::Ccsds, 1322950, 0xcf04ed9eff1c1553),
-    ("tumbling", Framing::Mavlink, 1226479, 0x267d9e9fcdddbb63),
+    ("docking", Framing::Ccsds, 2653117, 0xd820adbefc851cdb),
+    ("docking", Framing::Mavlink, 2454225, 0xbac81dc5261a2ffe),
+    ("dropouts", Framing::Ccsds, 1105775, 0xea76708e4f2a0890),
+    ("dropouts", Framing::Mavlink, 1075218, 0x2c6a4fb3ba25b96a),
+    ("power-cycles", Framing::Ccsds, 790915, 0x289a6e7a41b82008),
+    ("power-cycles", Framing::Mavlink, 770088, 0x6892e1bd877e9c70),
+    ("tumbling", Framing::Ccsds, 1322950, 0x97173d3e06951fb1),
+    ("tumbling", Framing::Mavlink, 1226162, 0xb105f875f1e29ef7),
 ];
 
 fn scenario(name: &str) -> Scenario {

@@ -394,6 +394,12 @@ impl SensorSetup {
     }
 }
 
+/// The app's initialisation window (nav-filter `FilterConfig::init_window_fixes`): the
+/// filter starts from the mean of three agreeing fixes, with the widest one's covariance
+/// (docs/filter.md, "Initialisation window"). Three is the least that gives the spread
+/// test 12 degrees of freedom; each fix more delays the first estimate by a fix period.
+pub const INIT_WINDOW_FIXES: u8 = 3;
+
 /// The app's filter tuning for a navigation period and a mean motion: the filter crate's
 /// defaults with process noise sized for a target that manoeuvres gently (1e-6 m^2/s^3,
 /// about 1 mm/s of velocity uncertainty per sqrt(s)), not a perfectly drifting one: the
@@ -405,6 +411,7 @@ pub fn filter_tuning(step_us: u64, mean_motion_rad_s: f64) -> nav_filter::Filter
         mean_motion_rad_s,
         accel_psd_m2_s3: 1e-6,
         angular_accel_psd_rad2_s3: 1e-8,
+        init_window_fixes: INIT_WINDOW_FIXES,
         ..nav_filter::FilterConfig::default()
     }
 }

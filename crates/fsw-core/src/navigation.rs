@@ -111,7 +111,9 @@ impl LineOfSightTally {
                 self.rejected = self.rejected.saturating_add(1);
                 self.nis += nis;
             }
-            UpdateOutcome::Rejected(_) | UpdateOutcome::Initialised => {
+            UpdateOutcome::Rejected(_)
+            | UpdateOutcome::Initialised
+            | UpdateOutcome::Collected { .. } => {
                 self.rejected = self.rejected.saturating_add(1);
             }
         }
@@ -278,6 +280,9 @@ fn residuals<T: Real>(
 fn fix_outcome(outcome: UpdateOutcome) -> (FixOutcome, f64) {
     match outcome {
         UpdateOutcome::Initialised => (FixOutcome::Initialised, 0.0),
+        // Held in the initialisation window: GLSDC's fix, not yet the filter's (the health
+        // monitor counts a converged GLSDC fix the filter did not judge as good).
+        UpdateOutcome::Collected { .. } => (FixOutcome::NoFix, 0.0),
         UpdateOutcome::Accepted { nis } => (FixOutcome::Accepted, nis),
         UpdateOutcome::Rejected(nav_filter::Rejection::Gated { nis }) => {
             (FixOutcome::Rejected, nis)
@@ -677,7 +682,9 @@ mod tests {
 
     #[test]
     fn catch_up_is_bounded_and_a_longer_stall_restarts_the_filter() {
-        let cfg = AppConfig::case_study();
+        let mut cfg = AppConfig::case_study();
+        // One fix starts the filter here (no initialisation window).
+        cfg.filter.init_window_fixes = 1;
         let sensors = SensorManager::new(&cfg, &[]).unwrap();
         let geometry = crate::app::geometry(&cfg, &sensors).unwrap();
         let mut nav = NavPipeline::<f64>::new(&cfg, &geometry).unwrap();

@@ -137,6 +137,23 @@ pub struct FilterConfig {
     /// 10^9 at `gate_probability` 0.999.
     #[serde(default = "default_manoeuvre_after_gated")]
     pub manoeuvre_after_gated: u8,
+    /// Initialisation window: the filter starts from the mean of this many pose fixes that
+    /// agree within the covariance of the widest of them (a chi-square test of their spread
+    /// at `gate_probability`), with that widest covariance (docs/filter.md, "Initialisation
+    /// window"); 1 starts from the first fix. 1 to [`MAX_INIT_WINDOW_FIXES`].
+    #[serde(default = "default_init_window_fixes")]
+    pub init_window_fixes: u8,
+}
+
+/// The largest [`FilterConfig::init_window_fixes`]: the window waits this many fix periods
+/// before the filter has a state.
+pub const MAX_INIT_WINDOW_FIXES: u8 = 16;
+
+/// The default [`FilterConfig::init_window_fixes`]: the first fix (the filter crate's
+/// behaviour before the window; the application chooses its own, fsw-core
+/// `config::filter_tuning`).
+fn default_init_window_fixes() -> u8 {
+    1
 }
 
 /// The default [`FilterConfig::manoeuvre_after_gated`].
@@ -167,6 +184,7 @@ impl Default for FilterConfig {
             fix_range: FixRange::default(),
             fix_origin_m: [0.0; 3],
             manoeuvre_after_gated: default_manoeuvre_after_gated(),
+            init_window_fixes: default_init_window_fixes(),
         }
     }
 }
@@ -235,6 +253,12 @@ pub enum ConfigError {
         axis: usize,
         /// The value found.
         value: f64,
+    },
+    /// `init_window_fixes` is 0 or above [`MAX_INIT_WINDOW_FIXES`].
+    #[error("init_window_fixes is {fixes}, outside 1 to 16")]
+    InitWindow {
+        /// The value found.
+        fixes: u8,
     },
     /// A quality threshold is not positive and finite, or `coast_after_us` is zero.
     #[error("quality threshold {field} is {value}; it must be finite and above 0")]
@@ -310,6 +334,11 @@ impl FilterConfig {
         if self.max_fix_age_us == 0 {
             return Err(ConfigError::FixAge);
         }
+        if !(1..=MAX_INIT_WINDOW_FIXES).contains(&self.init_window_fixes) {
+            return Err(ConfigError::InitWindow {
+                fixes: self.init_window_fixes,
+            });
+        }
         if !positive_finite(self.max_gyro_rate_rad_s) {
             return Err(ConfigError::GyroLimit {
                 value: self.max_gyro_rate_rad_s,
@@ -354,7 +383,21 @@ mod tests {
     #[test]
     fn each_bad_field_is_refused() {
         let good = FilterConfig::default();
-        let cases: [(FilterConfig, ConfigError); 10] = [
+        let cases: [(FilterConfig, ConfigError); 12] = [
+            (
+                FilterConfig {
+                    init_window_fixes: 0,
+                    ..good
+                },
+                ConfigError::InitWindow { fixes: 0 },
+            ),
+            (
+                FilterConfig {
+                    init_window_fixes: MAX_INIT_WINDOW_FIXES + 1,
+                    ..good
+                },
+                ConfigError::InitWindow { fixes: 17 },
+            ),
             (
                 FilterConfig {
                     fix_origin_m: [0.0, f64::INFINITY, 0.0],

@@ -26,7 +26,9 @@ use crate::propagation::{
     propagate_attitude, propagate_translation, rotation_dcm,
 };
 
+mod init_window;
 mod line_of_sight;
+use init_window::Window;
 pub use line_of_sight::LineOfSightFix;
 
 /// 12x12 error-state covariance.
@@ -102,8 +104,15 @@ pub enum Rejection {
 /// What happened to one pose fix.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum UpdateOutcome {
-    /// The filter was (re)initialised from this fix.
+    /// The filter was (re)initialised from this fix (with the fixes of its initialisation
+    /// window, [`FilterConfig::init_window_fixes`]).
     Initialised,
+    /// The filter has no state yet and holds this fix in its initialisation window
+    /// (docs/filter.md, "Initialisation window"); the state is unchanged.
+    Collected {
+        /// Fixes in the window now, this one included.
+        held: u8,
+    },
     /// The fix was fused.
     Accepted {
         /// Normalized innovation squared (χ² with 6 dof when consistent).
@@ -145,6 +154,9 @@ pub struct FilterCounters {
     pub accepted: u32,
     /// Fixes used to initialise the filter.
     pub initialisations: u32,
+    /// Initialisation windows refused because their fixes disagreed (the window started
+    /// again from the newest fix).
+    pub init_windows_refused: u32,
     /// Fixes rejected as non-finite, bad quaternion or bad covariance.
     pub rejected_invalid: u32,
     /// Fixes rejected for their time stamp (future, stale, out of order).
@@ -329,6 +341,11 @@ pub struct NavFilter<T: Real = f64> {
     cfg: FilterConfig,
     tuning: Tuning<T>,
     gate_nis: f64,
+    /// The spread an initialisation window may show: chi-square with `6 (N − 1)` degrees of
+    /// freedom at `gate_probability` (0 when `N = 1`).
+    init_window_chi2: f64,
+    /// The initialisation window while there is no state.
+    window: InitWindow<T>,
     /// The chi-square gate of a line of sight (2 dof at `gate_probability`).
     los_gate_nis: f64,
     /// One-step CW transition and noise in chaser axes (constant: n and the step are fixed),
@@ -344,6 +361,15 @@ pub struct NavFilter<T: Real = f64> {
     /// Chaser rate relative to the reference frame used in the last step.
     chaser_rate_rad_s: Vector3<T>,
     counters: FilterCounters,
+}
+
+/// Where the initialisation stands while the filter has no state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum InitWindow<T: Real> {
+    /// No fix held.
+    Empty,
+    /// Fixes held, fewer than `init_window_fixes`.
+    Holding(Window<T>),
 }
 
 /// The configuration's numbers the cycle uses, narrowed once to the filter's scalar.
@@ -405,6 +431,15 @@ impl<T: Real> NavFilter<T> {
             chi_square_quantile(cfg.gate_probability, 2).ok_or(ConfigError::GateProbability {
                 value: cfg.gate_probability,
             })?;
+        let window_dof = 6 * (u32::from(cfg.init_window_fixes).saturating_sub(1));
+        let init_window_chi2 = match window_dof {
+            0 => 0.0,
+            dof => chi_square_quantile(cfg.gate_probability, dof).ok_or(
+                ConfigError::GateProbability {
+                    value: cfg.gate_probability,
+                },
+            )?,
+        };
         let step_s = cfg.step_s();
         let n = cfg.mean_motion_rad_s;
         // The LVLH frame turns at +n about the orbit normal (row 3 of C_LC in chaser axes).
@@ -413,6 +448,8 @@ impl<T: Real> NavFilter<T> {
             cfg,
             tuning: Tuning::of(&cfg),
             gate_nis,
+            init_window_chi2,
+            window: InitWindow::Empty,
             los_gate_nis,
             phi_translation: cw_stm_chaser(n, step_s, &c_lc).map(T::of),
             q_translation: cw_process_noise(n, step_s, cfg.accel_psd_m2_s3, &c_lc).map(T::of),
@@ -449,6 +486,7 @@ impl<T: Real> NavFilter<T> {
     /// Forgets the state (back to `Uninitialised`); the clock and counters are kept.
     pub fn reset(&mut self) {
         self.estimate = None;
+        self.window = InitWindow::Empty;
         self.last_fix_time_us = None;
         self.last_nis = None;
         self.counters.resets = self.counters.resets.saturating_add(1);
@@ -662,7 +700,7 @@ impl<T: Real> NavFilter<T> {
         };
         let r_cov = (fix.covariance + fix.covariance.transpose()) * T::of(0.5);
         let Some(mut est) = self.estimate else {
-            return self.initialise(fix, q_meas, &r_cov);
+            return self.collect(fix, q_meas, &r_cov);
         };
 
         let tau = age_s;
@@ -772,11 +810,58 @@ impl<T: Real> NavFilter<T> {
         UpdateOutcome::Accepted { nis }
     }
 
+    /// A fix while there is no state: initialise from it (`init_window_fixes` 1), or hold it
+    /// in the window and initialise from the window's mean once it holds
+    /// `init_window_fixes` fixes that agree (docs/filter.md, "Initialisation window"). A
+    /// fix more than `coast_after_us` after the window's newest starts a new window.
+    fn collect(&mut self, fix: &PoseFix<T>, q: Quaternion<T>, r_cov: &Matrix6<T>) -> UpdateOutcome {
+        let wanted = self.cfg.init_window_fixes;
+        if wanted <= 1 {
+            return self.initialise(&fix.position_m, q, r_cov, fix.time_us);
+        }
+        let window = match self.window {
+            InitWindow::Holding(w) if fix.time_us <= w.newest_us => {
+                return self.reject(Rejection::OutOfOrder);
+            }
+            InitWindow::Holding(mut w) if fix.time_us - w.newest_us <= self.cfg.coast_after_us => {
+                w.add(fix, q, r_cov);
+                w
+            }
+            _ => Window::first(fix, q, r_cov),
+        };
+        if window.count() < wanted {
+            self.window = InitWindow::Holding(window);
+            return UpdateOutcome::Collected {
+                held: window.count(),
+            };
+        }
+        match window.spread() {
+            Some(t) if t <= self.init_window_chi2 => {
+                self.window = InitWindow::Empty;
+                let start = window.start();
+                self.initialise(
+                    &start.position_m,
+                    start.attitude,
+                    &start.covariance,
+                    fix.time_us,
+                )
+            }
+            _ => {
+                let c = &mut self.counters;
+                c.init_windows_refused = c.init_windows_refused.saturating_add(1);
+                self.window = InitWindow::Holding(Window::first(fix, q, r_cov));
+                UpdateOutcome::Collected { held: 1 }
+            }
+        }
+    }
+
+    /// The state from a pose (`r_cov` its 6x6 covariance), at a fix of time `time_us`.
     fn initialise(
         &mut self,
-        fix: &PoseFix<T>,
+        position_m: &Vector3<T>,
         q: Quaternion<T>,
         r_cov: &Matrix6<T>,
+        time_us: u64,
     ) -> UpdateOutcome {
         // Velocity and rate are unobservable from one fix: zero mean, configured sigma.
         let mut p = Matrix12::zeros();
@@ -795,7 +880,7 @@ impl<T: Real> NavFilter<T> {
         p.fixed_view_mut::<3, 3>(9, 9)
             .set_diagonal(&Vector3::repeat(sw * sw));
         let est = Estimate {
-            r: fix.position_m,
+            r: *position_m,
             v: Vector3::zeros(),
             q,
             w: Vector3::zeros(),
@@ -805,7 +890,7 @@ impl<T: Real> NavFilter<T> {
             return self.reject(Rejection::Numerical);
         }
         self.estimate = Some(est);
-        self.last_fix_time_us = Some(fix.time_us);
+        self.last_fix_time_us = Some(time_us);
         self.last_nis = None;
         self.counters.initialisations = self.counters.initialisations.saturating_add(1);
         self.counters.consecutive_rejections = 0;

@@ -153,6 +153,7 @@ pub fn app_config(setup: &FlightSetup, framing: Framing) -> Result<AppConfig, Si
             .angular_accel_psd_rad2_s3
             .unwrap_or(filter.angular_accel_psd_rad2_s3);
         nav.fusion = t.fusion;
+        filter.init_window_fixes = t.init_window_fixes.unwrap_or(filter.init_window_fixes);
     }
     let health = fsw_core::config::health_tuning(sensors.len() as u8);
     let telemetry = TelemetryPlan {

@@ -41,9 +41,9 @@ fn dir() -> PathBuf {
 /// fails the test.
 const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     // The far band of the fast approach: the filter lags the 4.3 cm/s approach (range
-    // bias +1.45 +- 0.12 sigma, +34 mm), RMS 1.77x the PCRB, NEES position 6.5.
+    // bias +1.33 +- 0.13 sigma, +31 mm), RMS 1.63x the PCRB (1.77x, NEES position 6.5
+    // before the initialisation window; NEES 5.82 of 1.23-5.85 after it).
     ("generality-fast-off-axis", 2.0, Check::Pcrb),
-    ("generality-fast-off-axis", 2.0, Check::NeesPosition),
     // The tumbling target's attitude covariance is pessimistic there (NEES 1.17 of 3).
     ("generality-tumbling-off-axis", 0.635, Check::NeesAttitude),
 ];

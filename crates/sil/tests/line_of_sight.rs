@@ -36,6 +36,7 @@ fn with_fusion(mut s: Scenario, fusion: Fusion) -> Scenario {
             accel_psd_m2_s3: None,
             angular_accel_psd_rad2_s3: None,
             fusion,
+            init_window_fixes: None,
         })
         .fusion = fusion;
     s

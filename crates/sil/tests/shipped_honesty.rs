@@ -27,9 +27,12 @@ const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     // whose error of a few millimetres over those seconds makes the band's RMS 3.1x the
     // PCRB (0.3 deg: 0.98x).
     ("case-study-table-xiv", 0.0, Check::Pcrb),
-    // Docking's far start: the filter starts from GLSDC fixes at 4-8 m, whose range error
-    // is skewed short (issue 17's "Why"), and converges by 2 m: bias -1.69 and -0.78 sigma,
-    // 24 % and 82 % in 3 sigma, RMS 2.3x the PCRB, NEES 24.6 / 23.2 in the 4-8 m band.
+    // Docking's far start: beyond 15 baselines GLSDC's fixes themselves are biased short
+    // (seeds 1000-1003, first 60 s at 5.4-6.0 m: mean -0.55 to -0.76 m, median -0.9 to
+    // -1.3 m, cold or warm), and the filter, taking them as independent, converges onto that
+    // bias by 2 m. With the initialisation window (an honest start, docs/filter.md): bias
+    // -1.84 and -0.79 sigma, 19 % and 83 % in 3 sigma, RMS 2.7x and 2.3x the PCRB, NEES
+    // 23.8 / 25.0 in the 4-8 m band (before it: -1.69, -0.78; 24 %, 82 %; NEES 24.6 / 23.2).
     ("docking", 2.0, Check::Pcrb),
     ("docking", 2.0, Check::Coverage),
     ("docking", 2.0, Check::Bias),
@@ -48,10 +51,10 @@ const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     ("dropouts", 0.0, Check::NeesPosition),
     // Power cycles: after the consider term and the joint observability rule (docs/health.md)
     // 92.6 +- 2.5 % in 3 sigma (no longer significantly below 97 %), but the shift common
-    // to both sensors at 220 s is never corrected: RMS 4.3x the PCRB, NEES position 6.58
-    // (bounds 1.18-5.99).
+    // to both sensors at 220 s is never corrected: RMS 4.3x the PCRB. (NEES position 6.58
+    // before the initialisation window, 3.94 after: docs/filter.md, "Initialisation
+    // window".)
     ("power-cycles", 0.5, Check::Pcrb),
-    ("power-cycles", 0.5, Check::NeesPosition),
 ];
 
 fn scenarios() -> Vec<Scenario> {

@@ -572,6 +572,11 @@ pub struct FilterTuning {
     /// sight; fsw-core `nav.fusion`, docs/fsw-core.md "Fusion mode").
     #[serde(default)]
     pub fusion: fsw_core::Fusion,
+    /// Fixes the filter's initialisation window takes (nav-filter
+    /// `FilterConfig::init_window_fixes`; the app's `fsw_core::config::INIT_WINDOW_FIXES`
+    /// when absent; 1 starts from the first fix).
+    #[serde(default)]
+    pub init_window_fixes: Option<u8>,
 }
 
 /// Gaussian dispersion of the initial conditions between Monte Carlo runs (1 sigma).

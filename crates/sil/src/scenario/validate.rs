@@ -23,6 +23,13 @@ impl Scenario {
                     });
                 }
             }
+            let max = nav_filter::config::MAX_INIT_WINDOW_FIXES;
+            if let Some(n) = f.init_window_fixes.filter(|n| !(1..=max).contains(n)) {
+                return Err(ScenarioError {
+                    path: "filter.init_window_fixes".into(),
+                    reason: format!("{n} is outside 1 to {max}"),
+                });
+            }
         }
         self.validate_name()?;
         self.validate_rates()?;
