@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2139943, 0xe67e45cf6239b87a),
-    ("case-study", Framing::Mavlink, 2087050, 0xfdfbd71276777204),
+    ("case-study", Framing::Ccsds, 2139844, 0x6f5393d306a2c168),
+    ("case-study", Framing::Mavlink, 2086960, 0xbd25bc0dea58d022),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
-        2118163,
-        0xc2cc2b01a75937d4,
+        2117371,
+        0xc2b59fcfdb05751a,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2066759,
-        0xc5bc3da7771087f1,
+        2066026,
+        0xbda92c53698fe138,
     ),
-    ("docking", Framing::Ccsds, 2653117, 0xd820adbefc851cdb),
-    ("docking", Framing::Mavlink, 2454225, 0xbac81dc5261a2ffe),
-    ("dropouts", Framing::Ccsds, 1105775, 0xea76708e4f2a0890),
-    ("dropouts", Framing::Mavlink, 1075218, 0x2c6a4fb3ba25b96a),
-    ("power-cycles", Framing::Ccsds, 790915, 0x289a6e7a41b82008),
-    ("power-cycles", Framing::Mavlink, 770088, 0x6892e1bd877e9c70),
-    ("tumbling", Framing::Ccsds, 1322950, 0x97173d3e06951fb1),
-    ("tumbling", Framing::Mavlink, 1226162, 0xb105f875f1e29ef7),
+    ("docking", Framing::Ccsds, 2653282, 0x03e288ed628ad6bf),
+    ("docking", Framing::Mavlink, 2454324, 0x92c5aa45bf0ab02d),
+    ("dropouts", Framing::Ccsds, 1105775, 0xf6894de07ce1fff4),
+    ("dropouts", Framing::Mavlink, 1075218, 0x61b9f7d7c0259e83),
+    ("power-cycles", Framing::Ccsds, 790915, 0xc5e5fa425ad29c45),
+    ("power-cycles", Framing::Mavlink, 770088, 0x7ce10c5a30b7fe92),
+    ("tumbling", Framing::Ccsds, 1322950, 0xbff424c21ce70c00),
+    ("tumbling", Framing::Mavlink, 1226162, 0x4d716a59bf0436fe),
 ];
 
 fn scenario(name: &str) -> Scenario {

@@ -23,16 +23,15 @@ const FAMILY_ALPHA: f64 = 0.01;
 const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     // The Table XIV hold at 10 in: the filter's covariance there is a fifth of a
     // millimetre, and the start of the recession (a 1.27 cm/s velocity step at 200 s) is
-    // followed within about 3 s by the manoeuvre response (docs/filter.md, "Manoeuvres"),
-    // whose error of a few millimetres over those seconds makes the band's RMS 3.1x the
-    // PCRB (0.3 deg: 0.98x).
+    // taken as a manoeuvre after three gated fixes (docs/filter.md, "Manoeuvres"): the 0.8 s
+    // and 9 mm of that detection make the band's RMS 2.3x the PCRB (0.3 deg: 0.96x).
     ("case-study-table-xiv", 0.0, Check::Pcrb),
     // Docking's far start: beyond 15 baselines GLSDC's fixes themselves are biased short
     // (seeds 1000-1003, first 60 s at 5.4-6.0 m: mean -0.55 to -0.76 m, median -0.9 to
     // -1.3 m, cold or warm), and the filter, taking them as independent, converges onto that
     // bias by 2 m. With the initialisation window (an honest start, docs/filter.md): bias
-    // -1.84 and -0.79 sigma, 19 % and 83 % in 3 sigma, RMS 2.7x and 2.3x the PCRB, NEES
-    // 23.8 / 25.0 in the 4-8 m band (before it: -1.69, -0.78; 24 %, 82 %; NEES 24.6 / 23.2).
+    // -1.86 and -0.78 sigma, 17 % and 82 % in 3 sigma, RMS 2.7x and 2.4x the PCRB, NEES
+    // 26.8 / 24.5 in the 4-8 m band (before it: -1.76, -0.79; 23 %, 82 %; NEES 24.3 / 22.0).
     ("docking", 2.0, Check::Pcrb),
     ("docking", 2.0, Check::Coverage),
     ("docking", 2.0, Check::Bias),
@@ -52,7 +51,7 @@ const KNOWN_OPEN: &[(&str, f64, Check)] = &[
     // Power cycles: after the consider term and the joint observability rule (docs/health.md)
     // 92.6 +- 2.5 % in 3 sigma (no longer significantly below 97 %), but the shift common
     // to both sensors at 220 s is never corrected: RMS 4.3x the PCRB. (NEES position 6.58
-    // before the initialisation window, 3.94 after: docs/filter.md, "Initialisation
+    // before the initialisation window, 3.93 after it: docs/filter.md, "Initialisation
     // window".)
     ("power-cycles", 0.5, Check::Pcrb),
 ];
