@@ -15,28 +15,28 @@ const HASH: Crc<u64> = Crc::<u64>::new(&CRC_64_XZ);
 
 /// (scenario file stem, framing, telemetry length in bytes, CRC-64/XZ of the telemetry).
 const PINNED: &[(&str, Framing, usize, u64)] = &[
-    ("case-study", Framing::Ccsds, 2140009, 0x871c277e0eb44686),
-    ("case-study", Framing::Mavlink, 2087116, 0xf376dc3b6099a65d),
+    ("case-study", Framing::Ccsds, 2140009, 0x009f192f7d4c2e97),
+    ("case-study", Framing::Mavlink, 2087112, 0x15068dd32a1bb2d0),
     (
         "case-study-table-xiv",
         Framing::Ccsds,
         2117998,
-        0xc3f7dbef0a2395da,
+        0x9d9da8314dfccd80,
     ),
     (
         "case-study-table-xiv",
         Framing::Mavlink,
-        2066610,
-        0x2d83506f56f01128,
+        2066606,
+        0x9c704342369fd89d,
     ),
-    ("docking", Framing::Ccsds, 2653975, 0x7df08ffc8cccd411),
-    ("docking", Framing::Mavlink, 2454535, 0x0db9c0e3dc223bf2),
-    ("dropouts", Framing::Ccsds, 1105775, 0x7a25f687091fb35c),
-    ("dropouts", Framing::Mavlink, 1075222, 0x19417b510f9da1f5),
-    ("power-cycles", Framing::Ccsds, 790915, 0xaebc6609a6cfb72b),
-    ("power-cycles", Framing::Mavlink, 770096, 0xa5a06e5631a4e691),
-    ("tumbling", Framing::Ccsds, 1322950, 0xf01b2df7fc589bef),
-    ("tumbling", Framing::Mavlink, 1226479, 0xe4b3f0fcd2dc2264),
+    ("docking", Framing::Ccsds, 2653282, 0x03e288ed628ad6bf),
+    ("docking", Framing::Mavlink, 2454324, 0x92c5aa45bf0ab02d),
+    ("dropouts", Framing::Ccsds, 1105775, 0xf6894de07ce1fff4),
+    ("dropouts", Framing::Mavlink, 1075218, 0x61b9f7d7c0259e83),
+    ("power-cycles", Framing::Ccsds, 790915, 0xc5e5fa425ad29c45),
+    ("power-cycles", Framing::Mavlink, 770088, 0x7ce10c5a30b7fe92),
+    ("tumbling", Framing::Ccsds, 1322950, 0xbff424c21ce70c00),
+    ("tumbling", Framing::Mavlink, 1226162, 0x4d716a59bf0436fe),
 ];
 
 fn scenario(name: &str) -> Scenario {
