@@ -433,7 +433,6 @@ pub fn solve_with_feedback_into<T: Real>(
             }
             budget.max_linearisations = left;
         }
-        let config = &budget;
         let pose = out.solution.pose;
         relax_corrections_at(
             geometry,
@@ -443,7 +442,7 @@ pub fn solve_with_feedback_into<T: Real>(
             feedback,
             &mut out.corrections_raw,
         );
-        invert_and_solve(geometry, &models, raw, &pose, config, inverse, out);
+        invert_and_solve(geometry, &models, raw, &pose, &budget, inverse, out);
         out.solves = out.solves.saturating_add(1);
         out.linearisations = out
             .linearisations

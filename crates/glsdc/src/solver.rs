@@ -546,9 +546,10 @@ fn fail_into<T: Real>(
     pose: Pose<T>,
     status: SolveStatus,
     iterations: u8,
+    linearisations: u16,
     cost: T,
 ) {
-    out.linearisations = 0;
+    out.linearisations = linearisations;
     out.pose = pose;
     out.covariance = Matrix6::zeros();
     out.covariance_mrp = Matrix6::zeros();
@@ -676,19 +677,17 @@ pub(crate) fn solve_keeping_initial_into<T: Real>(
     let start = Pose::new(initial.position_m, initial.attitude.canonical());
     let infinite = T::max_value().map_or(T::zero(), |m| m + m);
     if config.validate().is_err() {
-        return fail_into(out, start, SolveStatus::InvalidInput, 0, infinite);
+        return fail_into(out, start, SolveStatus::InvalidInput, 0, 0, infinite);
     }
     if !finite_pose(&start) {
-        return fail_into(out, start, SolveStatus::NonFinite, 0, infinite);
+        return fail_into(out, start, SolveStatus::NonFinite, 0, 0, infinite);
     }
     let mut prepared = Vec::new();
     if let Err(status) = prepare(geometry, observations, &mut prepared) {
-        return fail_into(out, start, status, 0, infinite);
+        return fail_into(out, start, status, 0, 0, infinite);
     }
     let Some(mut lin) = linearize(geometry, &prepared, &start) else {
-        fail_into(out, start, SolveStatus::NonFinite, 0, infinite);
-        out.linearisations = 1;
-        return;
+        return fail_into(out, start, SolveStatus::NonFinite, 0, 1, infinite);
     };
     *initial_out = Some(InitialLinearisation {
         pose: start,
@@ -713,19 +712,16 @@ pub(crate) fn solve_keeping_initial_into<T: Real>(
                 break;
             }
             Err(failure) => {
-                fail_into(out, pose, failure, iterations, lin.cost);
-                out.linearisations = problem.linearisations.get();
-                return;
+                let linearisations = problem.linearisations.get();
+                return fail_into(out, pose, failure, iterations, linearisations, lin.cost);
             }
         }
     }
-    out.linearisations = problem.linearisations.get();
+    let linearisations = problem.linearisations.get();
     // Covariance (HᵀR⁻¹H)⁻¹ at the final iterate (section V.C).
     let Some((covariance_mrp, covariance, rcond)) = covariances(&lin.normal, &pose, config) else {
-        let linearisations = out.linearisations;
-        fail_into(out, pose, SolveStatus::IllConditioned, iterations, lin.cost);
-        out.linearisations = linearisations;
-        return;
+        let status = SolveStatus::IllConditioned;
+        return fail_into(out, pose, status, iterations, linearisations, lin.cost);
     };
     residuals_into(geometry, observations, &prepared, &pose, &mut out.residuals);
     out.pose = pose;
@@ -733,6 +729,7 @@ pub(crate) fn solve_keeping_initial_into<T: Real>(
     out.covariance_mrp = covariance_mrp;
     out.status = status;
     out.iterations = iterations;
+    out.linearisations = linearisations;
     out.cost = lin.cost;
     out.rcond = rcond;
 }
@@ -857,7 +854,7 @@ impl<T: Real> Problem<'_, T> {
                 *lin = l;
                 stalled
             }
-            None if converged || near => return Ok(true),
+            None if near => return Ok(true),
             // The budget ran out during the search: the solve ends where it is.
             None if self.out_of_linearisations() => return Ok(false),
             None => return Err(SolveStatus::Diverged),
@@ -865,7 +862,7 @@ impl<T: Real> Problem<'_, T> {
         if !(fpu_norm(&pose.position_m) <= lim.max_range_m) {
             return Err(SolveStatus::Diverged);
         }
-        Ok(converged || stagnated)
+        Ok(stagnated)
     }
 
     /// Whether a step of squared length `step_sigma_sq` (in standard deviations), of which
